@@ -1,0 +1,62 @@
+cmake_minimum_required(VERSION 3.25)
+project(MagBench VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(MAGBENCH_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(MAGBENCH_BUILD_BENCH "Build the Google Benchmark program" ON)
+
+# Every dependency is a Debian 12 package; nothing is downloaded.
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(Ceres 2.1 REQUIRED)
+find_package(nlohmann_json 3.11 REQUIRED)
+find_package(fmt REQUIRED)
+find_package(CLI11 REQUIRED)
+
+# Warnings are errors in project code only (dependencies come in as SYSTEM includes).
+set(MAGBENCH_WARNINGS -Wall -Wextra -Wpedantic -Werror)
+
+add_library(magbench
+  models/error_model.cpp
+  models/calibration.cpp
+  models/metrics.cpp
+  simulate/random.cpp
+  simulate/scenario.cpp
+  simulate/simulator.cpp
+  solvers/options.cpp
+  solvers/solver.cpp
+  solvers/registry.cpp
+  solvers/sphere.cpp
+  solvers/moments.cpp
+  io/atomic_file.cpp
+  io/csv.cpp
+  io/json_io.cpp
+)
+add_library(MagBench::magbench ALIAS magbench)
+target_include_directories(magbench PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}>
+  $<INSTALL_INTERFACE:include/magbench>)
+target_link_libraries(magbench PUBLIC Eigen3::Eigen Ceres::ceres nlohmann_json::nlohmann_json fmt::fmt)
+target_compile_options(magbench PRIVATE ${MAGBENCH_WARNINGS})
+
+add_executable(magbench_cli cli/main.cpp cli/commands.cpp)
+set_target_properties(magbench_cli PROPERTIES OUTPUT_NAME magbench)
+target_link_libraries(magbench_cli PRIVATE magbench CLI11::CLI11)
+target_compile_options(magbench_cli PRIVATE ${MAGBENCH_WARNINGS})
+
+install(TARGETS magbench magbench_cli EXPORT MagBenchTargets
+  ARCHIVE DESTINATION lib LIBRARY DESTINATION lib RUNTIME DESTINATION bin)
+install(DIRECTORY models simulate solvers io DESTINATION include/magbench
+  FILES_MATCHING PATTERN "*.hpp")
+install(EXPORT MagBenchTargets NAMESPACE MagBench:: DESTINATION lib/cmake/MagBench)
+
+if(MAGBENCH_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(MAGBENCH_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,81 @@
+// Timing of every registered solver against the reference kernel, in the same run.
+//
+//   kernel/moments/<N>      one pass accumulating the 35 moments of degree <= 4 (solvers/moments.hpp)
+//   calibrate/<solver>/<N>  the solver's whole calibration of N samples (input checks included)
+//
+// Ratios calibrate/kernel are what is compared across machines; absolute times are not.
+#include <benchmark/benchmark.h>
+
+#include <map>
+#include <string>
+
+#include "simulate/simulator.hpp"
+#include "solvers/moments.hpp"
+#include "solvers/registry.hpp"
+
+namespace magbench {
+namespace {
+
+const std::vector<int> kSizes = {100, 1000, 10000, 100000, 1000000};
+
+// The default scenario's sensor at N samples, simulated once per N.
+const Samples<3>& samples_of_size(int n) {
+  static std::map<int, Samples<3>> cache;
+  auto it = cache.find(n);
+  if (it == cache.end()) {
+    nlohmann::json doc = {{"sensor",
+                           {{"scale_factors", {1.08, 0.95, 1.03}},
+                            {"nonorthogonality_deg", {1.5, -1.0, 2.0}},
+                            {"hard_iron", {12.0, -8.0, 20.0}},
+                            {"soft_iron", {{0.03, 0.01, -0.02}, {0.01, -0.02, 0.015}, {-0.02, 0.015, 0.01}}}}},
+                          {"noise", {{"sigma", 0.05}}},
+                          {"sampling", {{"samples", n}}}};
+    it = cache.emplace(n, simulate(scenario_from_json(doc, "bench")).raw).first;
+  }
+  return it->second;
+}
+
+void register_all() {
+  for (const int n : kSizes) {
+    benchmark::RegisterBenchmark(("kernel/moments/" + std::to_string(n)).c_str(), [n](benchmark::State& state) {
+      const Samples<3>& y = samples_of_size(n);
+      Vector3 centre;
+      double scale = 1.0;
+      centre_and_scale(y, centre, scale);
+      for (auto _ : state) benchmark::DoNotOptimize(accumulate_moments(y, centre, scale));
+      state.SetItemsProcessed(state.iterations() * n);
+    });
+  }
+  for (const auto& solver : registered_solvers()) {
+    if (!solver->supports_spatial()) continue;
+    const Solver* s = solver.get();
+    for (const int n : kSizes) {
+      benchmark::RegisterBenchmark(("calibrate/" + s->name() + "/" + std::to_string(n)).c_str(),
+                                   [s, n](benchmark::State& state) {
+                                     const Samples<3>& y = samples_of_size(n);
+                                     const SolverOptions options;
+                                     for (auto _ : state) {
+                                       const SolverSummary<3> summary = s->solve(y, options);
+                                       if (summary.status == SolverStatus::kInvalidInput) {
+                                         state.SkipWithError(summary.message.c_str());
+                                         break;
+                                       }
+                                       benchmark::DoNotOptimize(summary.calibration);
+                                     }
+                                     state.SetItemsProcessed(state.iterations() * n);
+                                   });
+    }
+  }
+}
+
+}  // namespace
+}  // namespace magbench
+
+int main(int argc, char** argv) {
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  magbench::register_all();
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

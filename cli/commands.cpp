@@ -1,0 +1,138 @@
+#include "cli/commands.hpp"
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include <cstdio>
+#include <iostream>
+
+#include "io/atomic_file.hpp"
+#include "io/csv.hpp"
+#include "io/json_io.hpp"
+#include "simulate/simulator.hpp"
+#include "solvers/registry.hpp"
+
+namespace magbench::cli {
+
+void emit(const std::string& path, const std::string& text) {
+  if (!path.empty()) {
+    write_file_atomically(path, text);
+    return;
+  }
+  std::cout << text << std::flush;
+  if (!std::cout) throw InputError("cannot write to standard output");
+}
+
+int run_simulate(const SimulateArgs& args) {
+  nlohmann::json document = read_json_file(args.scenario_path);
+  for (const auto& assignment : args.overrides) apply_override(document, assignment);
+  if (args.seed) apply_override(document, fmt::format("seed={}", *args.seed));
+  if (args.samples) apply_override(document, fmt::format("sampling.samples={}", *args.samples));
+  const Scenario scenario = scenario_from_json(document, args.scenario_path);
+  const Recording recording = simulate(scenario);
+
+  std::string csv;
+  if (recording.time_s.empty()) {
+    csv = format_csv({"x", "y", "z"}, recording.raw);
+  } else {
+    Eigen::MatrixXd rows(4, recording.raw.cols());
+    rows.row(0) = Eigen::Map<const Eigen::RowVectorXd>(recording.time_s.data(), recording.raw.cols());
+    rows.bottomRows(3) = recording.raw;
+    csv = format_csv({"t", "x", "y", "z"}, rows);
+  }
+  // The truth first: a raw file on disk always has its truth beside it.
+  if (!args.truth_path.empty()) write_file_atomically(args.truth_path, truth_to_json(scenario, recording).dump(2) + "\n");
+  emit(args.output_path, csv);
+  return 0;
+}
+
+namespace {
+
+template <int Dim>
+int calibrate_with(const Solver& solver, const Samples<Dim>& samples, const SolverOptions& options,
+                   const CalibrateArgs& args) {
+  const SolverSummary<Dim> summary = solver.solve(samples, options);
+  if (summary.status == SolverStatus::kInvalidInput) {
+    std::cerr << fmt::format("magbench calibrate: {}: {}\n", args.input_path, summary.message);
+    return kExitBadInput;
+  }
+  if (!summary.converged()) {
+    std::cerr << fmt::format("magbench calibrate: {}: method '{}' failed: {}\n", args.input_path, solver.name(),
+                             summary.BriefReport());
+    return kExitSolverFailed;
+  }
+  const CanonicalForm form = args.canonical == "upper" ? CanonicalForm::kUpperTriangular : CanonicalForm::kSymmetric;
+  nlohmann::json out = summary_to_json<Dim>(summary, solver.name(), form);
+  if (args.timing) out["wall_time_s"] = summary.wall_time_s;
+  emit(args.output_path, out.dump(2) + "\n");
+  return 0;
+}
+
+}  // namespace
+
+int run_calibrate(const CalibrateArgs& args) {
+  const Solver& solver = find_solver(args.method);
+  const int dim = args.planar ? 2 : 3;
+  std::vector<std::string> columns = args.columns;
+  if (columns.empty()) columns = args.planar ? std::vector<std::string>{"x", "y"} : std::vector<std::string>{"x", "y", "z"};
+  if (static_cast<int>(columns.size()) != dim) {
+    throw InputError(fmt::format("--columns names {} columns; {} needs {}", columns.size(),
+                                 args.planar ? "--planar" : "a 3-D calibration", dim));
+  }
+  if (args.planar && !solver.supports_planar()) {
+    throw InputError(fmt::format("method '{}' has no planar (2-D) version", solver.name()));
+  }
+  if (!args.planar && !solver.supports_spatial()) {
+    throw InputError(fmt::format("method '{}' is planar only: add --planar", solver.name()));
+  }
+
+  SolverOptions options;
+  options.field_norm = args.field;
+  if (args.fit) options.fit_kind = parse_fit_kind(*args.fit);
+  options.method_options = OptionValues::parse(solver.option_specs(), args.options, solver.name());
+
+  const SampleTable table = read_csv_columns(args.input_path, columns);
+  if (dim == 2) return calibrate_with<2>(solver, table.values, options, args);
+  return calibrate_with<3>(solver, table.values, options, args);
+}
+
+int run_evaluate(const EvaluateArgs& args) {
+  const AnyCalibration calibration =
+      calibration_from_json(read_json_file(args.calibration_path), args.calibration_path);
+  const Truth truth = truth_from_json(read_json_file(args.truth_path), args.truth_path);
+  const ErrorMetrics metrics = std::visit(
+      [&](const auto& cal) {
+        try {
+          return evaluate_calibration(cal, truth);
+        } catch (const std::invalid_argument& e) {
+          throw InputError(fmt::format("{}: {}", args.calibration_path, e.what()));
+        }
+      },
+      calibration);
+  nlohmann::json out = metrics_to_json(metrics);
+  out["planar"] = std::holds_alternative<Calibration<2>>(calibration);
+  emit(args.output_path, out.dump(2) + "\n");
+  return 0;
+}
+
+int run_methods(bool verbose) {
+  std::string text;
+  for (const auto& solver : registered_solvers()) {
+    std::vector<std::string> kinds;
+    for (const FitKind k : solver->fit_kinds()) kinds.emplace_back(fit_kind_name(k));
+    text += fmt::format("{:<12} {}\n", solver->name(), solver->description());
+    if (!verbose) continue;
+    text += fmt::format("{:<12}   fits: {} (default {}); 3-D: {}; planar: {}\n", "", fmt::join(kinds, ", "), kinds.front(),
+                        solver->supports_spatial() ? "yes" : "no", solver->supports_planar() ? "yes" : "no");
+    const auto specs = solver->option_specs();
+    if (specs.empty()) text += fmt::format("{:<12}   options: none\n", "");
+    for (const auto& spec : specs) {
+      text += fmt::format("{:<12}   --opt {}={} (default; {}): {}\n", "", spec.key, spec.default_value, spec.allowed(),
+                          spec.description);
+    }
+  }
+  emit("", text);
+  return 0;
+}
+
+}  // namespace magbench::cli

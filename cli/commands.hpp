@@ -1,0 +1,50 @@
+// The subcommands of the `magbench` program. Each returns the process exit code:
+// 0 success, 1 a solver that failed or did not converge, 2 bad input (a message on stderr).
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace magbench::cli {
+
+inline constexpr int kExitSolverFailed = 1;
+inline constexpr int kExitBadInput = 2;
+
+struct SimulateArgs {
+  std::string scenario_path;
+  std::optional<unsigned long long> seed;
+  std::optional<int> samples;
+  std::vector<std::string> overrides;  // --set path=value
+  std::string output_path;             // -o; stdout when empty
+  std::string truth_path;              // --truth; not written when empty
+};
+
+struct CalibrateArgs {
+  std::string input_path;
+  std::string method;
+  std::optional<double> field;
+  std::optional<std::string> fit;
+  bool planar = false;
+  std::vector<std::string> columns;
+  std::vector<std::string> options;  // --opt key=value
+  std::string canonical = "symmetric";
+  std::string output_path;  // -o; stdout when empty
+  bool timing = false;
+};
+
+struct EvaluateArgs {
+  std::string calibration_path;
+  std::string truth_path;
+  std::string output_path;
+};
+
+int run_simulate(const SimulateArgs& args);
+int run_calibrate(const CalibrateArgs& args);
+int run_evaluate(const EvaluateArgs& args);
+int run_methods(bool verbose);
+
+// Writes text to a file atomically, or to stdout when path is empty.
+void emit(const std::string& path, const std::string& text);
+
+}  // namespace magbench::cli

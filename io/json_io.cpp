@@ -1,0 +1,183 @@
+#include "io/json_io.hpp"
+
+#include <fmt/format.h>
+
+#include <Eigen/LU>
+#include <cmath>
+#include <fstream>
+#include <iterator>
+
+#include "models/error_model.hpp"
+
+namespace magbench {
+namespace {
+
+using nlohmann::json;
+
+template <typename Derived>
+json to_json_array(const Eigen::MatrixBase<Derived>& m) {
+  if (m.cols() == 1) {
+    json a = json::array();
+    for (Eigen::Index i = 0; i < m.rows(); ++i) a.push_back(m(i));
+    return a;
+  }
+  json rows = json::array();
+  for (Eigen::Index r = 0; r < m.rows(); ++r) rows.push_back(to_json_array(m.row(r).transpose().eval()));
+  return rows;
+}
+
+[[noreturn]] void bad(const std::string& source, const std::string& key, const std::string& what) {
+  throw InputError(fmt::format("{}: \"{}\": {}", source, key, what));
+}
+
+Eigen::VectorXd read_vector(const json& doc, const std::string& key, const std::string& source) {
+  if (!doc.contains(key)) bad(source, key, "missing");
+  const json& a = doc.at(key);
+  if (!a.is_array() || a.empty()) bad(source, key, "expected an array of numbers");
+  Eigen::VectorXd v(static_cast<Eigen::Index>(a.size()));
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    if (!a[i].is_number() || !std::isfinite(a[i].get<double>())) bad(source, key, "expected finite numbers");
+    v(static_cast<Eigen::Index>(i)) = a[i].get<double>();
+  }
+  return v;
+}
+
+Eigen::MatrixXd read_matrix(const json& doc, const std::string& key, const std::string& source, Eigen::Index n) {
+  if (!doc.contains(key)) bad(source, key, "missing");
+  const json& a = doc.at(key);
+  if (!a.is_array() || a.size() != static_cast<std::size_t>(n)) bad(source, key, fmt::format("expected {} rows", n));
+  Eigen::MatrixXd m(n, n);
+  for (Eigen::Index r = 0; r < n; ++r) {
+    const json& row = a[static_cast<std::size_t>(r)];
+    if (!row.is_array() || row.size() != static_cast<std::size_t>(n)) bad(source, key, fmt::format("expected {} rows of {} numbers", n, n));
+    for (Eigen::Index c = 0; c < n; ++c) {
+      const json& x = row[static_cast<std::size_t>(c)];
+      if (!x.is_number() || !std::isfinite(x.get<double>())) bad(source, key, "expected finite numbers");
+      m(r, c) = x.get<double>();
+    }
+  }
+  return m;
+}
+
+double read_positive(const json& doc, const std::string& key, const std::string& source) {
+  if (!doc.contains(key) || !doc.at(key).is_number()) bad(source, key, "missing or not a number");
+  const double x = doc.at(key).get<double>();
+  if (!std::isfinite(x) || x <= 0.0) bad(source, key, "expected a positive number");
+  return x;
+}
+
+}  // namespace
+
+template <int Dim>
+json summary_to_json(const SolverSummary<Dim>& summary, const std::string& method, CanonicalForm form) {
+  const Calibration<Dim> cal = to_canonical<Dim>(summary.calibration, form);
+  json out = {
+      {"method", method},
+      {"samples", summary.samples},
+      {"offset", to_json_array(cal.offset)},
+      {"matrix", to_json_array(cal.compensation_matrix)},
+      {"field", cal.field_norm},
+      {"converged", summary.converged()},
+      {"iterations", summary.iterations},
+      {"residual_rms", summary.residual_rms},
+      {"status", status_name(summary.status)},
+      {"fit", fit_kind_name(summary.fit_kind)},
+      {"canonical", form == CanonicalForm::kSymmetric ? "symmetric" : "upper"},
+      {"planar", Dim == 2},
+  };
+  if constexpr (Dim == 3) {
+    // The paper's instrument parameters: C = W^{-1} with W upper triangular is S N (raw units per field unit).
+    const Matrix3 upper = compensation_from_metric<3>(cal.metric(), CanonicalForm::kUpperTriangular);
+    Matrix3 c = upper.triangularView<Eigen::Upper>().solve(Matrix3::Identity());
+    c.triangularView<Eigen::StrictlyLower>().setZero();
+    const InstrumentParameters p = decompose_instrument(c);
+    out["instrument"] = {
+        {"scale_factors", to_json_array(p.scale_factors)},
+        {"nonorthogonality_deg", {rad_to_deg(p.alpha_rad), rad_to_deg(p.beta_rad), rad_to_deg(p.gamma_rad)}},
+    };
+  }
+  return out;
+}
+
+template json summary_to_json<2>(const SolverSummary<2>&, const std::string&, CanonicalForm);
+template json summary_to_json<3>(const SolverSummary<3>&, const std::string&, CanonicalForm);
+
+AnyCalibration calibration_from_json(const json& doc, const std::string& source) {
+  if (!doc.is_object()) throw InputError(fmt::format("{}: expected a JSON object with offset, matrix and field", source));
+  const Eigen::VectorXd offset = read_vector(doc, "offset", source);
+  const double field = read_positive(doc, "field", source);
+  if (offset.size() == 3) {
+    Calibration<3> cal;
+    cal.offset = offset;
+    cal.compensation_matrix = read_matrix(doc, "matrix", source, 3);
+    cal.field_norm = field;
+    return cal;
+  }
+  if (offset.size() == 2) {
+    Calibration<2> cal;
+    cal.offset = offset;
+    cal.compensation_matrix = read_matrix(doc, "matrix", source, 2);
+    cal.field_norm = field;
+    return cal;
+  }
+  bad(source, "offset", "expected 3 entries (or 2 for a planar calibration)");
+}
+
+json truth_to_json(const Scenario& scenario, const Recording& recording) {
+  const Truth& truth = recording.truth;
+  const Calibration<3> cal = truth.calibration();
+  return {
+      {"scenario", scenario_to_json(scenario)},
+      {"distortion_matrix", to_json_array(truth.distortion_matrix)},
+      {"field_vector", to_json_array(truth.field_vector)},
+      {"offset", to_json_array(cal.offset)},
+      {"matrix", to_json_array(cal.compensation_matrix)},
+      {"field", cal.field_norm},
+      {"samples", recording.raw.cols()},
+      {"outlier_indices", recording.outlier_indices},
+  };
+}
+
+Truth truth_from_json(const json& doc, const std::string& source) {
+  if (!doc.is_object()) throw InputError(fmt::format("{}: expected a truth JSON object", source));
+  Truth truth;
+  const Eigen::VectorXd offset = read_vector(doc, "offset", source);
+  const Eigen::VectorXd field = read_vector(doc, "field_vector", source);
+  if (offset.size() != 3) bad(source, "offset", "expected 3 entries");
+  if (field.size() != 3 || !(field.norm() > 0.0)) bad(source, "field_vector", "expected a non-zero 3-vector");
+  truth.offset = offset;
+  truth.field_vector = field;
+  truth.distortion_matrix = read_matrix(doc, "distortion_matrix", source, 3);
+  if (!(std::abs(truth.distortion_matrix.determinant()) > 0.0)) bad(source, "distortion_matrix", "is singular");
+  return truth;
+}
+
+json metrics_to_json(const ErrorMetrics& m) {
+  return {
+      {"offset_error", m.offset_error},
+      {"offset_error_relative", m.offset_error_relative},
+      {"shape_error", m.shape_error},
+      {"gain_error", m.gain_error},
+      {"magnitude_rms_error", m.magnitude_rms_error},
+      {"heading_rms_error_deg", m.heading_rms_error_deg},
+      {"heading_max_error_deg", m.heading_max_error_deg},
+  };
+}
+
+json read_json_file(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(fmt::format("{}: cannot open the file", path));
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  try {
+    return json::parse(text);
+  } catch (const json::parse_error& e) {
+    // Byte offset to line and column, for an editor to jump to.
+    const std::size_t at = std::min<std::size_t>(e.byte == 0 ? 0 : e.byte - 1, text.size());
+    const auto line = 1 + std::count(text.begin(), text.begin() + static_cast<std::ptrdiff_t>(at), '\n');
+    const std::size_t last_newline = text.rfind('\n', at == 0 ? 0 : at - 1);
+    const std::size_t column = last_newline == std::string::npos || at == 0 ? at + 1 : at - last_newline;
+    throw InputError(fmt::format("{}:{}:{}: not valid JSON: {}", path, line, column, e.what()));
+  }
+}
+
+}  // namespace magbench

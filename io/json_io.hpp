@@ -1,0 +1,34 @@
+// JSON forms of calibrations, truths and metrics: the keys scripts depend on.
+#pragma once
+
+#include <nlohmann/json.hpp>
+#include <string>
+#include <variant>
+
+#include "models/metrics.hpp"
+#include "simulate/simulator.hpp"
+#include "solvers/solver.hpp"
+
+namespace magbench {
+
+// {"method", "samples", "offset", "matrix", "field", "converged", "iterations", "residual_rms", "status",
+//  "fit", "canonical", "planar", "instrument"}: matrix is W in the requested canonical form, row-major.
+template <int Dim>
+nlohmann::json summary_to_json(const SolverSummary<Dim>& summary, const std::string& method, CanonicalForm form);
+
+// A calibration read back from any JSON with "offset", "matrix" and "field" (a calibrate output, or a
+// truth file). Two-entry offsets give a planar calibration. Throws InputError naming the source.
+using AnyCalibration = std::variant<Calibration<2>, Calibration<3>>;
+AnyCalibration calibration_from_json(const nlohmann::json& document, const std::string& source);
+
+// The truth of a simulation: the resolved scenario, C, b, the field, and the true calibration (so a truth
+// file is also a calibration file).
+nlohmann::json truth_to_json(const Scenario& scenario, const Recording& recording);
+Truth truth_from_json(const nlohmann::json& document, const std::string& source);
+
+nlohmann::json metrics_to_json(const ErrorMetrics& metrics);
+
+// Parses a JSON file; throws InputError with the file, line and column of a syntax error.
+nlohmann::json read_json_file(const std::string& path);
+
+}  // namespace magbench

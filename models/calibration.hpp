@@ -1,0 +1,46 @@
+// What a calibration is: the one convention of the suite.
+//
+//   corrected = W * (raw - offset),   |corrected| ~= field_norm
+//
+// W (compensation_matrix) plays the role of C^{-1} of the error model, and offset that of b. Scalar
+// (magnitude-only) data fix W only up to a left rotation, W -> R W: only M = W^T W and the offset are
+// identifiable. Two canonical forms pick one representative: the symmetric positive-definite polar
+// factor (the "minimal rotation" choice) and the upper-triangular factor with a positive diagonal (the
+// Cholesky factor of W^T W, for which C = W^{-1} is the paper's S N).
+#pragma once
+
+#include "models/types.hpp"
+
+namespace magbench {
+
+enum class CanonicalForm { kSymmetric, kUpperTriangular };
+
+template <int Dim>
+struct Calibration {
+  Matrix<Dim> compensation_matrix = Matrix<Dim>::Identity();  // W
+  Vector<Dim> offset = Vector<Dim>::Zero();                  // o, raw units
+  double field_norm = 1.0;                                   // |W (raw - o)| for a perfect sample
+
+  // corrected = W (raw - o), for one sample or a block of them (one per column).
+  template <typename Derived>
+  Eigen::Matrix<double, Dim, Derived::ColsAtCompileTime> apply(const Eigen::MatrixBase<Derived>& raw) const {
+    return compensation_matrix * (raw.colwise() - offset);
+  }
+  // M = W^T W, the rotation-invariant part of W.
+  Matrix<Dim> metric() const { return compensation_matrix.transpose() * compensation_matrix; }
+};
+
+// The same calibration in a canonical form (the same M, offset and field). Throws std::invalid_argument
+// when W is singular or not finite.
+template <int Dim>
+Calibration<Dim> to_canonical(const Calibration<Dim>& calibration, CanonicalForm form);
+
+// W from M = W^T W in a canonical form. Throws std::invalid_argument when M is not positive definite.
+template <int Dim>
+Matrix<Dim> compensation_from_metric(const Matrix<Dim>& metric, CanonicalForm form);
+
+// The calibration that undoes a known distortion y = C B + b (the truth of a simulation).
+Calibration<3> calibration_from_distortion(const Matrix3& distortion_matrix, const Vector3& offset,
+                                           double field_norm);
+
+}  // namespace magbench

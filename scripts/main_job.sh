@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# The main job: every committed scenario simulated, calibrated by every registered solver and scored,
+# then the benchmark ratios. Writes results/quickstart/ (deterministic: the same bytes on every run) and
+# results/timing/ (timings, which differ from run to run). Needs a Release build (scripts/setup.sh).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+magbench=build/release/magbench
+bench=build/release/bench/magbench_bench
+python=/usr/bin/python3   # Debian's interpreter, which has the python3-* packages
+raw_dir=build/quickstart  # raw samples are regenerated, not committed
+out=results/quickstart
+mkdir -p "$raw_dir" "$out" results/timing
+
+mapfile -t methods < <("$magbench" methods | awk '{print $1}')
+for scenario in simulate/scenarios/*.json; do
+  name=$(basename "$scenario" .json)
+  mkdir -p "$out/$name"
+  "$magbench" simulate "$scenario" -o "$raw_dir/$name.csv" --truth "$out/$name/truth.json"
+  planar=()
+  if "$python" -c 'import json,sys; sys.exit(json.load(open(sys.argv[1]))["scenario"]["sampling"]["pattern"] != "planar")' \
+      "$out/$name/truth.json"; then
+    planar=(--planar)
+  fi
+  for method in "${methods[@]}"; do
+    if "$magbench" calibrate --method "$method" "${planar[@]}" "$raw_dir/$name.csv" -o "$out/$name/$method.json" \
+        2> "$raw_dir/$name.$method.err"; then
+      "$magbench" evaluate "$out/$name/$method.json" "$out/$name/truth.json" -o "$out/$name/$method.eval.json"
+    else
+      # A refusal or failure is a result too: keep its message, drop stale outputs.
+      rm -f "$out/$name/$method.json" "$out/$name/$method.eval.json"
+      cp "$raw_dir/$name.$method.err" "$out/$name/$method.error.txt"
+    fi
+  done
+done
+"$python" scripts/summarise_quickstart.py "$out" > "$out/SUMMARY.md.tmp"
+mv "$out/SUMMARY.md.tmp" "$out/SUMMARY.md"
+
+"$bench" --benchmark_min_time=0.05 --benchmark_format=json --benchmark_out_format=json \
+  --benchmark_out=results/timing/bench_time.json.tmp > /dev/null
+mv results/timing/bench_time.json.tmp results/timing/bench_time.json
+"$python" scripts/bench_ratios.py results/timing/bench_time.json > results/timing/ratios_time.md.tmp
+mv results/timing/ratios_time.md.tmp results/timing/ratios_time.md
+echo "main job done: $out/SUMMARY.md, results/timing/ratios_time.md"

@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# Sets MagBench up on a Debian 12 machine and runs one job:
+#   scripts/setup.sh main   install what is missing, build (Release), run the main job (results/)
+#   scripts/setup.sh test   install what is missing, build (Release), run the whole test suite
+# Installing needs root (or sudo); everything else runs as any user.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+job="${1:-}"
+case "$job" in
+  main|test) ;;
+  *) echo "usage: scripts/setup.sh main|test" >&2; exit 2 ;;
+esac
+
+packages=(cmake ninja-build g++ pkg-config
+          libceres-dev libeigen3-dev libbenchmark-dev libgtest-dev libgmock-dev
+          libcli11-dev nlohmann-json3-dev libfmt-dev
+          python3-matplotlib python3-numpy)
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "Installing missing Debian packages: ${missing[*]}"
+  as_root=()
+  [ "$(id -u)" -eq 0 ] || as_root=(sudo)
+  "${as_root[@]}" apt-get update -q
+  DEBIAN_FRONTEND=noninteractive "${as_root[@]}" apt-get install -y -q --no-install-recommends "${missing[@]}"
+fi
+
+cmake --preset release
+cmake --build --preset release
+
+if [ "$job" = main ]; then
+  scripts/main_job.sh
+else
+  ctest --preset release
+fi

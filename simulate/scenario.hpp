@@ -1,0 +1,77 @@
+// A simulation scenario: the true field, the sensor's error terms, noise and the sampling pattern.
+// Scenarios are JSON files (simulate/scenarios/README.md documents every field); every field has a
+// default and an unknown field is an error.
+#pragma once
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "models/error_model.hpp"
+
+namespace magbench {
+
+enum class SamplingPattern {
+  kUniform,  // all orientations equally likely
+  kCap,      // field directions within a spherical cap (partial coverage, the paper's Fig. 4)
+  kPlanar,   // rotation about the vertical with optional tilt wobble (the paper's Tables 1-2)
+  kTumble,   // a smooth hand-made tumble: a time series, consecutive samples close together
+};
+
+// A ferromagnetic object that moves with the sensor (part of the platform, or the bench the sensor
+// turns on). Its remanent part adds hard iron and its induced part soft iron, both scaled by the dipole
+// falloff (radius / (radius + distance))^3 from their values at contact.
+struct Disturbance {
+  std::string object = "none";                   // "none", "A" (round iron block), "B" (iron plate), "custom"
+  double distance_cm = 0.0;                      // from the object's surface to the sensor
+  double radius_cm = 0.0;                        // from the object's centre to its surface
+  Vector3 remanent_at_contact = Vector3::Zero(); // hard iron at distance 0, in units of |B|
+  double induced_at_contact = 0.0;               // soft-iron strength k at distance 0: C = k (3 r r^T - I)
+  Vector3 direction = Vector3::UnitZ();          // from the object to the sensor, sensor frame
+
+  double falloff() const;
+  Vector3 hard_iron(double field_norm) const;
+  Matrix3 soft_iron() const;
+};
+
+struct Scenario {
+  std::string description;
+  std::string units = "uT";
+  // True field in the world frame (north, east, down), field units.
+  Vector3 field_vector = Vector3::Zero();
+  SensorErrorModel sensor;
+  // Noise in the sensor frame, after distortion.
+  double noise_sigma = 0.0;        // per axis, raw units
+  double quantisation_step = 0.0;  // LSB in raw units, 0 for none
+  double saturation = 0.0;         // |raw_j| is clipped to this, 0 for none
+  double outlier_fraction = 0.0;   // share of samples given a gross error
+  double outlier_min = 0.0;        // gross error magnitude range, raw units (defaults: 10 sigma to |B|/2)
+  double outlier_max = 0.0;
+  // Sampling.
+  SamplingPattern pattern = SamplingPattern::kUniform;
+  int samples = 1000;
+  double cap_half_angle_deg = 60.0;
+  Vector3 cap_axis = Vector3::UnitZ();  // sensor frame
+  double tilt_wobble_deg = 0.0;         // planar: roll and pitch uniform in +-this
+  double sample_rate_hz = 50.0;         // tumble
+  double angular_rate_dps = 90.0;       // tumble: RMS angular rate
+  Disturbance disturbance;
+  std::uint64_t seed = 1;
+
+  // The sensor model with the disturbance folded in: what the raw samples obey.
+  SensorErrorModel effective_sensor() const;
+  double field_norm() const { return field_vector.norm(); }
+};
+
+// Parses and validates a scenario; `source` names it in error messages. Throws InputError.
+Scenario scenario_from_json(const nlohmann::json& document, const std::string& source);
+// The fully resolved scenario, every field present (what the truth file records).
+nlohmann::json scenario_to_json(const Scenario& scenario);
+
+// Applies "path=value" overrides (path in dots: "sampling.pattern=cap", "noise.sigma=0.1") to a
+// scenario document before it is parsed. The value is read as JSON, or as a string when it is not JSON.
+void apply_override(nlohmann::json& document, const std::string& assignment);
+
+const char* pattern_name(SamplingPattern pattern);
+
+}  // namespace magbench

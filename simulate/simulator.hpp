@@ -1,0 +1,22 @@
+// The sensor simulator: raw readings of a scenario, deterministic for a given seed.
+#pragma once
+
+#include <vector>
+
+#include "models/metrics.hpp"
+#include "simulate/scenario.hpp"
+
+namespace magbench {
+
+struct Recording {
+  Samples<3> raw;                 // one reading per column, raw units
+  std::vector<double> time_s;     // sample times, for time-series patterns (tumble); empty otherwise
+  Samples<3> body_field;          // the true field in the sensor frame, per sample, before distortion
+  std::vector<int> outlier_indices;
+  Truth truth;
+};
+
+// Simulates `scenario.samples` readings with the random stream of `scenario.seed`.
+Recording simulate(const Scenario& scenario);
+
+}  // namespace magbench

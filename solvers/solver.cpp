@@ -1,0 +1,207 @@
+#include "solvers/solver.hpp"
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+namespace magbench {
+
+const char* fit_kind_name(FitKind kind) {
+  switch (kind) {
+    case FitKind::kOffsetOnly:
+      return "eye";
+    case FitKind::kDiagonal:
+      return "diag";
+    case FitKind::kFull:
+      return "full";
+  }
+  return "?";
+}
+
+FitKind parse_fit_kind(const std::string& name) {
+  if (name == "eye") return FitKind::kOffsetOnly;
+  if (name == "diag") return FitKind::kDiagonal;
+  if (name == "full" || name == "sym") return FitKind::kFull;
+  throw InputError(fmt::format("--fit '{}': expected one of eye, diag, full (or sym)", name));
+}
+
+int fit_unknowns(FitKind kind, int dim) {
+  switch (kind) {
+    case FitKind::kOffsetOnly:
+      return dim + 1;
+    case FitKind::kDiagonal:
+      return 2 * dim;
+    case FitKind::kFull:
+      return dim + dim * (dim + 1) / 2;
+  }
+  return 0;
+}
+
+const char* status_name(SolverStatus status) {
+  switch (status) {
+    case SolverStatus::kConverged:
+      return "converged";
+    case SolverStatus::kNoConvergence:
+      return "no_convergence";
+    case SolverStatus::kInvalidInput:
+      return "invalid_input";
+    case SolverStatus::kNumericalFailure:
+      return "numerical_failure";
+  }
+  return "?";
+}
+
+template <int Dim>
+std::string SolverSummary<Dim>::BriefReport() const {
+  if (status == SolverStatus::kConverged || status == SolverStatus::kNoConvergence) {
+    return fmt::format("{}: {} samples, {} fit, {} iteration{}, residual RMS {:.6g}, field {:.6g}", status_name(status),
+                       samples, fit_kind_name(fit_kind), iterations, iterations == 1 ? "" : "s", residual_rms,
+                       calibration.field_norm);
+  }
+  return fmt::format("{}: {}", status_name(status), message);
+}
+
+template <int Dim>
+std::string check_samples(const Samples<Dim>& samples, FitKind kind, double degeneracy_ratio) {
+  static const char* const axis_names[] = {"x", "y", "z"};
+  for (Eigen::Index i = 0; i < samples.cols(); ++i) {
+    for (int j = 0; j < Dim; ++j) {
+      if (!std::isfinite(samples(j, i))) {
+        return fmt::format("sample {} has a non-finite {} value: remove it or fix the recording", i + 1, axis_names[j]);
+      }
+    }
+  }
+  const int needed = fit_unknowns(kind, Dim);
+  if (samples.cols() < needed) {
+    return fmt::format("{} samples are too few for a {} fit, which has {} unknowns: record at least {} (a few hundred "
+                       "over all orientations is typical)",
+                       samples.cols(), fit_kind_name(kind), needed, needed);
+  }
+  // One pass, no temporaries: sums about the first sample (close to the data, so no cancellation).
+  const Vector<Dim> shift = samples.col(0);
+  Vector<Dim> sum = Vector<Dim>::Zero();
+  Matrix<Dim> sum_sq = Matrix<Dim>::Zero();
+  for (Eigen::Index i = 0; i < samples.cols(); ++i) {
+    const Vector<Dim> d = samples.col(i) - shift;
+    sum += d;
+    sum_sq.noalias() += d * d.transpose();
+  }
+  const double n = static_cast<double>(samples.cols());
+  const Vector<Dim> mean = shift + sum / n;
+  const Matrix<Dim> scatter = sum_sq / n - (sum / n) * (sum / n).transpose();
+  const Eigen::SelfAdjointEigenSolver<Matrix<Dim>> eig(scatter);
+  // Spreads (standard deviations along the principal axes), largest first.
+  Vector<Dim> spread = eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().reverse();
+  const double magnitude = std::max(mean.norm(), spread(0));
+  if (!(spread(0) > 1e-12 * magnitude) || magnitude == 0.0) {
+    return "all samples are the same point: the sensor did not move, or its readings are stuck";
+  }
+  if (spread(1) < degeneracy_ratio * spread(0)) {
+    return fmt::format("samples lie along a line (spread ratio {:.3g}): the sensor must turn, not only move along "
+                       "one axis; rotate it through all orientations",
+                       spread(1) / spread(0));
+  }
+  if (Dim == 3 && spread(Dim - 1) < degeneracy_ratio * spread(0)) {
+    return fmt::format("samples span a plane (spread ratio {:.3g}): rotate the sensor about more axes, or use --planar "
+                       "for rotation in a horizontal plane",
+                       spread(Dim - 1) / spread(0));
+  }
+  return {};
+}
+
+SolverSummary<3> Solver::solve(const Samples<3>& samples, const SolverOptions& options) const {
+  return run<3>(samples, options);
+}
+
+SolverSummary<2> Solver::solve(const Samples<2>& samples, const SolverOptions& options) const {
+  return run<2>(samples, options);
+}
+
+SolverSummary<3> Solver::solve_spatial(const Samples<3>&, const SolverOptions&, FitKind) const {
+  SolverSummary<3> summary;
+  summary.message = fmt::format("method '{}' has no 3-D version", name());
+  return summary;
+}
+
+SolverSummary<2> Solver::solve_planar(const Samples<2>&, const SolverOptions&, FitKind) const {
+  SolverSummary<2> summary;
+  summary.message = fmt::format("method '{}' has no planar (2-D) version", name());
+  return summary;
+}
+
+template <int Dim>
+SolverSummary<Dim> Solver::run(const Samples<Dim>& samples, const SolverOptions& options) const {
+  const auto start = std::chrono::steady_clock::now();
+  SolverSummary<Dim> summary;
+  const std::vector<FitKind> kinds = fit_kinds();
+  const FitKind kind = options.fit_kind.value_or(kinds.front());
+  summary.fit_kind = kind;
+  summary.samples = static_cast<int>(samples.cols());
+  const auto finish = [&](SolverSummary<Dim>& s) -> SolverSummary<Dim>& {
+    s.wall_time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    return s;
+  };
+
+  if (std::find(kinds.begin(), kinds.end(), kind) == kinds.end()) {
+    std::vector<std::string> names;
+    for (const FitKind k : kinds) names.emplace_back(fit_kind_name(k));
+    summary.message = fmt::format("method '{}' does not fit '{}'; it fits: {}", name(), fit_kind_name(kind), fmt::join(names, ", "));
+    return finish(summary);
+  }
+  if (options.field_norm && !(std::isfinite(*options.field_norm) && *options.field_norm > 0.0)) {
+    summary.message = fmt::format("the reference field must be a positive number, not {}", *options.field_norm);
+    return finish(summary);
+  }
+  if (std::string problem = check_samples<Dim>(samples, kind, options.degeneracy_ratio); !problem.empty()) {
+    summary.message = std::move(problem);
+    return finish(summary);
+  }
+
+  SolverSummary<Dim> result;
+  if constexpr (Dim == 3) {
+    result = solve_spatial(samples, options, kind);
+  } else {
+    result = solve_planar(samples, options, kind);
+  }
+  result.fit_kind = kind;
+  result.samples = summary.samples;
+  if (result.status != SolverStatus::kConverged && result.status != SolverStatus::kNoConvergence) {
+    return finish(result);
+  }
+
+  // Scale: corrected magnitude = the reference field, or W of unit determinant (eq. conventions of models/).
+  Calibration<Dim>& cal = result.calibration;
+  const double det = cal.compensation_matrix.determinant();
+  if (cal.compensation_matrix.allFinite() && cal.offset.allFinite() && std::isfinite(cal.field_norm) &&
+      cal.field_norm > 0.0 && std::isfinite(det) && det != 0.0) {
+    const double factor = options.field_norm ? *options.field_norm / cal.field_norm : std::pow(std::abs(det), -1.0 / Dim);
+    cal.compensation_matrix *= factor;
+    cal.field_norm *= factor;
+    double sum_sq = 0.0;
+    for (Eigen::Index i = 0; i < samples.cols(); ++i) {
+      const double r = cal.apply(samples.col(i)).norm() - cal.field_norm;
+      sum_sq += r * r;
+    }
+    result.residual_rms = std::sqrt(sum_sq / static_cast<double>(samples.cols()));
+  }
+  if (!cal.compensation_matrix.allFinite() || !cal.offset.allFinite() || !std::isfinite(cal.field_norm) ||
+      !(cal.field_norm > 0.0) || !std::isfinite(result.residual_rms) || !(std::abs(det) > 0.0)) {
+    result.status = SolverStatus::kNumericalFailure;
+    result.message = "the solver produced a singular or non-finite calibration";
+    result.calibration = Calibration<Dim>{};
+    result.residual_rms = 0.0;
+  }
+  return finish(result);
+}
+
+template struct SolverSummary<2>;
+template struct SolverSummary<3>;
+template std::string check_samples<2>(const Samples<2>&, FitKind, double);
+template std::string check_samples<3>(const Samples<3>&, FitKind, double);
+
+}  // namespace magbench

@@ -1,0 +1,97 @@
+// The one interface every calibration solver implements, in the spirit of Ceres: an Options struct in,
+// a Summary out (with a one-line BriefReport), no hidden state. Solvers are stateless and found by name in
+// the registry (registry.hpp).
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "models/calibration.hpp"
+#include "solvers/options.hpp"
+
+namespace magbench {
+
+// What part of W is fitted, like MATLAB magcal's "eye", "diag" and "sym".
+enum class FitKind {
+  kOffsetOnly,  // "eye": offset and a scalar gain (hard iron only)
+  kDiagonal,    // "diag": offset and per-axis gains
+  kFull,        // "full": offset and the whole symmetric W^T W
+};
+const char* fit_kind_name(FitKind kind);
+// Accepts "eye", "diag", "full" (and "sym", magcal's name for full). Throws InputError.
+FitKind parse_fit_kind(const std::string& name);
+// Unknowns of the fit in Dim dimensions, the field magnitude counted: also the fewest samples it needs.
+int fit_unknowns(FitKind kind, int dim);
+
+struct SolverOptions {
+  // Reference field magnitude. Without it W is scaled to unit determinant and the summary's field is the
+  // fitted radius; with it W is scaled so that the corrected magnitude is this value.
+  std::optional<double> field_norm;
+  std::optional<FitKind> fit_kind;  // the solver's default (its first fit kind) when unset
+  int max_iterations = 200;
+  double tolerance = 1e-10;
+  // Samples whose smallest spread (singular value of the centred data) is below this share of the largest
+  // are refused as lying in a plane or on a line.
+  double degeneracy_ratio = 0.02;
+  OptionValues method_options;
+};
+
+enum class SolverStatus {
+  kConverged,
+  kNoConvergence,     // the iteration cap was reached; the calibration is the last iterate
+  kInvalidInput,      // refused before solving: non-finite, too few or degenerate samples
+  kNumericalFailure,  // the fit is not an ellipsoid, a matrix is not positive definite, ...
+};
+const char* status_name(SolverStatus status);
+
+template <int Dim>
+struct SolverSummary {
+  SolverStatus status = SolverStatus::kInvalidInput;
+  std::string message;  // why, when not converged
+  Calibration<Dim> calibration;
+  FitKind fit_kind = FitKind::kFull;
+  int samples = 0;
+  int iterations = 0;
+  double residual_rms = 0.0;  // RMS of |corrected| - field over the input samples, field units
+  double wall_time_s = 0.0;
+
+  bool converged() const { return status == SolverStatus::kConverged; }
+  std::string BriefReport() const;
+};
+
+// Refuses what no solver can use: non-finite values, fewer samples than the fit has unknowns, and samples
+// on a point, a line or (in 3-D) a plane. Returns the problem and what to do, or an empty string.
+template <int Dim>
+std::string check_samples(const Samples<Dim>& samples, FitKind kind, double degeneracy_ratio);
+
+class Solver {
+ public:
+  virtual ~Solver() = default;
+
+  virtual std::string name() const = 0;
+  virtual std::string description() const = 0;
+  // The fit kinds it implements; the first is its default.
+  virtual std::vector<FitKind> fit_kinds() const = 0;
+  virtual std::vector<OptionSpec> option_specs() const { return {}; }
+  virtual bool supports_spatial() const { return true; }
+  virtual bool supports_planar() const { return false; }
+
+  // Checks the input and options, solves, scales W to the reference field (or unit determinant) and fills
+  // the residual and the wall time. Never returns non-finite numbers with a usable status.
+  SolverSummary<3> solve(const Samples<3>& samples, const SolverOptions& options) const;
+  SolverSummary<2> solve(const Samples<2>& samples, const SolverOptions& options) const;
+
+ protected:
+  // Given checked samples; return a calibration whose field_norm is |W (y - o)| for W as returned.
+  virtual SolverSummary<3> solve_spatial(const Samples<3>& samples, const SolverOptions& options,
+                                         FitKind kind) const;
+  virtual SolverSummary<2> solve_planar(const Samples<2>& samples, const SolverOptions& options,
+                                        FitKind kind) const;
+
+ private:
+  template <int Dim>
+  SolverSummary<Dim> run(const Samples<Dim>& samples, const SolverOptions& options) const;
+};
+
+}  // namespace magbench

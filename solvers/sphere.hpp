@@ -1,0 +1,22 @@
+// Hard-iron-only calibration: a sphere (3-D) or circle (2-D) fitted by linear least squares.
+#pragma once
+
+#include "solvers/solver.hpp"
+
+namespace magbench {
+
+class SphereSolver final : public Solver {
+ public:
+  std::string name() const override { return "sphere"; }
+  std::string description() const override {
+    return "hard iron only: offset and radius by linear least squares on |y|^2 (sphere, or circle with --planar)";
+  }
+  std::vector<FitKind> fit_kinds() const override { return {FitKind::kOffsetOnly}; }
+  bool supports_planar() const override { return true; }
+
+ protected:
+  SolverSummary<3> solve_spatial(const Samples<3>& samples, const SolverOptions& options, FitKind kind) const override;
+  SolverSummary<2> solve_planar(const Samples<2>& samples, const SolverOptions& options, FitKind kind) const override;
+};
+
+}  // namespace magbench

@@ -1,0 +1,193 @@
+#include <gtest/gtest.h>
+
+#include <nlohmann/json.hpp>
+
+#include "test_support.hpp"
+
+namespace magbench {
+namespace {
+
+using nlohmann::json;
+using testing::read_text;
+using testing::RunResult;
+using testing::run_magbench;
+using testing::ScratchDir;
+using testing::write_text;
+
+const std::string kScenarios = std::string(MAGBENCH_SOURCE_DIR) + "/simulate/scenarios/";
+
+std::string quoted(const std::filesystem::path& p) {
+  std::string q = p.string();
+  q.insert(q.begin(), '\'');
+  q.push_back('\'');
+  return q;
+}
+
+TEST(Cli, SimulateGivesTheSameBytesTwice) {
+  ScratchDir dir;
+  for (const char* name : {"default", "planar_bench", "tumble"}) {
+    const std::string scenario = kScenarios + name + ".json";
+    ASSERT_EQ(run_magbench(dir, "simulate " + scenario + " --seed 9 -o " + quoted(dir / "a.csv") + " --truth " + quoted(dir / "a.json")).exit_code, 0);
+    ASSERT_EQ(run_magbench(dir, "simulate " + scenario + " --seed 9 -o " + quoted(dir / "b.csv") + " --truth " + quoted(dir / "b.json")).exit_code, 0);
+    EXPECT_EQ(read_text(dir / "a.csv"), read_text(dir / "b.csv")) << name;
+    EXPECT_EQ(read_text(dir / "a.json"), read_text(dir / "b.json")) << name;
+    const RunResult other = run_magbench(dir, "simulate " + scenario + " --seed 10");
+    EXPECT_NE(other.out, read_text(dir / "a.csv")) << name;
+  }
+  EXPECT_EQ(read_text(dir / "a.csv").substr(0, 8), "t,x,y,z\n");  // the tumble is a time series
+}
+
+TEST(Cli, SimulateCalibrateEvaluateRecoversTheHardIronWithinTheNoise) {
+  ScratchDir dir;
+  ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios + "hard_iron_only.json -o " + quoted(dir / "raw.csv") +
+                                  " --truth " + quoted(dir / "truth.json"))
+                .exit_code,
+            0);
+  const RunResult cal = run_magbench(dir, "calibrate --method sphere --field 50 " + quoted(dir / "raw.csv"));
+  ASSERT_EQ(cal.exit_code, 0) << cal.err;
+  const json c = json::parse(cal.out);
+  for (const char* key : {"method", "samples", "offset", "matrix", "field", "converged", "iterations", "residual_rms"}) {
+    EXPECT_TRUE(c.contains(key)) << key;
+  }
+  EXPECT_EQ(c["method"], "sphere");
+  EXPECT_EQ(c["samples"], 1000);
+  EXPECT_EQ(c["field"], 50.0);
+  EXPECT_EQ(c["converged"], true);
+  const json truth = json::parse(read_text(dir / "truth.json"));
+  const double sigma = truth["scenario"]["noise"]["sigma"];
+  write_text(dir / "cal.json", cal.out);
+  const RunResult eval = run_magbench(dir, "evaluate " + quoted(dir / "cal.json") + " " + quoted(dir / "truth.json"));
+  ASSERT_EQ(eval.exit_code, 0) << eval.err;
+  const json m = json::parse(eval.out);
+  // The expected offset error is 3 sigma / sqrt(N) = 0.0047; one draw stays well within 3x of it.
+  EXPECT_LT(m["offset_error"].get<double>(), 3.0 * 3.0 * sigma / std::sqrt(1000.0));
+  EXPECT_LT(m["shape_error"].get<double>(), 1e-12);  // a sphere fit of a sphere
+  EXPECT_LT(std::abs(m["gain_error"].get<double>()), 1e-3);
+  EXPECT_LT(m["heading_max_error_deg"].get<double>(), 0.05);
+  // The truth file is itself a calibration: it scores zero.
+  const json self = json::parse(run_magbench(dir, "evaluate " + quoted(dir / "truth.json") + " " + quoted(dir / "truth.json")).out);
+  EXPECT_LT(self["offset_error"].get<double>(), 1e-12);
+  EXPECT_LT(self["heading_max_error_deg"].get<double>(), 1e-9);
+}
+
+TEST(Cli, CalibrateWritesAtomicallyAndCanonicalFormsAgree) {
+  ScratchDir dir;
+  ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios + "hard_iron_only.json -o " + quoted(dir / "raw.csv")).exit_code, 0);
+  ASSERT_EQ(run_magbench(dir, "calibrate " + quoted(dir / "raw.csv") + " -o " + quoted(dir / "cal.json")).exit_code, 0);
+  const RunResult upper = run_magbench(dir, "calibrate --canonical upper " + quoted(dir / "raw.csv"));
+  ASSERT_EQ(upper.exit_code, 0);
+  const json a = json::parse(read_text(dir / "cal.json"));
+  const json b = json::parse(upper.out);
+  EXPECT_EQ(a["canonical"], "symmetric");
+  EXPECT_EQ(b["canonical"], "upper");
+  EXPECT_EQ(a["offset"], b["offset"]);
+  std::size_t files = 0;
+  for (const auto& entry : std::filesystem::directory_iterator(dir.path())) {
+    EXPECT_EQ(entry.path().filename().string().find(".tmp."), std::string::npos) << "a temporary file was left behind";
+    ++files;
+  }
+  EXPECT_EQ(files, 2u);
+}
+
+TEST(Cli, PlanarCalibrationOfALevelTurn) {
+  ScratchDir dir;
+  ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios + "planar_bench.json --set disturbance.object=none --set noise.sigma=0 "
+                              "--set noise.quantisation_step=0 -o " + quoted(dir / "raw.csv") + " --truth " + quoted(dir / "t.json"))
+                .exit_code,
+            0);
+  // A 3-D fit refuses the plane and says what to do.
+  const RunResult spatial = run_magbench(dir, "calibrate " + quoted(dir / "raw.csv"));
+  EXPECT_EQ(spatial.exit_code, 2);
+  EXPECT_TRUE(spatial.out.empty());
+  EXPECT_NE(spatial.err.find("samples span a plane"), std::string::npos) << spatial.err;
+  EXPECT_NE(spatial.err.find("--planar"), std::string::npos);
+  const RunResult planar = run_magbench(dir, "calibrate --planar --field 276.67 " + quoted(dir / "raw.csv"));
+  ASSERT_EQ(planar.exit_code, 0) << planar.err;
+  const json c = json::parse(planar.out);
+  EXPECT_EQ(c["offset"].size(), 2u);
+  EXPECT_EQ(c["matrix"].size(), 2u);
+  EXPECT_EQ(c["planar"], true);
+  write_text(dir / "c.json", planar.out);
+  const json m = json::parse(run_magbench(dir, "evaluate " + quoted(dir / "c.json") + " " + quoted(dir / "t.json")).out);
+  EXPECT_EQ(m["planar"], true);
+  // Scale and non-orthogonality are outside the sphere model: the heading error shows them.
+  EXPECT_LT(m["offset_error"].get<double>(), 3.0);
+  EXPECT_GT(m["heading_max_error_deg"].get<double>(), 0.1);
+}
+
+TEST(Cli, CollinearInputIsRefused) {
+  ScratchDir dir;
+  std::string csv = "x,y,z\n";
+  for (int i = 0; i < 100; ++i) csv += std::to_string(i) + "," + std::to_string(2 * i) + "," + std::to_string(-i) + "\n";
+  write_text(dir / "line.csv", csv);
+  const RunResult r = run_magbench(dir, "calibrate " + quoted(dir / "line.csv"));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_TRUE(r.out.empty());
+  EXPECT_NE(r.err.find("line.csv: samples lie along a line"), std::string::npos) << r.err;
+}
+
+struct BadCsv {
+  std::string name;
+  std::string content;
+  std::string message;
+};
+
+class CliMalformedCsv : public ::testing::TestWithParam<BadCsv> {};
+
+TEST_P(CliMalformedCsv, ExitsTwoWithTheLineAndNothingOnStdout) {
+  ScratchDir dir;
+  write_text(dir / "bad.csv", GetParam().content);
+  const RunResult r = run_magbench(dir, "calibrate " + quoted(dir / "bad.csv"));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_TRUE(r.out.empty()) << r.out;
+  EXPECT_NE(r.err.find("bad.csv" + GetParam().message), std::string::npos) << r.err;
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Files, CliMalformedCsv,
+    ::testing::Values(BadCsv{"Empty", "", ": the file is empty"},
+                      BadCsv{"HeaderOnly", "x,y,z\n", ":1: the header is not followed by any data rows"},
+                      BadCsv{"TextInNumber", "x,y,z\n1,2,3\n1,two,3\n", ":3:3: expected a number in column 'y'"},
+                      BadCsv{"NaN", "x,y,z\n1,2,NaN\n", ":2:5: column 'z' holds 'NaN'"},
+                      BadCsv{"Inf", "x,y,z\ninf,2,3\n", ":2:1: column 'x' holds 'inf'"},
+                      BadCsv{"MissingColumn", "x,y\n1,2\n", ":1: no header line names the columns x, y, z"},
+                      BadCsv{"RaggedRow", "x,y,z\n1,2,3\n1,2\n", ":3: 2 fields, but the header on line 1 has 3"}),
+    [](const ::testing::TestParamInfo<BadCsv>& info) { return info.param.name; });
+
+TEST(Cli, BadFlagsAndFilesExitTwo) {
+  ScratchDir dir;
+  ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios + "default.json -o " + quoted(dir / "raw.csv")).exit_code, 0);
+  const std::string raw = quoted(dir / "raw.csv");
+  const struct {
+    std::string args, message;
+  } cases[] = {
+      {"calibrate --method nope " + raw, "no method named 'nope'; registered methods: sphere"},
+      {"calibrate --opt window=3 " + raw, "method 'sphere' has no option 'window'"},
+      {"calibrate --fit banana " + raw, "--fit 'banana': expected one of eye, diag, full"},
+      {"calibrate --fit full " + raw, "does not fit 'full'"},
+      {"calibrate --field -3 " + raw, "reference field must be a positive number"},
+      {"calibrate --columns x,y " + raw, "--columns names 2 columns; a 3-D calibration needs 3"},
+      {"calibrate " + quoted(dir / "missing.csv"), "missing.csv: cannot open the file"},
+      {"simulate " + quoted(dir / "missing.json"), "missing.json: cannot open the file"},
+      {"simulate " + kScenarios + "default.json --set sensor.hardiron=[1,2,3]", "sensor.hardiron: unknown field"},
+      {"evaluate " + raw + " " + raw, "raw.csv:1:1: not valid JSON"},
+      {"frobnicate", "unknown command 'frobnicate'; commands: simulate, calibrate, evaluate, methods"},
+  };
+  for (const auto& c : cases) {
+    const RunResult r = run_magbench(dir, c.args);
+    EXPECT_EQ(r.exit_code, 2) << c.args;
+    EXPECT_TRUE(r.out.empty()) << c.args;
+    EXPECT_NE(r.err.find(c.message), std::string::npos) << c.args << "\n" << r.err;
+  }
+}
+
+TEST(Cli, MethodsListsTheRegistry) {
+  ScratchDir dir;
+  const RunResult r = run_magbench(dir, "methods --verbose");
+  ASSERT_EQ(r.exit_code, 0);
+  EXPECT_NE(r.out.find("sphere"), std::string::npos);
+  EXPECT_NE(r.out.find("fits: eye"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace magbench
