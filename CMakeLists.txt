@@ -23,6 +23,7 @@ add_library(magbench
   models/error_model.cpp
   models/calibration.cpp
   models/metrics.cpp
+  models/cramer_rao.cpp
   simulate/random.cpp
   simulate/scenario.cpp
   simulate/simulator.cpp
@@ -30,7 +31,13 @@ add_library(magbench
   solvers/solver.cpp
   solvers/registry.cpp
   solvers/sphere.cpp
-  solvers/moments.cpp
+  solvers/quadric.cpp
+  solvers/algebraic.cpp
+  solvers/merayo.cpp
+  solvers/ellipsoid.cpp
+  solvers/als.cpp
+  solvers/iterative.cpp
+  solvers/twostep.cpp
   io/atomic_file.cpp
   io/csv.cpp
   io/json_io.cpp

@@ -1,6 +1,6 @@
 // Timing of every registered solver against the reference kernel, in the same run.
 //
-//   kernel/moments/<N>      one pass accumulating the 35 moments of degree <= 4 (solvers/moments.hpp)
+//   kernel/moments/<N>      one pass accumulating the 35 moments of degree <= 4 (solvers/quadric.hpp)
 //   calibrate/<solver>/<N>  the solver's whole calibration of N samples (input checks included)
 //
 // Ratios calibrate/kernel are what is compared across machines; absolute times are not.
@@ -10,7 +10,7 @@
 #include <string>
 
 #include "simulate/simulator.hpp"
-#include "solvers/moments.hpp"
+#include "solvers/quadric.hpp"
 #include "solvers/registry.hpp"
 
 namespace magbench {
@@ -41,8 +41,8 @@ void register_all() {
       const Samples<3>& y = samples_of_size(n);
       Vector3 centre;
       double scale = 1.0;
-      centre_and_scale(y, centre, scale);
-      for (auto _ : state) benchmark::DoNotOptimize(accumulate_moments(y, centre, scale));
+      centre_and_scale<3>(y, centre, scale);
+      for (auto _ : state) benchmark::DoNotOptimize(accumulate_moments<3>(y, centre, scale));
       state.SetItemsProcessed(state.iterations() * n);
     });
   }

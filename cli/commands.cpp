@@ -89,7 +89,8 @@ int run_calibrate(const CalibrateArgs& args) {
   SolverOptions options;
   options.field_norm = args.field;
   if (args.fit) options.fit_kind = parse_fit_kind(*args.fit);
-  options.method_options = OptionValues::parse(solver.option_specs(), args.options, solver.name());
+  options.method_options = args.options;
+  OptionValues::parse(solver.option_specs(), args.options, solver.name());  // refuse bad options before reading
 
   const SampleTable table = read_csv_columns(args.input_path, columns);
   if (dim == 2) return calibrate_with<2>(solver, table.values, options, args);

@@ -85,6 +85,18 @@ json summary_to_json(const SolverSummary<Dim>& summary, const std::string& metho
       {"canonical", form == CanonicalForm::kSymmetric ? "symmetric" : "upper"},
       {"planar", Dim == 2},
   };
+  if (!summary.history.empty()) {
+    json history = json::array();
+    for (const auto& h : summary.history) {
+      history.push_back({{"increment_norm", h.increment_norm}, {"offset_increment", h.offset_increment}});
+    }
+    out["history"] = history;
+  }
+  if (!summary.diagnostics.empty()) {
+    json diagnostics = json::object();
+    for (const auto& [key, value] : summary.diagnostics) diagnostics[key] = value;
+    out["diagnostics"] = diagnostics;
+  }
   if constexpr (Dim == 3) {
     // The paper's instrument parameters: C = W^{-1} with W upper triangular is S N (raw units per field unit).
     const Matrix3 upper = compensation_from_metric<3>(cal.metric(), CanonicalForm::kUpperTriangular);

@@ -26,6 +26,7 @@ std::string check_value(const OptionSpec& spec, const std::string& value) {
     }
     return fmt::format("'{}' is not allowed: expected {}", value, spec.allowed());
   }
+  if (!spec.special.empty() && value == spec.special) return {};
   double x = 0.0;
   if (!parse_number(value, x) || (spec.kind == OptionSpec::Kind::kInteger && std::floor(x) != x) ||
       x < spec.minimum || x > spec.maximum) {
@@ -41,9 +42,9 @@ std::string OptionSpec::allowed() const {
     case Kind::kChoice:
       return fmt::format("one of {}", fmt::join(choices, ", "));
     case Kind::kReal:
-      return fmt::format("a number in [{}, {}]", minimum, maximum);
+      return fmt::format("a number in [{}, {}]{}", minimum, maximum, special.empty() ? "" : " or " + special);
     case Kind::kInteger:
-      return fmt::format("a whole number in [{}, {}]", minimum, maximum);
+      return fmt::format("a whole number in [{}, {}]{}", minimum, maximum, special.empty() ? "" : " or " + special);
   }
   return {};
 }

@@ -18,6 +18,7 @@ struct OptionSpec {
   std::vector<std::string> choices;  // kChoice
   double minimum = 0.0;              // kReal, kInteger (inclusive)
   double maximum = 0.0;
+  std::string special;               // kReal, kInteger: a word accepted besides numbers ("estimate", "auto")
 
   // "one of a, b, c" or "a number in [lo, hi]".
   std::string allowed() const;
@@ -34,6 +35,7 @@ class OptionValues {
 
   const std::string& text(const std::string& key) const;
   double real(const std::string& key) const;
+  bool is_special(const std::string& key, const OptionSpec& spec) const { return text(key) == spec.special; }
   int integer(const std::string& key) const;
   const std::map<std::string, std::string>& all() const { return values_; }
 

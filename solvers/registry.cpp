@@ -3,7 +3,12 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include "solvers/als.hpp"
+#include "solvers/ellipsoid.hpp"
+#include "solvers/iterative.hpp"
+#include "solvers/merayo.hpp"
 #include "solvers/sphere.hpp"
+#include "solvers/twostep.hpp"
 
 namespace magbench {
 
@@ -11,6 +16,11 @@ const std::vector<std::unique_ptr<const Solver>>& registered_solvers() {
   static const std::vector<std::unique_ptr<const Solver>> solvers = [] {
     std::vector<std::unique_ptr<const Solver>> list;
     list.push_back(std::make_unique<SphereSolver>());
+    list.push_back(std::make_unique<IterativeSolver>());
+    list.push_back(std::make_unique<MerayoSolver>());
+    list.push_back(std::make_unique<EllipsoidSolver>());
+    list.push_back(std::make_unique<AlsSolver>());
+    list.push_back(std::make_unique<TwoStepSolver>());
     return list;
   }();
   return solvers;

@@ -122,13 +122,13 @@ SolverSummary<2> Solver::solve(const Samples<2>& samples, const SolverOptions& o
   return run<2>(samples, options);
 }
 
-SolverSummary<3> Solver::solve_spatial(const Samples<3>&, const SolverOptions&, FitKind) const {
+SolverSummary<3> Solver::solve_spatial(const Samples<3>&, const SolverOptions&, const OptionValues&, FitKind) const {
   SolverSummary<3> summary;
   summary.message = fmt::format("method '{}' has no 3-D version", name());
   return summary;
 }
 
-SolverSummary<2> Solver::solve_planar(const Samples<2>&, const SolverOptions&, FitKind) const {
+SolverSummary<2> Solver::solve_planar(const Samples<2>&, const SolverOptions&, const OptionValues&, FitKind) const {
   SolverSummary<2> summary;
   summary.message = fmt::format("method '{}' has no planar (2-D) version", name());
   return summary;
@@ -157,6 +157,13 @@ SolverSummary<Dim> Solver::run(const Samples<Dim>& samples, const SolverOptions&
     summary.message = fmt::format("the reference field must be a positive number, not {}", *options.field_norm);
     return finish(summary);
   }
+  OptionValues values;
+  try {
+    values = OptionValues::parse(option_specs(), options.method_options, name());
+  } catch (const InputError& e) {
+    summary.message = e.what();
+    return finish(summary);
+  }
   if (std::string problem = check_samples<Dim>(samples, kind, options.degeneracy_ratio); !problem.empty()) {
     summary.message = std::move(problem);
     return finish(summary);
@@ -164,9 +171,9 @@ SolverSummary<Dim> Solver::run(const Samples<Dim>& samples, const SolverOptions&
 
   SolverSummary<Dim> result;
   if constexpr (Dim == 3) {
-    result = solve_spatial(samples, options, kind);
+    result = solve_spatial(samples, options, values, kind);
   } else {
-    result = solve_planar(samples, options, kind);
+    result = solve_planar(samples, options, values, kind);
   }
   result.fit_kind = kind;
   result.samples = summary.samples;

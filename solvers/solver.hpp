@@ -34,7 +34,8 @@ struct SolverOptions {
   // Samples whose smallest spread (singular value of the centred data) is below this share of the largest
   // are refused as lying in a plane or on a line.
   double degeneracy_ratio = 0.02;
-  OptionValues method_options;
+  // Solver-specific "key=value" assignments, checked against the solver's option_specs() by solve().
+  std::vector<std::string> method_options;
 };
 
 enum class SolverStatus {
@@ -44,6 +45,12 @@ enum class SolverStatus {
   kNumericalFailure,  // the fit is not an ellipsoid, a matrix is not positive definite, ...
 };
 const char* status_name(SolverStatus status);
+
+// One step of an iterative solver, for convergence plots.
+struct IterationRecord {
+  double increment_norm = 0.0;    // |C_inc - I|_F, or the parameter step of a Gauss-Newton solver
+  double offset_increment = 0.0;  // |offset increment| over the field
+};
 
 template <int Dim>
 struct SolverSummary {
@@ -55,6 +62,8 @@ struct SolverSummary {
   int iterations = 0;
   double residual_rms = 0.0;  // RMS of |corrected| - field over the input samples, field units
   double wall_time_s = 0.0;
+  std::vector<IterationRecord> history;              // iterative solvers: one record per iteration
+  std::vector<std::pair<std::string, double>> diagnostics;  // solver-specific figures (e.g. an estimated noise)
 
   bool converged() const { return status == SolverStatus::kConverged; }
   std::string BriefReport() const;
@@ -76,6 +85,9 @@ class Solver {
   virtual std::vector<OptionSpec> option_specs() const { return {}; }
   virtual bool supports_spatial() const { return true; }
   virtual bool supports_planar() const { return false; }
+  // Whether rotating the input samples rotates the result covariantly (offset -> R o, W^T W -> R W^T W R^T)
+  // with these options, exactly and not only in the limit.
+  virtual bool rotation_invariant(const OptionValues&, FitKind) const { return false; }
 
   // Checks the input and options, solves, scales W to the reference field (or unit determinant) and fills
   // the residual and the wall time. Never returns non-finite numbers with a usable status.
@@ -83,11 +95,12 @@ class Solver {
   SolverSummary<2> solve(const Samples<2>& samples, const SolverOptions& options) const;
 
  protected:
-  // Given checked samples; return a calibration whose field_norm is |W (y - o)| for W as returned.
+  // Given checked samples and options; return a calibration whose field_norm is |W (y - o)| for W as
+  // returned (the caller rescales it).
   virtual SolverSummary<3> solve_spatial(const Samples<3>& samples, const SolverOptions& options,
-                                         FitKind kind) const;
+                                         const OptionValues& values, FitKind kind) const;
   virtual SolverSummary<2> solve_planar(const Samples<2>& samples, const SolverOptions& options,
-                                        FitKind kind) const;
+                                        const OptionValues& values, FitKind kind) const;
 
  private:
   template <int Dim>

@@ -46,11 +46,13 @@ SolverSummary<Dim> fit_sphere(const Samples<Dim>& y) {
 
 }  // namespace
 
-SolverSummary<3> SphereSolver::solve_spatial(const Samples<3>& samples, const SolverOptions&, FitKind) const {
+SolverSummary<3> SphereSolver::solve_spatial(const Samples<3>& samples, const SolverOptions&, const OptionValues&,
+                                             FitKind) const {
   return fit_sphere<3>(samples);
 }
 
-SolverSummary<2> SphereSolver::solve_planar(const Samples<2>& samples, const SolverOptions&, FitKind) const {
+SolverSummary<2> SphereSolver::solve_planar(const Samples<2>& samples, const SolverOptions&, const OptionValues&,
+                                             FitKind) const {
   return fit_sphere<2>(samples);
 }
 

@@ -13,10 +13,13 @@ class SphereSolver final : public Solver {
   }
   std::vector<FitKind> fit_kinds() const override { return {FitKind::kOffsetOnly}; }
   bool supports_planar() const override { return true; }
+  bool rotation_invariant(const OptionValues&, FitKind) const override { return true; }
 
  protected:
-  SolverSummary<3> solve_spatial(const Samples<3>& samples, const SolverOptions& options, FitKind kind) const override;
-  SolverSummary<2> solve_planar(const Samples<2>& samples, const SolverOptions& options, FitKind kind) const override;
+  SolverSummary<3> solve_spatial(const Samples<3>& samples, const SolverOptions& options,
+                                const OptionValues& values, FitKind kind) const override;
+  SolverSummary<2> solve_planar(const Samples<2>& samples, const SolverOptions& options,
+                                const OptionValues& values, FitKind kind) const override;
 };
 
 }  // namespace magbench

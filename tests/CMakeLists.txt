@@ -7,6 +7,7 @@ add_executable(magbench_tests
   test_metrics.cpp
   test_simulator.cpp
   test_solvers.cpp
+  test_linear_solvers.cpp
   test_csv.cpp
   test_cli.cpp
 )

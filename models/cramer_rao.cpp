@@ -1,0 +1,75 @@
+#include "models/cramer_rao.hpp"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+#include <cmath>
+
+#include "models/metrics.hpp"
+
+namespace magbench {
+namespace {
+
+using Vector9 = Eigen::Matrix<double, 9, 1>;
+constexpr int kRow[6] = {0, 0, 0, 1, 1, 2};
+constexpr int kCol[6] = {0, 1, 2, 1, 2, 2};
+
+// Gradient of rho = |W (y - o)| - r over (W upper, o), at the truth.
+Vector9 residual_gradient(const Matrix3& w, const Vector3& centred) {
+  const Vector3 x = w * centred;
+  const Vector3 u = x / x.norm();
+  Vector9 g;
+  for (int k = 0; k < 6; ++k) g(k) = u(kRow[k]) * centred(kCol[k]);
+  g.tail<3>() = -w.transpose() * u;
+  return g;
+}
+
+}  // namespace
+
+CramerRaoBound cramer_rao_bound(const Calibration<3>& truth, const Samples<3>& noise_free, double sigma) {
+  CramerRaoBound bound;
+  const Matrix3 w = compensation_from_metric<3>(truth.metric(), CanonicalForm::kUpperTriangular);
+  Eigen::Matrix<double, 9, 9> fisher = Eigen::Matrix<double, 9, 9>::Zero();
+  for (Eigen::Index i = 0; i < noise_free.cols(); ++i) {
+    const Vector3 centred = noise_free.col(i) - truth.offset;
+    const Vector3 u = (w * centred).normalized();
+    // Projection onto the ellipsoid normal: the residual's noise has variance sigma^2 |W^T u|^2.
+    const Vector9 g = residual_gradient(w, centred) / (w.transpose() * u).norm();
+    fisher.noalias() += g * g.transpose();
+  }
+  fisher /= sigma * sigma;
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 9, 9>> eig(fisher);
+  if (!(eig.eigenvalues()(0) > 1e-12 * eig.eigenvalues()(8))) return bound;
+  bound.covariance = eig.eigenvectors() * eig.eigenvalues().cwiseInverse().asDiagonal() * eig.eigenvectors().transpose();
+  bound.valid = true;
+  bound.offset_rms = std::sqrt(bound.covariance.bottomRightCorner<3, 3>().trace());
+
+  // Delta method for the unit-determinant metric: dM_n = det^{-1/3} (dM - M tr(M^{-1} dM) / 3).
+  const Matrix3 m = w.transpose() * w;
+  const double det = m.determinant();
+  const Matrix3 m_unit = m / std::cbrt(det);
+  const Eigen::LDLT<Matrix3> m_factor(m);
+  Eigen::Matrix<double, 9, 9> jacobian = Eigen::Matrix<double, 9, 9>::Zero();  // vec(M_n) over the parameters
+  for (int k = 0; k < 6; ++k) {
+    Matrix3 dw = Matrix3::Zero();
+    dw(kRow[k], kCol[k]) = 1.0;
+    const Matrix3 dm = dw.transpose() * w + w.transpose() * dw;
+    const Matrix3 dm_unit = (dm - m * m_factor.solve(dm).trace() / 3.0) / std::cbrt(det);
+    jacobian.col(k) = Eigen::Map<const Vector9>(dm_unit.data());
+  }
+  bound.shape_rms = std::sqrt((jacobian * bound.covariance * jacobian.transpose()).trace()) / m_unit.norm();
+
+  // Corrected-magnitude error on uniform test directions.
+  const Samples<3> directions = fibonacci_sphere(kMetricTestDirections);
+  const Eigen::PartialPivLU<Matrix3> lu(w);
+  double sum = 0.0;
+  for (Eigen::Index t = 0; t < directions.cols(); ++t) {
+    const Vector3 centred = lu.solve(Vector3(truth.field_norm * directions.col(t)));
+    const Vector9 g = residual_gradient(w, centred);
+    sum += g.dot(bound.covariance * g);
+  }
+  bound.magnitude_rms = std::sqrt(sum / static_cast<double>(directions.cols()));
+  return bound;
+}
+
+}  // namespace magbench

@@ -1,0 +1,53 @@
+#include "solvers/algebraic.hpp"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/QR>
+
+namespace magbench {
+
+template <int Dim>
+Eigen::MatrixXd fit_basis(FitKind kind) {
+  constexpr int n = kQuadricSize<Dim>;
+  constexpr int cross = Dim * (Dim - 1) / 2;
+  if (kind == FitKind::kFull) return Eigen::MatrixXd::Identity(n, n);
+  const int quadratic = kind == FitKind::kDiagonal ? Dim : 1;
+  Eigen::MatrixXd basis = Eigen::MatrixXd::Zero(n, quadratic + Dim + 1);
+  for (int j = 0; j < Dim; ++j) basis(j, kind == FitKind::kDiagonal ? j : 0) = 1.0;
+  for (int j = 0; j <= Dim; ++j) basis(Dim + cross + j, quadratic + j) = 1.0;  // linear terms and constant
+  return basis;
+}
+
+bool constrained_minimum(const Eigen::MatrixXd& s, const Eigen::VectorXd& c, Eigen::VectorXd& beta) {
+  // beta = c / |c|^2 + N gamma with N an orthonormal basis of the complement of c.
+  const Eigen::Index m = c.size();
+  const Eigen::HouseholderQR<Eigen::MatrixXd> qr(c);
+  const Eigen::MatrixXd q = qr.householderQ() * Eigen::MatrixXd::Identity(m, m);
+  const Eigen::MatrixXd null_space = q.rightCols(m - 1);
+  const Eigen::VectorXd particular = c / c.squaredNorm();
+  const Eigen::LDLT<Eigen::MatrixXd> ldlt(null_space.transpose() * s * null_space);
+  if (ldlt.info() != Eigen::Success || !ldlt.isPositive() || ldlt.vectorD().minCoeff() <= 0.0) return false;
+  beta = particular - null_space * ldlt.solve(null_space.transpose() * (s * particular));
+  return beta.allFinite();
+}
+
+Eigen::VectorXd smallest_eigenvector(const Eigen::MatrixXd& s) {
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(s);
+  return eig.eigenvectors().col(0);
+}
+
+template <int Dim>
+SolverSummary<Dim> summary_from_quadric(const QuadricVector<Dim>& theta, const Moments<Dim>& moments) {
+  SolverSummary<Dim> summary;
+  summary.message = ellipsoid_from_quadric<Dim>(theta, moments, summary.calibration);
+  summary.status = summary.message.empty() ? SolverStatus::kConverged : SolverStatus::kNumericalFailure;
+  summary.iterations = 1;
+  return summary;
+}
+
+template Eigen::MatrixXd fit_basis<2>(FitKind);
+template Eigen::MatrixXd fit_basis<3>(FitKind);
+template SolverSummary<2> summary_from_quadric<2>(const QuadricVector<2>&, const Moments<2>&);
+template SolverSummary<3> summary_from_quadric<3>(const QuadricVector<3>&, const Moments<3>&);
+
+}  // namespace magbench

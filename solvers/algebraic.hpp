@@ -1,0 +1,29 @@
+// Building blocks of the algebraic fits: the coefficient subspace of a fit kind and the constrained
+// minimisations of theta^T S theta that the methods differ by (ALGORITHMS.md section 3).
+#pragma once
+
+#include <Eigen/Core>
+
+#include "solvers/quadric.hpp"
+#include "solvers/solver.hpp"
+
+namespace magbench {
+
+// Columns span the quadric coefficients a fit kind allows: full (all), diag (no cross terms), eye (one
+// common quadratic coefficient). theta = basis * beta.
+template <int Dim>
+Eigen::MatrixXd fit_basis(FitKind kind);
+
+// argmin beta^T S beta subject to c^T beta = 1, through the null space of c^T (S may be singular, as on
+// noise-free data). Returns false when the reduced problem is not positive definite.
+bool constrained_minimum(const Eigen::MatrixXd& s, const Eigen::VectorXd& c, Eigen::VectorXd& beta);
+
+// Unit eigenvector of the smallest eigenvalue of a symmetric S.
+Eigen::VectorXd smallest_eigenvector(const Eigen::MatrixXd& s);
+
+// Turns quadric coefficients (normalised coordinates) into a summary: converged with the ellipsoid's
+// calibration, or a numerical failure saying why.
+template <int Dim>
+SolverSummary<Dim> summary_from_quadric(const QuadricVector<Dim>& theta, const Moments<Dim>& moments);
+
+}  // namespace magbench

@@ -1,0 +1,98 @@
+#include "solvers/als.hpp"
+
+#include <Eigen/Eigenvalues>
+#include <cmath>
+
+#include "solvers/algebraic.hpp"
+
+namespace magbench {
+namespace {
+
+// Psi(s) = P0 + s P1 + s^2 P2 exactly (s = sigma^2 in normalised units; every Hermite product of degree
+// <= 4 is a polynomial of degree <= 2 in s), so three evaluations give the coefficients.
+struct AdjustedScatter {
+  Eigen::MatrixXd p0, p1, p2;
+  Eigen::MatrixXd at(double s) const { return p0 + s * p1 + s * s * p2; }
+};
+
+template <int Dim>
+AdjustedScatter adjusted_scatter(const Moments<Dim>& m, const Eigen::MatrixXd& basis) {
+  const auto reduced = [&](double s) -> Eigen::MatrixXd { return basis.transpose() * quadric_scatter<Dim>(m, s) * basis; };
+  const Eigen::MatrixXd f0 = reduced(0.0), f1 = reduced(1.0), f2 = reduced(2.0);
+  AdjustedScatter a;
+  a.p0 = f0;
+  a.p2 = 0.5 * (f2 - 2.0 * f1 + f0);
+  a.p1 = f1 - f0 - a.p2;
+  return a;
+}
+
+// The smallest s >= 0 at which lambda_min(Psi(s)) = 0, by Newton steps (the derivative of the smallest
+// eigenvalue is v^T Psi'(s) v) kept inside a bisection bracket. Returns a negative value on failure.
+double estimate_variance(const AdjustedScatter& psi) {
+  const auto smallest = [&](double s, Eigen::VectorXd& v) {
+    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(psi.at(s));
+    v = eig.eigenvectors().col(0);
+    return eig.eigenvalues()(0);
+  };
+  Eigen::VectorXd v;
+  const double at_zero = smallest(0.0, v);
+  const double largest = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(psi.p0, Eigen::EigenvaluesOnly).eigenvalues().maxCoeff();
+  if (at_zero <= 1e-13 * largest) return 0.0;  // the data fit a quadric exactly: no noise
+  double lo = 0.0, hi = 1e-8;
+  while (smallest(hi, v) > 0.0) {
+    lo = hi;
+    hi *= 4.0;
+    if (hi > 4.0) return -1.0;  // noise as large as the data: nothing to estimate
+  }
+  double s = 0.5 * (lo + hi);
+  for (int step = 0; step < 200 && hi - lo > 1e-15 * hi; ++step) {
+    const double f = smallest(s, v);
+    if (f > 0.0) lo = s; else hi = s;
+    const double slope = v.dot((psi.p1 + 2.0 * s * psi.p2) * v);
+    const double newton = slope != 0.0 ? s - f / slope : -1.0;
+    s = (newton > lo && newton < hi) ? newton : 0.5 * (lo + hi);
+    if (f == 0.0) break;
+  }
+  return s;
+}
+
+template <int Dim>
+SolverSummary<Dim> fit_als(const Samples<Dim>& samples, const OptionValues& values, const OptionSpec& sigma_spec,
+                           FitKind kind) {
+  const Moments<Dim> moments = normalised_moments<Dim>(samples);
+  const Eigen::MatrixXd basis = fit_basis<Dim>(kind);
+  const AdjustedScatter psi = adjusted_scatter<Dim>(moments, basis);
+  double variance = 0.0;
+  if (values.is_special("sigma", sigma_spec)) {
+    variance = estimate_variance(psi);
+    if (variance < 0.0) {
+      SolverSummary<Dim> failed;
+      failed.status = SolverStatus::kNumericalFailure;
+      failed.message = "the noise variance cannot be estimated: the adjusted matrix stays positive definite";
+      return failed;
+    }
+  } else {
+    variance = std::pow(values.real("sigma") / moments.scale, 2);
+  }
+  SolverSummary<Dim> summary = summary_from_quadric<Dim>(basis * smallest_eigenvector(psi.at(variance)), moments);
+  summary.diagnostics.emplace_back("noise_sigma", std::sqrt(variance) * moments.scale);
+  return summary;
+}
+
+}  // namespace
+
+std::vector<OptionSpec> AlsSolver::option_specs() const {
+  return {{"sigma", OptionSpec::Kind::kReal, "estimate", "noise standard deviation per axis, raw units", {}, 0, 1e300, "estimate"}};
+}
+
+SolverSummary<3> AlsSolver::solve_spatial(const Samples<3>& samples, const SolverOptions&, const OptionValues& values,
+                                          FitKind kind) const {
+  return fit_als<3>(samples, values, option_specs().front(), kind);
+}
+
+SolverSummary<2> AlsSolver::solve_planar(const Samples<2>& samples, const SolverOptions&, const OptionValues& values,
+                                         FitKind kind) const {
+  return fit_als<2>(samples, values, option_specs().front(), kind);
+}
+
+}  // namespace magbench

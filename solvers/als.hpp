@@ -1,0 +1,33 @@
+// Adjusted least squares (Markovsky, Kukush & Van Huffel 2004; ALGORITHMS.md section 6): the algebraic fit
+// with every data moment replaced by its unbiased version under Gaussian noise, so the estimate is
+// consistent. The noise sigma is given (--opt sigma=S, raw units) or estimated as the value at which the
+// adjusted matrix becomes singular. Works on the same one-pass moments as the other linear fits.
+#pragma once
+
+#include "solvers/solver.hpp"
+
+namespace magbench {
+
+class AlsSolver final : public Solver {
+ public:
+  std::string name() const override { return "als"; }
+  std::string description() const override {
+    return "adjusted least squares (Markovsky et al. 2004): consistent under noise, sigma given or estimated";
+  }
+  std::vector<FitKind> fit_kinds() const override { return {FitKind::kFull, FitKind::kDiagonal, FitKind::kOffsetOnly}; }
+  std::vector<OptionSpec> option_specs() const override;
+  bool supports_planar() const override { return true; }
+  // With sigma estimated the answer is the null vector of Psi(sigma^2), whatever the normalisation; with
+  // sigma given, |theta| = 1 breaks the invariance (except for eye).
+  bool rotation_invariant(const OptionValues& values, FitKind kind) const override {
+    return kind == FitKind::kOffsetOnly || (kind == FitKind::kFull && values.text("sigma") == "estimate");
+  }
+
+ protected:
+  SolverSummary<3> solve_spatial(const Samples<3>& samples, const SolverOptions& options,
+                                 const OptionValues& values, FitKind kind) const override;
+  SolverSummary<2> solve_planar(const Samples<2>& samples, const SolverOptions& options,
+                                const OptionValues& values, FitKind kind) const override;
+};
+
+}  // namespace magbench

@@ -1,0 +1,37 @@
+// Algebraic ellipsoid fits (ALGORITHMS.md sections 3-5), one solver with the variant as an option:
+//   svd          min |D theta| with |theta| = 1 (not rotation invariant: |theta| weighs cross terms once)
+//   pylvanainen  trace(A) = 3 (Pylvanainen 2008): rotation and translation invariant   [default]
+//   li           Li & Griffiths 2004 ellipsoid-specific constraint k J - I^2 = 1, with the search over k
+//                that lifts its axis-ratio-2 limit; with --planar, Fitzgibbon's ellipse-specific fit
+// The default is pylvanainen: it is Euclidean invariant, so the answer does not depend on the sensor
+// frame or on where the data sit, and, unlike li, it does not pull partial-coverage fits towards spheres.
+// With --planar, svd and pylvanainen are the conic least squares with the same constraints.
+#pragma once
+
+#include "solvers/solver.hpp"
+
+namespace magbench {
+
+class EllipsoidSolver final : public Solver {
+ public:
+  std::string name() const override { return "ellipsoid"; }
+  std::string description() const override {
+    return "algebraic ellipsoid fit: svd, pylvanainen (default) or li (ellipsoid-specific, with the search over k)";
+  }
+  std::vector<FitKind> fit_kinds() const override { return {FitKind::kFull, FitKind::kDiagonal, FitKind::kOffsetOnly}; }
+  std::vector<OptionSpec> option_specs() const override;
+  bool supports_planar() const override { return true; }
+  // trace(A) and Li's k J - I^2 are invariants of A; |theta| = 1 (svd) is not (it weighs cross terms
+  // once), except for eye, where theta = [a, a, a, 0, 0, 0, p, d]. diag is tied to the sensor axes.
+  bool rotation_invariant(const OptionValues& values, FitKind kind) const override {
+    return kind == FitKind::kOffsetOnly || (kind == FitKind::kFull && values.text("variant") != "svd");
+  }
+
+ protected:
+  SolverSummary<3> solve_spatial(const Samples<3>& samples, const SolverOptions& options,
+                                const OptionValues& values, FitKind kind) const override;
+  SolverSummary<2> solve_planar(const Samples<2>& samples, const SolverOptions& options,
+                                const OptionValues& values, FitKind kind) const override;
+};
+
+}  // namespace magbench

@@ -1,0 +1,219 @@
+#include "solvers/iterative.hpp"
+
+#include <fmt/format.h>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+#include <Eigen/QR>
+#include <cmath>
+
+#include "solvers/algebraic.hpp"
+
+namespace magbench {
+namespace {
+
+struct Settings {
+  bool literal_update = false;
+  bool stream = false;
+  int window_size = 20;
+  bool strict = false;
+  bool sample_space = false;
+  int max_iterations = 200;
+  double tolerance = 1e-10;
+};
+
+// The unknowns X of eq. (14) are the quadric coefficients of phi without the constant: [1 - Q_jj, -Q_jl,
+// L_j], each design row being [x_j^2, 2 x_j x_l, 2 x_j]. The fit kind restricts them like the quadric fits.
+template <int Dim>
+Eigen::MatrixXd unknowns_basis(FitKind kind) {
+  constexpr int n = kQuadricSize<Dim>;
+  return fit_basis<Dim>(kind).topRows(n - 1).leftCols(fit_basis<Dim>(kind).cols() - 1);
+}
+
+// Design row of eq. (14) for one corrected sample x (in units of the field, so the target is |x|^2 - 1).
+template <int Dim>
+Eigen::Matrix<double, kQuadricSize<Dim> - 1, 1> design_row(const Vector<Dim>& x) {
+  Eigen::Matrix<double, kQuadricSize<Dim> - 1, 1> row;
+  int k = 0;
+  for (int j = 0; j < Dim; ++j) row(k++) = x(j) * x(j);
+  for (int j = 0; j < Dim; ++j) {
+    for (int l = j + 1; l < Dim; ++l) row(k++) = 2.0 * x(j) * x(l);
+  }
+  for (int j = 0; j < Dim; ++j) row(k++) = 2.0 * x(j);
+  return row;
+}
+
+template <int Dim>
+class Iteration {
+ public:
+  Iteration(const Samples<Dim>& y, double field, const Settings& settings, FitKind kind)
+      : y_(y), field_(field), settings_(settings), basis_(unknowns_basis<Dim>(kind)) {
+    if (!settings.sample_space && !settings.stream) {
+      moments_ = normalised_moments<Dim>(y);
+      scatter_ = quadric_scatter<Dim>(moments_);
+    }
+  }
+
+  SolverSummary<Dim> run() {
+    SolverSummary<Dim> summary;
+    Matrix<Dim> c = Matrix<Dim>::Identity();  // step 1: C_0 = I, b_0 = 0, as the paper does
+    Vector<Dim> b = Vector<Dim>::Zero();
+    for (int k = 0; k < settings_.max_iterations; ++k) {
+      Eigen::VectorXd x;
+      if (!solve_increment(c, b, k, x)) return failed(summary, "the least-squares problem of eq. (15) is singular");
+      // Step 6: Q and L from X (unknowns in units of the field).
+      Matrix<Dim> q;
+      Vector<Dim> l;
+      double unused = 0.0;
+      QuadricVector<Dim> theta = QuadricVector<Dim>::Zero();
+      theta.template head<kQuadricSize<Dim> - 1>() = basis_ * x;
+      split_quadric<Dim>(theta, q, l, unused);
+      q = Matrix<Dim>::Identity() - q;
+      // The linear unknowns are L itself (design columns 2 x_j).
+      const Eigen::SelfAdjointEigenSolver<Matrix<Dim>> eig(q);
+      const Vector<Dim> d = eig.eigenvalues();
+      if (!(d.cwiseAbs().minCoeff() > 1e-14 * d.cwiseAbs().maxCoeff())) return failed(summary, "the increment matrix Q is singular");
+      // Step 7: b_inc = Q^{-1} L, through the eigendecomposition.
+      const Vector<Dim> b_inc_unit = eig.eigenvectors() * (eig.eigenvectors().transpose() * l).cwiseQuotient(d);
+      Matrix<Dim> c_inc = Matrix<Dim>::Identity();
+      const bool centre_only = !(d.minCoeff() > 0.0);
+      if (!centre_only) {
+        // Step 8, eq. (17): C_inc = V D^{-1/2} V^T (the square root: with D itself the update overshoots).
+        c_inc = eig.eigenvectors() * d.cwiseSqrt().cwiseInverse().asDiagonal() * eig.eigenvectors().transpose();
+      } else if (settings_.strict) {
+        return failed(summary, fmt::format("the increment matrix Q is not positive definite (eigenvalues {:.3g} .. {:.3g}) "
+                                           "at iteration {}: the centre guess lies outside the data ellipsoid, as when "
+                                           "the hard iron exceeds the field; the paper's algorithm stops here",
+                                           d.minCoeff(), d.maxCoeff(), k + 1));
+      }
+      // Step 9: the offset update uses the previous C (consistent), or adds b_inc as eq. (7) prints it.
+      const Vector<Dim> b_inc = field_ * b_inc_unit;
+      b += settings_.literal_update ? b_inc : Vector<Dim>(c * b_inc);
+      c = c * c_inc;
+      const double increment = (c_inc - Matrix<Dim>::Identity()).norm();
+      const double offset_increment = b_inc_unit.norm();
+      summary.history.push_back({increment, offset_increment});
+      summary.iterations = k + 1;
+      if (!c.allFinite() || !b.allFinite()) return failed(summary, "the iteration diverged (non-finite C or b)");
+      // Step 10. A centre-only step that no longer moves the centre means the data, centred, still do
+      // not give a positive-definite Q: they do not lie on an ellipsoid.
+      if (centre_only && offset_increment < settings_.tolerance) {
+        return failed(summary, fmt::format("the increment matrix Q stays indefinite (eigenvalues {:.3g} .. {:.3g}) with "
+                                           "the centre in place: the data do not lie on an ellipsoid",
+                                           d.minCoeff(), d.maxCoeff()));
+      }
+      if (!centre_only && increment < settings_.tolerance && offset_increment < settings_.tolerance) {
+        summary.status = SolverStatus::kConverged;
+        break;
+      }
+      summary.status = SolverStatus::kNoConvergence;
+    }
+    if (summary.status == SolverStatus::kNoConvergence) {
+      summary.message = fmt::format("no convergence to {:.3g} in {} iterations (last |C_inc - I| = {:.3g}, "
+                                    "|b_inc| / field = {:.3g})",
+                                    settings_.tolerance, summary.iterations, summary.history.back().increment_norm,
+                                    summary.history.back().offset_increment);
+    }
+    // Step 11: corrected = C^{-1} (raw - b).
+    const Eigen::PartialPivLU<Matrix<Dim>> lu(c);
+    summary.calibration.compensation_matrix = lu.solve(Matrix<Dim>::Identity());
+    summary.calibration.offset = b;
+    summary.calibration.field_norm = field_;
+    return summary;
+  }
+
+ private:
+  SolverSummary<Dim>& failed(SolverSummary<Dim>& summary, std::string message) {
+    summary.status = SolverStatus::kNumericalFailure;
+    summary.message = std::move(message);
+    return summary;
+  }
+
+  // Steps 3-5: X = argmin |A X - E| for the samples of iteration k, corrected by the current (C, b).
+  bool solve_increment(const Matrix<Dim>& c, const Vector<Dim>& b, int k, Eigen::VectorXd& x) const {
+    const Eigen::PartialPivLU<Matrix<Dim>> lu(c);
+    if (settings_.stream || settings_.sample_space) {
+      const Eigen::Index n = y_.cols();
+      const Eigen::Index q = settings_.stream ? std::min<Eigen::Index>(settings_.window_size, n) : n;
+      const Eigen::Index start = settings_.stream ? (static_cast<Eigen::Index>(k) * q) % n : 0;
+      Eigen::MatrixXd a(q, basis_.cols());
+      Eigen::VectorXd e(q);
+      for (Eigen::Index i = 0; i < q; ++i) {
+        const Vector<Dim> xi = lu.solve(Vector<Dim>(y_.col((start + i) % n) - b)) / field_;  // eq. (9), solved
+        a.row(i) = design_row<Dim>(xi).transpose() * basis_;
+        e(i) = xi.squaredNorm() - 1.0;  // eq. (8)
+      }
+      const Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(a);
+      if (qr.rank() < a.cols()) return false;
+      x = qr.solve(e);
+      return x.allFinite();
+    }
+    // The corrected samples are an affine map of the normalised ones: x = a u + t. Their scatter is
+    // T S T^T, and A^T A, A^T E are blocks of it (design rows are phi(x) without the constant, with the
+    // linear entries doubled).
+    const Matrix<Dim> a = lu.solve(Matrix<Dim>::Identity() * (moments_.scale / field_));
+    const Vector<Dim> t = lu.solve(Vector<Dim>(moments_.centre - b)) / field_;
+    const QuadricMatrix<Dim> map = affine_quadric_map<Dim>(a, t);
+    const QuadricMatrix<Dim> sx = map * scatter_ * map.transpose();
+    constexpr int m = kQuadricSize<Dim> - 1;
+    Eigen::Matrix<double, m, 1> doubling = Eigen::Matrix<double, m, 1>::Ones();
+    doubling.template tail<Dim>().setConstant(2.0);
+    QuadricVector<Dim> target = QuadricVector<Dim>::Zero();  // |x|^2 - 1 in the phi basis
+    target.template head<Dim>().setOnes();
+    target(kQuadricSize<Dim> - 1) = -1.0;
+    const Eigen::MatrixXd ata = basis_.transpose() * doubling.asDiagonal() * sx.template topLeftCorner<m, m>() *
+                                doubling.asDiagonal() * basis_;
+    const Eigen::VectorXd ate = basis_.transpose() * doubling.asDiagonal() * (sx.template topRows<m>() * target);
+    const Eigen::LDLT<Eigen::MatrixXd> ldlt(ata);
+    if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return false;
+    x = ldlt.solve(ate);
+    return x.allFinite();
+  }
+
+  const Samples<Dim>& y_;
+  double field_;
+  Settings settings_;
+  Eigen::MatrixXd basis_;
+  Moments<Dim> moments_;
+  QuadricMatrix<Dim> scatter_;
+};
+
+Settings settings_from(const SolverOptions& options, const OptionValues& values) {
+  Settings s;
+  s.literal_update = values.text("update") == "literal";
+  s.stream = values.text("window") == "stream";
+  s.window_size = values.integer("window_size");
+  s.strict = values.text("strict") == "on";
+  s.sample_space = values.text("space") == "samples";
+  s.max_iterations = values.text("max_iterations") == "default" ? options.max_iterations : values.integer("max_iterations");
+  s.tolerance = values.text("tolerance") == "default" ? options.tolerance : values.real("tolerance");
+  return s;
+}
+
+}  // namespace
+
+std::vector<OptionSpec> IterativeSolver::option_specs() const {
+  using K = OptionSpec::Kind;
+  return {
+      {"update", K::kChoice, "consistent", "offset update: b += C b_inc (consistent) or b += b_inc (eq. 7 literal)", {"consistent", "literal"}, 0, 0, ""},
+      {"window", K::kChoice, "all", "samples per iteration: all, or a new window of window_size consecutive ones", {"all", "stream"}, 0, 0, ""},
+      {"window_size", K::kInteger, "20", "q, the stream window (the paper: more than 9)", {}, 10, 1e9, ""},
+      {"strict", K::kChoice, "off", "on: fail when Q is not positive definite, as the paper; off: centre-only step", {"off", "on"}, 0, 0, ""},
+      {"space", K::kChoice, "moments", "window=all computed on the one-pass moments, or sample by sample", {"moments", "samples"}, 0, 0, ""},
+      {"max_iterations", K::kInteger, "default", "iteration cap (default: SolverOptions, 200)", {}, 1, 1e9, "default"},
+      {"tolerance", K::kReal, "default", "stop when |C_inc - I|_F and |b_inc|/field are below (default 1e-10)", {}, 0, 1, "default"},
+  };
+}
+
+SolverSummary<3> IterativeSolver::solve_spatial(const Samples<3>& samples, const SolverOptions& options,
+                                                const OptionValues& values, FitKind kind) const {
+  return Iteration<3>(samples, options.field_norm.value_or(1.0), settings_from(options, values), kind).run();
+}
+
+SolverSummary<2> IterativeSolver::solve_planar(const Samples<2>& samples, const SolverOptions& options,
+                                               const OptionValues& values, FitKind kind) const {
+  return Iteration<2>(samples, options.field_norm.value_or(1.0), settings_from(options, values), kind).run();
+}
+
+}  // namespace magbench

@@ -1,0 +1,42 @@
+// The seed paper's iterative algorithm (Wang et al., section 2; reconstructed in ALGORITHMS.md section 1).
+// Each iteration fits a symmetric increment Q and a vector L by linear least squares from the current
+// corrected samples (eqs. 11-15), takes C_inc = V D^{-1/2} V^T from Q = V D V^T (eqs. 16-17), composes
+// it into C and b (eq. 7), and stops when C_inc = I and the offset increment is zero.
+//
+// Readings the paper leaves open are options:
+//   update=consistent|literal   b += C_prev b_inc (exact composition) or b += b_inc (eq. 7 as printed)
+//   window=all|stream           every sample each iteration, or q consecutive samples per iteration
+//   window_size=q (>= 10)       for stream
+//   strict=off|on               when Q is not positive definite (centre guess outside the data ellipsoid,
+//                               e.g. hard iron larger than the field): take a centre-only step and go on,
+//                               or fail as the paper's algorithm would
+//   space=moments|samples       window=all runs on the 35 moments of one pass (the increment's normal
+//                               equations are linear in them); samples is the literal per-sample
+//                               implementation, kept as the test oracle
+#pragma once
+
+#include "solvers/solver.hpp"
+
+namespace magbench {
+
+class IterativeSolver final : public Solver {
+ public:
+  std::string name() const override { return "iterative"; }
+  std::string description() const override {
+    return "Wang et al.: the seed paper's iterative algorithm (eqs. 6-17), options for its ambiguous readings";
+  }
+  std::vector<FitKind> fit_kinds() const override { return {FitKind::kFull, FitKind::kDiagonal, FitKind::kOffsetOnly}; }
+  std::vector<OptionSpec> option_specs() const override;
+  bool supports_planar() const override { return true; }
+  // The increment's least squares spans all quadratics (full) or multiples of I (eye): both are
+  // rotation invariant function spaces. diag is tied to the sensor axes.
+  bool rotation_invariant(const OptionValues&, FitKind kind) const override { return kind != FitKind::kDiagonal; }
+
+ protected:
+  SolverSummary<3> solve_spatial(const Samples<3>& samples, const SolverOptions& options,
+                                 const OptionValues& values, FitKind kind) const override;
+  SolverSummary<2> solve_planar(const Samples<2>& samples, const SolverOptions& options,
+                                const OptionValues& values, FitKind kind) const override;
+};
+
+}  // namespace magbench

@@ -1,0 +1,36 @@
+#include "solvers/merayo.hpp"
+
+#include "solvers/algebraic.hpp"
+
+namespace magbench {
+namespace {
+
+template <int Dim>
+SolverSummary<Dim> fit_merayo(const Samples<Dim>& samples, FitKind kind) {
+  const Moments<Dim> moments = normalised_moments<Dim>(samples);
+  const Eigen::MatrixXd basis = fit_basis<Dim>(kind);
+  const Eigen::MatrixXd scatter = basis.transpose() * quadric_scatter<Dim>(moments) * basis;
+  // The first coefficient of every basis is A11: fix it to 1.
+  Eigen::VectorXd beta;
+  if (!constrained_minimum(scatter, Eigen::VectorXd::Unit(basis.cols(), 0), beta)) {
+    SolverSummary<Dim> failed;
+    failed.status = SolverStatus::kNumericalFailure;
+    failed.message = "the least-squares problem with A11 = 1 is singular: the data do not determine the quadric";
+    return failed;
+  }
+  return summary_from_quadric<Dim>(basis * beta, moments);
+}
+
+}  // namespace
+
+SolverSummary<3> MerayoSolver::solve_spatial(const Samples<3>& samples, const SolverOptions&, const OptionValues&,
+                                             FitKind kind) const {
+  return fit_merayo<3>(samples, kind);
+}
+
+SolverSummary<2> MerayoSolver::solve_planar(const Samples<2>& samples, const SolverOptions&, const OptionValues&,
+                                             FitKind kind) const {
+  return fit_merayo<2>(samples, kind);
+}
+
+}  // namespace magbench

@@ -1,0 +1,28 @@
+// Merayo et al. (2000), scalar calibration by linear least squares (ALGORITHMS.md section 2): the quadric
+// normalised by A11 = 1, so |y1|^2 is regressed on the other monomials; the triangular factor of the
+// fitted metric gives the gains and non-orthogonality angles (the "instrument" field of the output).
+#pragma once
+
+#include "solvers/solver.hpp"
+
+namespace magbench {
+
+class MerayoSolver final : public Solver {
+ public:
+  std::string name() const override { return "merayo"; }
+  std::string description() const override {
+    return "Merayo et al. 2000: linear least squares with A11 = 1, triangular decomposition into gains and angles";
+  }
+  std::vector<FitKind> fit_kinds() const override { return {FitKind::kFull, FitKind::kDiagonal, FitKind::kOffsetOnly}; }
+  bool supports_planar() const override { return true; }
+  // A11 = 1 singles out the first sensor axis, except for eye, where A = a I.
+  bool rotation_invariant(const OptionValues&, FitKind kind) const override { return kind == FitKind::kOffsetOnly; }
+
+ protected:
+  SolverSummary<3> solve_spatial(const Samples<3>& samples, const SolverOptions& options,
+                                const OptionValues& values, FitKind kind) const override;
+  SolverSummary<2> solve_planar(const Samples<2>& samples, const SolverOptions& options,
+                                const OptionValues& values, FitKind kind) const override;
+};
+
+}  // namespace magbench

@@ -1,0 +1,246 @@
+#include "solvers/quadric.hpp"
+
+#include <fmt/format.h>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <cmath>
+
+namespace magbench {
+namespace {
+
+// Exponents and coefficient of each entry of phi.
+template <int Dim>
+struct PhiTerm {
+  std::array<int, 3> exponent{};
+  double coefficient = 1.0;
+};
+
+template <int Dim>
+const std::array<PhiTerm<Dim>, kQuadricSize<Dim>>& phi_terms() {
+  static const auto terms = [] {
+    std::array<PhiTerm<Dim>, kQuadricSize<Dim>> t{};
+    int k = 0;
+    for (int j = 0; j < Dim; ++j) t[k++].exponent[j] = 2;
+    for (int j = 0; j < Dim; ++j) {
+      for (int l = j + 1; l < Dim; ++l) {
+        t[k].exponent[j] = 1;
+        t[k].exponent[l] = 1;
+        t[k++].coefficient = 2.0;
+      }
+    }
+    for (int j = 0; j < Dim; ++j) t[k++].exponent[j] = 1;
+    return t;  // the last entry, the constant, has all exponents zero
+  }();
+  return terms;
+}
+
+// Index in phi of the off-diagonal term 2 x_j x_l, j < l.
+template <int Dim>
+int offdiagonal_index(int j, int l) {
+  int k = Dim;
+  for (int a = 0; a < Dim; ++a) {
+    for (int b = a + 1; b < Dim; ++b) {
+      if (a == j && b == l) return k;
+      ++k;
+    }
+  }
+  return -1;
+}
+
+// Coefficients of the Hermite polynomials H_k(t; s2) with E[H_k(t + noise)] = t^k (ALGORITHMS.md 6).
+std::array<std::array<double, 5>, 5> hermite(double s2) {
+  return {{{1, 0, 0, 0, 0}, {0, 1, 0, 0, 0}, {-s2, 0, 1, 0, 0}, {0, -3 * s2, 0, 1, 0}, {3 * s2 * s2, 0, -6 * s2, 0, 1}}};
+}
+
+}  // namespace
+
+template <int Dim>
+void centre_and_scale(const Samples<Dim>& samples, Vector<Dim>& centre, double& scale) {
+  centre = samples.rowwise().mean();
+  double spread = 0.0;
+  for (Eigen::Index i = 0; i < samples.cols(); ++i) spread += (samples.col(i) - centre).squaredNorm();
+  scale = std::sqrt(spread / static_cast<double>(samples.cols()));
+  if (!(scale > 0.0)) scale = 1.0;
+}
+
+template <>
+Moments<3> accumulate_moments<3>(const Samples<3>& samples, const Vector<3>& centre, double scale) {
+  Moments<3> m;
+  m.centre = centre;
+  m.scale = scale;
+  m.count = static_cast<double>(samples.cols());
+  const double inv = 1.0 / scale;
+  const double cx = centre(0), cy = centre(1), cz = centre(2);
+  // One accumulator per monomial, in registers; no allocation, no branches: the loop vectorises.
+  double s[35] = {};
+  const double* p = samples.data();
+  for (Eigen::Index i = 0; i < samples.cols(); ++i) {
+    const double x = (p[3 * i] - cx) * inv, y = (p[3 * i + 1] - cy) * inv, z = (p[3 * i + 2] - cz) * inv;
+    const double xx = x * x, yy = y * y, zz = z * z, xy = x * y, xz = x * z, yz = y * z;
+    s[0] += x, s[1] += y, s[2] += z;
+    s[3] += xx, s[4] += xy, s[5] += xz, s[6] += yy, s[7] += yz, s[8] += zz;
+    s[9] += xx * x, s[10] += xx * y, s[11] += xx * z, s[12] += xy * y, s[13] += xy * z;
+    s[14] += xz * z, s[15] += yy * y, s[16] += yy * z, s[17] += yz * z, s[18] += zz * z;
+    s[19] += xx * xx, s[20] += xx * xy, s[21] += xx * xz, s[22] += xx * yy, s[23] += xx * yz;
+    s[24] += xx * zz, s[25] += xy * yy, s[26] += xy * yz, s[27] += xy * zz, s[28] += xz * zz;
+    s[29] += yy * yy, s[30] += yy * yz, s[31] += yy * zz, s[32] += yz * zz, s[33] += zz * zz;
+  }
+  static constexpr int exps[34][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {2, 0, 0}, {1, 1, 0}, {1, 0, 1}, {0, 2, 0},
+                                      {0, 1, 1}, {0, 0, 2}, {3, 0, 0}, {2, 1, 0}, {2, 0, 1}, {1, 2, 0}, {1, 1, 1},
+                                      {1, 0, 2}, {0, 3, 0}, {0, 2, 1}, {0, 1, 2}, {0, 0, 3}, {4, 0, 0}, {3, 1, 0},
+                                      {3, 0, 1}, {2, 2, 0}, {2, 1, 1}, {2, 0, 2}, {1, 3, 0}, {1, 2, 1}, {1, 1, 2},
+                                      {1, 0, 3}, {0, 4, 0}, {0, 3, 1}, {0, 2, 2}, {0, 1, 3}, {0, 0, 4}};
+  m.sums[0] = m.count;
+  for (int k = 0; k < 34; ++k) m.sums[static_cast<std::size_t>(25 * exps[k][0] + 5 * exps[k][1] + exps[k][2])] = s[k];
+  return m;
+}
+
+template <>
+Moments<2> accumulate_moments<2>(const Samples<2>& samples, const Vector<2>& centre, double scale) {
+  Moments<2> m;
+  m.centre = centre;
+  m.scale = scale;
+  m.count = static_cast<double>(samples.cols());
+  const double inv = 1.0 / scale;
+  double s[5][5] = {};
+  for (Eigen::Index i = 0; i < samples.cols(); ++i) {
+    const double x = (samples(0, i) - centre(0)) * inv, y = (samples(1, i) - centre(1)) * inv;
+    double xa = 1.0;
+    for (int a = 0; a <= 4; ++a) {
+      double yb = 1.0;
+      for (int b = 0; a + b <= 4; ++b) {
+        s[a][b] += xa * yb;
+        yb *= y;
+      }
+      xa *= x;
+    }
+  }
+  for (int a = 0; a <= 4; ++a) {
+    for (int b = 0; a + b <= 4; ++b) m.sums[static_cast<std::size_t>(25 * a + 5 * b)] = s[a][b];
+  }
+  return m;
+}
+
+template <int Dim>
+Moments<Dim> normalised_moments(const Samples<Dim>& samples) {
+  Vector<Dim> centre;
+  double scale = 1.0;
+  centre_and_scale<Dim>(samples, centre, scale);
+  return accumulate_moments<Dim>(samples, centre, scale);
+}
+
+template <int Dim>
+QuadricMatrix<Dim> quadric_scatter(const Moments<Dim>& m, double noise_variance) {
+  const auto& terms = phi_terms<Dim>();
+  const auto h = hermite(noise_variance);
+  // Adjusted moment of x^a y^b z^c: sum over the Hermite expansion of each factor.
+  const auto moment = [&](int a, int b, int c) {
+    if (noise_variance == 0.0) return m(a, b, c);
+    double total = 0.0;
+    for (int i = 0; i <= a; ++i) {
+      for (int j = 0; j <= b; ++j) {
+        for (int k = 0; k <= c; ++k) {
+          const double w = h[a][i] * h[b][j] * h[c][k];
+          if (w != 0.0) total += w * m(i, j, k);
+        }
+      }
+    }
+    return total;
+  };
+  QuadricMatrix<Dim> s;
+  for (int i = 0; i < kQuadricSize<Dim>; ++i) {
+    for (int k = i; k < kQuadricSize<Dim>; ++k) {
+      const auto& u = terms[i];
+      const auto& v = terms[k];
+      s(i, k) = s(k, i) = u.coefficient * v.coefficient *
+                          moment(u.exponent[0] + v.exponent[0], u.exponent[1] + v.exponent[1], u.exponent[2] + v.exponent[2]);
+    }
+  }
+  return s;
+}
+
+template <int Dim>
+QuadricMatrix<Dim> affine_quadric_map(const Matrix<Dim>& a, const Vector<Dim>& c) {
+  constexpr int n = kQuadricSize<Dim>;
+  QuadricMatrix<Dim> t = QuadricMatrix<Dim>::Zero();
+  // Row `row` += factor * (g.x + g0)(h.x + h0), written in the phi basis.
+  const auto add_product = [&](int row, const Vector<Dim>& g, double g0, const Vector<Dim>& h, double h0, double factor) {
+    for (int m = 0; m < Dim; ++m) t(row, m) += factor * g(m) * h(m);
+    for (int m = 0; m < Dim; ++m) {
+      for (int q = m + 1; q < Dim; ++q) t(row, offdiagonal_index<Dim>(m, q)) += factor * 0.5 * (g(m) * h(q) + g(q) * h(m));
+    }
+    for (int m = 0; m < Dim; ++m) t(row, n - 1 - Dim + m) += factor * (g0 * h(m) + h0 * g(m));
+    t(row, n - 1) += factor * g0 * h0;
+  };
+  for (int j = 0; j < Dim; ++j) add_product(j, a.row(j).transpose(), c(j), a.row(j).transpose(), c(j), 1.0);
+  for (int j = 0; j < Dim; ++j) {
+    for (int l = j + 1; l < Dim; ++l) {
+      add_product(offdiagonal_index<Dim>(j, l), a.row(j).transpose(), c(j), a.row(l).transpose(), c(l), 2.0);
+    }
+  }
+  for (int j = 0; j < Dim; ++j) {
+    for (int m = 0; m < Dim; ++m) t(n - 1 - Dim + j, n - 1 - Dim + m) = a(j, m);
+    t(n - 1 - Dim + j, n - 1) = c(j);
+  }
+  t(n - 1, n - 1) = 1.0;
+  return t;
+}
+
+template <int Dim>
+void split_quadric(const QuadricVector<Dim>& theta, Matrix<Dim>& a, Vector<Dim>& p, double& d) {
+  constexpr int n = kQuadricSize<Dim>;
+  for (int j = 0; j < Dim; ++j) a(j, j) = theta(j);
+  for (int j = 0; j < Dim; ++j) {
+    for (int l = j + 1; l < Dim; ++l) a(j, l) = a(l, j) = theta(offdiagonal_index<Dim>(j, l));
+  }
+  p = theta.template segment<Dim>(n - 1 - Dim);
+  d = theta(n - 1);
+}
+
+template <int Dim>
+std::string ellipsoid_from_quadric(const QuadricVector<Dim>& theta, const Moments<Dim>& moments,
+                                   Calibration<Dim>& calibration) {
+  if (!theta.allFinite()) return "the fit produced non-finite quadric coefficients";
+  Matrix<Dim> a;
+  Vector<Dim> p;
+  double d = 0.0;
+  split_quadric<Dim>(theta, a, p, d);
+  const Eigen::SelfAdjointEigenSolver<Matrix<Dim>> eig(a);
+  const Vector<Dim> lambda = eig.eigenvalues();
+  const double largest = lambda.cwiseAbs().maxCoeff();
+  if (!(largest > 0.0) || lambda.minCoeff() * lambda.maxCoeff() <= 0.0 ||
+      lambda.cwiseAbs().minCoeff() < 1e-12 * largest) {
+    return fmt::format("the fitted quadric is not an ellipsoid (its shape matrix has eigenvalues {:.3g} .. {:.3g}): "
+                       "the data do not determine an ellipsoid; more coverage or less noise is needed",
+                       lambda.minCoeff(), lambda.maxCoeff());
+  }
+  // Centre b = -A^{-1} p / 2 and k = b^T A b - d, solved through the eigendecomposition (no inverse).
+  const Vector<Dim> b = -0.5 * (eig.eigenvectors() * (eig.eigenvectors().transpose() * p).cwiseQuotient(lambda));
+  const double k = b.dot(a * b) - d;
+  const Vector<Dim> g = lambda / k;
+  if (!(g.minCoeff() > 0.0) || !g.allFinite()) {
+    return fmt::format("the fitted quadric is not an ellipsoid (A/k has eigenvalues {:.3g} .. {:.3g}): an imaginary "
+                       "or degenerate quadric",
+                       g.minCoeff(), g.maxCoeff());
+  }
+  // Back to raw coordinates y = centre + scale x: (y - o)^T M (y - o) = 1.
+  calibration.offset = moments.centre + moments.scale * b;
+  const Matrix<Dim> metric = eig.eigenvectors() * (g / (moments.scale * moments.scale)).asDiagonal() * eig.eigenvectors().transpose();
+  calibration.compensation_matrix = compensation_from_metric<Dim>(metric, CanonicalForm::kUpperTriangular);
+  calibration.field_norm = 1.0;
+  return {};
+}
+
+#define MAGBENCH_INSTANTIATE(D)                                                                          \
+  template void centre_and_scale<D>(const Samples<D>&, Vector<D>&, double&);                             \
+  template Moments<D> normalised_moments<D>(const Samples<D>&);                                          \
+  template QuadricMatrix<D> quadric_scatter<D>(const Moments<D>&, double);                               \
+  template QuadricMatrix<D> affine_quadric_map<D>(const Matrix<D>&, const Vector<D>&);                   \
+  template void split_quadric<D>(const QuadricVector<D>&, Matrix<D>&, Vector<D>&, double&);              \
+  template std::string ellipsoid_from_quadric<D>(const QuadricVector<D>&, const Moments<D>&, Calibration<D>&);
+MAGBENCH_INSTANTIATE(2)
+MAGBENCH_INSTANTIATE(3)
+#undef MAGBENCH_INSTANTIATE
+
+}  // namespace magbench

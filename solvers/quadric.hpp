@@ -1,0 +1,68 @@
+// Quadric (3-D) and conic (2-D) machinery shared by the single-pass solvers (ALGORITHMS.md sections 0, 3).
+//
+// Every algebraic fit minimises a quadratic form in the coefficient vector theta of
+//   f(x) = theta^T phi(x),   phi(x) = [x_j^2 (j), 2 x_j x_l (j < l), x_j (j), 1],
+// i.e. [x1^2, x2^2, x3^2, 2x1x2, 2x1x3, 2x2x3, x1, x2, x3, 1] in 3-D and [x^2, y^2, 2xy, x, y, 1] in 2-D.
+// Its matrix sum phi phi^T holds monomials of degree <= 4 only, so one pass over the samples that sums
+// those monomials (35 in 3-D, 15 in 2-D) is all the data access a solver needs; everything after that
+// costs the same at N = 10^2 and 10^7. The pass works in normalised coordinates x = (y - centre) / scale
+// (mean and RMS radius), so raw counts and large hard iron do not ruin the conditioning.
+#pragma once
+
+#include <array>
+#include <string>
+
+#include "models/calibration.hpp"
+
+namespace magbench {
+
+template <int Dim>
+inline constexpr int kQuadricSize = Dim * (Dim + 1) / 2 + Dim + 1;
+template <int Dim>
+using QuadricVector = Eigen::Matrix<double, kQuadricSize<Dim>, 1>;
+template <int Dim>
+using QuadricMatrix = Eigen::Matrix<double, kQuadricSize<Dim>, kQuadricSize<Dim>>;
+
+// Sums of x^a y^b z^c (a + b + c <= 4) of the normalised samples.
+template <int Dim>
+struct Moments {
+  std::array<double, 125> sums{};  // indexed by 25 a + 5 b + c; only degrees <= 4 are filled
+  Vector<Dim> centre = Vector<Dim>::Zero();
+  double scale = 1.0;
+  double count = 0.0;
+
+  double operator()(int a, int b, int c = 0) const { return sums[static_cast<std::size_t>(25 * a + 5 * b + c)]; }
+};
+
+// Mean and RMS distance from it.
+template <int Dim>
+void centre_and_scale(const Samples<Dim>& samples, Vector<Dim>& centre, double& scale);
+
+// The one pass over the data (the reference kernel of the benchmarks in 3-D).
+template <int Dim>
+Moments<Dim> accumulate_moments(const Samples<Dim>& samples, const Vector<Dim>& centre, double scale);
+// Both of the above.
+template <int Dim>
+Moments<Dim> normalised_moments(const Samples<Dim>& samples);
+
+// sum phi(x) phi(x)^T. With noise_variance > 0 (per axis, normalised units), the adjusted matrix of ALS
+// (Markovsky et al. 2004, ALGORITHMS.md section 6): every monomial replaced by its unbiased Hermite form.
+template <int Dim>
+QuadricMatrix<Dim> quadric_scatter(const Moments<Dim>& moments, double noise_variance = 0.0);
+
+// T with phi(a x + c) = T phi(x): the scatter of transformed samples is T S T^T.
+template <int Dim>
+QuadricMatrix<Dim> affine_quadric_map(const Matrix<Dim>& a, const Vector<Dim>& c);
+
+// The common extraction (ALGORITHMS.md section 0): quadric coefficients in normalised coordinates to
+// the calibration mapping the raw samples onto the unit sphere (field_norm 1). Returns an empty message on
+// success, otherwise why the quadric is not an ellipsoid.
+template <int Dim>
+std::string ellipsoid_from_quadric(const QuadricVector<Dim>& theta, const Moments<Dim>& moments,
+                                   Calibration<Dim>& calibration);
+
+// The quadratic part A (symmetric) and linear part p of theta.
+template <int Dim>
+void split_quadric(const QuadricVector<Dim>& theta, Matrix<Dim>& a, Vector<Dim>& p, double& d);
+
+}  // namespace magbench

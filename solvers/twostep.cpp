@@ -1,0 +1,138 @@
+#include "solvers/twostep.hpp"
+
+#include <fmt/format.h>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+#include <cmath>
+
+#include "solvers/algebraic.hpp"
+
+namespace magbench {
+namespace {
+
+// phi-basis coefficients of the quadratic form x^T P x (P symmetric).
+template <int Dim>
+QuadricVector<Dim> quadratic_form(const Matrix<Dim>& p) {
+  QuadricVector<Dim> v = QuadricVector<Dim>::Zero();
+  int k = Dim;
+  for (int j = 0; j < Dim; ++j) v(j) = p(j, j);
+  for (int j = 0; j < Dim; ++j) {
+    for (int l = j + 1; l < Dim; ++l) v(k++) = p(j, l);
+  }
+  return v;
+}
+
+// Unit "direction" E_jl of the symmetric parameter w_jl (e_j e_l^T + e_l e_j^T, or e_j e_j^T).
+template <int Dim>
+Matrix<Dim> symmetric_unit(int j, int l) {
+  Matrix<Dim> e = Matrix<Dim>::Zero();
+  e(j, l) = 1.0;
+  e(l, j) = 1.0;
+  return e;
+}
+
+template <int Dim>
+SolverSummary<Dim> fit_twostep(const Samples<Dim>& y, const SolverOptions& options, const OptionValues& values) {
+  constexpr int n = kQuadricSize<Dim>;
+  constexpr int params = Dim * (Dim + 1) / 2 + Dim;
+  const double field = options.field_norm.value_or(1.0);
+  const double variance = std::pow(values.real("sigma"), 2);
+  const int max_iterations = options.max_iterations;
+
+  const Moments<Dim> moments = normalised_moments<Dim>(y);
+  const QuadricMatrix<Dim> scatter = quadric_scatter<Dim>(moments);
+  // The start: the trace-normalised fit, on the same moments.
+  QuadricVector<Dim> trace = QuadricVector<Dim>::Zero();
+  trace.template head<Dim>().setOnes();
+  Eigen::VectorXd theta;
+  SolverSummary<Dim> summary;
+  if (!constrained_minimum(Eigen::MatrixXd(scatter), Eigen::VectorXd(trace), theta)) {
+    summary.status = SolverStatus::kNumericalFailure;
+    summary.message = "the starting ellipsoid fit is singular";
+    return summary;
+  }
+  summary = summary_from_quadric<Dim>(QuadricVector<Dim>(theta), moments);
+  if (!summary.converged()) return summary;
+  Matrix<Dim> w = field * compensation_from_metric<Dim>(summary.calibration.metric(), CanonicalForm::kSymmetric);
+  Vector<Dim> b = summary.calibration.offset;
+  summary.status = SolverStatus::kNoConvergence;
+  summary.iterations = 0;
+
+  for (int k = 0; k < max_iterations; ++k) {
+    // x = W (y - b) = (scale W) u + W (centre - b), u the normalised samples.
+    const QuadricMatrix<Dim> map = affine_quadric_map<Dim>(moments.scale * w, w * (moments.centre - b));
+    const QuadricMatrix<Dim> sx = map * scatter * map.transpose();
+    const Eigen::PartialPivLU<Matrix<Dim>> lu(w);
+    const Matrix<Dim> g = lu.solve(Matrix<Dim>::Identity());  // d = G x
+    // Residual and Jacobian rows as phi(x) coefficients: rho = |x|^2 - r^2 - sigma^2 tr(W^T W).
+    QuadricVector<Dim> rho = QuadricVector<Dim>::Zero();
+    rho.template head<Dim>().setOnes();
+    rho(n - 1) = -(field * field + variance * w.squaredNorm());
+    Eigen::Matrix<double, params, n> jac = Eigen::Matrix<double, params, n>::Zero();
+    int row = 0;
+    for (int j = 0; j < Dim; ++j) {
+      for (int l = j; l < Dim; ++l) {
+        const Matrix<Dim> e = symmetric_unit<Dim>(j, l);
+        jac.row(row) = quadratic_form<Dim>(e * g + g * e).transpose();  // d|W d|^2 / dw = x^T (E G + G E) x
+        jac(row, n - 1) = -variance * 2.0 * (w.transpose() * e).trace();
+        ++row;
+      }
+    }
+    for (int m = 0; m < Dim; ++m) jac.row(row++).template segment<Dim>(n - 1 - Dim) = -2.0 * w.col(m).transpose();
+    const Eigen::Matrix<double, params, params> jtj = jac * sx * jac.transpose();
+    const Eigen::Matrix<double, params, 1> jtr = jac * (sx * rho);
+    const Eigen::LDLT<Eigen::Matrix<double, params, params>> ldlt(jtj);
+    if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) {
+      summary.status = SolverStatus::kNumericalFailure;
+      summary.message = "the Gauss-Newton normal equations are singular";
+      return summary;
+    }
+    const Eigen::Matrix<double, params, 1> step = -ldlt.solve(jtr);
+    row = 0;
+    for (int j = 0; j < Dim; ++j) {
+      for (int l = j; l < Dim; ++l) {
+        w(j, l) += step(row);
+        w(l, j) = w(j, l);
+        ++row;
+      }
+    }
+    b += step.template tail<Dim>();
+    // Size of the step in residual units: sqrt(step^T J^T J step / N) against r^2.
+    const double change = std::sqrt(std::max(0.0, step.dot(jtj * step)) / moments.count) / (field * field);
+    summary.history.push_back({change, step.template tail<Dim>().norm() / field});
+    summary.iterations = k + 1;
+    if (!w.allFinite() || !b.allFinite()) break;
+    if (change < options.tolerance) {
+      summary.status = SolverStatus::kConverged;
+      break;
+    }
+  }
+  if (summary.status != SolverStatus::kConverged) {
+    summary.message = fmt::format("Gauss-Newton did not converge to {:.3g} in {} iterations", options.tolerance,
+                                  summary.iterations);
+  }
+  summary.calibration.compensation_matrix = w;
+  summary.calibration.offset = b;
+  summary.calibration.field_norm = field;
+  return summary;
+}
+
+}  // namespace
+
+std::vector<OptionSpec> TwoStepSolver::option_specs() const {
+  return {{"sigma", OptionSpec::Kind::kReal, "0", "noise sigma per axis (raw units) for the bias term mu", {}, 0, 1e300, ""}};
+}
+
+SolverSummary<3> TwoStepSolver::solve_spatial(const Samples<3>& samples, const SolverOptions& options,
+                                              const OptionValues& values, FitKind) const {
+  return fit_twostep<3>(samples, options, values);
+}
+
+SolverSummary<2> TwoStepSolver::solve_planar(const Samples<2>& samples, const SolverOptions& options,
+                                             const OptionValues& values, FitKind) const {
+  return fit_twostep<2>(samples, options, values);
+}
+
+}  // namespace magbench

@@ -1,0 +1,31 @@
+// TWOSTEP (Alonso & Shuster 2002; ALGORITHMS.md section 7), in its robust form for a constant reference
+// magnitude: the centred first step degenerates there (I + E = 0 fits exactly), so step 2, Gauss-Newton on
+// the squared-magnitude residual |W (y - b)|^2 - r^2 - mu with W symmetric, starts from the
+// trace-normalised ellipsoid fit. mu = sigma^2 tr(W^T W) is the noise bias (sigma from --opt sigma, raw
+// units; 0 by default). The residual is a quadratic in the samples, so the Gauss-Newton normal equations
+// are sums of monomials of degree <= 4: every iteration runs on the one-pass moments.
+#pragma once
+
+#include "solvers/solver.hpp"
+
+namespace magbench {
+
+class TwoStepSolver final : public Solver {
+ public:
+  std::string name() const override { return "twostep"; }
+  std::string description() const override {
+    return "TWOSTEP (Alonso & Shuster 2002): Gauss-Newton on |W(y-b)|^2 - r^2 from an ellipsoid fit";
+  }
+  std::vector<FitKind> fit_kinds() const override { return {FitKind::kFull}; }
+  std::vector<OptionSpec> option_specs() const override;
+  bool supports_planar() const override { return true; }
+  bool rotation_invariant(const OptionValues&, FitKind) const override { return true; }
+
+ protected:
+  SolverSummary<3> solve_spatial(const Samples<3>& samples, const SolverOptions& options,
+                                 const OptionValues& values, FitKind kind) const override;
+  SolverSummary<2> solve_planar(const Samples<2>& samples, const SolverOptions& options,
+                                const OptionValues& values, FitKind kind) const override;
+};
+
+}  // namespace magbench
