@@ -38,28 +38,28 @@ double estimate_variance(const AdjustedScatter& psi) {
   const double at_zero = smallest(0.0, v);
   const double largest = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(psi.p0, Eigen::EigenvaluesOnly).eigenvalues().maxCoeff();
   if (at_zero <= 1e-13 * largest) return 0.0;  // the data fit a quadric exactly: no noise
-  double lo = 0.0, hi = 1e-8;
-  while (smallest(hi, v) > 0.0) {
-    lo = hi;
-    hi *= 4.0;
-    if (hi > 4.0) return -1.0;  // noise as large as the data: nothing to estimate
-  }
-  double s = 0.5 * (lo + hi);
-  for (int step = 0; step < 200 && hi - lo > 1e-15 * hi; ++step) {
+  // lambda_min(s) is nearly concave and decreasing, so the tangent at 0 lands just past the root and
+  // Newton's method closes in from there; a bracket keeps every step safe.
+  const auto slope_at = [&](double s, const Eigen::VectorXd& u) { return u.dot((psi.p1 + 2.0 * s * psi.p2) * u); };
+  double lo = 0.0, hi = -1.0;  // bracket: lambda_min(lo) > 0 >= lambda_min(hi); hi < 0 while unknown
+  double s = at_zero / std::max(-slope_at(0.0, v), 1e-300);
+  for (int step = 0; step < 100; ++step) {
+    if (hi < 0.0 && s > 4.0) return -1.0;  // noise as large as the data: nothing to estimate
     const double f = smallest(s, v);
-    if (f > 0.0) lo = s; else hi = s;
-    const double slope = v.dot((psi.p1 + 2.0 * s * psi.p2) * v);
-    const double newton = slope != 0.0 ? s - f / slope : -1.0;
-    s = (newton > lo && newton < hi) ? newton : 0.5 * (lo + hi);
-    if (f == 0.0) break;
+    (f > 0.0 ? lo : hi) = s;
+    const double slope = slope_at(s, v);
+    double next = slope < 0.0 ? s - f / slope : -1.0;
+    if (!(next > lo && (hi < 0.0 || next < hi))) next = hi > 0.0 ? 0.5 * (lo + hi) : 2.0 * s;
+    const bool done = std::abs(next - s) <= 1e-15 * s;
+    s = next;
+    if (done) break;
   }
   return s;
 }
 
 template <int Dim>
-SolverSummary<Dim> fit_als(const Samples<Dim>& samples, const OptionValues& values, const OptionSpec& sigma_spec,
+SolverSummary<Dim> fit_als(const Moments<Dim>& moments, const OptionValues& values, const OptionSpec& sigma_spec,
                            FitKind kind) {
-  const Moments<Dim> moments = normalised_moments<Dim>(samples);
   const Eigen::MatrixXd basis = fit_basis<Dim>(kind);
   const AdjustedScatter psi = adjusted_scatter<Dim>(moments, basis);
   double variance = 0.0;
@@ -85,14 +85,12 @@ std::vector<OptionSpec> AlsSolver::option_specs() const {
   return {{"sigma", OptionSpec::Kind::kReal, "estimate", "noise standard deviation per axis, raw units", {}, 0, 1e300, "estimate"}};
 }
 
-SolverSummary<3> AlsSolver::solve_spatial(const Samples<3>& samples, const SolverOptions&, const OptionValues& values,
-                                          FitKind kind) const {
-  return fit_als<3>(samples, values, option_specs().front(), kind);
+SolverSummary<3> AlsSolver::solve_spatial(const SolverInput<3>& input) const {
+  return fit_als<3>(input.moments, input.values, option_specs().front(), input.kind);
 }
 
-SolverSummary<2> AlsSolver::solve_planar(const Samples<2>& samples, const SolverOptions&, const OptionValues& values,
-                                         FitKind kind) const {
-  return fit_als<2>(samples, values, option_specs().front(), kind);
+SolverSummary<2> AlsSolver::solve_planar(const SolverInput<2>& input) const {
+  return fit_als<2>(input.moments, input.values, option_specs().front(), input.kind);
 }
 
 }  // namespace magbench

@@ -24,10 +24,8 @@ class AlsSolver final : public Solver {
   }
 
  protected:
-  SolverSummary<3> solve_spatial(const Samples<3>& samples, const SolverOptions& options,
-                                 const OptionValues& values, FitKind kind) const override;
-  SolverSummary<2> solve_planar(const Samples<2>& samples, const SolverOptions& options,
-                                const OptionValues& values, FitKind kind) const override;
+  SolverSummary<3> solve_spatial(const SolverInput<3>& input) const override;
+  SolverSummary<2> solve_planar(const SolverInput<2>& input) const override;
 };
 
 }  // namespace magbench

@@ -103,8 +103,7 @@ SolverSummary<Dim> fit_li(const Moments<Dim>& moments, const QuadricMatrix<Dim>&
 }
 
 template <int Dim>
-SolverSummary<Dim> fit_ellipsoid(const Samples<Dim>& samples, const OptionValues& opts, FitKind kind) {
-  const Moments<Dim> moments = normalised_moments<Dim>(samples);
+SolverSummary<Dim> fit_ellipsoid(const Moments<Dim>& moments, const OptionValues& opts, FitKind kind) {
   const QuadricMatrix<Dim> s = quadric_scatter<Dim>(moments);
   const std::string& variant = opts.text("variant");
   if (variant == "li") {
@@ -138,14 +137,12 @@ std::vector<OptionSpec> EllipsoidSolver::option_specs() const {
   };
 }
 
-SolverSummary<3> EllipsoidSolver::solve_spatial(const Samples<3>& samples, const SolverOptions&, const OptionValues& values,
-                                                FitKind kind) const {
-  return fit_ellipsoid<3>(samples, values, kind);
+SolverSummary<3> EllipsoidSolver::solve_spatial(const SolverInput<3>& input) const {
+  return fit_ellipsoid<3>(input.moments, input.values, input.kind);
 }
 
-SolverSummary<2> EllipsoidSolver::solve_planar(const Samples<2>& samples, const SolverOptions&, const OptionValues& values,
-                                               FitKind kind) const {
-  return fit_ellipsoid<2>(samples, values, kind);
+SolverSummary<2> EllipsoidSolver::solve_planar(const SolverInput<2>& input) const {
+  return fit_ellipsoid<2>(input.moments, input.values, input.kind);
 }
 
 }  // namespace magbench

@@ -47,12 +47,13 @@ Eigen::Matrix<double, kQuadricSize<Dim> - 1, 1> design_row(const Vector<Dim>& x)
 template <int Dim>
 class Iteration {
  public:
-  Iteration(const Samples<Dim>& y, double field, const Settings& settings, FitKind kind)
-      : y_(y), field_(field), settings_(settings), basis_(unknowns_basis<Dim>(kind)) {
-    if (!settings.sample_space && !settings.stream) {
-      moments_ = normalised_moments<Dim>(y);
-      scatter_ = quadric_scatter<Dim>(moments_);
-    }
+  Iteration(const SolverInput<Dim>& input, const Settings& settings)
+      : y_(input.samples),
+        field_(input.options.field_norm.value_or(1.0)),
+        settings_(settings),
+        basis_(unknowns_basis<Dim>(input.kind)),
+        moments_(input.moments) {
+    if (!settings.sample_space && !settings.stream) scatter_ = quadric_scatter<Dim>(moments_);
   }
 
   SolverSummary<Dim> run() {
@@ -175,7 +176,7 @@ class Iteration {
   double field_;
   Settings settings_;
   Eigen::MatrixXd basis_;
-  Moments<Dim> moments_;
+  const Moments<Dim>& moments_;
   QuadricMatrix<Dim> scatter_;
 };
 
@@ -206,14 +207,12 @@ std::vector<OptionSpec> IterativeSolver::option_specs() const {
   };
 }
 
-SolverSummary<3> IterativeSolver::solve_spatial(const Samples<3>& samples, const SolverOptions& options,
-                                                const OptionValues& values, FitKind kind) const {
-  return Iteration<3>(samples, options.field_norm.value_or(1.0), settings_from(options, values), kind).run();
+SolverSummary<3> IterativeSolver::solve_spatial(const SolverInput<3>& input) const {
+  return Iteration<3>(input, settings_from(input.options, input.values)).run();
 }
 
-SolverSummary<2> IterativeSolver::solve_planar(const Samples<2>& samples, const SolverOptions& options,
-                                               const OptionValues& values, FitKind kind) const {
-  return Iteration<2>(samples, options.field_norm.value_or(1.0), settings_from(options, values), kind).run();
+SolverSummary<2> IterativeSolver::solve_planar(const SolverInput<2>& input) const {
+  return Iteration<2>(input, settings_from(input.options, input.values)).run();
 }
 
 }  // namespace magbench

@@ -6,8 +6,7 @@ namespace magbench {
 namespace {
 
 template <int Dim>
-SolverSummary<Dim> fit_merayo(const Samples<Dim>& samples, FitKind kind) {
-  const Moments<Dim> moments = normalised_moments<Dim>(samples);
+SolverSummary<Dim> fit_merayo(const Moments<Dim>& moments, FitKind kind) {
   const Eigen::MatrixXd basis = fit_basis<Dim>(kind);
   const Eigen::MatrixXd scatter = basis.transpose() * quadric_scatter<Dim>(moments) * basis;
   // The first coefficient of every basis is A11: fix it to 1.
@@ -23,14 +22,12 @@ SolverSummary<Dim> fit_merayo(const Samples<Dim>& samples, FitKind kind) {
 
 }  // namespace
 
-SolverSummary<3> MerayoSolver::solve_spatial(const Samples<3>& samples, const SolverOptions&, const OptionValues&,
-                                             FitKind kind) const {
-  return fit_merayo<3>(samples, kind);
+SolverSummary<3> MerayoSolver::solve_spatial(const SolverInput<3>& input) const {
+  return fit_merayo<3>(input.moments, input.kind);
 }
 
-SolverSummary<2> MerayoSolver::solve_planar(const Samples<2>& samples, const SolverOptions&, const OptionValues&,
-                                             FitKind kind) const {
-  return fit_merayo<2>(samples, kind);
+SolverSummary<2> MerayoSolver::solve_planar(const SolverInput<2>& input) const {
+  return fit_merayo<2>(input.moments, input.kind);
 }
 
 }  // namespace magbench

@@ -4,6 +4,7 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
+#include <algorithm>
 #include <cmath>
 
 namespace magbench {
@@ -123,11 +124,68 @@ Moments<2> accumulate_moments<2>(const Samples<2>& samples, const Vector<2>& cen
 }
 
 template <int Dim>
-Moments<Dim> normalised_moments(const Samples<Dim>& samples) {
-  Vector<Dim> centre;
-  double scale = 1.0;
-  centre_and_scale<Dim>(samples, centre, scale);
-  return accumulate_moments<Dim>(samples, centre, scale);
+Moments<Dim> recentred(const Moments<Dim>& m, const Vector<Dim>& centre, double scale) {
+  // x' = alpha x + beta for the new coordinates, expanded per axis with the binomial theorem.
+  static constexpr double binomial[5][5] = {{1}, {1, 1}, {1, 2, 1}, {1, 3, 3, 1}, {1, 4, 6, 4, 1}};
+  const double alpha = m.scale / scale;
+  Vector3 beta = Vector3::Zero();
+  beta.head<Dim>() = (m.centre - centre) / scale;
+  // powers[j][e] = beta_j^e, alpha_powers[e] = alpha^e
+  double powers[3][5], alpha_powers[5];
+  for (int j = 0; j < 3; ++j) {
+    powers[j][0] = 1.0;
+    for (int e = 1; e < 5; ++e) powers[j][e] = powers[j][e - 1] * beta(j);
+  }
+  alpha_powers[0] = 1.0;
+  for (int e = 1; e < 5; ++e) alpha_powers[e] = alpha_powers[e - 1] * alpha;
+  Moments<Dim> out;
+  out.centre = centre;
+  out.scale = scale;
+  out.count = m.count;
+  const int c_max = Dim == 3 ? 4 : 0;
+  for (int a = 0; a <= 4; ++a) {
+    for (int b = 0; a + b <= 4; ++b) {
+      for (int c = 0; a + b + c <= 4 && c <= c_max; ++c) {
+        double total = 0.0;
+        for (int i = 0; i <= a; ++i) {
+          for (int j = 0; j <= b; ++j) {
+            for (int k = 0; k <= c; ++k) {
+              total += binomial[a][i] * binomial[b][j] * binomial[c][k] * alpha_powers[i + j + k] * powers[0][a - i] *
+                       powers[1][b - j] * powers[2][c - k] * m(i, j, k);
+            }
+          }
+        }
+        out.sums[static_cast<std::size_t>(25 * a + 5 * b + c)] = total;
+      }
+    }
+  }
+  return out;
+}
+
+template <int Dim>
+bool normalised_moments(const Samples<Dim>& samples, Moments<Dim>& moments) {
+  const Vector<Dim> shift = samples.col(0);
+  const Moments<Dim> raw = accumulate_moments<Dim>(samples, shift, 1.0);
+  if (!std::all_of(raw.sums.begin(), raw.sums.end(), [](double x) { return std::isfinite(x); })) {
+    if (!samples.allFinite()) return false;
+    // Finite samples whose fourth powers overflow: normalise first, in two more passes.
+    Vector<Dim> centre;
+    double scale = 1.0;
+    centre_and_scale<Dim>(samples, centre, scale);
+    moments = accumulate_moments<Dim>(samples, centre, scale);
+    return true;
+  }
+  Vector<Dim> mean_offset, second;
+  for (int j = 0; j < Dim; ++j) {
+    const int e[3] = {j == 0, j == 1, j == 2};
+    mean_offset(j) = raw(e[0], e[1], e[2]) / raw.count;
+    second(j) = raw(2 * e[0], 2 * e[1], 2 * e[2]) / raw.count;
+  }
+  const double variance = (second - mean_offset.cwiseAbs2()).sum();
+  const double scale = variance > 0.0 ? std::sqrt(variance) : 1.0;
+  moments = recentred<Dim>(raw, Vector<Dim>(shift + mean_offset), scale);
+  if (!(variance > 0.0)) moments.scale = 0.0;  // a constant recording: the check reports it
+  return true;
 }
 
 template <int Dim>
@@ -234,7 +292,8 @@ std::string ellipsoid_from_quadric(const QuadricVector<Dim>& theta, const Moment
 
 #define MAGBENCH_INSTANTIATE(D)                                                                          \
   template void centre_and_scale<D>(const Samples<D>&, Vector<D>&, double&);                             \
-  template Moments<D> normalised_moments<D>(const Samples<D>&);                                          \
+  template Moments<D> recentred<D>(const Moments<D>&, const Vector<D>&, double);                        \
+  template bool normalised_moments<D>(const Samples<D>&, Moments<D>&);                                   \
   template QuadricMatrix<D> quadric_scatter<D>(const Moments<D>&, double);                               \
   template QuadricMatrix<D> affine_quadric_map<D>(const Matrix<D>&, const Vector<D>&);                   \
   template void split_quadric<D>(const QuadricVector<D>&, Matrix<D>&, Vector<D>&, double&);              \

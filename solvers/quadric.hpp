@@ -41,9 +41,14 @@ void centre_and_scale(const Samples<Dim>& samples, Vector<Dim>& centre, double& 
 // The one pass over the data (the reference kernel of the benchmarks in 3-D).
 template <int Dim>
 Moments<Dim> accumulate_moments(const Samples<Dim>& samples, const Vector<Dim>& centre, double scale);
-// Both of the above.
+// The same moments about another centre and scale (binomial expansion; no pass over the data).
 template <int Dim>
-Moments<Dim> normalised_moments(const Samples<Dim>& samples);
+Moments<Dim> recentred(const Moments<Dim>& moments, const Vector<Dim>& centre, double scale);
+// Moments about the mean, scaled by the RMS radius, from a single pass (accumulated about the first
+// sample, then recentred). Returns false when a sample is not finite. A constant recording gets scale 1
+// and zero spread.
+template <int Dim>
+bool normalised_moments(const Samples<Dim>& samples, Moments<Dim>& moments);
 
 // sum phi(x) phi(x)^T. With noise_variance > 0 (per axis, normalised units), the adjusted matrix of ALS
 // (Markovsky et al. 2004, ALGORITHMS.md section 6): every monomial replaced by its unbiased Hermite form.

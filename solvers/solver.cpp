@@ -67,40 +67,42 @@ std::string SolverSummary<Dim>::BriefReport() const {
 }
 
 template <int Dim>
-std::string check_samples(const Samples<Dim>& samples, FitKind kind, double degeneracy_ratio) {
+std::string check_samples(const Samples<Dim>& samples, FitKind kind, double degeneracy_ratio, Moments<Dim>& moments) {
   static const char* const axis_names[] = {"x", "y", "z"};
-  for (Eigen::Index i = 0; i < samples.cols(); ++i) {
-    for (int j = 0; j < Dim; ++j) {
-      if (!std::isfinite(samples(j, i))) {
-        return fmt::format("sample {} has a non-finite {} value: remove it or fix the recording", i + 1, axis_names[j]);
+  const auto non_finite = [&]() -> std::string {
+    for (Eigen::Index i = 0; i < samples.cols(); ++i) {
+      for (int j = 0; j < Dim; ++j) {
+        if (!std::isfinite(samples(j, i))) {
+          return fmt::format("sample {} has a non-finite {} value: remove it or fix the recording", i + 1, axis_names[j]);
+        }
       }
     }
-  }
+    return {};
+  };
   const int needed = fit_unknowns(kind, Dim);
   if (samples.cols() < needed) {
+    if (std::string problem = non_finite(); !problem.empty()) return problem;
     return fmt::format("{} samples are too few for a {} fit, which has {} unknowns: record at least {} (a few hundred "
                        "over all orientations is typical)",
                        samples.cols(), fit_kind_name(kind), needed, needed);
   }
-  // One pass, no temporaries: sums about the first sample (close to the data, so no cancellation).
-  const Vector<Dim> shift = samples.col(0);
-  Vector<Dim> sum = Vector<Dim>::Zero();
-  Matrix<Dim> sum_sq = Matrix<Dim>::Zero();
-  for (Eigen::Index i = 0; i < samples.cols(); ++i) {
-    const Vector<Dim> d = samples.col(i) - shift;
-    sum += d;
-    sum_sq.noalias() += d * d.transpose();
-  }
-  const double n = static_cast<double>(samples.cols());
-  const Vector<Dim> mean = shift + sum / n;
-  const Matrix<Dim> scatter = sum_sq / n - (sum / n) * (sum / n).transpose();
-  const Eigen::SelfAdjointEigenSolver<Matrix<Dim>> eig(scatter);
-  // Spreads (standard deviations along the principal axes), largest first.
-  Vector<Dim> spread = eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().reverse();
-  const double magnitude = std::max(mean.norm(), spread(0));
-  if (!(spread(0) > 1e-12 * magnitude) || magnitude == 0.0) {
+  // The one pass over the data: the moments every solver works from, and the spread judged here.
+  if (!normalised_moments<Dim>(samples, moments)) return non_finite();
+  if (!(moments.scale > 1e-12 * moments.centre.norm())) {
     return "all samples are the same point: the sensor did not move, or its readings are stuck";
   }
+  Matrix<Dim> scatter;
+  for (int j = 0; j < Dim; ++j) {
+    for (int l = 0; l < Dim; ++l) {
+      int e[3] = {0, 0, 0};
+      e[j] += 1;
+      e[l] += 1;
+      scatter(j, l) = moments(e[0], e[1], e[2]) / moments.count;
+    }
+  }
+  const Eigen::SelfAdjointEigenSolver<Matrix<Dim>> eig(scatter);
+  // Spreads (standard deviations along the principal axes), largest first.
+  const Vector<Dim> spread = eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().reverse();
   if (spread(1) < degeneracy_ratio * spread(0)) {
     return fmt::format("samples lie along a line (spread ratio {:.3g}): the sensor must turn, not only move along "
                        "one axis; rotate it through all orientations",
@@ -122,13 +124,13 @@ SolverSummary<2> Solver::solve(const Samples<2>& samples, const SolverOptions& o
   return run<2>(samples, options);
 }
 
-SolverSummary<3> Solver::solve_spatial(const Samples<3>&, const SolverOptions&, const OptionValues&, FitKind) const {
+SolverSummary<3> Solver::solve_spatial(const SolverInput<3>&) const {
   SolverSummary<3> summary;
   summary.message = fmt::format("method '{}' has no 3-D version", name());
   return summary;
 }
 
-SolverSummary<2> Solver::solve_planar(const Samples<2>&, const SolverOptions&, const OptionValues&, FitKind) const {
+SolverSummary<2> Solver::solve_planar(const SolverInput<2>&) const {
   SolverSummary<2> summary;
   summary.message = fmt::format("method '{}' has no planar (2-D) version", name());
   return summary;
@@ -164,16 +166,17 @@ SolverSummary<Dim> Solver::run(const Samples<Dim>& samples, const SolverOptions&
     summary.message = e.what();
     return finish(summary);
   }
-  if (std::string problem = check_samples<Dim>(samples, kind, options.degeneracy_ratio); !problem.empty()) {
+  Moments<Dim> moments;
+  if (std::string problem = check_samples<Dim>(samples, kind, options.degeneracy_ratio, moments); !problem.empty()) {
     summary.message = std::move(problem);
     return finish(summary);
   }
 
   SolverSummary<Dim> result;
   if constexpr (Dim == 3) {
-    result = solve_spatial(samples, options, values, kind);
+    result = solve_spatial(SolverInput<3>{samples, moments, options, values, kind});
   } else {
-    result = solve_planar(samples, options, values, kind);
+    result = solve_planar(SolverInput<2>{samples, moments, options, values, kind});
   }
   result.fit_kind = kind;
   result.samples = summary.samples;
@@ -189,9 +192,13 @@ SolverSummary<Dim> Solver::run(const Samples<Dim>& samples, const SolverOptions&
     const double factor = options.field_norm ? *options.field_norm / cal.field_norm : std::pow(std::abs(det), -1.0 / Dim);
     cal.compensation_matrix *= factor;
     cal.field_norm *= factor;
+    // The one pass a solver's answer costs: fixed-size arithmetic on the contiguous columns.
+    const Matrix<Dim> w = cal.compensation_matrix;
+    const Vector<Dim> o = cal.offset;
     double sum_sq = 0.0;
     for (Eigen::Index i = 0; i < samples.cols(); ++i) {
-      const double r = cal.apply(samples.col(i)).norm() - cal.field_norm;
+      const Vector<Dim> x = w * (Vector<Dim>(samples.col(i)) - o);
+      const double r = std::sqrt(x.squaredNorm()) - cal.field_norm;
       sum_sq += r * r;
     }
     result.residual_rms = std::sqrt(sum_sq / static_cast<double>(samples.cols()));
@@ -208,7 +215,7 @@ SolverSummary<Dim> Solver::run(const Samples<Dim>& samples, const SolverOptions&
 
 template struct SolverSummary<2>;
 template struct SolverSummary<3>;
-template std::string check_samples<2>(const Samples<2>&, FitKind, double);
-template std::string check_samples<3>(const Samples<3>&, FitKind, double);
+template std::string check_samples<2>(const Samples<2>&, FitKind, double, Moments<2>&);
+template std::string check_samples<3>(const Samples<3>&, FitKind, double, Moments<3>&);
 
 }  // namespace magbench

@@ -9,6 +9,7 @@
 
 #include "models/calibration.hpp"
 #include "solvers/options.hpp"
+#include "solvers/quadric.hpp"
 
 namespace magbench {
 
@@ -70,9 +71,20 @@ struct SolverSummary {
 };
 
 // Refuses what no solver can use: non-finite values, fewer samples than the fit has unknowns, and samples
-// on a point, a line or (in 3-D) a plane. Returns the problem and what to do, or an empty string.
+// on a point, a line or (in 3-D) a plane. On success fills the normalised moments of the samples (the one
+// pass over the data) and returns an empty string; otherwise the problem and what to do.
 template <int Dim>
-std::string check_samples(const Samples<Dim>& samples, FitKind kind, double degeneracy_ratio);
+std::string check_samples(const Samples<Dim>& samples, FitKind kind, double degeneracy_ratio, Moments<Dim>& moments);
+
+// What a solver is given: checked samples, their normalised moments, and checked options.
+template <int Dim>
+struct SolverInput {
+  const Samples<Dim>& samples;
+  const Moments<Dim>& moments;
+  const SolverOptions& options;
+  const OptionValues& values;
+  FitKind kind;
+};
 
 class Solver {
  public:
@@ -97,10 +109,8 @@ class Solver {
  protected:
   // Given checked samples and options; return a calibration whose field_norm is |W (y - o)| for W as
   // returned (the caller rescales it).
-  virtual SolverSummary<3> solve_spatial(const Samples<3>& samples, const SolverOptions& options,
-                                         const OptionValues& values, FitKind kind) const;
-  virtual SolverSummary<2> solve_planar(const Samples<2>& samples, const SolverOptions& options,
-                                        const OptionValues& values, FitKind kind) const;
+  virtual SolverSummary<3> solve_spatial(const SolverInput<3>& input) const;
+  virtual SolverSummary<2> solve_planar(const SolverInput<2>& input) const;
 
  private:
   template <int Dim>

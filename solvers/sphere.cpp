@@ -6,26 +6,26 @@
 namespace magbench {
 namespace {
 
-// Minimises sum (|y - o|^2 - R^2)^2 over o and R. In coordinates z = (y - mean) / scale the normal
-// equations decouple: k = mean |z|^2 and (sum z z^T) 2c = sum z |z|^2, with o = mean + scale c and
-// R^2 = scale^2 (k + |c|^2). Centring and scaling first keeps raw counts and a large hard iron harmless.
+// Minimises sum (|y - o|^2 - R^2)^2 over o and R. In the normalised coordinates z of the moments (mean
+// zero) the normal equations decouple: k = mean |z|^2 and (sum z z^T) 2c = sum z |z|^2, with
+// o = centre + scale c and R^2 = scale^2 (k + |c|^2).
 template <int Dim>
-SolverSummary<Dim> fit_sphere(const Samples<Dim>& y) {
-  const double n = static_cast<double>(y.cols());
-  const Vector<Dim> mean = y.rowwise().mean();
-  double spread = 0.0;
-  for (Eigen::Index i = 0; i < y.cols(); ++i) spread += (y.col(i) - mean).squaredNorm();
-  const double scale = std::sqrt(spread / n);
-
-  Matrix<Dim> scatter = Matrix<Dim>::Zero();
+SolverSummary<Dim> fit_sphere(const Moments<Dim>& m) {
+  const auto moment = [&](int j, int pj, int l, int pl) {
+    int e[3] = {0, 0, 0};
+    e[j] += pj;
+    e[l] += pl;
+    return m(e[0], e[1], e[2]);
+  };
+  Matrix<Dim> scatter;
   Vector<Dim> third = Vector<Dim>::Zero();
   double second = 0.0;
-  for (Eigen::Index i = 0; i < y.cols(); ++i) {
-    const Vector<Dim> z = (y.col(i) - mean) / scale;
-    const double z2 = z.squaredNorm();
-    scatter.noalias() += z * z.transpose();
-    third += z * z2;
-    second += z2;
+  for (int j = 0; j < Dim; ++j) {
+    for (int l = 0; l < Dim; ++l) {
+      scatter(j, l) = moment(j, 1, l, 1);
+      third(j) += moment(j, 1, l, 2);
+    }
+    second += moment(j, 2, j, 0);
   }
   SolverSummary<Dim> summary;
   const Eigen::LLT<Matrix<Dim>> llt(scatter);
@@ -35,25 +35,19 @@ SolverSummary<Dim> fit_sphere(const Samples<Dim>& y) {
     return summary;
   }
   const Vector<Dim> centre = 0.5 * llt.solve(third);
-  const double radius_squared = second / n + centre.squaredNorm();
+  const double radius_squared = second / m.count + centre.squaredNorm();
   summary.status = SolverStatus::kConverged;
   summary.iterations = 1;
   summary.calibration.compensation_matrix = Matrix<Dim>::Identity();
-  summary.calibration.offset = mean + scale * centre;
-  summary.calibration.field_norm = scale * std::sqrt(radius_squared);
+  summary.calibration.offset = m.centre + m.scale * centre;
+  summary.calibration.field_norm = m.scale * std::sqrt(radius_squared);
   return summary;
 }
 
 }  // namespace
 
-SolverSummary<3> SphereSolver::solve_spatial(const Samples<3>& samples, const SolverOptions&, const OptionValues&,
-                                             FitKind) const {
-  return fit_sphere<3>(samples);
-}
+SolverSummary<3> SphereSolver::solve_spatial(const SolverInput<3>& input) const { return fit_sphere<3>(input.moments); }
 
-SolverSummary<2> SphereSolver::solve_planar(const Samples<2>& samples, const SolverOptions&, const OptionValues&,
-                                             FitKind) const {
-  return fit_sphere<2>(samples);
-}
+SolverSummary<2> SphereSolver::solve_planar(const SolverInput<2>& input) const { return fit_sphere<2>(input.moments); }
 
 }  // namespace magbench

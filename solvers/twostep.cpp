@@ -34,14 +34,13 @@ Matrix<Dim> symmetric_unit(int j, int l) {
 }
 
 template <int Dim>
-SolverSummary<Dim> fit_twostep(const Samples<Dim>& y, const SolverOptions& options, const OptionValues& values) {
+SolverSummary<Dim> fit_twostep(const Moments<Dim>& moments, const SolverOptions& options, const OptionValues& values) {
   constexpr int n = kQuadricSize<Dim>;
   constexpr int params = Dim * (Dim + 1) / 2 + Dim;
   const double field = options.field_norm.value_or(1.0);
   const double variance = std::pow(values.real("sigma"), 2);
   const int max_iterations = options.max_iterations;
 
-  const Moments<Dim> moments = normalised_moments<Dim>(y);
   const QuadricMatrix<Dim> scatter = quadric_scatter<Dim>(moments);
   // The start: the trace-normalised fit, on the same moments.
   QuadricVector<Dim> trace = QuadricVector<Dim>::Zero();
@@ -125,14 +124,12 @@ std::vector<OptionSpec> TwoStepSolver::option_specs() const {
   return {{"sigma", OptionSpec::Kind::kReal, "0", "noise sigma per axis (raw units) for the bias term mu", {}, 0, 1e300, ""}};
 }
 
-SolverSummary<3> TwoStepSolver::solve_spatial(const Samples<3>& samples, const SolverOptions& options,
-                                              const OptionValues& values, FitKind) const {
-  return fit_twostep<3>(samples, options, values);
+SolverSummary<3> TwoStepSolver::solve_spatial(const SolverInput<3>& input) const {
+  return fit_twostep<3>(input.moments, input.options, input.values);
 }
 
-SolverSummary<2> TwoStepSolver::solve_planar(const Samples<2>& samples, const SolverOptions& options,
-                                             const OptionValues& values, FitKind) const {
-  return fit_twostep<2>(samples, options, values);
+SolverSummary<2> TwoStepSolver::solve_planar(const SolverInput<2>& input) const {
+  return fit_twostep<2>(input.moments, input.options, input.values);
 }
 
 }  // namespace magbench

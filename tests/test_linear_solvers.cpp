@@ -8,6 +8,7 @@
 #include <cmath>
 #include <iostream>
 
+#include "io/csv.hpp"
 #include "models/cramer_rao.hpp"
 #include "simulate/random.hpp"
 #include "simulate/simulator.hpp"
@@ -332,6 +333,25 @@ TEST(LinearSolvers, ReachTheCramerRaoBoundOnTheFullSphere) {
                              std::sqrt(sum[0] / bound_offset), std::sqrt(sum[1] / bound_shape));
     EXPECT_NEAR(std::sqrt(sum[0] / bound_offset), 1.0, 0.10) << solver->name() << " offset";
     EXPECT_NEAR(std::sqrt(sum[1] / bound_shape), 1.0, 0.10) << solver->name() << " shape";
+  }
+}
+
+// Real recordings (tests/data, with their provenance and licences): every solver calibrates them, and every
+// full calibration leaves a smaller corrected-magnitude spread than the hard-iron-only sphere.
+TEST(RealRecordings, EverySolverCalibratesThemAndBeatsTheSphere) {
+  for (const char* file : {"qmc5883l-tumble/filtered_raw_data.csv", "accmag-tumble/acc_mag_log.csv"}) {
+    const SampleTable table = read_csv_columns(std::string(MAGBENCH_SOURCE_DIR) + "/tests/data/" + file, {"mx", "my", "mz"});
+    const Samples<3> raw = table.values;
+    const SolverSummary<3> sphere = find_solver("sphere").solve(raw, SolverOptions{});
+    ASSERT_TRUE(sphere.converged()) << file;
+    const double sphere_spread = sphere.residual_rms / sphere.calibration.field_norm;
+    for (const auto& solver : registered_solvers()) {
+      const SolverSummary<3> s = solver->solve(raw, SolverOptions{});
+      ASSERT_TRUE(s.converged()) << solver->name() << " on " << file << ": " << s.BriefReport();
+      if (solver->fit_kinds().front() != FitKind::kFull) continue;
+      const double spread = s.residual_rms / s.calibration.field_norm;
+      EXPECT_LT(spread, 0.5 * sphere_spread) << solver->name() << " on " << file;
+    }
   }
 }
 
