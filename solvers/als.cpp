@@ -28,8 +28,9 @@ AdjustedScatter adjusted_scatter(const Moments<Dim>& m, const Eigen::MatrixXd& b
 
 // The smallest s >= 0 at which lambda_min(Psi(s)) = 0, by Newton steps (the derivative of the smallest
 // eigenvalue is v^T Psi'(s) v) kept inside a bisection bracket. Returns a negative value on failure.
-double estimate_variance(const AdjustedScatter& psi) {
+double estimate_variance(const AdjustedScatter& psi, int& evaluations) {
   const auto smallest = [&](double s, Eigen::VectorXd& v) {
+    ++evaluations;
     const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(psi.at(s));
     v = eig.eigenvectors().col(0);
     return eig.eigenvalues()(0);
@@ -50,7 +51,7 @@ double estimate_variance(const AdjustedScatter& psi) {
     const double slope = slope_at(s, v);
     double next = slope < 0.0 ? s - f / slope : -1.0;
     if (!(next > lo && (hi < 0.0 || next < hi))) next = hi > 0.0 ? 0.5 * (lo + hi) : 2.0 * s;
-    const bool done = std::abs(next - s) <= 1e-15 * s;
+    const bool done = std::abs(next - s) <= 1e-12 * s;
     s = next;
     if (done) break;
   }
@@ -63,8 +64,11 @@ SolverSummary<Dim> fit_als(const Moments<Dim>& moments, const OptionValues& valu
   const Eigen::MatrixXd basis = fit_basis<Dim>(kind);
   const AdjustedScatter psi = adjusted_scatter<Dim>(moments, basis);
   double variance = 0.0;
+  int diagnostics_evaluations = 0;
   if (values.is_special("sigma", sigma_spec)) {
-    variance = estimate_variance(psi);
+    int evaluations = 0;
+    variance = estimate_variance(psi, evaluations);
+    diagnostics_evaluations = evaluations;
     if (variance < 0.0) {
       SolverSummary<Dim> failed;
       failed.status = SolverStatus::kNumericalFailure;
@@ -76,6 +80,7 @@ SolverSummary<Dim> fit_als(const Moments<Dim>& moments, const OptionValues& valu
   }
   SolverSummary<Dim> summary = summary_from_quadric<Dim>(basis * smallest_eigenvector(psi.at(variance)), moments);
   summary.diagnostics.emplace_back("noise_sigma", std::sqrt(variance) * moments.scale);
+  if (diagnostics_evaluations > 0) summary.diagnostics.emplace_back("noise_estimate_evaluations", diagnostics_evaluations);
   return summary;
 }
 
