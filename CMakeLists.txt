@@ -59,6 +59,13 @@ install(TARGETS magbench magbench_cli EXPORT MagBenchTargets
 install(DIRECTORY models simulate solvers io DESTINATION include/magbench
   FILES_MATCHING PATTERN "*.hpp")
 install(EXPORT MagBenchTargets NAMESPACE MagBench:: DESTINATION lib/cmake/MagBench)
+# find_package(MagBench) for other CMake projects, after `cmake --install`.
+include(CMakePackageConfigHelpers)
+configure_package_config_file(cmake/MagBenchConfig.cmake.in "${CMAKE_CURRENT_BINARY_DIR}/MagBenchConfig.cmake"
+  INSTALL_DESTINATION lib/cmake/MagBench)
+write_basic_package_version_file("${CMAKE_CURRENT_BINARY_DIR}/MagBenchConfigVersion.cmake" COMPATIBILITY SameMajorVersion)
+install(FILES "${CMAKE_CURRENT_BINARY_DIR}/MagBenchConfig.cmake" "${CMAKE_CURRENT_BINARY_DIR}/MagBenchConfigVersion.cmake"
+  DESTINATION lib/cmake/MagBench)
 
 if(MAGBENCH_BUILD_TESTS)
   enable_testing()

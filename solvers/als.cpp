@@ -2,6 +2,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <cmath>
+#include <limits>
 
 #include "solvers/algebraic.hpp"
 
@@ -27,17 +28,18 @@ AdjustedScatter adjusted_scatter(const Moments<Dim>& m, const Eigen::MatrixXd& b
 }
 
 // The smallest s >= 0 at which lambda_min(Psi(s)) = 0, by Newton steps (the derivative of the smallest
-// eigenvalue is v^T Psi'(s) v) kept inside a bisection bracket. Returns a negative value on failure.
-double estimate_variance(const AdjustedScatter& psi, int& evaluations) {
-  const auto smallest = [&](double s, Eigen::VectorXd& v) {
+// eigenvalue is v^T Psi'(s) v) kept inside a bisection bracket. Returns a negative value on failure;
+// v is the null vector of Psi at the returned s (the estimate itself).
+double estimate_variance(const AdjustedScatter& psi, int& evaluations, Eigen::VectorXd& v) {
+  double largest = 0.0;
+  const auto smallest = [&](double s, Eigen::VectorXd& u) {
     ++evaluations;
     const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(psi.at(s));
-    v = eig.eigenvectors().col(0);
+    u = eig.eigenvectors().col(0);
+    largest = std::max(largest, eig.eigenvalues().maxCoeff());
     return eig.eigenvalues()(0);
   };
-  Eigen::VectorXd v;
   const double at_zero = smallest(0.0, v);
-  const double largest = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(psi.p0, Eigen::EigenvaluesOnly).eigenvalues().maxCoeff();
   if (at_zero <= 1e-13 * largest) return 0.0;  // the data fit a quadric exactly: no noise
   // lambda_min(s) is nearly concave and decreasing, so the tangent at 0 lands just past the root and
   // Newton's method closes in from there; a bracket keeps every step safe.
@@ -47,13 +49,14 @@ double estimate_variance(const AdjustedScatter& psi, int& evaluations) {
   for (int step = 0; step < 100; ++step) {
     if (hi < 0.0 && s > 4.0) return -1.0;  // noise as large as the data: nothing to estimate
     const double f = smallest(s, v);
+    // Below the rounding noise of the eigenvalue itself, further steps only wander.
+    if (std::abs(f) <= 64.0 * std::numeric_limits<double>::epsilon() * largest) break;
     (f > 0.0 ? lo : hi) = s;
     const double slope = slope_at(s, v);
     double next = slope < 0.0 ? s - f / slope : -1.0;
     if (!(next > lo && (hi < 0.0 || next < hi))) next = hi > 0.0 ? 0.5 * (lo + hi) : 2.0 * s;
-    const bool done = std::abs(next - s) <= 1e-12 * s;
+    if (std::abs(next - s) <= 1e-12 * s) break;  // converged: keep the s that v belongs to
     s = next;
-    if (done) break;
   }
   return s;
 }
@@ -64,11 +67,10 @@ SolverSummary<Dim> fit_als(const Moments<Dim>& moments, const OptionValues& valu
   const Eigen::MatrixXd basis = fit_basis<Dim>(kind);
   const AdjustedScatter psi = adjusted_scatter<Dim>(moments, basis);
   double variance = 0.0;
-  int diagnostics_evaluations = 0;
+  int evaluations = 0;
+  Eigen::VectorXd beta;
   if (values.is_special("sigma", sigma_spec)) {
-    int evaluations = 0;
-    variance = estimate_variance(psi, evaluations);
-    diagnostics_evaluations = evaluations;
+    variance = estimate_variance(psi, evaluations, beta);
     if (variance < 0.0) {
       SolverSummary<Dim> failed;
       failed.status = SolverStatus::kNumericalFailure;
@@ -77,10 +79,11 @@ SolverSummary<Dim> fit_als(const Moments<Dim>& moments, const OptionValues& valu
     }
   } else {
     variance = std::pow(values.real("sigma") / moments.scale, 2);
+    beta = smallest_eigenvector(psi.at(variance));
   }
-  SolverSummary<Dim> summary = summary_from_quadric<Dim>(basis * smallest_eigenvector(psi.at(variance)), moments);
+  SolverSummary<Dim> summary = summary_from_quadric<Dim>(basis * beta, moments);
   summary.diagnostics.emplace_back("noise_sigma", std::sqrt(variance) * moments.scale);
-  if (diagnostics_evaluations > 0) summary.diagnostics.emplace_back("noise_estimate_evaluations", diagnostics_evaluations);
+  if (evaluations > 0) summary.diagnostics.emplace_back("noise_estimate_evaluations", evaluations);
   return summary;
 }
 
