@@ -45,6 +45,22 @@ SolverSummary<Dim> summary_from_quadric(const QuadricVector<Dim>& theta, const M
   return summary;
 }
 
+template <int Dim>
+SolverSummary<Dim> trace_normalised_fit(const Moments<Dim>& moments, const QuadricMatrix<Dim>& scatter, FitKind kind) {
+  const Eigen::MatrixXd basis = fit_basis<Dim>(kind);
+  const QuadricVector<Dim> trace = join_quadric<Dim>(Matrix<Dim>::Identity(), Vector<Dim>::Zero(), 0.0);
+  Eigen::VectorXd beta;
+  if (!constrained_minimum(basis.transpose() * scatter * basis, basis.transpose() * trace, beta)) {
+    SolverSummary<Dim> failed;
+    failed.status = SolverStatus::kNumericalFailure;
+    failed.message = "the trace-normalised least-squares problem is singular: the data do not determine the quadric";
+    return failed;
+  }
+  return summary_from_quadric<Dim>(basis * beta, moments);
+}
+
+template SolverSummary<2> trace_normalised_fit<2>(const Moments<2>&, const QuadricMatrix<2>&, FitKind);
+template SolverSummary<3> trace_normalised_fit<3>(const Moments<3>&, const QuadricMatrix<3>&, FitKind);
 template Eigen::MatrixXd fit_basis<2>(FitKind);
 template Eigen::MatrixXd fit_basis<3>(FitKind);
 template SolverSummary<2> summary_from_quadric<2>(const QuadricVector<2>&, const Moments<2>&);

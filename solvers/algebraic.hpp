@@ -21,6 +21,10 @@ bool constrained_minimum(const Eigen::MatrixXd& s, const Eigen::VectorXd& c, Eig
 // Unit eigenvector of the smallest eigenvalue of a symmetric S.
 Eigen::VectorXd smallest_eigenvector(const Eigen::MatrixXd& s);
 
+// Pylvanainen's fit: min theta^T S theta over the fit kind's subspace with trace(A) fixed.
+template <int Dim>
+SolverSummary<Dim> trace_normalised_fit(const Moments<Dim>& moments, const QuadricMatrix<Dim>& scatter, FitKind kind);
+
 // Turns quadric coefficients (normalised coordinates) into a summary: converged with the ellipsoid's
 // calibration, or a numerical failure saying why.
 template <int Dim>

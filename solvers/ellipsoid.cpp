@@ -114,17 +114,11 @@ SolverSummary<Dim> fit_ellipsoid(const Moments<Dim>& moments, const OptionValues
     }
     return fit_li<Dim>(moments, s, opts);
   }
-  const Eigen::MatrixXd basis = fit_basis<Dim>(kind);
-  const Eigen::MatrixXd reduced = basis.transpose() * s * basis;
-  if (variant == "svd") return summary_from_quadric<Dim>(basis * smallest_eigenvector(reduced), moments);
-  // pylvanainen: trace(A) fixed.
-  QuadricVector<Dim> trace = QuadricVector<Dim>::Zero();
-  trace.template head<Dim>().setOnes();
-  Eigen::VectorXd beta;
-  if (!constrained_minimum(reduced, basis.transpose() * trace, beta)) {
-    return failure<Dim>("the trace-normalised least-squares problem is singular: the data do not determine the quadric");
+  if (variant == "svd") {
+    const Eigen::MatrixXd basis = fit_basis<Dim>(kind);
+    return summary_from_quadric<Dim>(basis * smallest_eigenvector(basis.transpose() * s * basis), moments);
   }
-  return summary_from_quadric<Dim>(basis * beta, moments);
+  return trace_normalised_fit<Dim>(moments, s, kind);
 }
 
 }  // namespace

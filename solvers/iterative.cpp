@@ -27,8 +27,8 @@ struct Settings {
 // L_j], each design row being [x_j^2, 2 x_j x_l, 2 x_j]. The fit kind restricts them like the quadric fits.
 template <int Dim>
 Eigen::MatrixXd unknowns_basis(FitKind kind) {
-  constexpr int n = kQuadricSize<Dim>;
-  return fit_basis<Dim>(kind).topRows(n - 1).leftCols(fit_basis<Dim>(kind).cols() - 1);
+  const Eigen::MatrixXd basis = fit_basis<Dim>(kind);
+  return basis.topLeftCorner(basis.rows() - 1, basis.cols() - 1);
 }
 
 // Design row of eq. (14) for one corrected sample x (in units of the field, so the target is |x|^2 - 1).
@@ -160,9 +160,7 @@ class Iteration {
     constexpr int m = kQuadricSize<Dim> - 1;
     Eigen::Matrix<double, m, 1> doubling = Eigen::Matrix<double, m, 1>::Ones();
     doubling.template tail<Dim>().setConstant(2.0);
-    QuadricVector<Dim> target = QuadricVector<Dim>::Zero();  // |x|^2 - 1 in the phi basis
-    target.template head<Dim>().setOnes();
-    target(kQuadricSize<Dim> - 1) = -1.0;
+    const QuadricVector<Dim> target = join_quadric<Dim>(Matrix<Dim>::Identity(), Vector<Dim>::Zero(), -1.0);  // |x|^2 - 1
     const Eigen::MatrixXd ata = basis_.transpose() * doubling.asDiagonal() * sx.template topLeftCorner<m, m>() *
                                 doubling.asDiagonal() * basis_;
     const Eigen::VectorXd ate = basis_.transpose() * doubling.asDiagonal() * (sx.template topRows<m>() * target);

@@ -257,6 +257,33 @@ void split_quadric(const QuadricVector<Dim>& theta, Matrix<Dim>& a, Vector<Dim>&
 }
 
 template <int Dim>
+QuadricVector<Dim> join_quadric(const Matrix<Dim>& a, const Vector<Dim>& p, double d) {
+  constexpr int n = kQuadricSize<Dim>;
+  QuadricVector<Dim> theta;
+  for (int j = 0; j < Dim; ++j) theta(j) = a(j, j);
+  for (int j = 0; j < Dim; ++j) {
+    for (int l = j + 1; l < Dim; ++l) theta(offdiagonal_index<Dim>(j, l)) = 0.5 * (a(j, l) + a(l, j));
+  }
+  theta.template segment<Dim>(n - 1 - Dim) = p;
+  theta(n - 1) = d;
+  return theta;
+}
+
+template <int Dim>
+Matrix<Dim> second_moments(const Moments<Dim>& m) {
+  Matrix<Dim> s;
+  for (int j = 0; j < Dim; ++j) {
+    for (int l = 0; l < Dim; ++l) {
+      int e[3] = {0, 0, 0};
+      ++e[j];
+      ++e[l];
+      s(j, l) = m(e[0], e[1], e[2]);
+    }
+  }
+  return s;
+}
+
+template <int Dim>
 std::string ellipsoid_from_quadric(const QuadricVector<Dim>& theta, const Moments<Dim>& moments,
                                    Calibration<Dim>& calibration) {
   if (!theta.allFinite()) return "the fit produced non-finite quadric coefficients";
@@ -297,6 +324,8 @@ std::string ellipsoid_from_quadric(const QuadricVector<Dim>& theta, const Moment
   template QuadricMatrix<D> quadric_scatter<D>(const Moments<D>&, double);                               \
   template QuadricMatrix<D> affine_quadric_map<D>(const Matrix<D>&, const Vector<D>&);                   \
   template void split_quadric<D>(const QuadricVector<D>&, Matrix<D>&, Vector<D>&, double&);              \
+  template QuadricVector<D> join_quadric<D>(const Matrix<D>&, const Vector<D>&, double);                 \
+  template Matrix<D> second_moments<D>(const Moments<D>&);                                               \
   template std::string ellipsoid_from_quadric<D>(const QuadricVector<D>&, const Moments<D>&, Calibration<D>&);
 MAGBENCH_INSTANTIATE(2)
 MAGBENCH_INSTANTIATE(3)

@@ -66,8 +66,15 @@ template <int Dim>
 std::string ellipsoid_from_quadric(const QuadricVector<Dim>& theta, const Moments<Dim>& moments,
                                    Calibration<Dim>& calibration);
 
-// The quadratic part A (symmetric) and linear part p of theta.
+// The quadratic part A (symmetric), linear part p and constant d of theta, and back:
+// theta^T phi(x) = x^T A x + p^T x + d.
 template <int Dim>
 void split_quadric(const QuadricVector<Dim>& theta, Matrix<Dim>& a, Vector<Dim>& p, double& d);
+template <int Dim>
+QuadricVector<Dim> join_quadric(const Matrix<Dim>& a, const Vector<Dim>& p, double d);
+
+// sum x x^T of the normalised samples (the covariance times the count).
+template <int Dim>
+Matrix<Dim> second_moments(const Moments<Dim>& moments);
 
 }  // namespace magbench

@@ -91,16 +91,7 @@ std::string check_samples(const Samples<Dim>& samples, FitKind kind, double dege
   if (!(moments.scale > 1e-12 * moments.centre.norm())) {
     return "all samples are the same point: the sensor did not move, or its readings are stuck";
   }
-  Matrix<Dim> scatter;
-  for (int j = 0; j < Dim; ++j) {
-    for (int l = 0; l < Dim; ++l) {
-      int e[3] = {0, 0, 0};
-      e[j] += 1;
-      e[l] += 1;
-      scatter(j, l) = moments(e[0], e[1], e[2]) / moments.count;
-    }
-  }
-  const Eigen::SelfAdjointEigenSolver<Matrix<Dim>> eig(scatter);
+  const Eigen::SelfAdjointEigenSolver<Matrix<Dim>> eig(second_moments<Dim>(moments) / moments.count);
   // Spreads (standard deviations along the principal axes), largest first.
   const Vector<Dim> spread = eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().reverse();
   if (spread(1) < degeneracy_ratio * spread(0)) {

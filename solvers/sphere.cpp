@@ -1,6 +1,8 @@
 #include "solvers/sphere.hpp"
 
 #include <Eigen/Cholesky>
+
+#include "solvers/quadric.hpp"
 #include <cmath>
 
 namespace magbench {
@@ -11,22 +13,17 @@ namespace {
 // o = centre + scale c and R^2 = scale^2 (k + |c|^2).
 template <int Dim>
 SolverSummary<Dim> fit_sphere(const Moments<Dim>& m) {
-  const auto moment = [&](int j, int pj, int l, int pl) {
-    int e[3] = {0, 0, 0};
-    e[j] += pj;
-    e[l] += pl;
-    return m(e[0], e[1], e[2]);
-  };
-  Matrix<Dim> scatter;
-  Vector<Dim> third = Vector<Dim>::Zero();
-  double second = 0.0;
+  const Matrix<Dim> scatter = second_moments<Dim>(m);
+  Vector<Dim> third = Vector<Dim>::Zero();  // sum z |z|^2
   for (int j = 0; j < Dim; ++j) {
     for (int l = 0; l < Dim; ++l) {
-      scatter(j, l) = moment(j, 1, l, 1);
-      third(j) += moment(j, 1, l, 2);
+      int e[3] = {0, 0, 0};
+      ++e[j];
+      e[l] += 2;
+      third(j) += m(e[0], e[1], e[2]);
     }
-    second += moment(j, 2, j, 0);
   }
+  const double second = scatter.trace();  // sum |z|^2
   SolverSummary<Dim> summary;
   const Eigen::LLT<Matrix<Dim>> llt(scatter);
   if (llt.info() != Eigen::Success) {

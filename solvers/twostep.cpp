@@ -12,18 +12,6 @@
 namespace magbench {
 namespace {
 
-// phi-basis coefficients of the quadratic form x^T P x (P symmetric).
-template <int Dim>
-QuadricVector<Dim> quadratic_form(const Matrix<Dim>& p) {
-  QuadricVector<Dim> v = QuadricVector<Dim>::Zero();
-  int k = Dim;
-  for (int j = 0; j < Dim; ++j) v(j) = p(j, j);
-  for (int j = 0; j < Dim; ++j) {
-    for (int l = j + 1; l < Dim; ++l) v(k++) = p(j, l);
-  }
-  return v;
-}
-
 // Unit "direction" E_jl of the symmetric parameter w_jl (e_j e_l^T + e_l e_j^T, or e_j e_j^T).
 template <int Dim>
 Matrix<Dim> symmetric_unit(int j, int l) {
@@ -43,16 +31,7 @@ SolverSummary<Dim> fit_twostep(const Moments<Dim>& moments, const SolverOptions&
 
   const QuadricMatrix<Dim> scatter = quadric_scatter<Dim>(moments);
   // The start: the trace-normalised fit, on the same moments.
-  QuadricVector<Dim> trace = QuadricVector<Dim>::Zero();
-  trace.template head<Dim>().setOnes();
-  Eigen::VectorXd theta;
-  SolverSummary<Dim> summary;
-  if (!constrained_minimum(Eigen::MatrixXd(scatter), Eigen::VectorXd(trace), theta)) {
-    summary.status = SolverStatus::kNumericalFailure;
-    summary.message = "the starting ellipsoid fit is singular";
-    return summary;
-  }
-  summary = summary_from_quadric<Dim>(QuadricVector<Dim>(theta), moments);
+  SolverSummary<Dim> summary = trace_normalised_fit<Dim>(moments, scatter, FitKind::kFull);
   if (!summary.converged()) return summary;
   Matrix<Dim> w = field * compensation_from_metric<Dim>(summary.calibration.metric(), CanonicalForm::kSymmetric);
   Vector<Dim> b = summary.calibration.offset;
@@ -66,15 +45,15 @@ SolverSummary<Dim> fit_twostep(const Moments<Dim>& moments, const SolverOptions&
     const Eigen::PartialPivLU<Matrix<Dim>> lu(w);
     const Matrix<Dim> g = lu.solve(Matrix<Dim>::Identity());  // d = G x
     // Residual and Jacobian rows as phi(x) coefficients: rho = |x|^2 - r^2 - sigma^2 tr(W^T W).
-    QuadricVector<Dim> rho = QuadricVector<Dim>::Zero();
-    rho.template head<Dim>().setOnes();
-    rho(n - 1) = -(field * field + variance * w.squaredNorm());
+    const QuadricVector<Dim> rho =
+        join_quadric<Dim>(Matrix<Dim>::Identity(), Vector<Dim>::Zero(), -(field * field + variance * w.squaredNorm()));
     Eigen::Matrix<double, params, n> jac = Eigen::Matrix<double, params, n>::Zero();
     int row = 0;
     for (int j = 0; j < Dim; ++j) {
       for (int l = j; l < Dim; ++l) {
         const Matrix<Dim> e = symmetric_unit<Dim>(j, l);
-        jac.row(row) = quadratic_form<Dim>(e * g + g * e).transpose();  // d|W d|^2 / dw = x^T (E G + G E) x
+        // d|W d|^2 / dw = x^T (E G + G E) x
+        jac.row(row) = join_quadric<Dim>(e * g + g * e, Vector<Dim>::Zero(), 0.0).transpose();
         jac(row, n - 1) = -variance * 2.0 * (w.transpose() * e).trace();
         ++row;
       }
