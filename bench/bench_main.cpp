@@ -35,6 +35,8 @@ const Samples<3>& samples_of_size(int n) {
   return it->second;
 }
 
+// Each size's kernel is registered next to that size's solvers, so a ratio compares runs made moments
+// apart, not minutes apart on a machine whose load drifts.
 void register_all() {
   for (const int n : kSizes) {
     benchmark::RegisterBenchmark(("kernel/moments/" + std::to_string(n)).c_str(), [n](benchmark::State& state) {
@@ -45,11 +47,9 @@ void register_all() {
       for (auto _ : state) benchmark::DoNotOptimize(accumulate_moments<3>(y, centre, scale));
       state.SetItemsProcessed(state.iterations() * n);
     });
-  }
-  for (const auto& solver : registered_solvers()) {
-    if (!solver->supports_spatial()) continue;
-    const Solver* s = solver.get();
-    for (const int n : kSizes) {
+    for (const auto& solver : registered_solvers()) {
+      if (!solver->supports_spatial()) continue;
+      const Solver* s = solver.get();
       benchmark::RegisterBenchmark(("calibrate/" + s->name() + "/" + std::to_string(n)).c_str(),
                                    [s, n](benchmark::State& state) {
                                      const Samples<3>& y = samples_of_size(n);

@@ -36,7 +36,7 @@ done
 "$python" scripts/summarise_quickstart.py "$out" > "$out/SUMMARY.md.tmp"
 mv "$out/SUMMARY.md.tmp" "$out/SUMMARY.md"
 
-"$bench" --benchmark_min_time=0.05 --benchmark_format=json --benchmark_out_format=json \
+"$bench" --benchmark_min_time=0.05 --benchmark_repetitions=5 --benchmark_report_aggregates_only=true --benchmark_format=json --benchmark_out_format=json \
   --benchmark_out=results/timing/bench_time.json.tmp > /dev/null
 mv results/timing/bench_time.json.tmp results/timing/bench_time.json
 "$python" scripts/bench_ratios.py results/timing/bench_time.json > results/timing/ratios_time.md.tmp

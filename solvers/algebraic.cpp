@@ -7,32 +7,32 @@
 namespace magbench {
 
 template <int Dim>
-Eigen::MatrixXd fit_basis(FitKind kind) {
+SmallMatrix fit_basis(FitKind kind) {
   constexpr int n = kQuadricSize<Dim>;
   constexpr int cross = Dim * (Dim - 1) / 2;
-  if (kind == FitKind::kFull) return Eigen::MatrixXd::Identity(n, n);
+  if (kind == FitKind::kFull) return SmallMatrix::Identity(n, n);
   const int quadratic = kind == FitKind::kDiagonal ? Dim : 1;
-  Eigen::MatrixXd basis = Eigen::MatrixXd::Zero(n, quadratic + Dim + 1);
+  SmallMatrix basis = SmallMatrix::Zero(n, quadratic + Dim + 1);
   for (int j = 0; j < Dim; ++j) basis(j, kind == FitKind::kDiagonal ? j : 0) = 1.0;
   for (int j = 0; j <= Dim; ++j) basis(Dim + cross + j, quadratic + j) = 1.0;  // linear terms and constant
   return basis;
 }
 
-bool constrained_minimum(const Eigen::MatrixXd& s, const Eigen::VectorXd& c, Eigen::VectorXd& beta) {
+bool constrained_minimum(const SmallMatrix& s, const SmallVector& c, SmallVector& beta) {
   // beta = c / |c|^2 + N gamma with N an orthonormal basis of the complement of c.
   const Eigen::Index m = c.size();
-  const Eigen::HouseholderQR<Eigen::MatrixXd> qr(c);
-  const Eigen::MatrixXd q = qr.householderQ() * Eigen::MatrixXd::Identity(m, m);
-  const Eigen::MatrixXd null_space = q.rightCols(m - 1);
-  const Eigen::VectorXd particular = c / c.squaredNorm();
-  const Eigen::LDLT<Eigen::MatrixXd> ldlt(null_space.transpose() * s * null_space);
+  const Eigen::HouseholderQR<SmallMatrix> qr(c);
+  const SmallMatrix q = qr.householderQ() * SmallMatrix::Identity(m, m);
+  const SmallMatrix null_space = q.rightCols(m - 1);
+  const SmallVector particular = c / c.squaredNorm();
+  const Eigen::LDLT<SmallMatrix> ldlt(null_space.transpose() * s * null_space);
   if (ldlt.info() != Eigen::Success || !ldlt.isPositive() || ldlt.vectorD().minCoeff() <= 0.0) return false;
   beta = particular - null_space * ldlt.solve(null_space.transpose() * (s * particular));
   return beta.allFinite();
 }
 
-Eigen::VectorXd smallest_eigenvector(const Eigen::MatrixXd& s) {
-  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(s);
+SmallVector smallest_eigenvector(const SmallMatrix& s) {
+  const Eigen::SelfAdjointEigenSolver<SmallMatrix> eig(s);
   return eig.eigenvectors().col(0);
 }
 
@@ -47,9 +47,9 @@ SolverSummary<Dim> summary_from_quadric(const QuadricVector<Dim>& theta, const M
 
 template <int Dim>
 SolverSummary<Dim> trace_normalised_fit(const Moments<Dim>& moments, const QuadricMatrix<Dim>& scatter, FitKind kind) {
-  const Eigen::MatrixXd basis = fit_basis<Dim>(kind);
+  const SmallMatrix basis = fit_basis<Dim>(kind);
   const QuadricVector<Dim> trace = join_quadric<Dim>(Matrix<Dim>::Identity(), Vector<Dim>::Zero(), 0.0);
-  Eigen::VectorXd beta;
+  SmallVector beta;
   if (!constrained_minimum(basis.transpose() * scatter * basis, basis.transpose() * trace, beta)) {
     SolverSummary<Dim> failed;
     failed.status = SolverStatus::kNumericalFailure;
@@ -61,8 +61,8 @@ SolverSummary<Dim> trace_normalised_fit(const Moments<Dim>& moments, const Quadr
 
 template SolverSummary<2> trace_normalised_fit<2>(const Moments<2>&, const QuadricMatrix<2>&, FitKind);
 template SolverSummary<3> trace_normalised_fit<3>(const Moments<3>&, const QuadricMatrix<3>&, FitKind);
-template Eigen::MatrixXd fit_basis<2>(FitKind);
-template Eigen::MatrixXd fit_basis<3>(FitKind);
+template SmallMatrix fit_basis<2>(FitKind);
+template SmallMatrix fit_basis<3>(FitKind);
 template SolverSummary<2> summary_from_quadric<2>(const QuadricVector<2>&, const Moments<2>&);
 template SolverSummary<3> summary_from_quadric<3>(const QuadricVector<3>&, const Moments<3>&);
 

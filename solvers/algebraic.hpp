@@ -12,14 +12,14 @@ namespace magbench {
 // Columns span the quadric coefficients a fit kind allows: full (all), diag (no cross terms), eye (one
 // common quadratic coefficient). theta = basis * beta.
 template <int Dim>
-Eigen::MatrixXd fit_basis(FitKind kind);
+SmallMatrix fit_basis(FitKind kind);
 
 // argmin beta^T S beta subject to c^T beta = 1, through the null space of c^T (S may be singular, as on
 // noise-free data). Returns false when the reduced problem is not positive definite.
-bool constrained_minimum(const Eigen::MatrixXd& s, const Eigen::VectorXd& c, Eigen::VectorXd& beta);
+bool constrained_minimum(const SmallMatrix& s, const SmallVector& c, SmallVector& beta);
 
 // Unit eigenvector of the smallest eigenvalue of a symmetric S.
-Eigen::VectorXd smallest_eigenvector(const Eigen::MatrixXd& s);
+SmallVector smallest_eigenvector(const SmallMatrix& s);
 
 // Pylvanainen's fit: min theta^T S theta over the fit kind's subspace with trace(A) fixed.
 template <int Dim>

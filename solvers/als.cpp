@@ -12,14 +12,14 @@ namespace {
 // Psi(s) = P0 + s P1 + s^2 P2 exactly (s = sigma^2 in normalised units; every Hermite product of degree
 // <= 4 is a polynomial of degree <= 2 in s), so three evaluations give the coefficients.
 struct AdjustedScatter {
-  Eigen::MatrixXd p0, p1, p2;
-  Eigen::MatrixXd at(double s) const { return p0 + s * p1 + s * s * p2; }
+  SmallMatrix p0, p1, p2;
+  SmallMatrix at(double s) const { return p0 + s * p1 + s * s * p2; }
 };
 
 template <int Dim>
-AdjustedScatter adjusted_scatter(const Moments<Dim>& m, const Eigen::MatrixXd& basis) {
-  const auto reduced = [&](double s) -> Eigen::MatrixXd { return basis.transpose() * quadric_scatter<Dim>(m, s) * basis; };
-  const Eigen::MatrixXd f0 = reduced(0.0), f1 = reduced(1.0), f2 = reduced(2.0);
+AdjustedScatter adjusted_scatter(const Moments<Dim>& m, const SmallMatrix& basis) {
+  const auto reduced = [&](double s) -> SmallMatrix { return basis.transpose() * quadric_scatter<Dim>(m, s) * basis; };
+  const SmallMatrix f0 = reduced(0.0), f1 = reduced(1.0), f2 = reduced(2.0);
   AdjustedScatter a;
   a.p0 = f0;
   a.p2 = 0.5 * (f2 - 2.0 * f1 + f0);
@@ -30,11 +30,11 @@ AdjustedScatter adjusted_scatter(const Moments<Dim>& m, const Eigen::MatrixXd& b
 // The smallest s >= 0 at which lambda_min(Psi(s)) = 0, by Newton steps (the derivative of the smallest
 // eigenvalue is v^T Psi'(s) v) kept inside a bisection bracket. Returns a negative value on failure;
 // v is the null vector of Psi at the returned s (the estimate itself).
-double estimate_variance(const AdjustedScatter& psi, int& evaluations, Eigen::VectorXd& v) {
+double estimate_variance(const AdjustedScatter& psi, int& evaluations, SmallVector& v) {
   double largest = 0.0;
-  const auto smallest = [&](double s, Eigen::VectorXd& u) {
+  const auto smallest = [&](double s, SmallVector& u) {
     ++evaluations;
-    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(psi.at(s));
+    const Eigen::SelfAdjointEigenSolver<SmallMatrix> eig(psi.at(s));
     u = eig.eigenvectors().col(0);
     largest = std::max(largest, eig.eigenvalues().maxCoeff());
     return eig.eigenvalues()(0);
@@ -43,7 +43,7 @@ double estimate_variance(const AdjustedScatter& psi, int& evaluations, Eigen::Ve
   if (at_zero <= 1e-13 * largest) return 0.0;  // the data fit a quadric exactly: no noise
   // lambda_min(s) is nearly concave and decreasing, so the tangent at 0 lands just past the root and
   // Newton's method closes in from there; a bracket keeps every step safe.
-  const auto slope_at = [&](double s, const Eigen::VectorXd& u) { return u.dot((psi.p1 + 2.0 * s * psi.p2) * u); };
+  const auto slope_at = [&](double s, const SmallVector& u) { return u.dot((psi.p1 + 2.0 * s * psi.p2) * u); };
   double lo = 0.0, hi = -1.0;  // bracket: lambda_min(lo) > 0 >= lambda_min(hi); hi < 0 while unknown
   double s = at_zero / std::max(-slope_at(0.0, v), 1e-300);
   for (int step = 0; step < 100; ++step) {
@@ -64,11 +64,11 @@ double estimate_variance(const AdjustedScatter& psi, int& evaluations, Eigen::Ve
 template <int Dim>
 SolverSummary<Dim> fit_als(const Moments<Dim>& moments, const OptionValues& values, const OptionSpec& sigma_spec,
                            FitKind kind) {
-  const Eigen::MatrixXd basis = fit_basis<Dim>(kind);
+  const SmallMatrix basis = fit_basis<Dim>(kind);
   const AdjustedScatter psi = adjusted_scatter<Dim>(moments, basis);
   double variance = 0.0;
   int evaluations = 0;
-  Eigen::VectorXd beta;
+  SmallVector beta;
   if (values.is_special("sigma", sigma_spec)) {
     variance = estimate_variance(psi, evaluations, beta);
     if (variance < 0.0) {

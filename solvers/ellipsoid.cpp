@@ -23,9 +23,9 @@ SolverSummary<Dim> failure(std::string message) {
 
 // The ellipse/ellipsoid-specific constraint on the quadratic coefficients [A_jj..., A_jl...].
 template <int Dim>
-Eigen::MatrixXd specific_constraint(double k) {
+SmallMatrix specific_constraint(double k) {
   constexpr int q = Dim * (Dim + 1) / 2;
-  Eigen::MatrixXd c = Eigen::MatrixXd::Zero(q, q);
+  SmallMatrix c = SmallMatrix::Zero(q, q);
   if constexpr (Dim == 2) {
     c(0, 1) = c(1, 0) = 0.5;  // Fitzgibbon: A11 A22 - A12^2 = 1
     c(2, 2) = -1.0;
@@ -40,23 +40,23 @@ Eigen::MatrixXd specific_constraint(double k) {
 
 // min theta^T S theta subject to v^T C v = 1 on the quadratic part v (Li & Griffiths' reduction).
 template <int Dim>
-bool specific_fit(const QuadricMatrix<Dim>& s, const Eigen::MatrixXd& c, QuadricVector<Dim>& theta) {
+bool specific_fit(const QuadricMatrix<Dim>& s, const SmallMatrix& c, QuadricVector<Dim>& theta) {
   constexpr int q = Dim * (Dim + 1) / 2, r = Dim + 1;
-  const Eigen::MatrixXd s11 = s.template topLeftCorner<q, q>(), s12 = s.template topRightCorner<q, r>();
-  const Eigen::LDLT<Eigen::MatrixXd> s22(s.template bottomRightCorner<r, r>());
+  const SmallMatrix s11 = s.template topLeftCorner<q, q>(), s12 = s.template topRightCorner<q, r>();
+  const Eigen::LDLT<SmallMatrix> s22(s.template bottomRightCorner<r, r>());
   if (s22.info() != Eigen::Success || !s22.isPositive()) return false;
-  const Eigen::MatrixXd reduced = s11 - s12 * s22.solve(s12.transpose());
-  const Eigen::EigenSolver<Eigen::MatrixXd> eig(c.fullPivLu().solve(reduced));
+  const SmallMatrix reduced = s11 - s12 * s22.solve(s12.transpose());
+  const Eigen::EigenSolver<SmallMatrix> eig(c.fullPivLu().solve(reduced));
   if (eig.info() != Eigen::Success) return false;
   int best = -1;
   for (int i = 0; i < q; ++i) {
-    const Eigen::VectorXd v = eig.eigenvectors().col(i).real();
+    const SmallVector v = eig.eigenvectors().col(i).real();
     if (std::abs(eig.eigenvalues()(i).imag()) > 1e-9 * (1.0 + std::abs(eig.eigenvalues()(i).real()))) continue;
     if (v.dot(c * v) <= 0.0) continue;
     if (best < 0 || eig.eigenvalues()(i).real() < eig.eigenvalues()(best).real()) best = i;
   }
   if (best < 0) return false;
-  const Eigen::VectorXd v = eig.eigenvectors().col(best).real();
+  const SmallVector v = eig.eigenvectors().col(best).real();
   theta.template head<q>() = v;
   theta.template tail<r>() = -s22.solve(s12.transpose() * v);
   return true;
@@ -115,7 +115,7 @@ SolverSummary<Dim> fit_ellipsoid(const Moments<Dim>& moments, const OptionValues
     return fit_li<Dim>(moments, s, opts);
   }
   if (variant == "svd") {
-    const Eigen::MatrixXd basis = fit_basis<Dim>(kind);
+    const SmallMatrix basis = fit_basis<Dim>(kind);
     return summary_from_quadric<Dim>(basis * smallest_eigenvector(basis.transpose() * s * basis), moments);
   }
   return trace_normalised_fit<Dim>(moments, s, kind);

@@ -26,8 +26,8 @@ struct Settings {
 // The unknowns X of eq. (14) are the quadric coefficients of phi without the constant: [1 - Q_jj, -Q_jl,
 // L_j], each design row being [x_j^2, 2 x_j x_l, 2 x_j]. The fit kind restricts them like the quadric fits.
 template <int Dim>
-Eigen::MatrixXd unknowns_basis(FitKind kind) {
-  const Eigen::MatrixXd basis = fit_basis<Dim>(kind);
+SmallMatrix unknowns_basis(FitKind kind) {
+  const SmallMatrix basis = fit_basis<Dim>(kind);
   return basis.topLeftCorner(basis.rows() - 1, basis.cols() - 1);
 }
 
@@ -61,7 +61,7 @@ class Iteration {
     Matrix<Dim> c = Matrix<Dim>::Identity();  // step 1: C_0 = I, b_0 = 0, as the paper does
     Vector<Dim> b = Vector<Dim>::Zero();
     for (int k = 0; k < settings_.max_iterations; ++k) {
-      Eigen::VectorXd x;
+      SmallVector x;
       if (!solve_increment(c, b, k, x)) return failed(summary, "the least-squares problem of eq. (15) is singular");
       // Step 6: Q and L from X (unknowns in units of the field).
       Matrix<Dim> q;
@@ -132,7 +132,7 @@ class Iteration {
   }
 
   // Steps 3-5: X = argmin |A X - E| for the samples of iteration k, corrected by the current (C, b).
-  bool solve_increment(const Matrix<Dim>& c, const Vector<Dim>& b, int k, Eigen::VectorXd& x) const {
+  bool solve_increment(const Matrix<Dim>& c, const Vector<Dim>& b, int k, SmallVector& x) const {
     const Eigen::PartialPivLU<Matrix<Dim>> lu(c);
     if (settings_.stream || settings_.sample_space) {
       const Eigen::Index n = y_.cols();
@@ -161,10 +161,10 @@ class Iteration {
     Eigen::Matrix<double, m, 1> doubling = Eigen::Matrix<double, m, 1>::Ones();
     doubling.template tail<Dim>().setConstant(2.0);
     const QuadricVector<Dim> target = join_quadric<Dim>(Matrix<Dim>::Identity(), Vector<Dim>::Zero(), -1.0);  // |x|^2 - 1
-    const Eigen::MatrixXd ata = basis_.transpose() * doubling.asDiagonal() * sx.template topLeftCorner<m, m>() *
+    const SmallMatrix ata = basis_.transpose() * doubling.asDiagonal() * sx.template topLeftCorner<m, m>() *
                                 doubling.asDiagonal() * basis_;
-    const Eigen::VectorXd ate = basis_.transpose() * doubling.asDiagonal() * (sx.template topRows<m>() * target);
-    const Eigen::LDLT<Eigen::MatrixXd> ldlt(ata);
+    const SmallVector ate = basis_.transpose() * doubling.asDiagonal() * (sx.template topRows<m>() * target);
+    const Eigen::LDLT<SmallMatrix> ldlt(ata);
     if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return false;
     x = ldlt.solve(ate);
     return x.allFinite();
@@ -173,7 +173,7 @@ class Iteration {
   const Samples<Dim>& y_;
   double field_;
   Settings settings_;
-  Eigen::MatrixXd basis_;
+  SmallMatrix basis_;
   const Moments<Dim>& moments_;
   QuadricMatrix<Dim> scatter_;
 };

@@ -7,11 +7,11 @@ namespace {
 
 template <int Dim>
 SolverSummary<Dim> fit_merayo(const Moments<Dim>& moments, FitKind kind) {
-  const Eigen::MatrixXd basis = fit_basis<Dim>(kind);
-  const Eigen::MatrixXd scatter = basis.transpose() * quadric_scatter<Dim>(moments) * basis;
+  const SmallMatrix basis = fit_basis<Dim>(kind);
+  const SmallMatrix scatter = basis.transpose() * quadric_scatter<Dim>(moments) * basis;
   // The first coefficient of every basis is A11: fix it to 1.
-  Eigen::VectorXd beta;
-  if (!constrained_minimum(scatter, Eigen::VectorXd::Unit(basis.cols(), 0), beta)) {
+  SmallVector beta;
+  if (!constrained_minimum(scatter, SmallVector::Unit(basis.cols(), 0), beta)) {
     SolverSummary<Dim> failed;
     failed.status = SolverStatus::kNumericalFailure;
     failed.message = "the least-squares problem with A11 = 1 is singular: the data do not determine the quadric";

@@ -16,6 +16,11 @@
 
 namespace magbench {
 
+// Dynamic-size matrices of at most a quadric's 10 x 10, stored inline: the small algebra after the pass
+// over the data allocates nothing.
+using SmallMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 10, 10>;
+using SmallVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 10, 1>;
+
 template <int Dim>
 inline constexpr int kQuadricSize = Dim * (Dim + 1) / 2 + Dim + 1;
 template <int Dim>
