@@ -38,6 +38,9 @@ add_library(magbench
   solvers/als.cpp
   solvers/iterative.cpp
   solvers/twostep.cpp
+  solvers/refinement.cpp
+  solvers/nonlinear.cpp
+  solvers/ml.cpp
   io/atomic_file.cpp
   io/csv.cpp
   io/json_io.cpp

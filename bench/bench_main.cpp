@@ -1,7 +1,8 @@
 // Timing of every registered solver against the reference kernel, in the same run.
 //
 //   kernel/moments/<N>      one pass accumulating the 35 moments of degree <= 4 (solvers/quadric.hpp)
-//   calibrate/<solver>/<N>  the solver's whole calibration of N samples (input checks included)
+//   calibrate/<solver>/<N>  the solver's whole calibration of N samples (input checks included); solvers that
+//                           pass over the samples every iteration (ceres, ml) up to N = 10^5
 //
 // Ratios calibrate/kernel are what is compared across machines; absolute times are not.
 #include <benchmark/benchmark.h>
@@ -48,7 +49,7 @@ void register_all() {
       state.SetItemsProcessed(state.iterations() * n);
     });
     for (const auto& solver : registered_solvers()) {
-      if (!solver->supports_spatial()) continue;
+      if (!solver->supports_spatial() || (n > 100000 && !solver->reads_samples_once())) continue;
       const Solver* s = solver.get();
       benchmark::RegisterBenchmark(("calibrate/" + s->name() + "/" + std::to_string(n)).c_str(),
                                    [s, n](benchmark::State& state) {

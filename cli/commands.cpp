@@ -9,6 +9,7 @@
 #include "io/atomic_file.hpp"
 #include "io/csv.hpp"
 #include "io/json_io.hpp"
+#include "models/cramer_rao.hpp"
 #include "simulate/simulator.hpp"
 #include "solvers/registry.hpp"
 
@@ -97,10 +98,38 @@ int run_calibrate(const CalibrateArgs& args) {
   return calibrate_with<3>(solver, table.values, options, args);
 }
 
+namespace {
+
+// The bound for the truth's own sample directions, regenerated from the scenario the truth file records.
+CramerRaoBound bound_for(const nlohmann::json& truth_document, const std::string& truth_path, double sigma) {
+  if (!truth_document.contains("scenario")) {
+    throw InputError(fmt::format("{}: --noise needs the truth file written by `magbench simulate --truth` (its "
+                                 "\"scenario\" gives the sample directions the bound depends on)",
+                                 truth_path));
+  }
+  const Recording recording = simulate(scenario_from_json(truth_document["scenario"], truth_path + ": scenario"));
+  const Samples<3> noise_free =
+      (recording.truth.distortion_matrix * recording.body_field).colwise() + recording.truth.offset;
+  const CramerRaoBound bound = cramer_rao_bound(recording.truth.calibration(), noise_free, sigma);
+  if (!bound.valid) {
+    throw InputError(fmt::format("{}: the samples do not determine every parameter (planar or degenerate "
+                                 "directions): the bound is infinite",
+                                 truth_path));
+  }
+  return bound;
+}
+
+}  // namespace
+
 int run_evaluate(const EvaluateArgs& args) {
   const AnyCalibration calibration =
       calibration_from_json(read_json_file(args.calibration_path), args.calibration_path);
-  const Truth truth = truth_from_json(read_json_file(args.truth_path), args.truth_path);
+  const nlohmann::json truth_document = read_json_file(args.truth_path);
+  const Truth truth = truth_from_json(truth_document, args.truth_path);
+  if (args.noise_sigma && std::holds_alternative<Calibration<2>>(calibration)) {
+    throw InputError(fmt::format("{}: --noise: the Cramer-Rao bound is implemented for 3-D calibrations only",
+                                 args.calibration_path));
+  }
   const ErrorMetrics metrics = std::visit(
       [&](const auto& cal) {
         try {
@@ -112,6 +141,17 @@ int run_evaluate(const EvaluateArgs& args) {
       calibration);
   nlohmann::json out = metrics_to_json(metrics);
   out["planar"] = std::holds_alternative<Calibration<2>>(calibration);
+  if (args.noise_sigma) {
+    // One recording's errors over the RMS bounds: about 1 for an efficient solver, noisy for one trial.
+    const CramerRaoBound bound = bound_for(truth_document, args.truth_path, *args.noise_sigma);
+    out["cramer_rao"] = {{"noise_sigma", *args.noise_sigma},
+                         {"offset_rms", bound.offset_rms},
+                         {"shape_rms", bound.shape_rms},
+                         {"magnitude_rms", bound.magnitude_rms}};
+    out["over_bound"] = {{"offset", metrics.offset_error / bound.offset_rms},
+                         {"shape", metrics.shape_error / bound.shape_rms},
+                         {"magnitude", metrics.magnitude_rms_error / bound.magnitude_rms}};
+  }
   emit(args.output_path, out.dump(2) + "\n");
   return 0;
 }

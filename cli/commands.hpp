@@ -36,6 +36,7 @@ struct CalibrateArgs {
 struct EvaluateArgs {
   std::string calibration_path;
   std::string truth_path;
+  std::optional<double> noise_sigma;  // raw units; adds the Cramer-Rao bounds
   std::string output_path;
 };
 

@@ -23,7 +23,8 @@ int main(int argc, char** argv) {
   simulate->add_option("scenario", sim.scenario_path, "Scenario JSON file (see simulate/scenarios/README.md)")->required();
   simulate->add_option("--seed", sim.seed, "Random seed (overrides the scenario's)");
   simulate->add_option("--samples", sim.samples, "Number of samples (overrides the scenario's)")->check(CLI::PositiveNumber);
-  simulate->add_option("--set", sim.overrides, "Override a scenario field: path=value, e.g. noise.sigma=0.1");
+  simulate->add_option("--set", sim.overrides, "Override a scenario field: path=value, e.g. noise.sigma=0.1")
+      ->allow_extra_args(false);
   simulate->add_option("-o,--output", sim.output_path, "Raw samples CSV (default: stdout)");
   simulate->add_option("--truth", sim.truth_path, "Write the truth (error model, true calibration) as JSON");
 
@@ -36,7 +37,9 @@ int main(int argc, char** argv) {
   calibrate->add_option("--fit", cal.fit, "Fit kind: eye, diag or full (sym); default: the method's");
   calibrate->add_flag("--planar", cal.planar, "2-D calibration of rotation in a horizontal plane (columns x,y)");
   calibrate->add_option("--columns", cal.columns, "Columns by name, e.g. mx,my,mz (default x,y,z)")->delimiter(',');
-  calibrate->add_option("--opt", cal.options, "Solver option key=value (repeatable; see `magbench methods --verbose`)");
+  // One value per --opt (and per --set), so a positional file may follow.
+  calibrate->add_option("--opt", cal.options, "Solver option key=value (repeatable; see `magbench methods --verbose`)")
+      ->allow_extra_args(false);
   calibrate->add_option("--canonical", cal.canonical, "Form of the matrix: symmetric or upper")
       ->check(CLI::IsMember({"symmetric", "upper"}))
       ->capture_default_str();
@@ -47,6 +50,9 @@ int main(int argc, char** argv) {
   CLI::App* evaluate = app.add_subcommand("evaluate", "Score a calibration against a simulation's truth");
   evaluate->add_option("calibration", eval.calibration_path, "Calibration JSON (from calibrate)")->required();
   evaluate->add_option("truth", eval.truth_path, "Truth JSON (from simulate --truth)")->required();
+  evaluate->add_option("--noise", eval.noise_sigma,
+                       "Noise sigma per axis, raw units: also report the Cramer-Rao bounds and each error over its bound")
+      ->check(CLI::PositiveNumber);
   evaluate->add_option("-o,--output", eval.output_path, "Write the JSON here instead of stdout");
 
   bool verbose = false;

@@ -8,6 +8,7 @@
 #include <iterator>
 
 #include "models/error_model.hpp"
+#include "solvers/refinement.hpp"
 
 namespace magbench {
 namespace {
@@ -97,17 +98,28 @@ json summary_to_json(const SolverSummary<Dim>& summary, const std::string& metho
     for (const auto& [key, value] : summary.diagnostics) diagnostics[key] = value;
     out["diagnostics"] = diagnostics;
   }
-  if constexpr (Dim == 3) {
-    // The paper's instrument parameters: C = W^{-1} with W upper triangular is S N (raw units per field unit).
-    const Matrix3 upper = compensation_from_metric<3>(cal.metric(), CanonicalForm::kUpperTriangular);
-    Matrix3 c = upper.triangularView<Eigen::Upper>().solve(Matrix3::Identity());
-    c.triangularView<Eigen::StrictlyLower>().setZero();
-    const InstrumentParameters p = decompose_instrument(c);
-    out["instrument"] = {
-        {"scale_factors", to_json_array(p.scale_factors)},
-        {"nonorthogonality_deg", {rad_to_deg(p.alpha_rad), rad_to_deg(p.beta_rad), rad_to_deg(p.gamma_rad)}},
-    };
+  if (summary.refinement) {
+    const RefinementReport& r = *summary.refinement;
+    out["refinement"] = {{"initialisation", r.initialisation}, {"termination", r.termination},
+                         {"iterations", r.iterations},         {"initial_cost", r.initial_cost},
+                         {"final_cost", r.final_cost},         {"loss", r.loss},
+                         {"loss_scale", r.loss_scale},         {"brief_report", r.brief_report}};
   }
+  if (summary.uncertainty) {
+    // Standard deviations of the instrument parameters below (and of the offset), one sigma.
+    const ParameterUncertainty<Dim>& u = *summary.uncertainty;
+    out["uncertainty"] = {{"offset", to_json_array(u.offset)},
+                          {"scale_factors", to_json_array(u.scale_factors)},
+                          {"nonorthogonality_deg", to_json_array(u.nonorthogonality_deg)},
+                          {"residual_sigma", u.residual_sigma}};
+  }
+  // The paper's instrument parameters: C = W^{-1} with W upper triangular is S N (raw units per field unit);
+  // in 2-D, C = diag(s1, s2) [[cos alpha, sin alpha], [0, 1]] (solvers/refinement.hpp).
+  const ParameterVector<Dim> theta = parameters_of<Dim>(cal);
+  Eigen::Matrix<double, Dim*(Dim - 1) / 2, 1> angles_deg = theta.template segment<Dim*(Dim - 1) / 2>(Dim);
+  for (int k = 0; k < angles_deg.size(); ++k) angles_deg(k) = rad_to_deg(angles_deg(k));
+  out["instrument"] = {{"scale_factors", to_json_array(theta.template head<Dim>())},
+                       {"nonorthogonality_deg", to_json_array(angles_deg)}};
   return out;
 }
 

@@ -18,14 +18,19 @@ for scenario in simulate/scenarios/*.json; do
   mkdir -p "$out/$name"
   "$magbench" simulate "$scenario" -o "$raw_dir/$name.csv" --truth "$out/$name/truth.json"
   planar=()
+  noise=()
   if "$python" -c 'import json,sys; sys.exit(json.load(open(sys.argv[1]))["scenario"]["sampling"]["pattern"] != "planar")' \
       "$out/$name/truth.json"; then
     planar=(--planar)
+  else
+    # 3-D scenarios with noise: each error is also reported over its Cramer-Rao bound.
+    sigma=$("$python" -c 'import json,sys; print(json.load(open(sys.argv[1]))["scenario"]["noise"]["sigma"])' "$out/$name/truth.json")
+    if [ "$sigma" != "0.0" ]; then noise=(--noise "$sigma"); fi
   fi
   for method in "${methods[@]}"; do
     if "$magbench" calibrate --method "$method" "${planar[@]}" "$raw_dir/$name.csv" -o "$out/$name/$method.json" \
         2> "$raw_dir/$name.$method.err"; then
-      "$magbench" evaluate "$out/$name/$method.json" "$out/$name/truth.json" -o "$out/$name/$method.eval.json"
+      "$magbench" evaluate "$out/$name/$method.json" "$out/$name/truth.json" "${noise[@]}" -o "$out/$name/$method.eval.json"
     else
       # A refusal or failure is a result too: keep its message, drop stale outputs.
       rm -f "$out/$name/$method.json" "$out/$name/$method.eval.json"

@@ -7,6 +7,8 @@
 #include "solvers/ellipsoid.hpp"
 #include "solvers/iterative.hpp"
 #include "solvers/merayo.hpp"
+#include "solvers/ml.hpp"
+#include "solvers/nonlinear.hpp"
 #include "solvers/sphere.hpp"
 #include "solvers/twostep.hpp"
 
@@ -21,6 +23,8 @@ const std::vector<std::unique_ptr<const Solver>>& registered_solvers() {
     list.push_back(std::make_unique<EllipsoidSolver>());
     list.push_back(std::make_unique<AlsSolver>());
     list.push_back(std::make_unique<TwoStepSolver>());
+    list.push_back(std::make_unique<NonlinearLeastSquaresSolver>());
+    list.push_back(std::make_unique<MaximumLikelihoodSolver>());
     return list;
   }();
   return solvers;

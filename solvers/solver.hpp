@@ -53,6 +53,29 @@ struct IterationRecord {
   double offset_increment = 0.0;  // |offset increment| over the field
 };
 
+// What a nonlinear refinement on Ceres reports besides the calibration.
+struct RefinementReport {
+  std::string initialisation;  // the solver that gave the start, or "identity"
+  std::string termination;     // Ceres' termination type, e.g. CONVERGENCE
+  int iterations = 0;
+  double initial_cost = 0.0;   // Ceres' cost, 1/2 sum of squared residuals (field units)
+  double final_cost = 0.0;
+  std::string loss = "none";
+  double loss_scale = 0.0;     // field units; 0 without a robust loss
+  std::string brief_report;    // ceres::Solver::Summary::BriefReport()
+};
+
+// Standard deviations of the instrument parameters (refinement.hpp: C = S N, offset), from the covariance
+// of the fit scaled by the residual variance.
+template <int Dim>
+struct ParameterUncertainty {
+  Vector<Dim> offset = Vector<Dim>::Zero();         // raw units
+  Vector<Dim> scale_factors = Vector<Dim>::Zero();  // raw units per field unit, as the instrument's s_i
+  Eigen::Matrix<double, Dim*(Dim - 1) / 2, 1> nonorthogonality_deg =
+      Eigen::Matrix<double, Dim*(Dim - 1) / 2, 1>::Zero();  // alpha, beta, gamma (3-D) or alpha (2-D)
+  double residual_sigma = 0.0;                      // the residuals' standard deviation, field units
+};
+
 template <int Dim>
 struct SolverSummary {
   SolverStatus status = SolverStatus::kInvalidInput;
@@ -65,6 +88,8 @@ struct SolverSummary {
   double wall_time_s = 0.0;
   std::vector<IterationRecord> history;              // iterative solvers: one record per iteration
   std::vector<std::pair<std::string, double>> diagnostics;  // solver-specific figures (e.g. an estimated noise)
+  std::optional<RefinementReport> refinement;                // solvers on Ceres
+  std::optional<ParameterUncertainty<Dim>> uncertainty;       // solvers on Ceres, unless turned off
 
   bool converged() const { return status == SolverStatus::kConverged; }
   std::string BriefReport() const;
@@ -100,6 +125,9 @@ class Solver {
   // Whether rotating the input samples rotates the result covariantly (offset -> R o, W^T W -> R W^T W R^T)
   // with these options, exactly and not only in the limit.
   virtual bool rotation_invariant(const OptionValues&, FitKind) const { return false; }
+  // Whether its cost at large N is one pass over the samples (the moment kernel), rather than several
+  // passes per iteration; the benchmarks time only these at N = 10^6.
+  virtual bool reads_samples_once() const { return true; }
 
   // Checks the input and options, solves, scales W to the reference field (or unit determinant) and fills
   // the residual and the wall time. Never returns non-finite numbers with a usable status.

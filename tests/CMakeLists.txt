@@ -8,6 +8,7 @@ add_executable(magbench_tests
   test_simulator.cpp
   test_solvers.cpp
   test_linear_solvers.cpp
+  test_refinement.cpp
   test_csv.cpp
   test_cli.cpp
 )

@@ -181,6 +181,44 @@ TEST(Cli, BadFlagsAndFilesExitTwo) {
   }
 }
 
+// The refinements on Ceres report uncertainties and Ceres' summary; evaluate puts each error next to its
+// Cramer-Rao bound when given the noise.
+TEST(Cli, RefinementReportsUncertaintyAndEvaluateTheBoundRatios) {
+  ScratchDir dir;
+  const std::string raw = quoted(dir / "raw.csv"), truth = quoted(dir / "truth.json");
+  ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios + "default.json -o " + raw + " --truth " + truth).exit_code, 0);
+  for (const char* method : {"ceres", "ml"}) {
+    const RunResult cal = run_magbench(dir, std::string("calibrate --method ") + method + " --field 50 --opt loss=huber " + raw +
+                                                " -o " + quoted(dir / "cal.json"));
+    ASSERT_EQ(cal.exit_code, 0) << cal.err;
+    const json out = json::parse(read_text(dir / "cal.json"));
+    for (const char* key : {"offset", "scale_factors", "nonorthogonality_deg"}) {
+      ASSERT_EQ(out["uncertainty"][key].size(), 3u) << method << " " << key;
+      for (const auto& sd : out["uncertainty"][key]) EXPECT_GT(sd.get<double>(), 0.0) << method << " " << key;
+    }
+    EXPECT_EQ(out["refinement"]["termination"], "CONVERGENCE");
+    EXPECT_EQ(out["refinement"]["loss"], "huber");
+    EXPECT_GT(out["refinement"]["loss_scale"].get<double>(), 0.0);
+    const RunResult eval = run_magbench(dir, "evaluate " + quoted(dir / "cal.json") + " " + truth + " --noise 0.05");
+    ASSERT_EQ(eval.exit_code, 0) << eval.err;
+    const json e = json::parse(eval.out);
+    // One recording's error over the RMS bound: of order one for an efficient solver.
+    for (const char* key : {"offset", "shape", "magnitude"}) {
+      EXPECT_GT(e["over_bound"][key].get<double>(), 0.05) << method << " " << key;
+      EXPECT_LT(e["over_bound"][key].get<double>(), 4.0) << method << " " << key;
+    }
+    EXPECT_DOUBLE_EQ(e["over_bound"]["offset"].get<double>(), e["offset_error"].get<double>() / e["cramer_rao"]["offset_rms"].get<double>());
+  }
+  const RunResult bad_init = run_magbench(dir, "calibrate --method ceres --opt init=nothing " + raw);
+  EXPECT_EQ(bad_init.exit_code, 2);
+  EXPECT_NE(bad_init.err.find("init"), std::string::npos) << bad_init.err;
+  write_text(dir / "bare.json",
+             R"({"offset": [0, 0, 0], "field_vector": [20, 0, 40], "distortion_matrix": [[1, 0, 0], [0, 1, 0], [0, 0, 1]]})");
+  const RunResult no_scenario = run_magbench(dir, "evaluate " + quoted(dir / "cal.json") + " " + quoted(dir / "bare.json") + " --noise 0.05");
+  EXPECT_EQ(no_scenario.exit_code, 2);
+  EXPECT_NE(no_scenario.err.find("scenario"), std::string::npos) << no_scenario.err;
+}
+
 TEST(Cli, MethodsListsTheRegistry) {
   ScratchDir dir;
   const RunResult r = run_magbench(dir, "methods --verbose");

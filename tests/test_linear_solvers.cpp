@@ -13,57 +13,10 @@
 #include "simulate/random.hpp"
 #include "simulate/simulator.hpp"
 #include "solvers/registry.hpp"
+#include "tests/solver_support.hpp"
 
 namespace magbench {
 namespace {
-
-using nlohmann::json;
-
-bool contains(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
-
-// A truth of the given fit kind: eye (hard iron only), diag (per-axis gains), full (every error term).
-json sensor_of_kind(FitKind kind, double gain) {
-  switch (kind) {
-    case FitKind::kOffsetOnly:
-      return {{"scale_factors", {gain, gain, gain}}, {"hard_iron", {0.3, -0.2, 0.5}}};
-    case FitKind::kDiagonal:
-      return {{"scale_factors", {1.3 * gain, 0.8 * gain, 1.1 * gain}}, {"hard_iron", {0.3, -0.2, 0.5}}};
-    case FitKind::kFull:
-      break;
-  }
-  return {{"scale_factors", {1.08 * gain, 0.95 * gain, 1.03 * gain}},
-          {"nonorthogonality_deg", {1.5, -1.0, 2.0}},
-          {"zero_bias", {0.01 * gain, -0.02 * gain, 0.015 * gain}},
-          {"hard_iron", {0.3, -0.2, 0.5}},
-          {"soft_iron", {{0.05, 0.02, -0.03}, {0.02, -0.04, 0.01}, {-0.03, 0.01, 0.03}}}};
-}
-
-Recording record(const json& doc) { return simulate(scenario_from_json(doc, "test")); }
-
-// Scale the hard iron (given in units of |B|) to the field.
-json scenario_doc(FitKind kind, double field, const json& sampling, double gain = 1.0) {
-  json sensor = sensor_of_kind(kind, gain);
-  for (const char* key : {"hard_iron", "zero_bias"}) {
-    if (!sensor.contains(key)) continue;
-    for (auto& h : sensor[key]) h = h.get<double>() * field;
-  }
-  return {{"field", {{"magnitude", field}}}, {"sensor", sensor}, {"sampling", sampling}};
-}
-
-SolverOptions with_field(double field, FitKind kind, std::vector<std::string> opts = {}) {
-  SolverOptions o;
-  o.field_norm = field;
-  o.fit_kind = kind;
-  o.method_options = std::move(opts);
-  return o;
-}
-
-double relative_offset_error(const Calibration<3>& est, const Truth& truth) {
-  const double raw_radius = truth.field_norm() * std::cbrt(std::abs(truth.distortion_matrix.determinant()));
-  return (est.offset - truth.offset).norm() / raw_radius;
-}
-
-double relative_metric_error(const Matrix3& est, const Matrix3& truth) { return (est - truth).norm() / truth.norm(); }
 
 struct Geometry {
   std::string name;

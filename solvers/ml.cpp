@@ -1,0 +1,238 @@
+#include "solvers/ml.hpp"
+
+#include <ceres/ceres.h>
+
+#include <Eigen/SVD>
+#include <algorithm>
+#include <cmath>
+#include <deque>
+#include <type_traits>
+
+#include "solvers/normal_equations.hpp"
+
+namespace magbench {
+namespace {
+
+// C and its Jacobian, computed once per evaluation for all N residual blocks.
+template <int Dim>
+class SharedInstrument final : public ceres::EvaluationCallback {
+ public:
+  explicit SharedInstrument(const double* theta) : theta_(theta), block_(theta) {}
+  // Always recomputed: Ceres' covariance evaluates at the final point after the solver's last trial step.
+  void PrepareForEvaluation(bool, bool) override { block_ = InstrumentBlock<Dim>(theta_); }
+  const InstrumentBlock<Dim>& block() const { return block_; }
+
+ private:
+  const double* theta_;
+  InstrumentBlock<Dim> block_;
+};
+
+// e = kappa (y' - o' - F C' u): the sample's offset from its point on the ellipsoid, in field units
+// (kappa, the start's mean gain, is a constant).
+template <int Dim>
+class OrthogonalDistance final : public ceres::SizedCostFunction<Dim, kInstrumentParameters<Dim>, Dim> {
+ public:
+  static constexpr int P = kInstrumentParameters<Dim>;
+  OrthogonalDistance(const Vector<Dim>& sample, double field, double kappa, const SharedInstrument<Dim>& shared)
+      : sample_(sample), field_(field), kappa_(kappa), shared_(shared) {}
+
+  bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
+    const InstrumentBlock<Dim>& block = shared_.block();
+    const Eigen::Map<const Vector<Dim>> offset(parameters[0] + kShapeParameters<Dim>);
+    const Eigen::Map<const Vector<Dim>> u(parameters[1]);
+    Eigen::Map<Vector<Dim>> e(residuals);
+    e = kappa_ * (sample_ - offset - field_ * block.distortion * u);
+    if (jacobians == nullptr) return true;
+    if (jacobians[0] != nullptr) {
+      Eigen::Map<Eigen::Matrix<double, Dim, P, Eigen::RowMajor>> j(jacobians[0]);
+      j.setZero();
+      // de_a / dC_ab = -kappa F u_b for the upper entries (a, b).
+      for (int k = 0; k < kShapeParameters<Dim>; ++k) {
+        const int a = upper_row<Dim>(k), b = upper_col<Dim>(k);
+        j.row(a).template head<kShapeParameters<Dim>>() -= (kappa_ * field_ * u(b)) * block.jacobian.row(k);
+      }
+      j.template rightCols<Dim>() = -kappa_ * Matrix<Dim>::Identity();
+    }
+    if (jacobians[1] != nullptr) {
+      Eigen::Map<Eigen::Matrix<double, Dim, Dim, Eigen::RowMajor>> de_du(jacobians[1]);
+      de_du = -kappa_ * field_ * block.distortion;
+    }
+    return true;
+  }
+
+ private:
+  Vector<Dim> sample_;
+  double field_, kappa_;
+  const SharedInstrument<Dim>& shared_;
+};
+
+// Variable projection: each direction at its optimum given theta, i.e. the sample's closest point on the
+// ellipsoid o + A S^{Dim-1}, A = F C. With A = U diag(sigma) V^T and d' = U^T (y - o), that point is
+// A u, u' = V^T u, u'_k = sigma_k d'_k / (sigma_k^2 - mu), where mu < sigma_min^2 solves
+//   f(mu) = sum_k (sigma_k d'_k / (sigma_k^2 - mu))^2 - 1 = 0,
+// f convex and increasing there, so Newton's method from the bracket's upper end closes in from above.
+// The residual is the signed distance r = n^T e (e = y - o - A u, n the outward normal); by the envelope
+// theorem its gradient is n^T de/dtheta at fixed u, and n^T is exactly the projection that eliminates
+// the direction's tangent update from the Gauss-Newton system (the Schur complement of its 2 x 2 block).
+template <int Dim>
+struct DistanceModel {
+  static constexpr int P = kInstrumentParameters<Dim>;
+  using Gradient = Eigen::Matrix<double, P, 1>;
+  struct Prepared {
+    InstrumentBlock<Dim> block;
+    Vector<Dim> offset;
+    Matrix<Dim> u, v;
+    Vector<Dim> sigma;
+  };
+
+  double field = 1.0, kappa = 1.0;
+
+  Prepared prepare(const double* theta) const {
+    Prepared p{InstrumentBlock<Dim>(theta), Eigen::Map<const Vector<Dim>>(theta + kShapeParameters<Dim>), {}, {}, {}};
+    const Eigen::JacobiSVD<Matrix<Dim>> svd(field * p.block.distortion, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    p.u = svd.matrixU();
+    p.v = svd.matrixV();
+    p.sigma = svd.singularValues();
+    return p;
+  }
+
+  bool residuals(const Prepared& p, const SampleBatch<Dim>& y, ResidualBatch& r, GradientBatch<Dim>* gradients) const {
+    for (int i = 0; i < kNormalBatch; ++i) {
+      Gradient gradient;
+      if (!residual(p, y.col(i), r(i), gradients != nullptr ? &gradient : nullptr)) return false;
+      if (gradients != nullptr) gradients->col(i) = gradient;
+    }
+    return true;
+  }
+
+  bool residual(const Prepared& p, const Vector<Dim>& y, double& r, Gradient* gradient) const {
+    const Vector<Dim> d = p.u.transpose() * (y - p.offset);
+    const Vector<Dim> s2 = p.sigma.cwiseAbs2();
+    const Vector<Dim> sd = p.sigma.cwiseProduct(d).cwiseAbs();
+    // Bracket: every term <= 1 at the root gives mu <= s2_k - sd_k; some term >= 1/Dim gives the lower end.
+    double mu = (s2 - sd).minCoeff();
+    const double lower = (s2 - std::sqrt(double(Dim)) * sd).minCoeff();
+    Vector<Dim> m;  // d'_k / (sigma_k^2 - mu): the unnormalised normal in U's frame
+    bool degenerate = false;
+    for (int iteration = 0; iteration < 100; ++iteration) {
+      double f = -1.0, slope = 0.0;
+      for (int k = 0; k < Dim; ++k) {
+        const double gap = s2(k) - mu;
+        if (sd(k) == 0.0) continue;
+        const double term = sd(k) / gap;
+        f += term * term;
+        slope += 2.0 * term * term / gap;
+      }
+      if (f < 0.0 && iteration == 0) {
+        degenerate = true;  // inside, on the shortest axis' plane: the closest point is off that plane
+        break;
+      }
+      const double step = f / slope;
+      mu = std::max(mu - step, lower);
+      if (!(std::abs(step) > 1e-15 * std::max(std::abs(mu), s2(Dim - 1)))) break;
+    }
+    Vector<Dim> e;  // y - o - A u in U's frame
+    if (!degenerate) {
+      m = d.cwiseQuotient(s2 - Vector<Dim>::Constant(mu));
+      e = -mu * m;
+      r = -mu * m.norm();
+    } else {
+      Vector<Dim> up = p.sigma.cwiseProduct(d).cwiseQuotient(s2 - Vector<Dim>::Constant(s2(Dim - 1)));
+      up(Dim - 1) = std::sqrt(std::max(0.0, 1.0 - up.template head<Dim - 1>().squaredNorm()));
+      e = d - p.sigma.cwiseProduct(up);
+      m = -e;
+      r = -e.norm();
+    }
+    const double length = m.norm();
+    if (!(length > 0.0) || !std::isfinite(r)) return false;
+    r *= kappa;
+    if (gradient == nullptr) return true;
+    const Vector<Dim> normal = p.u * (m / length);
+    const Vector<Dim> direction = p.v * p.sigma.cwiseInverse().cwiseProduct(d - e);  // u = A^{-1} (y - o - e)
+    for (int k = 0; k < kShapeParameters<Dim>; ++k) {
+      (*gradient)(k) = -kappa * field * normal(upper_row<Dim>(k)) * direction(upper_col<Dim>(k));
+    }
+    gradient->template tail<Dim>() = -kappa * normal;
+    return true;
+  }
+};
+
+template <int Dim>
+SolverSummary<Dim> fit_projection(const SolverInput<Dim>& input) {
+  return refine_samples<Dim>(input, DistanceModel<Dim>{});
+}
+
+// The literal formulation: 2N + 9 unknowns, directions on Ceres' SphereManifold, DENSE_SCHUR.
+template <int Dim>
+SolverSummary<Dim> fit_schur(const SolverInput<Dim>& input) {
+  RefinementFrame<Dim> frame;
+  SolverSummary<Dim> start = initial_calibration<Dim>(input, frame);
+  if (!start.converged()) return start;
+  ParameterVector<Dim> theta = initial_parameters<Dim>(start.calibration, input.kind);
+  const InstrumentBlock<Dim> initial(theta.data());
+  const double kappa = start_gain<Dim>(start.calibration);
+  const Vector<Dim> offset = theta.template tail<Dim>();
+  const Eigen::Index n = input.samples.cols();
+
+  // Each direction starts as the sample's central projection onto the start's ellipsoid.
+  std::vector<double> directions(static_cast<std::size_t>(Dim * n));
+  std::vector<double> start_distances(static_cast<std::size_t>(n));
+  Samples<Dim> normalised = (input.samples.colwise() - frame.centre) / frame.scale;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const Vector<Dim> x = initial.compensation * (Vector<Dim>(normalised.col(i)) - offset);
+    const double radius = x.norm();
+    if (!(radius > 0.0)) {
+      start.status = SolverStatus::kNumericalFailure;
+      start.message = "the start puts a sample at the ellipsoid's centre";
+      return start;
+    }
+    Eigen::Map<Vector<Dim>>(directions.data() + Dim * i) = x / radius;
+    start_distances[static_cast<std::size_t>(i)] = kappa * std::abs(radius - frame.field_norm) / radius *
+                                                   (initial.distortion * x).norm();
+  }
+
+  CeresRun run = describe_run<Dim>(input, theta.data());
+  const std::unique_ptr<ceres::LossFunction> loss = make_loss(input.values, start_distances, run.loss_scale);
+  SharedInstrument<Dim> shared(theta.data());
+  // Ceres 2.1's fixed-size SphereManifold<2> does not compile (a 2 x 1 row-major Jacobian): the circle is dynamic.
+  std::conditional_t<Dim == 3, ceres::SphereManifold<3>, ceres::SphereManifold<ceres::DYNAMIC>> sphere(Dim);
+  std::deque<OrthogonalDistance<Dim>> costs;
+  ceres::Problem::Options problem_options;
+  problem_options.cost_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  problem_options.evaluation_callback = &shared;
+  problem_options.disable_all_safety_checks = true;
+  ceres::Problem problem(problem_options);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    costs.emplace_back(Vector<Dim>(normalised.col(i)), frame.field_norm, kappa, shared);
+    double* u = directions.data() + Dim * i;
+    problem.AddResidualBlock(&costs.back(), loss.get(), theta.data(), u);
+    problem.SetManifold(u, &sphere);
+  }
+
+  run.problem = &problem;
+  run.schur = true;
+  return run_ceres<Dim>(run, input, frame);
+}
+
+}  // namespace
+
+std::vector<OptionSpec> MaximumLikelihoodSolver::option_specs() const {
+  std::vector<OptionSpec> specs = refinement_option_specs(name(), "als");
+  specs.push_back({"elimination", OptionSpec::Kind::kChoice, "projection",
+                   "how the directions go: projection (each at its closest point, Schur-projected normal equations "
+                   "in one pass) or schur (2N + 9 unknowns on SphereManifold, Ceres' DENSE_SCHUR); the same optimum",
+                   {"projection", "schur"}, 0, 0, ""});
+  return specs;
+}
+
+SolverSummary<3> MaximumLikelihoodSolver::solve_spatial(const SolverInput<3>& input) const {
+  return input.values.text("elimination") == "schur" ? fit_schur<3>(input) : fit_projection<3>(input);
+}
+
+SolverSummary<2> MaximumLikelihoodSolver::solve_planar(const SolverInput<2>& input) const {
+  return input.values.text("elimination") == "schur" ? fit_schur<2>(input) : fit_projection<2>(input);
+}
+
+}  // namespace magbench

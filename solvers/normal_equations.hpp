@@ -1,0 +1,188 @@
+// N scalar per-sample residuals presented to Ceres by their normal equations, accumulated in one pass.
+//
+// With H = sum j_i j_i^T, g = sum j_i r_i and c = sum r_i^2 over the samples (j_i = dr_i/dtheta), the P + 1
+// residuals  [L^{-1} g ; sqrt(c - |L^{-1} g|^2)]  with Jacobian [L^T ; 0], H = L L^T, have the same cost,
+// gradient and Gauss-Newton matrix as the N residuals, so Ceres' Levenberg-Marquardt, its convergence tests
+// and ceres::Covariance take exactly the steps and numbers they would on the full problem, while the N x P
+// Jacobian is never stored. A robust loss is applied per sample, as sqrt(loss(r_i^2)) (the cost is then
+// exactly 1/2 sum loss(r_i^2)). Only the solvers' .cpp files include this header.
+#pragma once
+
+#include <ceres/ceres.h>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <memory>
+#include <vector>
+
+#include "solvers/refinement.hpp"
+
+namespace magbench {
+
+// Samples are handed to a model kNormalBatch at a time, one column each, in normalised coordinates, so that
+// its arithmetic can run across samples (structure of arrays) and H is updated by a matrix product.
+inline constexpr int kNormalBatch = 64;
+template <int Dim>
+using SampleBatch = Eigen::Matrix<double, Dim, kNormalBatch>;
+using ResidualBatch = Eigen::Array<double, 1, kNormalBatch>;
+template <int Dim>
+using GradientBatch = Eigen::Matrix<double, kInstrumentParameters<Dim>, kNormalBatch>;
+
+// Model: a class with
+//   using Prepared = ...;  Prepared prepare(const double* theta) const;  (holding the InstrumentBlock `block`)
+//   bool residuals(const Prepared&, const SampleBatch<Dim>&, ResidualBatch& r, GradientBatch<Dim>* gradients) const;
+// (false where a residual is undefined; every column is a valid sample, the batch's tail padded with copies)
+// where each gradient is over (the upper entries of C, the offset): the chain to theta through
+// dC/d(scales, angles) is applied once to H and g, not once per sample.
+template <int Dim, class Model>
+class NormalEquationsCost final : public ceres::CostFunction {
+ public:
+  static constexpr int P = kInstrumentParameters<Dim>;
+  using Gradient = Eigen::Matrix<double, P, 1>;
+
+  NormalEquationsCost(const Model& model, const Samples<Dim>& samples, const RefinementFrame<Dim>& frame)
+      : model_(model), samples_(samples), shift_(frame.centre / frame.scale), inv_scale_(1.0 / frame.scale) {
+    set_num_residuals(P + 1);
+    mutable_parameter_block_sizes()->push_back(P);
+  }
+  void set_loss(std::unique_ptr<ceres::LossFunction> loss) {
+    loss_ = std::move(loss);
+    cached_ = false;
+  }
+
+  // Every sample's residual (no loss), e.g. for a robust scale. Returns false where one is undefined.
+  bool sample_residuals(const double* theta, std::vector<double>& residuals) const {
+    const auto prepared = model_.prepare(theta);
+    residuals.resize(static_cast<std::size_t>(samples_.cols()));
+    SampleBatch<Dim> batch;
+    ResidualBatch r;
+    for (Eigen::Index first = 0; first < samples_.cols(); first += kNormalBatch) {
+      const int count = fill(batch, first);
+      if (!model_.residuals(prepared, batch, r, nullptr)) return false;
+      std::copy(r.data(), r.data() + count, residuals.begin() + first);
+    }
+    return true;
+  }
+
+  bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
+    // Ceres asks for the cost of a trial point, then (once accepted) for its Jacobian, and ceres::Covariance
+    // again at the final point: each pass over the samples computes everything, and the last point's normal
+    // equations are kept, so that each point costs one pass. (Single-threaded use only, as in the solvers.)
+    const ParameterVector<Dim> theta = Eigen::Map<const ParameterVector<Dim>>(parameters[0]);
+    if (!cached_ || theta != cached_theta_) {
+      cached_ = false;
+      if (!accumulate(parameters[0])) return false;
+      cached_theta_ = theta;
+      cached_ = true;
+    }
+    Eigen::Map<Eigen::Matrix<double, P + 1, 1>> out(residuals);
+    out = cached_residuals_;
+    if (jacobians != nullptr && jacobians[0] != nullptr) {
+      Eigen::Map<Eigen::Matrix<double, P + 1, P, Eigen::RowMajor>>(jacobians[0], P + 1, P) = cached_jacobian_;
+    }
+    return true;
+  }
+
+ private:
+  // One pass: H, g and c over the samples, then the P + 1 residuals and their Jacobian.
+  bool accumulate(const double* theta) const {
+    const auto prepared = model_.prepare(theta);
+    SampleBatch<Dim> batch;
+    ResidualBatch r;
+    GradientBatch<Dim> gradients;
+    Eigen::Matrix<double, P, P> hessian = Eigen::Matrix<double, P, P>::Zero();
+    Gradient gradient_sum = Gradient::Zero();
+    double sum_sq = 0.0;
+    for (Eigen::Index first = 0; first < samples_.cols(); first += kNormalBatch) {
+      const int count = fill(batch, first);
+      if (!model_.residuals(prepared, batch, r, &gradients)) return false;
+      if (loss_) {
+        for (int i = 0; i < count; ++i) {
+          double rho[3];
+          loss_->Evaluate(r(i) * r(i), rho);
+          const double robust = std::copysign(std::sqrt(rho[0]), r(i));
+          gradients.col(i) *= robust != 0.0 ? rho[1] * r(i) / robust : std::sqrt(rho[1]);
+          r(i) = robust;
+        }
+      }
+      sum_sq += r.head(count).matrix().squaredNorm();
+      hessian.template selfadjointView<Eigen::Lower>().rankUpdate(gradients.leftCols(count));
+      gradient_sum.noalias() += gradients.leftCols(count) * r.head(count).matrix().transpose();
+    }
+    hessian = hessian.template selfadjointView<Eigen::Lower>();
+    if (!std::isfinite(sum_sq) || !hessian.allFinite()) return false;
+    Eigen::Matrix<double, P, P> chain = Eigen::Matrix<double, P, P>::Identity();
+    chain.template topLeftCorner<kShapeParameters<Dim>, kShapeParameters<Dim>>() = prepared.block.jacobian;
+    hessian = (chain.transpose() * hessian * chain).eval();
+    gradient_sum = (chain.transpose() * gradient_sum).eval();
+    cached_residuals_.setZero();
+    cached_jacobian_.setZero();
+    const Eigen::LLT<Eigen::Matrix<double, P, P>> llt(hessian);
+    if (llt.info() == Eigen::Success) {
+      cached_jacobian_.template topRows<P>() = llt.matrixU();
+      cached_residuals_.template head<P>() = llt.matrixL().solve(gradient_sum);
+    } else {
+      // Semi-definite H (data that do not fix every parameter): the same identities with H = V D V^T.
+      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, P, P>> eig(hessian);
+      const Gradient d = eig.eigenvalues().cwiseMax(0.0);
+      const Gradient projected = eig.eigenvectors().transpose() * gradient_sum;
+      for (int k = 0; k < P; ++k) {
+        const bool kept = d(k) > 1e-14 * d.maxCoeff();
+        cached_jacobian_.row(k) = std::sqrt(kept ? d(k) : 0.0) * eig.eigenvectors().col(k).transpose();
+        cached_residuals_(k) = kept ? projected(k) / std::sqrt(d(k)) : 0.0;
+      }
+    }
+    cached_residuals_(P) = std::sqrt(std::max(sum_sq - cached_residuals_.template head<P>().squaredNorm(), 0.0));
+    return true;
+  }
+
+  // The normalised samples from `first` into the batch, the tail padded with copies; returns how many are real.
+  int fill(SampleBatch<Dim>& batch, Eigen::Index first) const {
+    const int count = static_cast<int>(std::min<Eigen::Index>(kNormalBatch, samples_.cols() - first));
+    batch.leftCols(count) = (samples_.middleCols(first, count) * inv_scale_).colwise() - shift_;
+    for (int i = count; i < kNormalBatch; ++i) batch.col(i) = batch.col(0);
+    return count;
+  }
+
+  const Model& model_;
+  const Samples<Dim>& samples_;
+  Vector<Dim> shift_;
+  double inv_scale_;
+  std::unique_ptr<ceres::LossFunction> loss_;
+  mutable bool cached_ = false;
+  mutable ParameterVector<Dim> cached_theta_;
+  mutable Eigen::Matrix<double, P + 1, 1> cached_residuals_;
+  mutable Eigen::Matrix<double, P + 1, P> cached_jacobian_;
+};
+
+// The whole refinement of a per-sample model (with members `field` and `kappa`, set here): the start,
+// the robust loss, Ceres, and the summary.
+template <int Dim, class Model>
+SolverSummary<Dim> refine_samples(const SolverInput<Dim>& input, Model model) {
+  RefinementFrame<Dim> frame;
+  SolverSummary<Dim> start = initial_calibration<Dim>(input, frame);
+  if (!start.converged()) return start;
+  ParameterVector<Dim> theta = initial_parameters<Dim>(start.calibration, input.kind);
+  model.field = frame.field_norm;
+  model.kappa = start_gain<Dim>(start.calibration);
+  NormalEquationsCost<Dim, Model> cost(model, input.samples, frame);
+  std::vector<double> residuals;  // the start's, for a robust loss's automatic scale only
+  if (input.values.text("loss") != "none" && !cost.sample_residuals(theta.data(), residuals)) {
+    start.status = SolverStatus::kNumericalFailure;
+    start.message = "the start puts a sample at the ellipsoid's centre";
+    return start;
+  }
+  CeresRun run = describe_run<Dim>(input, theta.data());
+  cost.set_loss(make_loss(input.values, residuals, run.loss_scale));
+  ceres::Problem::Options problem_options;
+  problem_options.cost_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem problem(problem_options);
+  problem.AddResidualBlock(&cost, nullptr, theta.data());
+  run.problem = &problem;
+  return run_ceres<Dim>(run, input, frame);
+}
+
+}  // namespace magbench

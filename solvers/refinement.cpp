@@ -1,0 +1,300 @@
+#include "solvers/refinement.hpp"
+
+#include <ceres/ceres.h>
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+#include "models/error_model.hpp"
+#include "solvers/registry.hpp"
+
+namespace magbench {
+
+template <int Dim>
+InstrumentBlock<Dim>::InstrumentBlock(const double* theta) {
+  distortion.setZero();
+  jacobian.setZero();
+  if constexpr (Dim == 3) {
+    // Eq. (2) of the paper, rows scaled by s_i; the Jacobian's rows follow the upper entries C11 C12 C13 C22 C23 C33
+    // and its columns s1 s2 s3 alpha beta gamma.
+    const double s1 = theta[0], s2 = theta[1], s3 = theta[2];
+    const double ca = std::cos(theta[3]), sa = std::sin(theta[3]);
+    const double cb = std::cos(theta[4]), sb = std::sin(theta[4]);
+    const double cg = std::cos(theta[5]), sg = std::sin(theta[5]);
+    distortion << s1 * ca * cg, s1 * sa * cg, s1 * sg,  //
+        0.0, s2 * cb, s2 * sb,                          //
+        0.0, 0.0, s3;
+    jacobian.row(0) << ca * cg, 0, 0, -s1 * sa * cg, 0, -s1 * ca * sg;
+    jacobian.row(1) << sa * cg, 0, 0, s1 * ca * cg, 0, -s1 * sa * sg;
+    jacobian.row(2) << sg, 0, 0, 0, 0, s1 * cg;
+    jacobian.row(3) << 0, cb, 0, 0, -s2 * sb, 0;
+    jacobian.row(4) << 0, sb, 0, 0, s2 * cb, 0;
+    jacobian.row(5) << 0, 0, 1, 0, 0, 0;
+  } else {
+    const double s1 = theta[0], s2 = theta[1];
+    const double ca = std::cos(theta[2]), sa = std::sin(theta[2]);
+    distortion << s1 * ca, s1 * sa, 0.0, s2;
+    jacobian.row(0) << ca, 0, -s1 * sa;
+    jacobian.row(1) << sa, 0, s1 * ca;
+    jacobian.row(2) << 0, 1, 0;
+  }
+  compensation = distortion.template triangularView<Eigen::Upper>().solve(Matrix<Dim>::Identity());
+}
+
+template <int Dim>
+ParameterVector<Dim> parameters_of(const Calibration<Dim>& calibration) {
+  const Matrix<Dim> w = compensation_from_metric<Dim>(calibration.metric(), CanonicalForm::kUpperTriangular);
+  Matrix<Dim> c = w.template triangularView<Eigen::Upper>().solve(Matrix<Dim>::Identity());
+  c.template triangularView<Eigen::StrictlyLower>().setZero();
+  ParameterVector<Dim> theta;
+  if constexpr (Dim == 3) {
+    const InstrumentParameters p = decompose_instrument(c);
+    theta << p.scale_factors, p.alpha_rad, p.beta_rad, p.gamma_rad, calibration.offset;
+  } else {
+    theta << c.row(0).norm(), c(1, 1), std::atan2(c(0, 1), c(0, 0)), calibration.offset;
+  }
+  return theta;
+}
+
+template <int Dim>
+Calibration<Dim> RefinementFrame<Dim>::to_normalised(const Calibration<Dim>& raw) const {
+  Calibration<Dim> n = raw;
+  n.compensation_matrix = raw.compensation_matrix * (scale * field_norm / raw.field_norm);
+  n.offset = (raw.offset - centre) / scale;
+  n.field_norm = field_norm;
+  return n;
+}
+
+template <int Dim>
+Calibration<Dim> RefinementFrame<Dim>::to_raw(const Calibration<Dim>& normalised) const {
+  Calibration<Dim> r = normalised;
+  r.compensation_matrix = normalised.compensation_matrix / scale;
+  r.offset = centre + scale * normalised.offset;
+  return r;
+}
+
+std::vector<OptionSpec> refinement_option_specs(const std::string& solver_name, const std::string& default_init) {
+  std::vector<std::string> starts;
+  for (const auto& solver : registered_solvers()) {
+    if (solver->name() != solver_name) starts.push_back(solver->name());
+  }
+  starts.emplace_back("identity");
+  return {
+      {"init", OptionSpec::Kind::kChoice, default_init,
+       "the start: a registered solver's calibration, or identity: W = g I (g putting the RMS magnitude at the field), o = 0", starts, 0, 0, ""},
+      {"loss", OptionSpec::Kind::kChoice, "none", "robust loss on each sample's residual, against outliers",
+       {"none", "huber", "cauchy", "soft_l1"}, 0, 0, ""},
+      {"loss_scale", OptionSpec::Kind::kReal, "auto",
+       "where the robust loss starts to discount, field units (auto: 1.345 x, 2.385 x for cauchy, the robust spread "
+       "of the start's residuals)",
+       {}, 1e-300, 1e300, "auto"},
+      {"uncertainty", OptionSpec::Kind::kChoice, "on", "parameter standard deviations from ceres::Covariance",
+       {"on", "off"}, 0, 0, ""},
+  };
+}
+
+template <int Dim>
+SolverSummary<Dim> initial_calibration(const SolverInput<Dim>& input, RefinementFrame<Dim>& frame) {
+  frame.centre = input.moments.centre;
+  frame.scale = input.moments.scale;
+  const std::string& init = input.values.text("init");
+  SolverSummary<Dim> start;
+  if (init == "identity") {
+    // W = g I and o = 0, the gain g putting the samples' RMS magnitude at the field.
+    const double rms = std::sqrt(input.samples.colwise().squaredNorm().mean());
+    start.calibration.field_norm = input.options.field_norm.value_or(rms);
+    start.calibration.compensation_matrix = Matrix<Dim>::Identity() * (start.calibration.field_norm / rms);
+    start.status = SolverStatus::kConverged;
+  } else {
+    const Solver& solver = find_solver(init);
+    SolverOptions options = input.options;
+    options.method_options.clear();
+    const std::vector<FitKind> kinds = solver.fit_kinds();
+    if (std::find(kinds.begin(), kinds.end(), input.kind) == kinds.end()) options.fit_kind.reset();
+    start = solver.solve(input.samples, options);
+    if (!start.converged()) {
+      start.status = SolverStatus::kNumericalFailure;
+      start.message = fmt::format("the start from '{}' failed ({}); choose another with --opt init=...", init, start.message);
+      return start;
+    }
+  }
+  frame.field_norm = start.calibration.field_norm;
+  start.calibration = frame.to_normalised(start.calibration);
+  return start;
+}
+
+std::unique_ptr<ceres::LossFunction> make_loss(const OptionValues& values, const std::vector<double>& start_residuals,
+                                               double& loss_scale) {
+  const std::string& loss = values.text("loss");
+  loss_scale = 0.0;
+  if (loss == "none") return nullptr;
+  if (values.text("loss_scale") == "auto") {
+    std::vector<double> magnitudes(start_residuals.size());
+    std::transform(start_residuals.begin(), start_residuals.end(), magnitudes.begin(), [](double r) { return std::abs(r); });
+    const auto middle = magnitudes.begin() + static_cast<std::ptrdiff_t>(magnitudes.size() / 2);
+    std::nth_element(magnitudes.begin(), middle, magnitudes.end());
+    const double spread = 1.4826 * *middle;  // the standard deviation, for Gaussian residuals
+    loss_scale = (loss == "cauchy" ? 2.385 : 1.345) * spread;
+    if (!(loss_scale > 0.0)) loss_scale = 1e-12;  // noise-free start: any outlier is infinitely far out
+  } else {
+    loss_scale = values.real("loss_scale");
+  }
+  if (loss == "huber") return std::make_unique<ceres::HuberLoss>(loss_scale);
+  if (loss == "cauchy") return std::make_unique<ceres::CauchyLoss>(loss_scale);
+  return std::make_unique<ceres::SoftLOneLoss>(loss_scale);
+}
+
+namespace {
+
+template <int Dim>
+ParameterUncertainty<Dim> uncertainty_of(ceres::Problem& problem, double* theta, double residual_variance,
+                                         const RefinementFrame<Dim>& frame, bool sparse, std::string& problem_text) {
+  constexpr int P = kInstrumentParameters<Dim>;
+  ceres::Covariance::Options options;
+  options.algorithm_type = sparse ? ceres::SPARSE_QR : ceres::DENSE_SVD;
+  options.null_space_rank = sparse ? 0 : -1;  // dense: drop directions the data do not determine, do not fail
+  options.num_threads = 1;
+  ceres::Covariance covariance(options);
+  const std::vector<std::pair<const double*, const double*>> blocks = {{theta, theta}};
+  Eigen::Matrix<double, P, P, Eigen::RowMajor> c;
+  ParameterUncertainty<Dim> u;
+  if (!covariance.Compute(blocks, &problem) || !covariance.GetCovarianceBlock(theta, theta, c.data()) || !c.allFinite()) {
+    problem_text = "the covariance is not defined: the data do not determine every parameter";
+    return u;
+  }
+  const ParameterVector<Dim> sd = (c.diagonal() * residual_variance).cwiseMax(0.0).cwiseSqrt();
+  u.scale_factors = sd.template head<Dim>() * frame.scale;
+  for (int k = 0; k < Dim * (Dim - 1) / 2; ++k) u.nonorthogonality_deg(k) = rad_to_deg(sd(Dim + k));
+  u.offset = sd.template tail<Dim>() * frame.scale;
+  u.residual_sigma = std::sqrt(residual_variance);
+  return u;
+}
+
+}  // namespace
+
+template <int Dim>
+ParameterVector<Dim> initial_parameters(const Calibration<Dim>& start, FitKind kind) {
+  ParameterVector<Dim> theta = parameters_of<Dim>(start);
+  if (kind == FitKind::kDiagonal) theta.template segment<Dim*(Dim - 1) / 2>(Dim).setZero();
+  return theta;
+}
+
+template <int Dim>
+double start_gain(const Calibration<Dim>& normalised_start) {
+  return std::pow(std::abs(normalised_start.compensation_matrix.determinant()), 1.0 / Dim);
+}
+
+template <int Dim>
+CeresRun describe_run(const SolverInput<Dim>& input, double* theta) {
+  CeresRun run;
+  run.theta = theta;
+  const int fixed_angles = input.kind == FitKind::kDiagonal ? Dim * (Dim - 1) / 2 : 0;
+  run.residual_dof = static_cast<int>(input.samples.cols()) - kInstrumentParameters<Dim> + fixed_angles;
+  run.initialisation = input.values.text("init");
+  run.loss_name = input.values.text("loss");
+  return run;
+}
+
+template <int Dim>
+SolverSummary<Dim> run_ceres(CeresRun& run, const SolverInput<Dim>& input, const RefinementFrame<Dim>& frame) {
+  constexpr int P = kInstrumentParameters<Dim>;
+  if (input.kind == FitKind::kDiagonal) {
+    std::vector<int> angles;
+    for (int k = Dim; k < kShapeParameters<Dim>; ++k) angles.push_back(k);
+    run.theta_manifold = std::make_unique<ceres::SubsetManifold>(P, angles);
+    run.problem->SetManifold(run.theta, run.theta_manifold.get());
+  }
+  ceres::Solver::Options options;
+  options.linear_solver_type = run.schur ? ceres::DENSE_SCHUR : ceres::DENSE_NORMAL_CHOLESKY;
+  options.max_num_iterations = input.options.max_iterations;
+  options.function_tolerance = 1e-14;
+  options.gradient_tolerance = 1e-16;
+  options.parameter_tolerance = input.options.tolerance;
+  options.num_threads = 1;  // the same bytes whatever the machine
+  options.logging_type = ceres::SILENT;
+  if (run.schur) {
+    // Bundle-adjustment style: the per-sample directions first, then theta (the Schur complement is P x P).
+    auto* ordering = new ceres::ParameterBlockOrdering;
+    std::vector<double*> blocks;
+    run.problem->GetParameterBlocks(&blocks);
+    for (double* block : blocks) ordering->AddElementToGroup(block, block == run.theta ? 1 : 0);
+    options.linear_solver_ordering.reset(ordering);
+  }
+  ceres::Solver::Summary ceres_summary;
+  ceres::Solve(options, run.problem, &ceres_summary);
+
+  SolverSummary<Dim> summary;
+  summary.iterations = static_cast<int>(ceres_summary.iterations.size()) - 1;
+  RefinementReport report;
+  report.initialisation = run.initialisation;
+  report.termination = ceres::TerminationTypeToString(ceres_summary.termination_type);
+  report.iterations = summary.iterations;
+  report.initial_cost = ceres_summary.initial_cost;
+  report.final_cost = ceres_summary.final_cost;
+  report.loss = run.loss_name;
+  report.loss_scale = run.loss_scale;
+  report.brief_report = ceres_summary.BriefReport();
+  for (const auto& it : ceres_summary.iterations) {
+    if (it.iteration > 0) summary.history.push_back({it.step_norm, 0.0});
+  }
+  summary.refinement = report;
+  summary.diagnostics.emplace_back("residual_evaluations", ceres_summary.num_residual_evaluations);
+  summary.diagnostics.emplace_back("jacobian_evaluations", ceres_summary.num_jacobian_evaluations);
+  switch (ceres_summary.termination_type) {
+    case ceres::CONVERGENCE:
+      summary.status = SolverStatus::kConverged;
+      break;
+    case ceres::NO_CONVERGENCE:
+      summary.status = SolverStatus::kNoConvergence;
+      summary.message = fmt::format("no convergence in {} iterations", summary.iterations);
+      break;
+    default:
+      summary.status = SolverStatus::kNumericalFailure;
+      summary.message = fmt::format("Ceres failed: {}", ceres_summary.message);
+      return summary;
+  }
+  const InstrumentBlock<Dim> block(run.theta);
+  // A negative s_i flips an axis: W^T W is the same, so it is the same calibration (the output is canonical).
+  if (!(block.distortion.diagonal().cwiseAbs().minCoeff() > 0.0) || !block.compensation.allFinite()) {
+    summary.status = SolverStatus::kNumericalFailure;
+    summary.message = "a scale factor went to zero: the data do not determine the calibration";
+    return summary;
+  }
+  Calibration<Dim> normalised;
+  normalised.compensation_matrix = block.compensation;
+  normalised.offset = Eigen::Map<const Vector<Dim>>(run.theta + kShapeParameters<Dim>);
+  normalised.field_norm = frame.field_norm;
+  summary.calibration = frame.to_raw(normalised);
+  if (input.values.text("uncertainty") == "on" && run.residual_dof > 0) {
+    const double variance = 2.0 * ceres_summary.final_cost / run.residual_dof;
+    std::string why;
+    const ParameterUncertainty<Dim> u = uncertainty_of<Dim>(*run.problem, run.theta, variance, frame, run.schur, why);
+    if (why.empty()) {
+      summary.uncertainty = u;
+    } else {
+      summary.diagnostics.emplace_back("uncertainty_unavailable", 1.0);
+    }
+  }
+  return summary;
+}
+
+template struct InstrumentBlock<2>;
+template struct InstrumentBlock<3>;
+template ParameterVector<2> parameters_of<2>(const Calibration<2>&);
+template ParameterVector<3> parameters_of<3>(const Calibration<3>&);
+template struct RefinementFrame<2>;
+template struct RefinementFrame<3>;
+template SolverSummary<2> initial_calibration<2>(const SolverInput<2>&, RefinementFrame<2>&);
+template SolverSummary<3> initial_calibration<3>(const SolverInput<3>&, RefinementFrame<3>&);
+template double start_gain<2>(const Calibration<2>&);
+template double start_gain<3>(const Calibration<3>&);
+template CeresRun describe_run<2>(const SolverInput<2>&, double*);
+template CeresRun describe_run<3>(const SolverInput<3>&, double*);
+template ParameterVector<2> initial_parameters<2>(const Calibration<2>&, FitKind);
+template ParameterVector<3> initial_parameters<3>(const Calibration<3>&, FitKind);
+template SolverSummary<2> run_ceres<2>(CeresRun&, const SolverInput<2>&, const RefinementFrame<2>&);
+template SolverSummary<3> run_ceres<3>(CeresRun&, const SolverInput<3>&, const RefinementFrame<3>&);
+
+}  // namespace magbench

@@ -1,0 +1,119 @@
+// What the two nonlinear solvers on Ceres (ceres, ml) share: the paper's instrument parameter block,
+// the start from a linear solver, the robust loss, and the report and uncertainty read off Ceres.
+//
+// The parameter block (ALGORITHMS.md section 9) is minimal and identifiable: C = S N upper triangular
+// with a positive diagonal, W = C^{-1},
+//   3-D: theta = (s1, s2, s3, alpha, beta, gamma, o1, o2, o3),  N of eq. (2) of the paper;
+//   2-D: theta = (s1, s2, alpha, o1, o2),  C = diag(s1, s2) [[cos alpha, sin alpha], [0, 1]].
+// The solvers work in the normalised coordinates of the moment pass, y' = (y - centre) / scale, so that
+// raw counts far from the origin do not ruin the conditioning; there C' = C / scale, o' = (o - centre) / scale.
+#pragma once
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "solvers/solver.hpp"
+
+namespace ceres {
+class LossFunction;
+class Manifold;
+class Problem;
+}  // namespace ceres
+
+namespace magbench {
+
+template <int Dim>
+inline constexpr int kShapeParameters = Dim * (Dim + 1) / 2;  // scale factors and angles: 6 or 3
+template <int Dim>
+inline constexpr int kInstrumentParameters = kShapeParameters<Dim> + Dim;  // with the offset: 9 or 5
+template <int Dim>
+using ParameterVector = Eigen::Matrix<double, kInstrumentParameters<Dim>, 1>;
+template <int Dim>
+using ShapeJacobian = Eigen::Matrix<double, kShapeParameters<Dim>, kShapeParameters<Dim>>;
+
+// Row and column of the k-th upper-triangular entry of C, row by row: (0,0) (0,1) (0,2) (1,1) (1,2) (2,2).
+template <int Dim>
+constexpr int upper_row(int k) {
+  int row = 0;
+  for (int width = Dim; k >= width; --width, ++row) k -= width;
+  return row;
+}
+template <int Dim>
+constexpr int upper_col(int k) {
+  int row = 0;
+  for (int width = Dim; k >= width; --width, ++row) k -= width;
+  return row + k;
+}
+
+// C, W = C^{-1} and the Jacobian of C's upper entries over (scale factors, angles) at one theta.
+template <int Dim>
+struct InstrumentBlock {
+  Matrix<Dim> distortion = Matrix<Dim>::Identity();    // C
+  Matrix<Dim> compensation = Matrix<Dim>::Identity();  // W
+  ShapeJacobian<Dim> jacobian = ShapeJacobian<Dim>::Identity();
+
+  InstrumentBlock() = default;
+  explicit InstrumentBlock(const double* theta);
+};
+
+// theta of a calibration (any W; its upper-triangular canonical form is used). Throws std::invalid_argument
+// when W is singular.
+template <int Dim>
+ParameterVector<Dim> parameters_of(const Calibration<Dim>& calibration);
+
+// The solver's normalised coordinates and the field the residuals are measured in.
+template <int Dim>
+struct RefinementFrame {
+  Vector<Dim> centre = Vector<Dim>::Zero();
+  double scale = 1.0;
+  double field_norm = 1.0;  // F of the residuals: the reference field, or the start's fitted radius
+
+  Calibration<Dim> to_normalised(const Calibration<Dim>& raw) const;
+  Calibration<Dim> to_raw(const Calibration<Dim>& normalised) const;
+};
+
+// The options both refinements take.
+std::vector<OptionSpec> refinement_option_specs(const std::string& solver_name, const std::string& default_init);
+
+// The start: the calibration of the solver named by --opt init (or the identity with zero offset), in
+// normalised coordinates with W scaled to the frame's field. Fills `frame`. On failure returns a summary
+// with the reason; on success one with status kConverged.
+template <int Dim>
+SolverSummary<Dim> initial_calibration(const SolverInput<Dim>& input, RefinementFrame<Dim>& frame);
+
+// The robust loss named by --opt loss (nullptr for "none"), at --opt loss_scale or, for "auto", at the
+// conventional multiple (95 % efficiency) of a robust spread (1.4826 x median |r|) of the start's residuals.
+std::unique_ptr<ceres::LossFunction> make_loss(const OptionValues& values, const std::vector<double>& start_residuals,
+                                               double& loss_scale);
+
+// theta of the start, with the angles zeroed for a diagonal fit.
+template <int Dim>
+ParameterVector<Dim> initial_parameters(const Calibration<Dim>& start, FitKind kind);
+
+// |det W|^{1/Dim} of the start: the constant that puts residuals measured in raw units into field units.
+template <int Dim>
+double start_gain(const Calibration<Dim>& normalised_start);
+
+// A Ceres problem (which must not own manifolds) whose parameter block theta is normalised, and what the
+// summary says about it.
+struct CeresRun {
+  ceres::Problem* problem = nullptr;
+  double* theta = nullptr;
+  int residual_dof = 0;  // residuals minus free parameters
+  bool schur = false;    // eliminate the other parameter blocks first (the ml solver)
+  std::string initialisation;
+  std::string loss_name;
+  double loss_scale = 0.0;
+  std::unique_ptr<ceres::Manifold> theta_manifold;  // set by run_ceres for a diagonal fit
+};
+// The run's description for theta: its residual degrees of freedom (N minus the free parameters), start and loss.
+template <int Dim>
+CeresRun describe_run(const SolverInput<Dim>& input, double* theta);
+// Runs Ceres, fixing the angles for a diagonal fit, and turns its result into the summary: status,
+// calibration in raw units, the refinement report and, when asked, the uncertainty from ceres::Covariance
+// scaled by the residual variance.
+template <int Dim>
+SolverSummary<Dim> run_ceres(CeresRun& run, const SolverInput<Dim>& input, const RefinementFrame<Dim>& frame);
+
+}  // namespace magbench
