@@ -15,6 +15,7 @@ find_package(Ceres 2.1 REQUIRED)
 find_package(nlohmann_json 3.11 REQUIRED)
 find_package(fmt REQUIRED)
 find_package(CLI11 REQUIRED)
+find_package(Threads REQUIRED)
 
 # Warnings are errors in project code only (dependencies come in as SYSTEM includes).
 set(MAGBENCH_WARNINGS -Wall -Wextra -Wpedantic -Werror)
@@ -44,12 +45,13 @@ add_library(magbench
   io/atomic_file.cpp
   io/csv.cpp
   io/json_io.cpp
+  compare/experiment.cpp
 )
 add_library(MagBench::magbench ALIAS magbench)
 target_include_directories(magbench PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}>
   $<INSTALL_INTERFACE:include/magbench>)
-target_link_libraries(magbench PUBLIC Eigen3::Eigen Ceres::ceres nlohmann_json::nlohmann_json fmt::fmt)
+target_link_libraries(magbench PUBLIC Eigen3::Eigen Ceres::ceres nlohmann_json::nlohmann_json fmt::fmt Threads::Threads)
 target_compile_options(magbench PRIVATE ${MAGBENCH_WARNINGS})
 
 add_executable(magbench_cli cli/main.cpp cli/commands.cpp)
@@ -59,7 +61,7 @@ target_compile_options(magbench_cli PRIVATE ${MAGBENCH_WARNINGS})
 
 install(TARGETS magbench magbench_cli EXPORT MagBenchTargets
   ARCHIVE DESTINATION lib LIBRARY DESTINATION lib RUNTIME DESTINATION bin)
-install(DIRECTORY models simulate solvers io DESTINATION include/magbench
+install(DIRECTORY models simulate solvers io compare DESTINATION include/magbench
   FILES_MATCHING PATTERN "*.hpp")
 install(EXPORT MagBenchTargets NAMESPACE MagBench:: DESTINATION lib/cmake/MagBench)
 # find_package(MagBench) for other CMake projects, after `cmake --install`.

@@ -4,8 +4,10 @@
 #include <fmt/ranges.h>
 
 #include <cstdio>
+#include <filesystem>
 #include <iostream>
 
+#include "compare/experiment.hpp"
 #include "io/atomic_file.hpp"
 #include "io/csv.hpp"
 #include "io/json_io.hpp"
@@ -153,6 +155,26 @@ int run_evaluate(const EvaluateArgs& args) {
                          {"magnitude", metrics.magnitude_rms_error / bound.magnitude_rms}};
   }
   emit(args.output_path, out.dump(2) + "\n");
+  return 0;
+}
+
+int run_compare(const CompareArgs& args) {
+  const std::string base_dir = std::filesystem::path(args.experiment_path).parent_path().string();
+  const Experiment experiment =
+      experiment_from_json(read_json_file(args.experiment_path), args.experiment_path, base_dir.empty() ? "." : base_dir);
+  const std::vector<ComparisonRow> rows = run_comparison(experiment, {args.trials, args.threads});
+  const std::string summary = comparison_markdown(experiment, rows);
+  if (args.output_dir.empty()) {
+    emit("", summary);
+    return 0;
+  }
+  std::filesystem::create_directories(args.output_dir);
+  const std::filesystem::path dir(args.output_dir);
+  write_file_atomically((dir / "results.csv").string(), comparison_csv(rows));
+  write_file_atomically((dir / "results.json").string(), comparison_json(experiment, rows).dump(2) + "\n");
+  write_file_atomically((dir / "SUMMARY.md").string(), summary);
+  // Timings differ from run to run: their own file, with "time" in its name.
+  write_file_atomically((dir / "time.csv").string(), comparison_time_csv(rows));
   return 0;
 }
 

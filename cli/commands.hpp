@@ -40,7 +40,15 @@ struct EvaluateArgs {
   std::string output_path;
 };
 
+struct CompareArgs {
+  std::string experiment_path;
+  int trials = 0;   // 0: the experiment's
+  int threads = 0;  // 0: every core
+  std::string output_dir;  // -o; the Markdown summary on stdout when empty
+};
+
 int run_simulate(const SimulateArgs& args);
+int run_compare(const CompareArgs& args);
 int run_calibrate(const CalibrateArgs& args);
 int run_evaluate(const EvaluateArgs& args);
 int run_methods(bool verbose);

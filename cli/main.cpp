@@ -55,6 +55,15 @@ int main(int argc, char** argv) {
       ->check(CLI::PositiveNumber);
   evaluate->add_option("-o,--output", eval.output_path, "Write the JSON here instead of stdout");
 
+  CompareArgs cmp;
+  CLI::App* compare = app.add_subcommand("compare", "Monte-Carlo comparison of solvers over an experiment's grid");
+  compare->add_option("experiment", cmp.experiment_path, "Experiment JSON (see bench/experiments/README.md)")->required();
+  compare->add_option("--trials", cmp.trials, "Trials per cell (default: the experiment's)")->check(CLI::PositiveNumber);
+  compare->add_option("--threads", cmp.threads, "Worker threads (default: every core); results do not depend on it")
+      ->check(CLI::PositiveNumber);
+  compare->add_option("-o,--output", cmp.output_dir,
+                      "Directory for results.csv, results.json, SUMMARY.md and time.csv (default: SUMMARY.md on stdout)");
+
   bool verbose = false;
   CLI::App* methods = app.add_subcommand("methods", "List the registered solvers");
   methods->add_flag("-v,--verbose", verbose, "Also list each solver's fit kinds and options");
@@ -78,6 +87,7 @@ int main(int argc, char** argv) {
     if (*simulate) return run_simulate(sim);
     if (*calibrate) return run_calibrate(cal);
     if (*evaluate) return run_evaluate(eval);
+    if (*compare) return run_compare(cmp);
     if (*methods) return run_methods(verbose);
   } catch (const magbench::InputError& e) {
     std::cerr << "magbench: " << e.what() << "\n";

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# The main job: every committed scenario simulated, calibrated by every registered solver and scored,
-# then the benchmark ratios. Writes results/quickstart/ (deterministic: the same bytes on every run) and
+# The main job: every committed scenario simulated, calibrated by every registered solver and scored, the
+# Monte-Carlo bound ratios of every solver, then the benchmark ratios. Writes results/quickstart/ (deterministic: the same bytes on every run) and
 # results/timing/ (timings, which differ from run to run). Needs a Release build (scripts/setup.sh).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -41,9 +41,13 @@ done
 "$python" scripts/summarise_quickstart.py "$out" > "$out/SUMMARY.md.tmp"
 mv "$out/SUMMARY.md.tmp" "$out/SUMMARY.md"
 
+# Monte Carlo: every solver's errors over the Cramer-Rao bound (results/bound_ratios/, time.csv aside the same
+# bytes on every run and thread count).
+"$magbench" compare bench/experiments/bound_ratios.json -o results/bound_ratios
+
 "$bench" --benchmark_min_time=0.05 --benchmark_repetitions=5 --benchmark_report_aggregates_only=true --benchmark_format=json --benchmark_out_format=json \
   --benchmark_out=results/timing/bench_time.json.tmp > /dev/null
 mv results/timing/bench_time.json.tmp results/timing/bench_time.json
 "$python" scripts/bench_ratios.py results/timing/bench_time.json > results/timing/ratios_time.md.tmp
 mv results/timing/ratios_time.md.tmp results/timing/ratios_time.md
-echo "main job done: $out/SUMMARY.md, results/timing/ratios_time.md"
+echo "main job done: $out/SUMMARY.md, results/bound_ratios/SUMMARY.md, results/timing/ratios_time.md"

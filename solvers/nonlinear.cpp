@@ -18,7 +18,7 @@ struct MagnitudeModel {
     InstrumentBlock<Dim> block;
     Vector<Dim> offset;
   };
-  using Rows = Eigen::Array<double, Dim, kNormalBatch>;
+  using Rows = Eigen::Array<double, Dim, kNormalBatch, Eigen::RowMajor>;
 
   double field = 1.0, kappa = 1.0;
   bool squared = false, weighted = true;

@@ -24,11 +24,12 @@ namespace magbench {
 // Samples are handed to a model kNormalBatch at a time, one column each, in normalised coordinates, so that
 // its arithmetic can run across samples (structure of arrays) and H is updated by a matrix product.
 inline constexpr int kNormalBatch = 64;
+// Row-major: a row (one coordinate across the batch) is contiguous, and row operations vectorise.
 template <int Dim>
-using SampleBatch = Eigen::Matrix<double, Dim, kNormalBatch>;
+using SampleBatch = Eigen::Matrix<double, Dim, kNormalBatch, Eigen::RowMajor>;
 using ResidualBatch = Eigen::Array<double, 1, kNormalBatch>;
 template <int Dim>
-using GradientBatch = Eigen::Matrix<double, kInstrumentParameters<Dim>, kNormalBatch>;
+using GradientBatch = Eigen::Matrix<double, kInstrumentParameters<Dim>, kNormalBatch, Eigen::RowMajor>;
 
 // Model: a class with
 //   using Prepared = ...;  Prepared prepare(const double* theta) const;  (holding the InstrumentBlock `block`)

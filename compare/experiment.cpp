@@ -1,0 +1,412 @@
+#include "compare/experiment.hpp"
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <mutex>
+#include <thread>
+
+#include "io/json_io.hpp"
+#include "models/cramer_rao.hpp"
+#include "simulate/simulator.hpp"
+#include "solvers/registry.hpp"
+
+namespace magbench {
+namespace {
+
+using nlohmann::json;
+
+[[noreturn]] void bad(const std::string& source, const std::string& what) {
+  throw InputError(fmt::format("{}: {}", source, what));
+}
+
+std::vector<ExperimentSolver> parse_solvers(const json& list, const std::string& source) {
+  std::vector<ExperimentSolver> solvers;
+  if (list.is_string() && list.get<std::string>() == "all") {
+    for (const auto& s : registered_solvers()) solvers.push_back({s->name(), s->name(), {}});
+    return solvers;
+  }
+  if (!list.is_array() || list.empty()) bad(source, "\"solvers\": expected \"all\" or a non-empty array of {\"method\", \"options\", \"label\"}");
+  for (const json& entry : list) {
+    if (!entry.is_object() || !entry.contains("method") || !entry["method"].is_string()) {
+      bad(source, fmt::format("\"solvers\": each entry needs a \"method\" string, not {}", entry.dump()));
+    }
+    ExperimentSolver s;
+    s.method = entry["method"].get<std::string>();
+    const Solver& solver = find_solver(s.method);  // throws, naming the registered methods
+    for (const auto& [key, value] : entry.items()) {
+      if (key == "method") continue;
+      if (key == "options" && value.is_array()) {
+        for (const json& o : value) {
+          if (!o.is_string()) bad(source, fmt::format("solver '{}': options are \"key=value\" strings", s.method));
+          s.options.push_back(o.get<std::string>());
+        }
+      } else if (key == "label" && value.is_string()) {
+        s.label = value.get<std::string>();
+      } else {
+        bad(source, fmt::format("solver '{}': unknown or malformed field \"{}\" (expected method, options, label)", s.method, key));
+      }
+    }
+    OptionValues::parse(solver.option_specs(), s.options, s.method);  // refuse bad options before any trial
+    if (s.label.empty()) s.label = s.options.empty() ? s.method : fmt::format("{} {}", s.method, fmt::join(s.options, " "));
+    if (s.label.find_first_of(",\"\n") != std::string::npos) bad(source, fmt::format("label '{}': no commas or quotes", s.label));
+    solvers.push_back(std::move(s));
+  }
+  return solvers;
+}
+
+// The scenario of one cell, with the trial's seed.
+json cell_scenario(const Experiment& e, const std::vector<std::pair<std::string, json>>& cell, unsigned long long seed) {
+  json doc = e.base_scenario;
+  for (const auto& [path, value] : cell) apply_override(doc, fmt::format("{}={}", path, value.dump()));
+  apply_override(doc, fmt::format("seed={}", seed));
+  return doc;
+}
+
+struct TrialRecord {
+  bool converged = false;
+  int iterations = 0;
+  ErrorMetrics metrics;
+  double time_s = 0.0;
+};
+
+struct TrialBound {
+  bool valid = false;
+  double offset_sq = 0.0, shape_sq = 0.0, magnitude_sq = 0.0;
+};
+
+template <int Dim>
+TrialRecord run_solver(const Solver& solver, const ExperimentSolver& spec, const Samples<Dim>& samples,
+                       const Truth& truth, double field) {
+  SolverOptions options;
+  if (field > 0.0) options.field_norm = field;
+  options.method_options = spec.options;
+  const SolverSummary<Dim> s = solver.solve(samples, options);
+  TrialRecord r;
+  r.time_s = s.wall_time_s;
+  r.iterations = s.iterations;
+  if (!s.converged()) return r;
+  try {
+    r.metrics = evaluate_calibration<Dim>(s.calibration, truth);
+    r.converged = true;
+  } catch (const std::invalid_argument&) {
+    r.converged = false;
+  }
+  return r;
+}
+
+double percentile95(std::vector<double> values) {
+  if (values.empty()) return 0.0;
+  std::sort(values.begin(), values.end());
+  const auto rank = static_cast<std::size_t>(std::ceil(0.95 * static_cast<double>(values.size())));
+  return values[std::max<std::size_t>(rank, 1) - 1];
+}
+
+double median(std::vector<double> values) {
+  if (values.empty()) return 0.0;
+  std::sort(values.begin(), values.end());
+  const std::size_t n = values.size();
+  return n % 2 == 1 ? values[n / 2] : 0.5 * (values[n / 2 - 1] + values[n / 2]);
+}
+
+double rms(const std::vector<double>& values) {
+  double sum = 0.0;
+  for (const double v : values) sum += v * v;
+  return values.empty() ? 0.0 : std::sqrt(sum / static_cast<double>(values.size()));
+}
+
+std::string number(double value) { return fmt::format("{:.6g}", value); }
+
+}  // namespace
+
+Experiment experiment_from_json(const json& doc, const std::string& source, const std::string& base_dir) {
+  if (!doc.is_object()) bad(source, "expected an experiment object (bench/experiments/README.md)");
+  Experiment e;
+  e.name = std::filesystem::path(source).stem().string();
+  for (const auto& [key, value] : doc.items()) {
+    if (key == "description" && value.is_string()) {
+      e.description = value.get<std::string>();
+    } else if (key == "scenario" && value.is_string()) {
+      const std::filesystem::path path = std::filesystem::path(base_dir) / value.get<std::string>();
+      e.base_scenario = read_json_file(path.string());
+    } else if (key == "scenario" && value.is_object()) {
+      e.base_scenario = value;
+    } else if (key == "grid" && value.is_array()) {
+      for (const json& axis : value) {
+        if (!axis.is_object() || !axis.contains("path") || !axis["path"].is_string() || !axis.contains("values") ||
+            !axis["values"].is_array() || axis["values"].empty() || axis.size() != 2) {
+          bad(source, fmt::format("\"grid\": each axis is {{\"path\": \"noise.sigma\", \"values\": [...]}}, not {}", axis.dump()));
+        }
+        e.grid.emplace_back(axis["path"].get<std::string>(), axis["values"].get<std::vector<json>>());
+      }
+    } else if (key == "solvers") {
+      e.solvers = parse_solvers(value, source);
+    } else if (key == "trials" && value.is_number_integer() && value.get<int>() > 0) {
+      e.trials = value.get<int>();
+    } else if (key == "seed" && value.is_number_unsigned()) {
+      e.first_seed = value.get<unsigned long long>();
+    } else if (key == "field" && value.is_boolean()) {
+      e.give_field = value.get<bool>();
+    } else if (key == "planar" && value.is_boolean()) {
+      e.planar = value.get<bool>();
+    } else {
+      bad(source, fmt::format("unknown or malformed field \"{}\" (expected description, scenario, grid, solvers, trials, "
+                              "seed, field, planar; see bench/experiments/README.md)",
+                              key));
+    }
+  }
+  if (!e.base_scenario.is_object()) bad(source, "\"scenario\": a scenario file name or object is required");
+  if (e.solvers.empty()) bad(source, "\"solvers\" is required");
+  // Every cell's scenario must parse before any trial runs.
+  std::vector<std::size_t> index(e.grid.size(), 0);
+  while (true) {
+    std::vector<std::pair<std::string, json>> cell;
+    for (std::size_t a = 0; a < e.grid.size(); ++a) cell.emplace_back(e.grid[a].first, e.grid[a].second[index[a]]);
+    scenario_from_json(cell_scenario(e, cell, e.first_seed), source);
+    std::size_t a = e.grid.size();
+    while (a > 0 && ++index[a - 1] == e.grid[a - 1].second.size()) index[--a] = 0;
+    if (a == 0) break;
+  }
+  return e;
+}
+
+std::vector<ComparisonRow> run_comparison(const Experiment& e, const ComparisonOptions& options) {
+  const int trials = options.trials > 0 ? options.trials : e.trials;
+  // The cells, first grid axis slowest.
+  std::vector<std::vector<std::pair<std::string, json>>> cells(1);
+  for (const auto& [path, values] : e.grid) {
+    std::vector<std::vector<std::pair<std::string, json>>> next;
+    for (const auto& cell : cells) {
+      for (const json& v : values) {
+        next.push_back(cell);
+        next.back().emplace_back(path, v);
+      }
+    }
+    cells = std::move(next);
+  }
+  std::vector<const Solver*> solvers;
+  for (const auto& s : e.solvers) solvers.push_back(&find_solver(s.method));
+
+  const std::size_t n_solvers = solvers.size(), n_items = cells.size() * static_cast<std::size_t>(trials);
+  std::vector<TrialRecord> records(n_items * n_solvers);
+  std::vector<TrialBound> bounds(n_items);
+  const auto run_item = [&](std::size_t item) {
+    const auto& cell = cells[item / static_cast<std::size_t>(trials)];
+    const int trial = static_cast<int>(item % static_cast<std::size_t>(trials));
+    const Scenario scenario = scenario_from_json(cell_scenario(e, cell, e.first_seed + static_cast<unsigned long long>(trial)), e.name);
+    const Recording rec = simulate(scenario);
+    const bool planar = e.planar;
+    if (!planar && scenario.noise_sigma > 0.0) {
+      const Samples<3> noise_free = (rec.truth.distortion_matrix * rec.body_field).colwise() + rec.truth.offset;
+      const CramerRaoBound b = cramer_rao_bound(rec.truth.calibration(), noise_free, scenario.noise_sigma);
+      if (b.valid) {
+        bounds[item] = {true, b.offset_rms * b.offset_rms, b.shape_rms * b.shape_rms, b.magnitude_rms * b.magnitude_rms};
+      }
+    }
+    for (std::size_t s = 0; s < n_solvers; ++s) {
+      TrialRecord& r = records[item * n_solvers + s];
+      if (planar) {
+        if (!solvers[s]->supports_planar()) continue;
+        const Samples<2> horizontal = rec.raw.topRows<2>();
+        r = run_solver<2>(*solvers[s], e.solvers[s], horizontal, rec.truth,
+                          e.give_field ? rec.truth.horizontal_field() : 0.0);
+      } else {
+        if (!solvers[s]->supports_spatial()) continue;
+        r = run_solver<3>(*solvers[s], e.solvers[s], rec.raw, rec.truth, e.give_field ? rec.truth.field_norm() : 0.0);
+      }
+    }
+  };
+
+  // A pool over (cell, trial) items; every result lands in its own slot.
+  const int threads = std::max(1, options.threads > 0 ? options.threads : static_cast<int>(std::thread::hardware_concurrency()));
+  std::atomic<std::size_t> next{0}, done{0};
+  std::mutex failure_mutex;
+  std::exception_ptr failure;
+  const bool progress = ::isatty(STDERR_FILENO) != 0;
+  const auto start = std::chrono::steady_clock::now();
+  const auto worker = [&] {
+    for (std::size_t item; (item = next.fetch_add(1)) < n_items;) {
+      try {
+        run_item(item);
+      } catch (...) {
+        const std::lock_guard<std::mutex> lock(failure_mutex);
+        if (!failure) failure = std::current_exception();
+        next = n_items;
+      }
+      const std::size_t finished = ++done;
+      if (progress && (finished % 8 == 0 || finished == n_items)) {
+        const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        const double left = elapsed / static_cast<double>(finished) * static_cast<double>(n_items - finished);
+        const std::lock_guard<std::mutex> lock(failure_mutex);
+        fmt::print(stderr, "\r{}: {}/{} trials, {:.0f} s left   ", e.name, finished, n_items, left);
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int t = 0; t < threads; ++t) pool.emplace_back(worker);
+  for (auto& t : pool) t.join();
+  if (progress) fmt::print(stderr, "\n");
+  if (failure) std::rethrow_exception(failure);
+
+  // The reduction, in (cell, solver, trial) order.
+  std::vector<ComparisonRow> rows;
+  for (std::size_t c = 0; c < cells.size(); ++c) {
+    for (std::size_t s = 0; s < n_solvers; ++s) {
+      ComparisonRow row;
+      row.cell = cells[c];
+      row.solver = e.solvers[s].label;
+      row.trials = trials;
+      std::vector<double> offset, shape, magnitude, heading, iterations, times;
+      double bound_offset = 0.0, bound_shape = 0.0, bound_magnitude = 0.0;
+      bool bounded = true;
+      for (int t = 0; t < trials; ++t) {
+        const std::size_t item = c * static_cast<std::size_t>(trials) + static_cast<std::size_t>(t);
+        const TrialRecord& r = records[item * n_solvers + s];
+        times.push_back(r.time_s);
+        if (!r.converged) {
+          ++row.failures;
+          continue;
+        }
+        iterations.push_back(r.iterations);
+        offset.push_back(r.metrics.offset_error);
+        shape.push_back(r.metrics.shape_error);
+        magnitude.push_back(r.metrics.magnitude_rms_error);
+        heading.push_back(r.metrics.heading_rms_error_deg);
+        bounded = bounded && bounds[item].valid;
+        bound_offset += bounds[item].offset_sq;
+        bound_shape += bounds[item].shape_sq;
+        bound_magnitude += bounds[item].magnitude_sq;
+      }
+      row.median_iterations = median(iterations);
+      row.offset_rms = rms(offset);
+      row.offset_p95 = percentile95(offset);
+      row.shape_rms = rms(shape);
+      row.shape_p95 = percentile95(shape);
+      row.magnitude_rms = rms(magnitude);
+      row.magnitude_p95 = percentile95(magnitude);
+      row.heading_rms_deg = rms(heading);
+      row.heading_p95_deg = percentile95(heading);
+      if (bounded && !offset.empty()) {
+        const double n = static_cast<double>(offset.size());
+        row.offset_over_bound = row.offset_rms / std::sqrt(bound_offset / n);
+        row.shape_over_bound = row.shape_rms / std::sqrt(bound_shape / n);
+        row.magnitude_over_bound = row.magnitude_rms / std::sqrt(bound_magnitude / n);
+      }
+      row.median_time_s = median(times);
+      rows.push_back(std::move(row));
+    }
+  }
+  return rows;
+}
+
+namespace {
+
+const char* const kFigures[] = {"trials", "failures", "median_iterations", "offset_rms", "offset_p95", "shape_rms",
+                                "shape_p95", "magnitude_rms", "magnitude_p95", "heading_rms_deg", "heading_p95_deg",
+                                "offset_over_bound", "shape_over_bound", "magnitude_over_bound"};
+
+std::vector<double> figures(const ComparisonRow& r) {
+  return {static_cast<double>(r.trials), static_cast<double>(r.failures), r.median_iterations, r.offset_rms, r.offset_p95,
+          r.shape_rms, r.shape_p95, r.magnitude_rms, r.magnitude_p95, r.heading_rms_deg, r.heading_p95_deg,
+          r.offset_over_bound, r.shape_over_bound, r.magnitude_over_bound};
+}
+
+std::string cell_value(const json& v) { return v.is_string() ? v.get<std::string>() : v.dump(); }
+
+// A CSV field, quoted (RFC 4180) when it holds a comma or a quote, as a JSON object value does.
+std::string csv_field(const std::string& text) {
+  if (text.find_first_of(",\"\n") == std::string::npos) return text;
+  std::string quoted = "\"";
+  for (const char c : text) {
+    if (c == '"') quoted.push_back('"');
+    quoted.push_back(c);
+  }
+  quoted.push_back('"');
+  return quoted;
+}
+
+std::string header_of(const std::vector<ComparisonRow>& rows) {
+  std::string header;
+  if (!rows.empty()) {
+    for (const auto& [path, value] : rows.front().cell) header += fmt::format("{},", path);
+  }
+  header += "solver";
+  return header;
+}
+
+}  // namespace
+
+std::string comparison_csv(const std::vector<ComparisonRow>& rows) {
+  std::string out = header_of(rows);
+  for (const char* f : kFigures) out += fmt::format(",{}", f);
+  out += "\n";
+  for (const auto& r : rows) {
+    for (const auto& [path, value] : r.cell) out += fmt::format("{},", csv_field(cell_value(value)));
+    out += r.solver;
+    for (const double v : figures(r)) out += fmt::format(",{}", number(v));
+    out += '\n';
+  }
+  return out;
+}
+
+std::string comparison_time_csv(const std::vector<ComparisonRow>& rows) {
+  std::string out = fmt::format("{},median_time_s\n", header_of(rows));
+  for (const auto& r : rows) {
+    for (const auto& [path, value] : r.cell) out += fmt::format("{},", csv_field(cell_value(value)));
+    out += fmt::format("{},{}\n", r.solver, number(r.median_time_s));
+  }
+  return out;
+}
+
+json comparison_json(const Experiment& e, const std::vector<ComparisonRow>& rows) {
+  json list = json::array();
+  for (const auto& r : rows) {
+    json row = json::object();
+    json cell = json::object();
+    for (const auto& [path, value] : r.cell) cell[path] = value;
+    row["cell"] = cell;
+    row["solver"] = r.solver;
+    const std::vector<double> values = figures(r);
+    for (std::size_t k = 0; k < values.size(); ++k) row[kFigures[k]] = values[k];
+    list.push_back(row);
+  }
+  return {{"experiment", e.name}, {"description", e.description}, {"rows", list}};
+}
+
+std::string comparison_markdown(const Experiment& e, const std::vector<ComparisonRow>& rows) {
+  std::string out = fmt::format("# {}\n\n{}\n\n", e.name, e.description);
+  out += "Errors against the simulation's truth over the trials that converged: RMS (95th percentile); "
+         "`/ bound` is the RMS error over the RMS Cramer-Rao bound of the same trials (`-` without one).\n\n";
+  std::string head = "|", rule = "|";
+  if (!rows.empty()) {
+    for (const auto& [path, value] : rows.front().cell) {
+      head += fmt::format(" {} |", path);
+      rule += "---|";
+    }
+  }
+  out += fmt::format("{} solver | failures | offset | shape | magnitude | heading (deg) | offset / bound | shape / bound | "
+                     "magnitude / bound |\n{}---|---|---|---|---|---|---|---|---|\n",
+                     head, rule);
+  const auto ratio = [](double v) { return v > 0.0 ? fmt::format("{:.3f}", v) : std::string("-"); };
+  for (const auto& r : rows) {
+    out += '|';
+    for (const auto& [path, value] : r.cell) out += fmt::format(" {} |", cell_value(value));
+    if (r.failures == r.trials) {
+      out += fmt::format(" {} | {} of {} | - | - | - | - | - | - | - |\n", r.solver, r.failures, r.trials);
+      continue;
+    }
+    out += fmt::format(" {} | {} of {} | {:.3g} ({:.3g}) | {:.3g} ({:.3g}) | {:.3g} ({:.3g}) | {:.3g} ({:.3g}) | {} | {} | {} |\n",
+                       r.solver, r.failures, r.trials, r.offset_rms, r.offset_p95, r.shape_rms, r.shape_p95,
+                       r.magnitude_rms, r.magnitude_p95, r.heading_rms_deg, r.heading_p95_deg,
+                       ratio(r.offset_over_bound), ratio(r.shape_over_bound), ratio(r.magnitude_over_bound));
+  }
+  return out;
+}
+
+}  // namespace magbench

@@ -1,0 +1,67 @@
+// The Monte-Carlo comparison: every solver of an experiment on the same simulated recordings, scored with
+// the same metrics, with each error's ratio to the Cramer-Rao bound. An experiment (bench/experiments/*.json,
+// documented in bench/experiments/README.md) is a base scenario, a grid over scenario fields, and a list of
+// solvers with their options. Trials run in parallel; the figures are the same bytes whatever the thread
+// count, because every trial is seeded by its index and the reduction runs in trial order.
+#pragma once
+
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+namespace magbench {
+
+struct ExperimentSolver {
+  std::string label;    // the column name in the results: the method, or what the experiment calls it
+  std::string method;   // a registered solver
+  std::vector<std::string> options;  // --opt key=value
+};
+
+struct Experiment {
+  std::string name;
+  std::string description;
+  nlohmann::json base_scenario;  // a scenario document (simulate/scenarios/README.md)
+  // Each grid axis: a dotted scenario path and its values; cells are the product, first axis slowest.
+  std::vector<std::pair<std::string, std::vector<nlohmann::json>>> grid;
+  std::vector<ExperimentSolver> solvers;
+  int trials = 20;
+  unsigned long long first_seed = 1;
+  bool give_field = true;  // calibrate with the true field magnitude (--field)
+  bool planar = false;     // 2-D calibration of the horizontal channels (--planar), against the planar truth
+};
+
+// Parses an experiment; `source` names it in errors, and relative scenario paths resolve against `base_dir`.
+// Throws InputError naming the file and the problem.
+Experiment experiment_from_json(const nlohmann::json& document, const std::string& source, const std::string& base_dir);
+
+// One (cell, solver) row of the results.
+struct ComparisonRow {
+  std::vector<std::pair<std::string, nlohmann::json>> cell;  // the grid values of the cell
+  std::string solver;
+  int trials = 0;
+  int failures = 0;                // refused, failed or not converged
+  double median_iterations = 0.0;
+  // Over the trials that converged: RMS and 95th percentile of each error.
+  double offset_rms = 0.0, offset_p95 = 0.0;        // raw units
+  double shape_rms = 0.0, shape_p95 = 0.0;          // relative
+  double magnitude_rms = 0.0, magnitude_p95 = 0.0;  // field units
+  double heading_rms_deg = 0.0, heading_p95_deg = 0.0;
+  // RMS error over the RMS Cramer-Rao bound of the same trials; 0 where no bound applies (no noise, planar).
+  double offset_over_bound = 0.0, shape_over_bound = 0.0, magnitude_over_bound = 0.0;
+  double median_time_s = 0.0;  // measured, so not part of the deterministic outputs
+};
+
+struct ComparisonOptions {
+  int trials = 0;   // 0: the experiment's own
+  int threads = 0;  // 0: every core
+};
+
+std::vector<ComparisonRow> run_comparison(const Experiment& experiment, const ComparisonOptions& options);
+
+// The deterministic outputs (no timings) and the timing table, as text.
+std::string comparison_csv(const std::vector<ComparisonRow>& rows);
+nlohmann::json comparison_json(const Experiment& experiment, const std::vector<ComparisonRow>& rows);
+std::string comparison_markdown(const Experiment& experiment, const std::vector<ComparisonRow>& rows);
+std::string comparison_time_csv(const std::vector<ComparisonRow>& rows);
+
+}  // namespace magbench

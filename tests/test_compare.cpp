@@ -1,0 +1,117 @@
+// The Monte-Carlo comparison runner: deterministic whatever the thread count, exact on noise-free data,
+// ratios to the Cramer-Rao bound near 1 for efficient solvers, and clear refusals of bad experiments.
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+
+#include "compare/experiment.hpp"
+#include "models/types.hpp"
+#include "test_support.hpp"
+
+namespace magbench {
+namespace {
+
+using nlohmann::json;
+
+json experiment_doc(double sigma, int trials) {
+  return {{"description", "test"},
+          {"scenario",
+           {{"field", {{"magnitude", 50.0}}},
+            {"sensor", {{"scale_factors", {1.08, 0.95, 1.03}}, {"nonorthogonality_deg", {1.5, -1.0, 2.0}}, {"hard_iron", {12.0, -8.0, 20.0}}}},
+            {"noise", {{"sigma", sigma}}},
+            {"sampling", {{"samples", 500}}}}},
+          {"grid", {{{"path", "sampling.pattern"}, {"values", {"uniform", "cap"}}}}},
+          {"solvers", "all"},
+          {"trials", trials}};
+}
+
+TEST(Compare, TheSameBytesWhateverTheThreadCount) {
+  const Experiment e = experiment_from_json(experiment_doc(0.5, 6), "test.json", ".");
+  const auto one = run_comparison(e, {0, 1});
+  const auto two = run_comparison(e, {0, 2});
+  const auto four = run_comparison(e, {0, 4});
+  EXPECT_EQ(comparison_csv(one), comparison_csv(two));
+  EXPECT_EQ(comparison_csv(one), comparison_csv(four));
+  EXPECT_EQ(comparison_json(e, one).dump(), comparison_json(e, four).dump());
+  EXPECT_EQ(comparison_markdown(e, one), comparison_markdown(e, two));
+  // One row per cell and solver, cells in grid order.
+  EXPECT_EQ(one.size(), 2 * e.solvers.size());
+  EXPECT_EQ(one.front().cell.front().second, "uniform");
+  EXPECT_EQ(one.back().cell.front().second, "cap");
+}
+
+TEST(Compare, NoiseFreeDataAreRecoveredAndHaveNoBound) {
+  const Experiment e = experiment_from_json(experiment_doc(0.0, 3), "test.json", ".");
+  for (const ComparisonRow& row : run_comparison(e, {})) {
+    EXPECT_EQ(row.failures, 0) << row.solver;
+    EXPECT_EQ(row.offset_over_bound, 0.0) << "no noise, no bound";
+    if (row.solver == "sphere") {
+      EXPECT_GT(row.shape_rms, 0.05) << "the sphere fits no gains";
+    } else {
+      EXPECT_LT(row.offset_rms, 1e-8) << row.solver;
+      EXPECT_LT(row.shape_rms, 1e-9) << row.solver;
+    }
+  }
+}
+
+// The bound ratios come out near 1 for the solvers the tests show efficient (100 trials: about +-7 %).
+TEST(Compare, BoundRatiosOfEfficientSolversAreNearOne) {
+  json doc = experiment_doc(0.05, 100);
+  doc["grid"] = json::array();
+  doc["solvers"] = {{{"method", "ceres"}}, {{"method", "ml"}}, {{"method", "als"}}};
+  const Experiment e = experiment_from_json(doc, "test.json", ".");
+  for (const ComparisonRow& row : run_comparison(e, {})) {
+    EXPECT_NEAR(row.offset_over_bound, 1.0, 0.15) << row.solver;
+    EXPECT_NEAR(row.shape_over_bound, 1.0, 0.15) << row.solver;
+    EXPECT_NEAR(row.magnitude_over_bound, 1.0, 0.15) << row.solver;
+    EXPECT_LE(row.offset_rms, row.offset_p95 * 1.5);
+  }
+}
+
+TEST(Compare, BadExperimentsAreRefusedWithTheReason) {
+  const auto refusal = [](const json& doc) {
+    try {
+      experiment_from_json(doc, "exp.json", ".");
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  json doc = experiment_doc(0.1, 2);
+  doc["trails"] = 3;
+  EXPECT_NE(refusal(doc).find("\"trails\""), std::string::npos) << refusal(doc);
+  doc = experiment_doc(0.1, 2);
+  doc["solvers"] = {{{"method", "magic"}}};
+  EXPECT_NE(refusal(doc).find("magic"), std::string::npos) << refusal(doc);
+  doc["solvers"] = {{{"method", "ceres"}, {"options", {"loss=median"}}}};
+  EXPECT_NE(refusal(doc).find("loss"), std::string::npos) << refusal(doc);
+  doc = experiment_doc(0.1, 2);
+  doc["grid"] = {{{"path", "sampling.patern"}, {"values", {"cap"}}}};
+  EXPECT_NE(refusal(doc).find("patern"), std::string::npos) << refusal(doc);
+  doc["grid"] = {{{"path", "noise.sigma"}}};
+  EXPECT_NE(refusal(doc).find("grid"), std::string::npos) << refusal(doc);
+  doc = experiment_doc(0.1, 2);
+  doc.erase("scenario");
+  EXPECT_NE(refusal(doc).find("scenario"), std::string::npos) << refusal(doc);
+}
+
+TEST(Compare, CommandWritesItsFilesOrExitsTwo) {
+  testing::ScratchDir dir;
+  const std::string experiment = std::string(MAGBENCH_SOURCE_DIR) + "/bench/experiments/bound_ratios.json";
+  const auto run = testing::run_magbench(dir, fmt::format("compare '{}' --trials 2 --threads 2 -o '{}'", experiment, (dir / "out").string()));
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  for (const char* file : {"results.csv", "results.json", "SUMMARY.md", "time.csv"}) {
+    EXPECT_FALSE(testing::read_text(dir / "out" / file).empty()) << file;
+  }
+  const json results = json::parse(testing::read_text(dir / "out" / "results.json"));
+  EXPECT_EQ(results["experiment"], "bound_ratios");
+  EXPECT_FALSE(results["rows"].empty());
+  EXPECT_TRUE(results["rows"][0].contains("offset_over_bound"));
+  testing::write_text(dir / "bad.json", "{\"solvers\": \"all\",\n \"scenario\": 3}");
+  const auto bad = testing::run_magbench(dir, fmt::format("compare '{}'", (dir / "bad.json").string()));
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.err.find("scenario"), std::string::npos) << bad.err;
+  EXPECT_TRUE(bad.out.empty());
+}
+
+}  // namespace
+}  // namespace magbench
