@@ -46,6 +46,7 @@ add_library(magbench
   io/csv.cpp
   io/json_io.cpp
   compare/experiment.cpp
+  compare/check.cpp
 )
 add_library(MagBench::magbench ALIAS magbench)
 target_include_directories(magbench PUBLIC

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <iostream>
 
+#include "compare/check.hpp"
 #include "compare/experiment.hpp"
 #include "io/atomic_file.hpp"
 #include "io/csv.hpp"
@@ -176,6 +177,27 @@ int run_compare(const CompareArgs& args) {
   // Timings differ from run to run: their own file, with "time" in its name.
   write_file_atomically((dir / "time.csv").string(), comparison_time_csv(rows));
   return 0;
+}
+
+int run_check(const CheckArgs& args) {
+  const nlohmann::json baseline = read_json_file(args.baseline_path);
+  const std::string base_dir = std::filesystem::path(args.baseline_path).parent_path().string();
+  if (args.update) {
+    write_file_atomically(args.baseline_path, make_baseline(baseline, args.baseline_path, base_dir.empty() ? "." : base_dir).dump(2) + "\n");
+    emit("", fmt::format("{}: rewritten from the current code\n", args.baseline_path));
+    return 0;
+  }
+  const CheckReport report = check_baseline(baseline, args.baseline_path, base_dir.empty() ? "." : base_dir);
+  std::string text;
+  for (const auto& line : report.accuracy_changes) text += fmt::format("accuracy changed: {}\n", line);
+  for (const auto& line : report.slowdowns) text += fmt::format("slower: {}\n", line);
+  for (const auto& line : report.notes) text += fmt::format("checked: {}\n", line);
+  text += report.passed() ? "check passed\n"
+                          : fmt::format("check FAILED: {} accuracy changes, {} slowdowns (if intended, refresh with "
+                                        "`magbench check --update {}` and commit it)\n",
+                                        report.accuracy_changes.size(), report.slowdowns.size(), args.baseline_path);
+  emit("", text);
+  return report.passed() ? 0 : kExitSolverFailed;
 }
 
 int run_methods(bool verbose) {

@@ -47,7 +47,13 @@ struct CompareArgs {
   std::string output_dir;  // -o; the Markdown summary on stdout when empty
 };
 
+struct CheckArgs {
+  std::string baseline_path;
+  bool update = false;  // rewrite the baseline from the current code instead of checking
+};
+
 int run_simulate(const SimulateArgs& args);
+int run_check(const CheckArgs& args);
 int run_compare(const CompareArgs& args);
 int run_calibrate(const CalibrateArgs& args);
 int run_evaluate(const EvaluateArgs& args);

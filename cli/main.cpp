@@ -64,6 +64,11 @@ int main(int argc, char** argv) {
   compare->add_option("-o,--output", cmp.output_dir,
                       "Directory for results.csv, results.json, SUMMARY.md and time.csv (default: SUMMARY.md on stdout)");
 
+  CheckArgs chk;
+  CLI::App* check = app.add_subcommand("check", "Regression gate: rerun the baseline's cells and time ratios; exit 1 on a change");
+  check->add_option("baseline", chk.baseline_path, "Baseline JSON (results/baseline.json)")->required();
+  check->add_flag("--update", chk.update, "Rewrite the baseline from the current code (on purpose only; commit it)");
+
   bool verbose = false;
   CLI::App* methods = app.add_subcommand("methods", "List the registered solvers");
   methods->add_flag("-v,--verbose", verbose, "Also list each solver's fit kinds and options");
@@ -88,6 +93,7 @@ int main(int argc, char** argv) {
     if (*calibrate) return run_calibrate(cal);
     if (*evaluate) return run_evaluate(eval);
     if (*compare) return run_compare(cmp);
+    if (*check) return run_check(chk);
     if (*methods) return run_methods(verbose);
   } catch (const magbench::InputError& e) {
     std::cerr << "magbench: " << e.what() << "\n";

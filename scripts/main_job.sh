@@ -41,13 +41,16 @@ done
 "$python" scripts/summarise_quickstart.py "$out" > "$out/SUMMARY.md.tmp"
 mv "$out/SUMMARY.md.tmp" "$out/SUMMARY.md"
 
-# Monte Carlo: every solver's errors over the Cramer-Rao bound (results/bound_ratios/, time.csv aside the same
-# bytes on every run and thread count).
-"$magbench" compare bench/experiments/bound_ratios.json -o results/bound_ratios
+# The experiments (bench/experiments/*.json): Monte Carlo of every solver, each error over its Cramer-Rao
+# bound; results/<experiment>/ holds the same bytes on every run and thread count, time.csv aside.
+for experiment in bench/experiments/*.json; do
+  "$magbench" compare "$experiment" -o "results/$(basename "$experiment" .json)"
+done
 
 "$bench" --benchmark_min_time=0.05 --benchmark_repetitions=5 --benchmark_report_aggregates_only=true --benchmark_format=json --benchmark_out_format=json \
   --benchmark_out=results/timing/bench_time.json.tmp > /dev/null
 mv results/timing/bench_time.json.tmp results/timing/bench_time.json
 "$python" scripts/bench_ratios.py results/timing/bench_time.json > results/timing/ratios_time.md.tmp
 mv results/timing/ratios_time.md.tmp results/timing/ratios_time.md
-echo "main job done: $out/SUMMARY.md, results/bound_ratios/SUMMARY.md, results/timing/ratios_time.md"
+"$python" scripts/report.py results
+echo "main job done: results/REPORT.md (with results/<experiment>/, $out/, results/timing/)"

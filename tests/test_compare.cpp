@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include "compare/check.hpp"
 #include "compare/experiment.hpp"
 #include "models/types.hpp"
 #include "test_support.hpp"
@@ -11,6 +12,8 @@ namespace magbench {
 namespace {
 
 using nlohmann::json;
+
+json read_json_file_for_test(const std::string& path) { return json::parse(testing::read_text(path)); }
 
 json experiment_doc(double sigma, int trials) {
   return {{"description", "test"},
@@ -111,6 +114,40 @@ TEST(Compare, CommandWritesItsFilesOrExitsTwo) {
   EXPECT_EQ(bad.exit_code, 2);
   EXPECT_NE(bad.err.find("scenario"), std::string::npos) << bad.err;
   EXPECT_TRUE(bad.out.empty());
+}
+
+// The gate: a fresh baseline passes; a solver made worse (its baseline figure better than what the code now
+// gives) or slower (its baseline time ratio a tenth of today's) fails, naming what moved.
+TEST(Check, PassesOnItsOwnBaselineAndNamesWhatGotWorse) {
+  testing::ScratchDir dir;
+  json experiment = experiment_doc(0.25, 2);
+  experiment["solvers"] = {{{"method", "als"}}, {{"method", "ceres"}}};
+  testing::write_text(dir / "gate.json", experiment.dump());
+  const json settings = {{"experiment", "gate.json"}, {"trials", 2}, {"time_samples", 2000}, {"time_repetitions", 3}};
+  const json baseline = make_baseline(settings, "baseline.json", dir.path().string());
+  ASSERT_EQ(baseline["figures"].size(), 4u);
+  EXPECT_TRUE(check_baseline(baseline, "baseline.json", dir.path().string(), false).passed());
+
+  json worse = baseline;
+  worse["figures"][1]["offset_rms"] = 0.9 * worse["figures"][1]["offset_rms"].get<double>();
+  const CheckReport accuracy = check_baseline(worse, "baseline.json", dir.path().string(), false);
+  ASSERT_EQ(accuracy.accuracy_changes.size(), 1u);
+  EXPECT_NE(accuracy.accuracy_changes[0].find("ceres offset_rms"), std::string::npos) << accuracy.accuracy_changes[0];
+
+  json slower = baseline;
+  slower["time_ratios"]["als"] = 0.1 * slower["time_ratios"]["als"].get<double>();
+  const CheckReport timing = check_baseline(slower, "baseline.json", dir.path().string(), true);
+  EXPECT_TRUE(timing.accuracy_changes.empty());
+  ASSERT_FALSE(timing.slowdowns.empty());
+  EXPECT_NE(timing.slowdowns[0].find("als"), std::string::npos) << timing.slowdowns[0];
+}
+
+// The committed baseline's figures hold for this build (its time ratios are checked by .ci/run on the
+// Release build, for which they were measured).
+TEST(Check, TheCommittedBaselineHolds) {
+  const std::string path = std::string(MAGBENCH_SOURCE_DIR) + "/results/baseline.json";
+  const CheckReport report = check_baseline(read_json_file_for_test(path), path, std::string(MAGBENCH_SOURCE_DIR) + "/results", false);
+  for (const auto& line : report.accuracy_changes) ADD_FAILURE() << line;
 }
 
 }  // namespace

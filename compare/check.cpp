@@ -1,0 +1,164 @@
+#include "compare/check.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <ctime>
+#include <cmath>
+#include <filesystem>
+#include <functional>
+#include <stdexcept>
+
+#include "compare/experiment.hpp"
+#include "io/json_io.hpp"
+#include "simulate/simulator.hpp"
+#include "solvers/quadric.hpp"
+#include "solvers/registry.hpp"
+
+namespace magbench {
+namespace {
+
+using nlohmann::json;
+
+// Results are deterministic, so the tolerance only absorbs rounding differences between compilers.
+constexpr double kDefaultRelativeTolerance = 1e-6;
+constexpr double kDefaultSlowdown = 1.5;
+
+struct Settings {
+  std::string experiment_path;
+  int trials = 5;
+  int time_samples = 10000;
+  int time_repetitions = 7;
+  double tolerance = kDefaultRelativeTolerance;
+  double max_slowdown = kDefaultSlowdown;
+};
+
+Settings settings_of(const json& baseline, const std::string& source) {
+  if (!baseline.is_object() || !baseline.contains("experiment") || !baseline["experiment"].is_string()) {
+    throw InputError(fmt::format("{}: expected a baseline object with \"experiment\" (a path), see README: regression gate", source));
+  }
+  Settings s;
+  s.experiment_path = baseline["experiment"].get<std::string>();
+  s.trials = baseline.value("trials", s.trials);
+  s.time_samples = baseline.value("time_samples", s.time_samples);
+  s.time_repetitions = baseline.value("time_repetitions", s.time_repetitions);
+  s.tolerance = baseline.value("tolerance", s.tolerance);
+  s.max_slowdown = baseline.value("max_slowdown", s.max_slowdown);
+  if (s.trials < 1 || s.time_samples < 100 || s.time_repetitions < 1 || !(s.tolerance >= 0.0) || !(s.max_slowdown > 1.0)) {
+    throw InputError(fmt::format("{}: trials >= 1, time_samples >= 100, time_repetitions >= 1, tolerance >= 0 and "
+                                 "max_slowdown > 1 are required",
+                                 source));
+  }
+  return s;
+}
+
+json figures_now(const Settings& s, const std::string& base_dir) {
+  const std::filesystem::path path = std::filesystem::path(base_dir) / s.experiment_path;
+  const Experiment e = experiment_from_json(read_json_file(path.string()), path.string(), path.parent_path().string());
+  return comparison_json(e, run_comparison(e, {s.trials, 0}))["rows"];
+}
+
+// CPU time of the calling thread: unlike wall time it does not grow when another process takes the core,
+// which on a shared 2-core machine hits a long solver run more often than a short kernel run.
+double seconds_of(const std::function<void()>& run) {
+  timespec start{}, end{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &start);
+  run();
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &end);
+  return static_cast<double>(end.tv_sec - start.tv_sec) + 1e-9 * static_cast<double>(end.tv_nsec - start.tv_nsec);
+}
+
+}  // namespace
+
+json measure_time_ratios(int samples, int repetitions) {
+  json doc = {{"sensor", {{"scale_factors", {1.08, 0.95, 1.03}}, {"hard_iron", {12.0, -8.0, 20.0}}}},
+              {"noise", {{"sigma", 0.05}}},
+              {"sampling", {{"samples", samples}}}};
+  const Samples<3> y = simulate(scenario_from_json(doc, "timing")).raw;
+  Vector3 centre;
+  double scale = 1.0;
+  centre_and_scale<3>(y, centre, scale);
+  std::vector<double> kernel;
+  std::vector<std::vector<double>> solver_times(registered_solvers().size());
+  for (int r = 0; r < repetitions; ++r) {
+    // Each repetition times the kernel, then every solver, so drifts of the machine's speed hit all alike.
+    kernel.push_back(seconds_of([&] {
+      for (int k = 0; k < 10; ++k) {
+        const Moments<3> m = accumulate_moments<3>(y, centre, scale);
+        if (!(m.count > 0.0)) throw std::logic_error("empty moments");
+      }
+    }) / 10.0);
+    for (std::size_t s = 0; s < registered_solvers().size(); ++s) {
+      solver_times[s].push_back(seconds_of([&] { registered_solvers()[s]->solve(y, SolverOptions{}); }));
+    }
+  }
+  const auto median = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v[v.size() / 2];
+  };
+  json ratios = json::object();
+  const double k = median(kernel);
+  for (std::size_t s = 0; s < registered_solvers().size(); ++s) {
+    ratios[registered_solvers()[s]->name()] = median(solver_times[s]) / k;
+  }
+  return ratios;
+}
+
+CheckReport check_baseline(const json& baseline, const std::string& source, const std::string& base_dir, bool check_times) {
+  const Settings s = settings_of(baseline, source);
+  CheckReport report;
+  if (!baseline.contains("figures") || !baseline["figures"].is_array() || !baseline.contains("time_ratios")) {
+    throw InputError(fmt::format("{}: no \"figures\" or \"time_ratios\": write it with `magbench check --update`", source));
+  }
+  const json now = figures_now(s, base_dir);
+  const json& then = baseline["figures"];
+  if (now.size() != then.size()) {
+    report.accuracy_changes.push_back(fmt::format("the experiment has {} rows, the baseline {}", now.size(), then.size()));
+  }
+  for (std::size_t i = 0; i < std::min(now.size(), then.size()); ++i) {
+    const std::string where = fmt::format("{} {}", now[i]["cell"].dump(), now[i]["solver"].get<std::string>());
+    if (now[i]["cell"] != then[i]["cell"] || now[i]["solver"] != then[i]["solver"]) {
+      report.accuracy_changes.push_back(fmt::format("row {}: {} where the baseline has {} {}", i + 1, where,
+                                                    then[i]["cell"].dump(), then[i]["solver"].dump()));
+      continue;
+    }
+    for (const auto& [key, value] : now[i].items()) {
+      if (!value.is_number()) continue;
+      const double a = then[i].value(key, std::nan("")), b = value.get<double>();
+      if (!(std::abs(a - b) <= s.tolerance * std::max(std::abs(a), std::abs(b)) + 1e-300)) {
+        report.accuracy_changes.push_back(fmt::format("{} {}: baseline {:.9g}, now {:.9g}", where, key, a, b));
+      }
+    }
+  }
+  report.notes.push_back(fmt::format("{} figures of {} rows ({} trials per cell) within {:g} relative", now.size() * 14,
+                                     now.size(), s.trials, s.tolerance));
+
+  if (!check_times) return report;
+  const json ratios = measure_time_ratios(s.time_samples, s.time_repetitions);
+  for (const auto& [solver, value] : baseline["time_ratios"].items()) {
+    if (!ratios.contains(solver)) {
+      report.slowdowns.push_back(fmt::format("{}: in the baseline but no longer registered", solver));
+      continue;
+    }
+    const double then_ratio = value.get<double>(), now_ratio = ratios[solver].get<double>();
+    if (now_ratio > s.max_slowdown * then_ratio) {
+      report.slowdowns.push_back(fmt::format("{}: {:.3g} kernel passes at N = {}, baseline {:.3g} (limit {:.3g})", solver,
+                                             now_ratio, s.time_samples, then_ratio, s.max_slowdown * then_ratio));
+    }
+  }
+  report.notes.push_back(fmt::format("{} time ratios at N = {} within {:g}x of the baseline", baseline["time_ratios"].size(),
+                                     s.time_samples, s.max_slowdown));
+  return report;
+}
+
+json make_baseline(const json& previous, const std::string& source, const std::string& base_dir) {
+  const Settings s = settings_of(previous, source);
+  json out = {{"experiment", s.experiment_path},     {"trials", s.trials},
+              {"tolerance", s.tolerance},            {"max_slowdown", s.max_slowdown},
+              {"time_samples", s.time_samples},      {"time_repetitions", s.time_repetitions}};
+  out["figures"] = figures_now(s, base_dir);
+  out["time_ratios"] = measure_time_ratios(s.time_samples, s.time_repetitions);
+  return out;
+}
+
+}  // namespace magbench

@@ -1,0 +1,31 @@
+// The regression gate: a baseline (results/baseline.json) records the figures of a small, fixed experiment
+// and each solver's time over the reference moment kernel; check reruns both and lists every figure that
+// moved beyond the tolerance and every time ratio that grew by more than the allowed factor.
+#pragma once
+
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+namespace magbench {
+
+struct CheckReport {
+  std::vector<std::string> accuracy_changes;  // "cell, solver, figure: baseline X, now Y"
+  std::vector<std::string> slowdowns;         // "solver: X kernel passes, baseline Y (limit Z)"
+  std::vector<std::string> notes;             // what was checked
+  bool passed() const { return accuracy_changes.empty() && slowdowns.empty(); }
+};
+
+// Each solver's median calibration time over the median moment-kernel time, at `samples` samples, the
+// cases interleaved and repeated so that a loaded machine slows both alike.
+nlohmann::json measure_time_ratios(int samples, int repetitions);
+
+// Compares a rerun with the baseline document; `base_dir` resolves its experiment's path. Time ratios are
+// only meaningful for the build the baseline was made with (Release), hence `check_times`.
+CheckReport check_baseline(const nlohmann::json& baseline, const std::string& source, const std::string& base_dir,
+                           bool check_times = true);
+
+// A new baseline from the current code: the experiment's figures and the time ratios.
+nlohmann::json make_baseline(const nlohmann::json& previous, const std::string& source, const std::string& base_dir);
+
+}  // namespace magbench
