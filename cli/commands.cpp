@@ -5,6 +5,7 @@
 
 #include <cstdio>
 #include <filesystem>
+#include <sstream>
 #include <iostream>
 
 #include "compare/check.hpp"
@@ -159,23 +160,62 @@ int run_evaluate(const EvaluateArgs& args) {
   return 0;
 }
 
+namespace {
+
+// results.csv, results.json, SUMMARY.md (deterministic) and time.csv, each written atomically.
+void write_comparison(const std::string& dir_name, const TrialResults& trials) {
+  const std::vector<ComparisonRow> rows = reduce_trials(trials);
+  std::filesystem::create_directories(dir_name);
+  const std::filesystem::path dir(dir_name);
+  write_file_atomically((dir / "results.csv").string(), comparison_csv(rows));
+  write_file_atomically((dir / "results.json").string(), comparison_json(trials.experiment, trials.description, rows).dump(2) + "\n");
+  write_file_atomically((dir / "SUMMARY.md").string(), comparison_markdown(trials.experiment, trials.description, rows));
+  // Timings differ from run to run: their own file, with "time" in its name.
+  write_file_atomically((dir / "time.csv").string(), comparison_time_csv(rows));
+}
+
+constexpr const char* kTrialsFile = "trials.json";
+
+}  // namespace
+
 int run_compare(const CompareArgs& args) {
   const std::string base_dir = std::filesystem::path(args.experiment_path).parent_path().string();
   const Experiment experiment =
       experiment_from_json(read_json_file(args.experiment_path), args.experiment_path, base_dir.empty() ? "." : base_dir);
-  const std::vector<ComparisonRow> rows = run_comparison(experiment, {args.trials, args.threads});
-  const std::string summary = comparison_markdown(experiment, rows);
-  if (args.output_dir.empty()) {
-    emit("", summary);
+  ComparisonOptions options{args.trials, args.threads, 1, 1};
+  if (!args.shard.empty()) {
+    int i = 0, n = 0;
+    char slash = 0, extra = 0;
+    std::istringstream in(args.shard);
+    if (!(in >> i >> slash >> n) || slash != '/' || (in >> extra) || n < 1 || i < 1 || i > n) {
+      throw InputError(fmt::format("--shard '{}': expected i/n with 1 <= i <= n, e.g. 2/4", args.shard));
+    }
+    if (args.output_dir.empty()) throw InputError("--shard needs -o DIR (the shard's trials.json goes there)");
+    options.shard = i;
+    options.shard_count = n;
+  }
+  const TrialResults trials = run_trials(experiment, options);
+  if (options.shard_count > 1) {
+    std::filesystem::create_directories(args.output_dir);
+    write_file_atomically((std::filesystem::path(args.output_dir) / kTrialsFile).string(), trials_to_json(trials).dump() + "\n");
     return 0;
   }
-  std::filesystem::create_directories(args.output_dir);
-  const std::filesystem::path dir(args.output_dir);
-  write_file_atomically((dir / "results.csv").string(), comparison_csv(rows));
-  write_file_atomically((dir / "results.json").string(), comparison_json(experiment, rows).dump(2) + "\n");
-  write_file_atomically((dir / "SUMMARY.md").string(), summary);
-  // Timings differ from run to run: their own file, with "time" in its name.
-  write_file_atomically((dir / "time.csv").string(), comparison_time_csv(rows));
+  if (args.output_dir.empty()) {
+    emit("", comparison_markdown(trials.experiment, trials.description, reduce_trials(trials)));
+    return 0;
+  }
+  write_comparison(args.output_dir, trials);
+  return 0;
+}
+
+int run_merge(const MergeArgs& args) {
+  std::vector<TrialResults> shards;
+  std::vector<std::string> sources;
+  for (const auto& dir : args.shard_dirs) {
+    sources.push_back((std::filesystem::path(dir) / kTrialsFile).string());
+    shards.push_back(trials_from_json(read_json_file(sources.back()), sources.back()));
+  }
+  write_comparison(args.output_dir, merge_trials(shards, sources));
   return 0;
 }
 

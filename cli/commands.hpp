@@ -45,6 +45,12 @@ struct CompareArgs {
   int trials = 0;   // 0: the experiment's
   int threads = 0;  // 0: every core
   std::string output_dir;  // -o; the Markdown summary on stdout when empty
+  std::string shard;       // "i/n": run that slice of the trials and write trials.json only
+};
+
+struct MergeArgs {
+  std::vector<std::string> shard_dirs;
+  std::string output_dir;
 };
 
 struct CheckArgs {
@@ -55,6 +61,7 @@ struct CheckArgs {
 int run_simulate(const SimulateArgs& args);
 int run_check(const CheckArgs& args);
 int run_compare(const CompareArgs& args);
+int run_merge(const MergeArgs& args);
 int run_calibrate(const CalibrateArgs& args);
 int run_evaluate(const EvaluateArgs& args);
 int run_methods(bool verbose);

@@ -63,6 +63,13 @@ int main(int argc, char** argv) {
       ->check(CLI::PositiveNumber);
   compare->add_option("-o,--output", cmp.output_dir,
                       "Directory for results.csv, results.json, SUMMARY.md and time.csv (default: SUMMARY.md on stdout)");
+  compare->add_option("--shard", cmp.shard, "i/n: run the i-th of n deterministic slices of the trials into DIR/trials.json "
+                                            "(combine with `magbench merge`)");
+
+  MergeArgs mrg;
+  CLI::App* merge = app.add_subcommand("merge", "Combine the trials of `compare --shard` runs into the unsharded outputs");
+  merge->add_option("shards", mrg.shard_dirs, "Shard output directories")->required();
+  merge->add_option("-o,--output", mrg.output_dir, "Directory for the combined outputs")->required();
 
   CheckArgs chk;
   CLI::App* check = app.add_subcommand("check", "Regression gate: rerun the baseline's cells and time ratios; exit 1 on a change");
@@ -93,6 +100,7 @@ int main(int argc, char** argv) {
     if (*calibrate) return run_calibrate(cal);
     if (*evaluate) return run_evaluate(eval);
     if (*compare) return run_compare(cmp);
+    if (*merge) return run_merge(mrg);
     if (*check) return run_check(chk);
     if (*methods) return run_methods(verbose);
   } catch (const magbench::InputError& e) {

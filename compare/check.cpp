@@ -55,7 +55,7 @@ Settings settings_of(const json& baseline, const std::string& source) {
 json figures_now(const Settings& s, const std::string& base_dir) {
   const std::filesystem::path path = std::filesystem::path(base_dir) / s.experiment_path;
   const Experiment e = experiment_from_json(read_json_file(path.string()), path.string(), path.parent_path().string());
-  return comparison_json(e, run_comparison(e, {s.trials, 0}))["rows"];
+  return comparison_json(e.name, e.description, run_comparison(e, {s.trials, 0, 1, 1}))["rows"];
 }
 
 // CPU time of the calling thread: unlike wall time it does not grow when another process takes the core,

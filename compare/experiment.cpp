@@ -176,10 +176,41 @@ Experiment experiment_from_json(const json& doc, const std::string& source, cons
   return e;
 }
 
-std::vector<ComparisonRow> run_comparison(const Experiment& e, const ComparisonOptions& options) {
+namespace {
+
+json record_to_json(const TrialRecord& r) {
+  return {r.converged, r.iterations, r.metrics.offset_error, r.metrics.shape_error, r.metrics.magnitude_rms_error,
+          r.metrics.heading_rms_error_deg, r.time_s};
+}
+
+TrialRecord record_from_json(const json& j) {
+  TrialRecord r;
+  r.converged = j.at(0).get<bool>();
+  r.iterations = j.at(1).get<int>();
+  r.metrics.offset_error = j.at(2).get<double>();
+  r.metrics.shape_error = j.at(3).get<double>();
+  r.metrics.magnitude_rms_error = j.at(4).get<double>();
+  r.metrics.heading_rms_error_deg = j.at(5).get<double>();
+  r.time_s = j.at(6).get<double>();
+  return r;
+}
+
+}  // namespace
+
+TrialResults run_trials(const Experiment& e, const ComparisonOptions& options) {
   const int trials = options.trials > 0 ? options.trials : e.trials;
+  if (options.shard_count < 1 || options.shard < 1 || options.shard > options.shard_count) {
+    throw InputError(fmt::format("--shard {}/{}: expected i/n with 1 <= i <= n", options.shard, options.shard_count));
+  }
+  TrialResults out;
+  out.experiment = e.name;
+  out.description = e.description;
+  out.trials = trials;
+  out.first_seed = e.first_seed;
+  for (const auto& s : e.solvers) out.solvers.push_back(s.label);
   // The cells, first grid axis slowest.
-  std::vector<std::vector<std::pair<std::string, json>>> cells(1);
+  auto& cells = out.cells;
+  cells.assign(1, {});
   for (const auto& [path, values] : e.grid) {
     std::vector<std::vector<std::pair<std::string, json>>> next;
     for (const auto& cell : cells) {
@@ -194,57 +225,61 @@ std::vector<ComparisonRow> run_comparison(const Experiment& e, const ComparisonO
   for (const auto& s : e.solvers) solvers.push_back(&find_solver(s.method));
 
   const std::size_t n_solvers = solvers.size(), n_items = cells.size() * static_cast<std::size_t>(trials);
-  std::vector<TrialRecord> records(n_items * n_solvers);
-  std::vector<TrialBound> bounds(n_items);
+  out.items.assign(n_items, json());
+  std::vector<std::size_t> mine;  // this shard's items
+  for (std::size_t item = 0; item < n_items; ++item) {
+    if (static_cast<int>(item % static_cast<std::size_t>(trials)) % options.shard_count == options.shard - 1) mine.push_back(item);
+  }
   const auto run_item = [&](std::size_t item) {
     const auto& cell = cells[item / static_cast<std::size_t>(trials)];
     const int trial = static_cast<int>(item % static_cast<std::size_t>(trials));
     const Scenario scenario = scenario_from_json(cell_scenario(e, cell, e.first_seed + static_cast<unsigned long long>(trial)), e.name);
     const Recording rec = simulate(scenario);
-    const bool planar = e.planar;
-    if (!planar && scenario.noise_sigma > 0.0) {
+    TrialBound bound;
+    if (!e.planar && scenario.noise_sigma > 0.0) {
       const Samples<3> noise_free = (rec.truth.distortion_matrix * rec.body_field).colwise() + rec.truth.offset;
       const CramerRaoBound b = cramer_rao_bound(rec.truth.calibration(), noise_free, scenario.noise_sigma);
-      if (b.valid) {
-        bounds[item] = {true, b.offset_rms * b.offset_rms, b.shape_rms * b.shape_rms, b.magnitude_rms * b.magnitude_rms};
-      }
+      if (b.valid) bound = {true, b.offset_rms * b.offset_rms, b.shape_rms * b.shape_rms, b.magnitude_rms * b.magnitude_rms};
     }
+    json records = json::array();
     for (std::size_t s = 0; s < n_solvers; ++s) {
-      TrialRecord& r = records[item * n_solvers + s];
-      if (planar) {
-        if (!solvers[s]->supports_planar()) continue;
-        const Samples<2> horizontal = rec.raw.topRows<2>();
-        r = run_solver<2>(*solvers[s], e.solvers[s], horizontal, rec.truth,
-                          e.give_field ? rec.truth.horizontal_field() : 0.0);
-      } else {
-        if (!solvers[s]->supports_spatial()) continue;
+      TrialRecord r;
+      if (e.planar) {
+        if (solvers[s]->supports_planar()) {
+          const Samples<2> horizontal = rec.raw.topRows<2>();
+          r = run_solver<2>(*solvers[s], e.solvers[s], horizontal, rec.truth, e.give_field ? rec.truth.horizontal_field() : 0.0);
+        }
+      } else if (solvers[s]->supports_spatial()) {
         r = run_solver<3>(*solvers[s], e.solvers[s], rec.raw, rec.truth, e.give_field ? rec.truth.field_norm() : 0.0);
       }
+      records.push_back(record_to_json(r));
     }
+    out.items[item] = {{"bound", bound.valid ? json{bound.offset_sq, bound.shape_sq, bound.magnitude_sq} : json()},
+                       {"solvers", records}};
   };
 
-  // A pool over (cell, trial) items; every result lands in its own slot.
+  // A pool over this shard's items; every result lands in its own slot.
   const int threads = std::max(1, options.threads > 0 ? options.threads : static_cast<int>(std::thread::hardware_concurrency()));
   std::atomic<std::size_t> next{0}, done{0};
-  std::mutex failure_mutex;
+  std::mutex mutex;
   std::exception_ptr failure;
   const bool progress = ::isatty(STDERR_FILENO) != 0;
   const auto start = std::chrono::steady_clock::now();
   const auto worker = [&] {
-    for (std::size_t item; (item = next.fetch_add(1)) < n_items;) {
+    for (std::size_t k; (k = next.fetch_add(1)) < mine.size();) {
       try {
-        run_item(item);
+        run_item(mine[k]);
       } catch (...) {
-        const std::lock_guard<std::mutex> lock(failure_mutex);
+        const std::lock_guard<std::mutex> lock(mutex);
         if (!failure) failure = std::current_exception();
-        next = n_items;
+        next = mine.size();
       }
       const std::size_t finished = ++done;
-      if (progress && (finished % 8 == 0 || finished == n_items)) {
+      if (progress && (finished % 8 == 0 || finished == mine.size())) {
         const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-        const double left = elapsed / static_cast<double>(finished) * static_cast<double>(n_items - finished);
-        const std::lock_guard<std::mutex> lock(failure_mutex);
-        fmt::print(stderr, "\r{}: {}/{} trials, {:.0f} s left   ", e.name, finished, n_items, left);
+        const double left = elapsed / static_cast<double>(finished) * static_cast<double>(mine.size() - finished);
+        const std::lock_guard<std::mutex> lock(mutex);
+        fmt::print(stderr, "\r{}: {}/{} trials, {:.0f} s left   ", e.name, finished, mine.size(), left);
       }
     }
   };
@@ -253,21 +288,84 @@ std::vector<ComparisonRow> run_comparison(const Experiment& e, const ComparisonO
   for (auto& t : pool) t.join();
   if (progress) fmt::print(stderr, "\n");
   if (failure) std::rethrow_exception(failure);
+  return out;
+}
 
-  // The reduction, in (cell, solver, trial) order.
+json trials_to_json(const TrialResults& r) {
+  json cells = json::array();
+  for (const auto& cell : r.cells) {
+    json c = json::array();
+    for (const auto& [path, value] : cell) c.push_back({path, value});
+    cells.push_back(c);
+  }
+  return {{"experiment", r.experiment}, {"description", r.description}, {"trials", r.trials},
+          {"first_seed", r.first_seed}, {"solvers", r.solvers},         {"cells", cells},
+          {"items", r.items}};
+}
+
+TrialResults trials_from_json(const json& doc, const std::string& source) {
+  try {
+    TrialResults r;
+    r.experiment = doc.at("experiment").get<std::string>();
+    r.description = doc.at("description").get<std::string>();
+    r.trials = doc.at("trials").get<int>();
+    r.first_seed = doc.at("first_seed").get<unsigned long long>();
+    r.solvers = doc.at("solvers").get<std::vector<std::string>>();
+    for (const json& c : doc.at("cells")) {
+      std::vector<std::pair<std::string, json>> cell;
+      for (const json& axis : c) cell.emplace_back(axis.at(0).get<std::string>(), axis.at(1));
+      r.cells.push_back(cell);
+    }
+    r.items = doc.at("items").get<std::vector<json>>();
+    if (r.items.size() != r.cells.size() * static_cast<std::size_t>(r.trials)) throw std::invalid_argument("item count");
+    return r;
+  } catch (const std::exception& e) {
+    throw InputError(fmt::format("{}: not a trials file of `magbench compare --shard` ({})", source, e.what()));
+  }
+}
+
+TrialResults merge_trials(const std::vector<TrialResults>& shards, const std::vector<std::string>& sources) {
+  if (shards.empty()) throw InputError("merge: no shard directories given");
+  TrialResults merged = shards.front();
+  for (std::size_t k = 1; k < shards.size(); ++k) {
+    const TrialResults& s = shards[k];
+    if (s.experiment != merged.experiment || s.trials != merged.trials || s.first_seed != merged.first_seed ||
+        s.solvers != merged.solvers || s.cells != merged.cells || s.description != merged.description) {
+      throw InputError(fmt::format("{}: a shard of another run ({} vs {}): same experiment, trials and seed needed",
+                                   sources[k], s.experiment, merged.experiment));
+    }
+    for (std::size_t i = 0; i < s.items.size(); ++i) {
+      if (s.items[i].is_null()) continue;
+      if (!merged.items[i].is_null()) throw InputError(fmt::format("{}: trial item {} is also in another shard", sources[k], i));
+      merged.items[i] = s.items[i];
+    }
+  }
+  for (std::size_t i = 0; i < merged.items.size(); ++i) {
+    if (merged.items[i].is_null()) {
+      throw InputError(fmt::format("merge: trial {} of cell {} is in no shard: a shard is missing",
+                                   i % static_cast<std::size_t>(merged.trials), i / static_cast<std::size_t>(merged.trials) + 1));
+    }
+  }
+  return merged;
+}
+
+std::vector<ComparisonRow> reduce_trials(const TrialResults& results) {
+  const std::size_t trials = static_cast<std::size_t>(results.trials);
   std::vector<ComparisonRow> rows;
-  for (std::size_t c = 0; c < cells.size(); ++c) {
-    for (std::size_t s = 0; s < n_solvers; ++s) {
+  // In (cell, solver, trial) order, whatever ran where.
+  for (std::size_t c = 0; c < results.cells.size(); ++c) {
+    for (std::size_t s = 0; s < results.solvers.size(); ++s) {
       ComparisonRow row;
-      row.cell = cells[c];
-      row.solver = e.solvers[s].label;
-      row.trials = trials;
+      row.cell = results.cells[c];
+      row.solver = results.solvers[s];
+      row.trials = results.trials;
       std::vector<double> offset, shape, magnitude, heading, iterations, times;
       double bound_offset = 0.0, bound_shape = 0.0, bound_magnitude = 0.0;
       bool bounded = true;
-      for (int t = 0; t < trials; ++t) {
-        const std::size_t item = c * static_cast<std::size_t>(trials) + static_cast<std::size_t>(t);
-        const TrialRecord& r = records[item * n_solvers + s];
+      for (std::size_t t = 0; t < trials; ++t) {
+        const json& item = results.items[c * trials + t];
+        if (item.is_null()) throw InputError(fmt::format("{}: trial {} of cell {} has not run", results.experiment, t, c + 1));
+        const TrialRecord r = record_from_json(item.at("solvers").at(s));
         times.push_back(r.time_s);
         if (!r.converged) {
           ++row.failures;
@@ -278,10 +376,13 @@ std::vector<ComparisonRow> run_comparison(const Experiment& e, const ComparisonO
         shape.push_back(r.metrics.shape_error);
         magnitude.push_back(r.metrics.magnitude_rms_error);
         heading.push_back(r.metrics.heading_rms_error_deg);
-        bounded = bounded && bounds[item].valid;
-        bound_offset += bounds[item].offset_sq;
-        bound_shape += bounds[item].shape_sq;
-        bound_magnitude += bounds[item].magnitude_sq;
+        const json& bound = item.at("bound");
+        bounded = bounded && !bound.is_null();
+        if (!bound.is_null()) {
+          bound_offset += bound.at(0).get<double>();
+          bound_shape += bound.at(1).get<double>();
+          bound_magnitude += bound.at(2).get<double>();
+        }
       }
       row.median_iterations = median(iterations);
       row.offset_rms = rms(offset);
@@ -303,6 +404,10 @@ std::vector<ComparisonRow> run_comparison(const Experiment& e, const ComparisonO
     }
   }
   return rows;
+}
+
+std::vector<ComparisonRow> run_comparison(const Experiment& e, const ComparisonOptions& options) {
+  return reduce_trials(run_trials(e, options));
 }
 
 namespace {
@@ -364,7 +469,7 @@ std::string comparison_time_csv(const std::vector<ComparisonRow>& rows) {
   return out;
 }
 
-json comparison_json(const Experiment& e, const std::vector<ComparisonRow>& rows) {
+json comparison_json(const std::string& name, const std::string& description, const std::vector<ComparisonRow>& rows) {
   json list = json::array();
   for (const auto& r : rows) {
     json row = json::object();
@@ -376,11 +481,11 @@ json comparison_json(const Experiment& e, const std::vector<ComparisonRow>& rows
     for (std::size_t k = 0; k < values.size(); ++k) row[kFigures[k]] = values[k];
     list.push_back(row);
   }
-  return {{"experiment", e.name}, {"description", e.description}, {"rows", list}};
+  return {{"experiment", name}, {"description", description}, {"rows", list}};
 }
 
-std::string comparison_markdown(const Experiment& e, const std::vector<ComparisonRow>& rows) {
-  std::string out = fmt::format("# {}\n\n{}\n\n", e.name, e.description);
+std::string comparison_markdown(const std::string& name, const std::string& description, const std::vector<ComparisonRow>& rows) {
+  std::string out = fmt::format("# {}\n\n{}\n\n", name, description);
   out += "Errors against the simulation's truth over the trials that converged: RMS (95th percentile); "
          "`/ bound` is the RMS error over the RMS Cramer-Rao bound of the same trials (`-` without one).\n\n";
   std::string head = "|", rule = "|";

@@ -54,14 +54,34 @@ struct ComparisonRow {
 struct ComparisonOptions {
   int trials = 0;   // 0: the experiment's own
   int threads = 0;  // 0: every core
+  int shard = 1;    // run only the trials t with t % shard_count == shard - 1
+  int shard_count = 1;
 };
 
+// The raw outcome of the trials (of one shard, or all): what the reduction to rows needs, and what shards
+// exchange (its JSON form round-trips every double exactly).
+struct TrialResults {
+  std::string experiment, description;
+  std::vector<std::vector<std::pair<std::string, nlohmann::json>>> cells;
+  std::vector<std::string> solvers;  // labels
+  int trials = 0;
+  unsigned long long first_seed = 0;
+  std::vector<nlohmann::json> items;  // per (cell, trial): null when another shard runs it
+};
+
+TrialResults run_trials(const Experiment& experiment, const ComparisonOptions& options);
+// Every item present, from the shards of one experiment, each item from exactly one. Throws InputError.
+TrialResults merge_trials(const std::vector<TrialResults>& shards, const std::vector<std::string>& sources);
+std::vector<ComparisonRow> reduce_trials(const TrialResults& results);
 std::vector<ComparisonRow> run_comparison(const Experiment& experiment, const ComparisonOptions& options);
+
+nlohmann::json trials_to_json(const TrialResults& results);
+TrialResults trials_from_json(const nlohmann::json& document, const std::string& source);
 
 // The deterministic outputs (no timings) and the timing table, as text.
 std::string comparison_csv(const std::vector<ComparisonRow>& rows);
-nlohmann::json comparison_json(const Experiment& experiment, const std::vector<ComparisonRow>& rows);
-std::string comparison_markdown(const Experiment& experiment, const std::vector<ComparisonRow>& rows);
+nlohmann::json comparison_json(const std::string& name, const std::string& description, const std::vector<ComparisonRow>& rows);
+std::string comparison_markdown(const std::string& name, const std::string& description, const std::vector<ComparisonRow>& rows);
 std::string comparison_time_csv(const std::vector<ComparisonRow>& rows);
 
 }  // namespace magbench

@@ -29,17 +29,48 @@ json experiment_doc(double sigma, int trials) {
 
 TEST(Compare, TheSameBytesWhateverTheThreadCount) {
   const Experiment e = experiment_from_json(experiment_doc(0.5, 6), "test.json", ".");
-  const auto one = run_comparison(e, {0, 1});
-  const auto two = run_comparison(e, {0, 2});
-  const auto four = run_comparison(e, {0, 4});
+  const auto one = run_comparison(e, {0, 1, 1, 1});
+  const auto two = run_comparison(e, {0, 2, 1, 1});
+  const auto four = run_comparison(e, {0, 4, 1, 1});
   EXPECT_EQ(comparison_csv(one), comparison_csv(two));
   EXPECT_EQ(comparison_csv(one), comparison_csv(four));
-  EXPECT_EQ(comparison_json(e, one).dump(), comparison_json(e, four).dump());
-  EXPECT_EQ(comparison_markdown(e, one), comparison_markdown(e, two));
+  EXPECT_EQ(comparison_json(e.name, e.description, one).dump(), comparison_json(e.name, e.description, four).dump());
+  EXPECT_EQ(comparison_markdown(e.name, e.description, one), comparison_markdown(e.name, e.description, two));
   // One row per cell and solver, cells in grid order.
   EXPECT_EQ(one.size(), 2 * e.solvers.size());
   EXPECT_EQ(one.front().cell.front().second, "uniform");
   EXPECT_EQ(one.back().cell.front().second, "cap");
+}
+
+// Shards run disjoint slices of the trials; merged, they give the unsharded bytes. Through the program too.
+TEST(Compare, ShardsMergeIntoTheUnshardedBytes) {
+  const Experiment e = experiment_from_json(experiment_doc(0.5, 5), "test.json", ".");
+  const auto whole = run_comparison(e, {0, 2, 1, 1});
+  std::vector<TrialResults> shards;
+  for (int i = 1; i <= 3; ++i) shards.push_back(trials_from_json(json::parse(trials_to_json(run_trials(e, {0, 1, i, 3})).dump()), "shard"));
+  const auto merged = reduce_trials(merge_trials(shards, {"a", "b", "c"}));
+  EXPECT_EQ(comparison_csv(merged), comparison_csv(whole));
+  EXPECT_EQ(comparison_time_csv(merged).substr(0, 40), comparison_time_csv(whole).substr(0, 40));
+  EXPECT_THROW(merge_trials({shards[0], shards[2]}, {"a", "c"}), InputError);  // shard 2 of 3 missing
+  EXPECT_THROW(merge_trials({shards[0], shards[0], shards[1], shards[2]}, {"a", "a", "b", "c"}), InputError);
+
+  testing::ScratchDir dir;
+  const std::string experiment = std::string(MAGBENCH_SOURCE_DIR) + "/bench/experiments/regression.json";
+  ASSERT_EQ(testing::run_magbench(dir, fmt::format("compare '{}' --trials 3 -o '{}'", experiment, (dir / "whole").string())).exit_code, 0);
+  for (const char* shard : {"1/2", "2/2"}) {
+    const auto r = testing::run_magbench(dir, fmt::format("compare '{}' --trials 3 --shard {} -o '{}'", experiment, shard,
+                                                         (dir / (std::string("s") + shard[0])).string()));
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+  }
+  const auto merge = testing::run_magbench(dir, fmt::format("merge '{}' '{}' -o '{}'", (dir / "s1").string(), (dir / "s2").string(),
+                                                           (dir / "merged").string()));
+  ASSERT_EQ(merge.exit_code, 0) << merge.err;
+  for (const char* file : {"results.csv", "results.json", "SUMMARY.md"}) {
+    EXPECT_EQ(testing::read_text(dir / "merged" / file), testing::read_text(dir / "whole" / file)) << file;
+  }
+  const auto partial = testing::run_magbench(dir, fmt::format("merge '{}' -o '{}'", (dir / "s1").string(), (dir / "m2").string()));
+  EXPECT_EQ(partial.exit_code, 2);
+  EXPECT_NE(partial.err.find("missing"), std::string::npos) << partial.err;
 }
 
 TEST(Compare, NoiseFreeDataAreRecoveredAndHaveNoBound) {
