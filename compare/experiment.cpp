@@ -74,6 +74,7 @@ struct TrialRecord {
   int iterations = 0;
   ErrorMetrics metrics;
   double time_s = 0.0;
+  double residual_rms = 0.0;  // the solver's own RMS of |corrected| - field over its samples
 };
 
 struct TrialBound {
@@ -90,6 +91,7 @@ TrialRecord run_solver(const Solver& solver, const ExperimentSolver& spec, const
   const SolverSummary<Dim> s = solver.solve(samples, options);
   TrialRecord r;
   r.time_s = s.wall_time_s;
+  r.residual_rms = s.residual_rms;
   r.iterations = s.iterations;
   if (!s.converged()) return r;
   try {
@@ -180,7 +182,7 @@ namespace {
 
 json record_to_json(const TrialRecord& r) {
   return {r.converged, r.iterations, r.metrics.offset_error, r.metrics.shape_error, r.metrics.magnitude_rms_error,
-          r.metrics.heading_rms_error_deg, r.time_s};
+          r.metrics.heading_rms_error_deg, r.time_s, r.residual_rms};
 }
 
 TrialRecord record_from_json(const json& j) {
@@ -192,6 +194,7 @@ TrialRecord record_from_json(const json& j) {
   r.metrics.magnitude_rms_error = j.at(4).get<double>();
   r.metrics.heading_rms_error_deg = j.at(5).get<double>();
   r.time_s = j.at(6).get<double>();
+  r.residual_rms = j.at(7).get<double>();
   return r;
 }
 
@@ -359,7 +362,7 @@ std::vector<ComparisonRow> reduce_trials(const TrialResults& results) {
       row.cell = results.cells[c];
       row.solver = results.solvers[s];
       row.trials = results.trials;
-      std::vector<double> offset, shape, magnitude, heading, iterations, times;
+      std::vector<double> offset, shape, magnitude, heading, iterations, times, residuals;
       double bound_offset = 0.0, bound_shape = 0.0, bound_magnitude = 0.0;
       bool bounded = true;
       for (std::size_t t = 0; t < trials; ++t) {
@@ -372,6 +375,7 @@ std::vector<ComparisonRow> reduce_trials(const TrialResults& results) {
           continue;
         }
         iterations.push_back(r.iterations);
+        residuals.push_back(r.residual_rms);
         offset.push_back(r.metrics.offset_error);
         shape.push_back(r.metrics.shape_error);
         magnitude.push_back(r.metrics.magnitude_rms_error);
@@ -400,6 +404,7 @@ std::vector<ComparisonRow> reduce_trials(const TrialResults& results) {
         row.magnitude_over_bound = row.magnitude_rms / std::sqrt(bound_magnitude / n);
       }
       row.median_time_s = median(times);
+      row.residual_rms = rms(residuals);
       rows.push_back(std::move(row));
     }
   }
@@ -414,12 +419,12 @@ namespace {
 
 const char* const kFigures[] = {"trials", "failures", "median_iterations", "offset_rms", "offset_p95", "shape_rms",
                                 "shape_p95", "magnitude_rms", "magnitude_p95", "heading_rms_deg", "heading_p95_deg",
-                                "offset_over_bound", "shape_over_bound", "magnitude_over_bound"};
+                                "offset_over_bound", "shape_over_bound", "magnitude_over_bound", "residual_rms"};
 
 std::vector<double> figures(const ComparisonRow& r) {
   return {static_cast<double>(r.trials), static_cast<double>(r.failures), r.median_iterations, r.offset_rms, r.offset_p95,
           r.shape_rms, r.shape_p95, r.magnitude_rms, r.magnitude_p95, r.heading_rms_deg, r.heading_p95_deg,
-          r.offset_over_bound, r.shape_over_bound, r.magnitude_over_bound};
+          r.offset_over_bound, r.shape_over_bound, r.magnitude_over_bound, r.residual_rms};
 }
 
 std::string cell_value(const json& v) { return v.is_string() ? v.get<std::string>() : v.dump(); }

@@ -48,6 +48,9 @@ struct ComparisonRow {
   double heading_rms_deg = 0.0, heading_p95_deg = 0.0;
   // RMS error over the RMS Cramer-Rao bound of the same trials; 0 where no bound applies (no noise, planar).
   double offset_over_bound = 0.0, shape_over_bound = 0.0, magnitude_over_bound = 0.0;
+  // RMS over the trials of each fit's residual on its own samples (what a user sees without a truth; the
+  // paper's "RMSE"): about the noise, whatever the calibration error.
+  double residual_rms = 0.0;
   double median_time_s = 0.0;  // measured, so not part of the deterministic outputs
 };
 

@@ -207,6 +207,44 @@ if rows:
             "fails when the hard iron is too large: failed trials by hard iron / field: "
             + ", ".join(f"{h}x: {f} of {t}" for h, f, t in sf) + ".")
 
+# --- The paper's Tables 1 and 2, beside ours.
+# Wang et al., Tables 1-2 (../shared/docs/PAPER.md): height (cm) -> (mean |Bh|, RMSE), mG, objects A and B.
+PAPER_TABLES = {
+    "A": {0: (275.52, 0.2954), 5: (276.64, 0.1711), 10: (276.39, 0.1640), 20: (276.56, 0.1717),
+          30: (276.72, 0.1707), 40: (276.82, 0.1554), 50: (276.95, 0.1681), 60: (276.67, 0.1647)},
+    "B": {0: (276.98, 0.2791), 5: (276.63, 0.1721), 10: (276.60, 0.1778), 20: (276.71, 0.1701),
+          30: (276.58, 0.1781), 40: (276.59, 0.1692), 50: (276.62, 0.1650), 60: (276.67, 0.1653)},
+}
+rows = load("planar_objects")
+if rows:
+    def find(obj, height, solver):
+        for r in rows:
+            if (r["solver"] == solver and r["cell"]["disturbance.object"] == obj
+                    and r["cell"]["disturbance.distance_cm"] == height):
+                return r
+        return None
+
+    out += ["## The paper's Tables 1 and 2 (rotation in the horizontal plane above iron objects)", "",
+            "The paper's mean |Bh| and RMSE after compensation, beside ours (mG, reference 276.67): `RMSE` is the "
+            "RMS of |corrected| - reference over the calibration's own 360 samples (the residual, which is what "
+            "the paper can have measured), `error` the RMS corrected-magnitude error of the same calibration on "
+            "fresh noise-free headings (its real accuracy, which needs the truth). Fitted with the reference "
+            "magnitude, the mean of |Bh| over the samples is the reference by construction, so the paper's means "
+            "below 276.67 (275.52 at 0 cm over A) cannot come from its own calibration data.", ""]
+    for obj in ("A", "B"):
+        out += [f"Object {obj}:", "",
+                "| height (cm) | paper mean | paper RMSE | iterative RMSE | iterative error | als RMSE | als error "
+                "| ml RMSE | ml error |", "|---|---|---|---|---|---|---|---|---|"]
+        for height, (mean, rmse) in PAPER_TABLES[obj].items():
+            cells = []
+            for solver in ("iterative", "als", "ml"):
+                r = find(obj, height, solver)
+                ok = r is not None and r["failures"] < r["trials"]
+                cells += [f"{r['residual_rms']:.4f}" if ok else "-", f"{r['magnitude_rms']:.4f}" if ok else "-"]
+            out.append(f"| {height} | {mean:.2f} | {rmse:.4f} | " + " | ".join(cells) + " |")
+        out.append("")
+    out += ["All planar solvers:", "", table("planar_objects"), ""]
+
 # --- Bound ratios.
 if (results / "bound_ratios" / "SUMMARY.md").exists():
     out += ["## Every solver against the Cramer-Rao bound", "", table("bound_ratios"), ""]
