@@ -52,5 +52,5 @@ done
 mv results/timing/bench_time.json.tmp results/timing/bench_time.json
 "$python" scripts/bench_ratios.py results/timing/bench_time.json > results/timing/ratios_time.md.tmp
 mv results/timing/ratios_time.md.tmp results/timing/ratios_time.md
-"$python" scripts/report.py results
+"$python" scripts/report.py results "$raw_dir"
 echo "main job done: results/REPORT.md (with results/<experiment>/, $out/, results/timing/)"

@@ -130,6 +130,37 @@ if speed.get("10000"):
     verdicts.append("**Faster than the linear methods?** Measured in `results/timing/speed_verdict_time.md` (timings "
                     "differ from run to run, so the verdict lives beside them).")
 
+# --- The paper's Fig. 3: the default scenario's raw samples and the iteration's correction of them.
+raw_path = pathlib.Path(sys.argv[2]) / "default.csv" if len(sys.argv) > 2 else None
+cal_path = results / "quickstart" / "default" / "iterative.json"
+if raw_path is not None and raw_path.exists() and cal_path.exists():
+    import numpy as np
+
+    raw = np.loadtxt(raw_path, delimiter=",", skiprows=1)[:, -3:]
+    cal = json.loads(cal_path.read_text())
+    corrected = (np.array(cal["matrix"]) @ (raw - np.array(cal["offset"])).T).T
+    fig = plt.figure(figsize=(10, 4.2))
+    for k, (points, title) in enumerate(((raw, "raw samples (uT)"), (corrected, "corrected by the iteration (uT)"))):
+        ax = fig.add_subplot(1, 3, k + 1, projection="3d")
+        ax.scatter(points[:, 0], points[:, 1], points[:, 2], s=1.5)
+        ax.set_title(title, fontsize=9)
+        ax.set_box_aspect((1, 1, 1))
+    ax = fig.add_subplot(1, 3, 3)
+    ax.plot(np.linalg.norm(raw - raw.mean(axis=0), axis=1), ".", ms=1.5, label="|raw - mean|")
+    ax.plot(np.linalg.norm(corrected, axis=1), ".", ms=1.5, label="|corrected|")
+    ax.axhline(cal["field"], color="k", lw=0.8)
+    ax.set_xlabel("sample")
+    ax.set_ylabel("magnitude (uT)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    spread_raw = float(np.std(np.linalg.norm(raw - raw.mean(axis=0), axis=1)))
+    spread_cor = float(np.std(np.linalg.norm(corrected, axis=1)))
+    out += ["## Full-sphere correction (the paper's Fig. 3)", "",
+            f"![raw and corrected samples]({save(fig, 'fig3_point_clouds')})", "",
+            f"The default scenario (`simulate/scenarios/default.json`, every error term, 1000 uniform samples): the "
+            f"spread of the magnitude about the centre is {spread_raw:.3g} uT raw and {spread_cor:.3g} uT after the "
+            f"iteration's calibration (the noise is 0.05 uT per axis).", ""]
+
 # --- Samples.
 rows = load("samples")
 if rows:
