@@ -176,12 +176,17 @@ void write_comparison(const std::string& dir_name, const TrialResults& trials) {
 
 constexpr const char* kTrialsFile = "trials.json";
 
+// The folder a file's relative references resolve against.
+std::string directory_of(const std::string& path) {
+  const std::string dir = std::filesystem::path(path).parent_path().string();
+  return dir.empty() ? "." : dir;
+}
+
 }  // namespace
 
 int run_compare(const CompareArgs& args) {
-  const std::string base_dir = std::filesystem::path(args.experiment_path).parent_path().string();
   const Experiment experiment =
-      experiment_from_json(read_json_file(args.experiment_path), args.experiment_path, base_dir.empty() ? "." : base_dir);
+      experiment_from_json(read_json_file(args.experiment_path), args.experiment_path, directory_of(args.experiment_path));
   ComparisonOptions options{args.trials, args.threads, 1, 1};
   if (!args.shard.empty()) {
     int i = 0, n = 0;
@@ -221,13 +226,13 @@ int run_merge(const MergeArgs& args) {
 
 int run_check(const CheckArgs& args) {
   const nlohmann::json baseline = read_json_file(args.baseline_path);
-  const std::string base_dir = std::filesystem::path(args.baseline_path).parent_path().string();
+  const std::string base_dir = directory_of(args.baseline_path);
   if (args.update) {
-    write_file_atomically(args.baseline_path, make_baseline(baseline, args.baseline_path, base_dir.empty() ? "." : base_dir).dump(2) + "\n");
+    write_file_atomically(args.baseline_path, make_baseline(baseline, args.baseline_path, base_dir).dump(2) + "\n");
     emit("", fmt::format("{}: rewritten from the current code\n", args.baseline_path));
     return 0;
   }
-  const CheckReport report = check_baseline(baseline, args.baseline_path, base_dir.empty() ? "." : base_dir);
+  const CheckReport report = check_baseline(baseline, args.baseline_path, base_dir);
   std::string text;
   for (const auto& line : report.accuracy_changes) text += fmt::format("accuracy changed: {}\n", line);
   for (const auto& line : report.slowdowns) text += fmt::format("slower: {}\n", line);

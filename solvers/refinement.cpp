@@ -23,9 +23,7 @@ InstrumentBlock<Dim>::InstrumentBlock(const double* theta) {
     const double ca = std::cos(theta[3]), sa = std::sin(theta[3]);
     const double cb = std::cos(theta[4]), sb = std::sin(theta[4]);
     const double cg = std::cos(theta[5]), sg = std::sin(theta[5]);
-    distortion << s1 * ca * cg, s1 * sa * cg, s1 * sg,  //
-        0.0, s2 * cb, s2 * sb,                          //
-        0.0, 0.0, s3;
+    distortion = InstrumentParameters{Vector3(s1, s2, s3), theta[3], theta[4], theta[5]}.matrix();  // models/: eq. (2)
     jacobian.row(0) << ca * cg, 0, 0, -s1 * sa * cg, 0, -s1 * ca * sg;
     jacobian.row(1) << sa * cg, 0, 0, s1 * ca * cg, 0, -s1 * sa * sg;
     jacobian.row(2) << sg, 0, 0, 0, 0, s1 * cg;
