@@ -8,6 +8,7 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(MAGBENCH_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(MAGBENCH_BUILD_BENCH "Build the Google Benchmark program" ON)
+option(MAGBENCH_FUZZ "Build the libFuzzer target of the recording reader (clang)" OFF)
 
 # Every dependency is a Debian 12 package; nothing is downloaded.
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
@@ -45,6 +46,10 @@ add_library(magbench
   io/atomic_file.cpp
   io/csv.cpp
   io/json_io.cpp
+  firmware/exports.cpp
+  firmware/gates.cpp
+  quality/inspect.cpp
+  quality/recommend.cpp
   compare/experiment.cpp
   compare/check.cpp
 )
@@ -55,14 +60,16 @@ target_include_directories(magbench PUBLIC
 target_link_libraries(magbench PUBLIC Eigen3::Eigen Ceres::ceres nlohmann_json::nlohmann_json fmt::fmt Threads::Threads)
 target_compile_options(magbench PRIVATE ${MAGBENCH_WARNINGS})
 
-add_executable(magbench_cli cli/main.cpp cli/commands.cpp)
+add_executable(magbench_cli cli/main.cpp cli/commands.cpp cli/inspect_command.cpp cli/recommend_command.cpp)
 set_target_properties(magbench_cli PROPERTIES OUTPUT_NAME magbench)
 target_link_libraries(magbench_cli PRIVATE magbench CLI11::CLI11)
+# `inspect --plot` runs the plotting script of the comparison (MAGBENCH_SCRIPTS overrides the folder).
+target_compile_definitions(magbench_cli PRIVATE MAGBENCH_SCRIPTS_DIR="${PROJECT_SOURCE_DIR}/scripts")
 target_compile_options(magbench_cli PRIVATE ${MAGBENCH_WARNINGS})
 
 install(TARGETS magbench magbench_cli EXPORT MagBenchTargets
   ARCHIVE DESTINATION lib LIBRARY DESTINATION lib RUNTIME DESTINATION bin)
-install(DIRECTORY models simulate solvers io compare DESTINATION include/magbench
+install(DIRECTORY models simulate solvers io compare firmware quality DESTINATION include/magbench
   FILES_MATCHING PATTERN "*.hpp")
 install(EXPORT MagBenchTargets NAMESPACE MagBench:: DESTINATION lib/cmake/MagBench)
 # find_package(MagBench) for other CMake projects, after `cmake --install`.
@@ -79,4 +86,7 @@ if(MAGBENCH_BUILD_TESTS)
 endif()
 if(MAGBENCH_BUILD_BENCH)
   add_subdirectory(bench)
+endif()
+if(MAGBENCH_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()

@@ -3,12 +3,22 @@
 //   kernel/moments/<N>      one pass accumulating the 35 moments of degree <= 4 (solvers/quadric.hpp)
 //   calibrate/<solver>/<N>  the solver's whole calibration of N samples (input checks included); solvers that
 //                           pass over the samples every iteration (ceres, ml) up to N = 10^5
+//   io/read/<rows>          reading a CSV recording of that many rows (t,x,y,z at full precision) from a file,
+//                           in bytes per second (the target is 100 MB/s or more)
 //
 // Ratios calibrate/kernel are what is compared across machines; absolute times are not.
 #include <benchmark/benchmark.h>
 
+#include <fmt/format.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <filesystem>
 #include <map>
 #include <string>
+
+#include "io/atomic_file.hpp"
+#include "io/csv.hpp"
 
 #include "simulate/simulator.hpp"
 #include "solvers/quadric.hpp"
@@ -69,6 +79,34 @@ void register_all() {
   }
 }
 
+// A recording of `rows` rows as a sensor log would hold it, written once to a temporary file.
+struct RecordingFile {
+  explicit RecordingFile(int rows) : path((std::filesystem::temp_directory_path() /
+                                          fmt::format("magbench_bench_{}_{}.csv", ::getpid(), rows)).string()) {
+    const Samples<3>& y = samples_of_size(100000);
+    std::string text = "t,x,y,z\n";
+    for (int i = 0; i < rows; ++i) {
+      const auto c = y.col(i % y.cols());
+      fmt::format_to(std::back_inserter(text), "{:.2f},{},{},{}\n", 0.02 * i, c(0), c(1), c(2));
+    }
+    bytes = text.size();
+    write_file_atomically(path, text);
+  }
+  ~RecordingFile() { std::remove(path.c_str()); }
+  std::string path;
+  std::size_t bytes = 0;
+};
+
+void register_reader() {
+  constexpr int kRows = 1000000;
+  benchmark::RegisterBenchmark(("io/read/" + std::to_string(kRows)).c_str(), [](benchmark::State& state) {
+    static const RecordingFile file(kRows);
+    for (auto _ : state) benchmark::DoNotOptimize(read_samples(file.path, {{"x", "y", "z"}}).values.data());
+    state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations()) * static_cast<std::int64_t>(file.bytes));
+    state.SetItemsProcessed(state.iterations() * kRows);
+  });
+}
+
 }  // namespace
 }  // namespace magbench
 
@@ -76,6 +114,7 @@ int main(int argc, char** argv) {
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
   magbench::register_all();
+  magbench::register_reader();
   benchmark::RunSpecifiedBenchmarks();
   benchmark::Shutdown();
   return 0;

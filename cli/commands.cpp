@@ -5,11 +5,15 @@
 
 #include <cstdio>
 #include <filesystem>
+#include <optional>
+#include <string_view>
 #include <sstream>
 #include <iostream>
 
 #include "compare/check.hpp"
 #include "compare/experiment.hpp"
+#include "firmware/exports.hpp"
+#include "firmware/gates.hpp"
 #include "io/atomic_file.hpp"
 #include "io/csv.hpp"
 #include "io/json_io.hpp"
@@ -51,24 +55,104 @@ int run_simulate(const SimulateArgs& args) {
   return 0;
 }
 
+SampleTable read_recording(const RecordingArgs& args, int dim) {
+  ReadOptions options;
+  options.scale = args.scale;
+  options.collapse_repeats = !args.keep_repeats;
+  if (!args.columns.empty()) {
+    if (static_cast<int>(args.columns.size()) != dim) {
+      throw InputError(fmt::format("--columns names {} columns; {} needs {}", args.columns.size(),
+                                   dim == 2 ? "--planar" : "a 3-D calibration", dim));
+    }
+    options.columns = args.columns;
+    return read_samples(args.input_path, options);
+  }
+  const std::vector<std::string> plain = {"x", "y", "z"}, prefixed = {"mx", "my", "mz"};
+  options.columns.assign(plain.begin(), plain.begin() + dim);
+  try {
+    return read_samples(args.input_path, options);
+  } catch (const InputError& first) {
+    if (std::string_view(first.what()).find("no header line names") == std::string_view::npos) throw;
+    options.columns.assign(prefixed.begin(), prefixed.begin() + dim);
+    try {
+      return read_samples(args.input_path, options);
+    } catch (const InputError&) {
+      throw first;
+    }
+  }
+}
+
 namespace {
 
+nlohmann::json input_to_json(const SampleTable& table, const RecordingArgs& args) {
+  return {{"columns", table.columns},
+          {"rows", table.data_rows},
+          {"repeated_rows", table.repeated_rows},
+          {"repeats", args.keep_repeats ? "kept" : "collapsed"},
+          {"scale", args.scale},
+          {"separator", table.whitespace_separated ? "whitespace" : "comma"}};
+}
+
+std::string gates_table(const GateReport& report) {
+  std::string text = fmt::format("{:<10} {:<13} {:>12}  {:<34} {}\n", "firmware", "check", "value", "limit", "verdict");
+  for (const auto& c : report.checks) {
+    text += fmt::format("{:<10} {:<13} {:>12}  {:<34} {}{}\n", c.firmware, c.check,
+                        c.verdict == GateVerdict::kUnknown ? std::string("-") : fmt::format("{:.4g}", c.value), c.limit,
+                        gate_verdict_name(c.verdict), c.note.empty() ? "" : fmt::format(" ({})", c.note));
+  }
+  for (const char* firmware : {"ardupilot", "px4", "motioncal"}) {
+    text += fmt::format("{}: {}\n", firmware, gate_verdict_name(report.verdict(firmware)));
+  }
+  return text;
+}
+
+nlohmann::json gates_to_json(const GateReport& report) {
+  nlohmann::json out = nlohmann::json::object();
+  for (const char* firmware : {"ardupilot", "px4", "motioncal"}) {
+    nlohmann::json checks = nlohmann::json::array();
+    for (const auto& c : report.checks) {
+      if (c.firmware != firmware) continue;
+      nlohmann::json check = {{"check", c.check}, {"limit", c.limit}, {"verdict", gate_verdict_name(c.verdict)}};
+      check["value"] = c.verdict == GateVerdict::kUnknown ? nlohmann::json(nullptr) : nlohmann::json(c.value);
+      checks.push_back(check);
+    }
+    out[firmware] = {{"verdict", gate_verdict_name(report.verdict(firmware))}, {"checks", checks}};
+  }
+  return out;
+}
+
 template <int Dim>
-int calibrate_with(const Solver& solver, const Samples<Dim>& samples, const SolverOptions& options,
-                   const CalibrateArgs& args) {
+int calibrate_with(const Solver& solver, const SampleTable& table, const SolverOptions& options, const CalibrateArgs& args) {
+  const std::string& path = args.recording.input_path;
+  const Samples<Dim> samples = table.values;
   const SolverSummary<Dim> summary = solver.solve(samples, options);
   if (summary.status == SolverStatus::kInvalidInput) {
-    std::cerr << fmt::format("magbench calibrate: {}: {}\n", args.input_path, summary.message);
+    std::cerr << fmt::format("magbench calibrate: {}: {}\n", path, summary.message);
     return kExitBadInput;
   }
   if (!summary.converged()) {
-    std::cerr << fmt::format("magbench calibrate: {}: method '{}' failed: {}\n", args.input_path, solver.name(),
-                             summary.BriefReport());
+    std::cerr << fmt::format("magbench calibrate: {}: method '{}' failed: {}\n", path, solver.name(), summary.BriefReport());
     return kExitSolverFailed;
   }
   const CanonicalForm form = args.canonical == "upper" ? CanonicalForm::kUpperTriangular : CanonicalForm::kSymmetric;
   nlohmann::json out = summary_to_json<Dim>(summary, solver.name(), form);
+  out["input"] = input_to_json(table, args.recording);
   if (args.timing) out["wall_time_s"] = summary.wall_time_s;
+  if constexpr (Dim == 3) {
+    if (args.gates) {
+      const std::optional<double> gauss = args.units.empty() ? std::nullopt : std::optional(gauss_per_unit(args.units));
+      const GateReport report = evaluate_gates(summary.calibration, samples, gauss);
+      out["gates"] = gates_to_json(report);
+      std::cerr << gates_table(report);
+    }
+    const ExportFormat format = parse_export_format(args.emit);
+    if (format != ExportFormat::kJson) {
+      const std::string provenance = fmt::format("method {}, {} samples of {}", solver.name(), summary.samples,
+                                                 std::filesystem::path(path).filename().string());
+      emit(args.output_path, export_calibration(to_canonical(summary.calibration, form), format, provenance));
+      return 0;
+    }
+  }
   emit(args.output_path, out.dump(2) + "\n");
   return 0;
 }
@@ -78,12 +162,11 @@ int calibrate_with(const Solver& solver, const Samples<Dim>& samples, const Solv
 int run_calibrate(const CalibrateArgs& args) {
   const Solver& solver = find_solver(args.method);
   const int dim = args.planar ? 2 : 3;
-  std::vector<std::string> columns = args.columns;
-  if (columns.empty()) columns = args.planar ? std::vector<std::string>{"x", "y"} : std::vector<std::string>{"x", "y", "z"};
-  if (static_cast<int>(columns.size()) != dim) {
-    throw InputError(fmt::format("--columns names {} columns; {} needs {}", columns.size(),
-                                 args.planar ? "--planar" : "a 3-D calibration", dim));
+  if (args.planar && (args.gates || args.emit != "json")) {
+    throw InputError("--gates and --emit other than json are for 3-D calibrations (the firmware formats are 3-D)");
   }
+  parse_export_format(args.emit);
+  if (!args.units.empty()) gauss_per_unit(args.units);
   if (args.planar && !solver.supports_planar()) {
     throw InputError(fmt::format("method '{}' has no planar (2-D) version", solver.name()));
   }
@@ -97,9 +180,29 @@ int run_calibrate(const CalibrateArgs& args) {
   options.method_options = args.options;
   OptionValues::parse(solver.option_specs(), args.options, solver.name());  // refuse bad options before reading
 
-  const SampleTable table = read_csv_columns(args.input_path, columns);
-  if (dim == 2) return calibrate_with<2>(solver, table.values, options, args);
-  return calibrate_with<3>(solver, table.values, options, args);
+  const SampleTable table = read_recording(args.recording, dim);
+  if (dim == 2) return calibrate_with<2>(solver, table, options, args);
+  return calibrate_with<3>(solver, table, options, args);
+}
+
+int run_apply(const ApplyArgs& args) {
+  const std::string text = read_text_file(args.calibration_path);
+  const ExportFormat format = detect_export_format(text, args.calibration_path);
+  // JSON may hold a planar calibration; the firmware formats are 3-D.
+  const AnyCalibration calibration = format == ExportFormat::kJson
+                                         ? calibration_from_json(parse_json_text(text, args.calibration_path), args.calibration_path)
+                                         : AnyCalibration(import_calibration(text, format, args.calibration_path));
+  std::visit(
+      [&](const auto& cal) {
+        constexpr int dim = std::decay_t<decltype(cal)>::kDim;
+        const SampleTable table = read_recording(args.recording, dim);
+        const Samples<dim> raw = table.values;
+        const std::vector<std::string> header = dim == 2 ? std::vector<std::string>{"x", "y"}
+                                                         : std::vector<std::string>{"x", "y", "z"};
+        emit(args.output_path, format_csv(header, cal.apply(raw)));
+      },
+      calibration);
+  return 0;
 }
 
 namespace {

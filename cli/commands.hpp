@@ -6,6 +6,8 @@
 #include <string>
 #include <vector>
 
+#include "io/csv.hpp"
+
 namespace magbench::cli {
 
 inline constexpr int kExitSolverFailed = 1;
@@ -20,17 +22,33 @@ struct SimulateArgs {
   std::string truth_path;              // --truth; not written when empty
 };
 
-struct CalibrateArgs {
+// A recording to read: the file and how to read it (shared by calibrate, inspect, recommend and apply).
+struct RecordingArgs {
   std::string input_path;
+  std::vector<std::string> columns;  // names or 1-based numbers; default x,y,z (or mx,my,mz)
+  double scale = 1.0;                // multiplies every value
+  bool keep_repeats = false;         // keep rows equal to the row before (default: collapse them)
+};
+
+struct CalibrateArgs {
+  RecordingArgs recording;
   std::string method;
   std::optional<double> field;
   std::optional<std::string> fit;
   bool planar = false;
-  std::vector<std::string> columns;
   std::vector<std::string> options;  // --opt key=value
   std::string canonical = "symmetric";
   std::string output_path;  // -o; stdout when empty
   bool timing = false;
+  std::string emit = "json";  // --emit: json, c, ardupilot, px4, matlab, magneto, motioncal
+  bool gates = false;         // --gates: firmware acceptance checks (table on stderr, "gates" in the JSON)
+  std::string units;          // --units nT|uT|mG|G: the data's units, for the gates' absolute limits
+};
+
+struct ApplyArgs {
+  std::string calibration_path;  // any --emit format, detected from its content
+  RecordingArgs recording;
+  std::string output_path;  // -o; stdout when empty
 };
 
 struct EvaluateArgs {
@@ -58,13 +76,37 @@ struct CheckArgs {
   bool update = false;  // rewrite the baseline from the current code instead of checking
 };
 
+struct InspectArgs {
+  RecordingArgs recording;
+  bool planar = false;
+  std::optional<double> field;
+  bool json = false;         // --json: the report as JSON instead of text
+  std::string output_path;   // -o; stdout when empty
+  std::string plot_prefix;   // --plot PREFIX: PREFIX.csv, PREFIX.png, PREFIX.svg
+};
+
+struct RecommendArgs {
+  RecordingArgs recording;
+  std::optional<double> field;
+  std::optional<double> budget_us;  // --budget-us: time per calibration a product can afford
+  int trials = 20;                  // simulated recordings per solver
+  bool json = false;
+  std::string output_path;
+};
+
 int run_simulate(const SimulateArgs& args);
+int run_recommend(const RecommendArgs& args);
+int run_inspect(const InspectArgs& args);
 int run_check(const CheckArgs& args);
 int run_compare(const CompareArgs& args);
 int run_merge(const MergeArgs& args);
 int run_calibrate(const CalibrateArgs& args);
 int run_evaluate(const EvaluateArgs& args);
 int run_methods(bool verbose);
+int run_apply(const ApplyArgs& args);
+
+// The recording's columns for `dim` axes (default names x,y[,z], else mx,my[,mz]); throws InputError.
+SampleTable read_recording(const RecordingArgs& args, int dim);
 
 // Writes text to a file atomically, or to stdout when path is empty.
 void emit(const std::string& path, const std::string& text);

@@ -12,6 +12,24 @@
 #include "cli/commands.hpp"
 #include "models/types.hpp"
 
+namespace {
+
+// The positional recording and how to read it, the same for every command that reads one.
+void add_recording_options(CLI::App* command, magbench::cli::RecordingArgs& args) {
+  command->add_option("file", args.input_path,
+                      "Recording: CSV or whitespace-separated text (detected), '#' comments and blank lines skipped")
+      ->required();
+  command->add_option("--columns", args.columns,
+                      "Columns by name (mx,my,mz) or number from 1 (4,5,6); default x,y,z, else mx,my,mz")
+      ->delimiter(',');
+  command->add_option("--scale", args.scale, "Multiply every value, e.g. 0.15 for counts to microtesla")
+      ->capture_default_str();
+  command->add_flag("--keep-repeats", args.keep_repeats,
+                    "Keep rows equal to the row before (sample-and-hold repeats are collapsed by default)");
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
   using namespace magbench::cli;
   CLI::App app{"MagBench: calibrates three-axis magnetometers and compares calibration algorithms."};
@@ -31,12 +49,11 @@ int main(int argc, char** argv) {
   CalibrateArgs cal;
   cal.method = "sphere";
   CLI::App* calibrate = app.add_subcommand("calibrate", "Calibrate a recording; prints the calibration as JSON");
-  calibrate->add_option("file", cal.input_path, "CSV file with a header row")->required();
+  add_recording_options(calibrate, cal.recording);
   calibrate->add_option("--method", cal.method, "Solver name (see `magbench methods`)")->capture_default_str();
   calibrate->add_option("--field", cal.field, "Reference field magnitude; without it W has unit determinant");
   calibrate->add_option("--fit", cal.fit, "Fit kind: eye, diag or full (sym); default: the method's");
   calibrate->add_flag("--planar", cal.planar, "2-D calibration of rotation in a horizontal plane (columns x,y)");
-  calibrate->add_option("--columns", cal.columns, "Columns by name, e.g. mx,my,mz (default x,y,z)")->delimiter(',');
   // One value per --opt (and per --set), so a positional file may follow.
   calibrate->add_option("--opt", cal.options, "Solver option key=value (repeatable; see `magbench methods --verbose`)")
       ->allow_extra_args(false);
@@ -45,6 +62,11 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   calibrate->add_option("-o,--output", cal.output_path, "Write the JSON here instead of stdout");
   calibrate->add_flag("--timing", cal.timing, "Add the solver's wall time (wall_time_s) to the output");
+  calibrate->add_option("--emit", cal.emit, "Output format: json, c, ardupilot, px4, matlab, magneto or motioncal")
+      ->capture_default_str();
+  calibrate->add_flag("--gates", cal.gates,
+                      "Firmware acceptance checks (ArduPilot, PX4, MotionCal): a table on stderr, \"gates\" in the JSON");
+  calibrate->add_option("--units", cal.units, "Units of the data, for the gates' absolute limits: nT, uT, mG or G");
 
   EvaluateArgs eval;
   CLI::App* evaluate = app.add_subcommand("evaluate", "Score a calibration against a simulation's truth");
@@ -80,6 +102,36 @@ int main(int argc, char** argv) {
   CLI::App* methods = app.add_subcommand("methods", "List the registered solvers");
   methods->add_flag("-v,--verbose", verbose, "Also list each solver's fit kinds and options");
 
+  ApplyArgs app_args;
+  CLI::App* apply = app.add_subcommand("apply", "Apply a calibration to a recording; writes corrected samples as CSV");
+  apply->add_option("calibration", app_args.calibration_path,
+                    "Calibration: the JSON of calibrate or any --emit format (detected)")->required();
+  add_recording_options(apply, app_args.recording);
+  apply->add_option("-o,--output", app_args.output_path, "Write the CSV here instead of stdout");
+
+
+  InspectArgs insp;
+  CLI::App* inspect = app.add_subcommand("inspect", "Data-quality report of a recording: coverage, motion, conditioning, "
+                                                    "outliers, repeats, saturation, with advice");
+  add_recording_options(inspect, insp.recording);
+  inspect->add_flag("--planar", insp.planar, "2-D data (rotation in a horizontal plane, columns x,y)");
+  inspect->add_option("--field", insp.field, "Reference field magnitude, when known");
+  inspect->add_flag("--json", insp.json, "Print the report as JSON");
+  inspect->add_option("-o,--output", insp.output_path, "Write the report here instead of stdout");
+  inspect->add_option("--plot", insp.plot_prefix,
+                      "Write PREFIX.csv (raw and corrected samples) and PREFIX.png/.svg (projections, magnitude histogram)");
+
+  RecommendArgs recm;
+  CLI::App* recommend = app.add_subcommand("recommend", "Rank every solver on a recording (cross-validated, and on simulated "
+                                                        "recordings like it) and recommend one");
+  add_recording_options(recommend, recm.recording);
+  recommend->add_option("--field", recm.field, "Reference field magnitude, when known");
+  recommend->add_option("--budget-us", recm.budget_us, "Time per calibration the product can afford, microseconds")
+      ->check(CLI::PositiveNumber);
+  recommend->add_option("--trials", recm.trials, "Simulated recordings per solver")->check(CLI::PositiveNumber)->capture_default_str();
+  recommend->add_flag("--json", recm.json, "Print the ranking as JSON");
+  recommend->add_option("-o,--output", recm.output_path, "Write the ranking here instead of stdout");
+
   // CLI11 would only say that a subcommand is required; name the one that is not known.
   if (argc > 1 && argv[1][0] != '-') {
     std::vector<std::string> names;
@@ -103,6 +155,9 @@ int main(int argc, char** argv) {
     if (*merge) return run_merge(mrg);
     if (*check) return run_check(chk);
     if (*methods) return run_methods(verbose);
+    if (*apply) return run_apply(app_args);
+    if (*inspect) return run_inspect(insp);
+    if (*recommend) return run_recommend(recm);
   } catch (const magbench::InputError& e) {
     std::cerr << "magbench: " << e.what() << "\n";
     return kExitBadInput;

@@ -1,23 +1,43 @@
-// Reading and writing sample tables as CSV. Errors name the file, line and column (file:line:column:).
+// Reading sample tables from recordings (CSV or whitespace-separated text) and writing them as CSV.
+// Errors name the file, line and column (file:line:column:) and what was expected.
 #pragma once
 
 #include <Eigen/Core>
+#include <cstddef>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace magbench {
 
-struct SampleTable {
-  std::vector<std::string> columns;  // the requested columns, in the requested order
-  Eigen::MatrixXd values;            // one row per requested column, one column per sample
-  int header_line = 0;               // 1-based line number of the header
+struct ReadOptions {
+  // Column names from a header line, or 1-based column numbers ("4", "5", "6"); all of one kind.
+  std::vector<std::string> columns;
+  double scale = 1.0;            // multiplies every value: raw counts to field units, e.g. 0.15
+  bool collapse_repeats = true;  // a row equal to the row before (sample-and-hold) is kept once
 };
 
-// Reads the named columns of a CSV file with a header row. Blank lines and lines starting with '#' are
-// skipped anywhere; lines before the header (the first line naming every requested column) are a
-// preamble and skipped too. Throws InputError for an unreadable or binary file, no header, no data rows,
-// a ragged row, or a field that is not a finite number.
-SampleTable read_csv_columns(const std::string& path, const std::vector<std::string>& columns);
+struct SampleTable {
+  std::vector<std::string> columns;  // the requested columns, in the requested order (names from the header)
+  Eigen::MatrixXd values;            // one row per requested column, one column per sample
+  int header_line = 0;               // 1-based line of the header; 0 when columns are numbered and none is found
+  int first_data_line = 0;
+  bool whitespace_separated = false;  // detected from the first line that is not blank or a comment
+  std::size_t data_rows = 0;          // rows read, repeats included
+  std::size_t repeated_rows = 0;      // rows equal to the row before them (dropped when collapsing)
+};
+
+// Reads the requested columns of a recording. The separator is detected from the first line that is not
+// blank or a '#' comment: a comma if it has one, otherwise runs of spaces and tabs. Blank and comment
+// lines are skipped anywhere. With named columns the header is the first line naming them all; with
+// numbered columns, lines before the first row that has numbers in every requested column are a
+// header or preamble. Lines before the header are a preamble and skipped. The file is streamed through a
+// fixed buffer: memory is the values kept (8 bytes per value) plus 1 MiB. Throws InputError for an
+// unreadable or binary file, no header, no data rows, a ragged row, or a field that is not a finite number.
+SampleTable read_samples(const std::string& path, const ReadOptions& options);
+
+// The same for text already in memory; `source` names it in messages.
+SampleTable parse_samples(std::string_view text, const ReadOptions& options, const std::string& source);
 
 // CSV text with a header row; numbers in their shortest exact (round-trip) form.
 std::string format_csv(const std::vector<std::string>& header, const Eigen::MatrixXd& rows_by_column);

@@ -188,10 +188,7 @@ json metrics_to_json(const ErrorMetrics& m) {
   };
 }
 
-json read_json_file(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(fmt::format("{}: cannot open the file", path));
-  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+json parse_json_text(const std::string& text, const std::string& source) {
   try {
     return json::parse(text);
   } catch (const json::parse_error& e) {
@@ -200,8 +197,16 @@ json read_json_file(const std::string& path) {
     const auto line = 1 + std::count(text.begin(), text.begin() + static_cast<std::ptrdiff_t>(at), '\n');
     const std::size_t last_newline = text.rfind('\n', at == 0 ? 0 : at - 1);
     const std::size_t column = last_newline == std::string::npos || at == 0 ? at + 1 : at - last_newline;
-    throw InputError(fmt::format("{}:{}:{}: not valid JSON: {}", path, line, column, e.what()));
+    throw InputError(fmt::format("{}:{}:{}: not valid JSON: {}", source, line, column, e.what()));
   }
 }
+
+std::string read_text_file(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(fmt::format("{}: cannot open the file", path));
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+json read_json_file(const std::string& path) { return parse_json_text(read_text_file(path), path); }
 
 }  // namespace magbench

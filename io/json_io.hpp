@@ -28,7 +28,10 @@ Truth truth_from_json(const nlohmann::json& document, const std::string& source)
 
 nlohmann::json metrics_to_json(const ErrorMetrics& metrics);
 
-// Parses a JSON file; throws InputError with the file, line and column of a syntax error.
+// Parses a JSON file or text; throws InputError with the source, line and column of a syntax error.
 nlohmann::json read_json_file(const std::string& path);
+nlohmann::json parse_json_text(const std::string& text, const std::string& source);
+// The whole file as text; throws InputError when it cannot be opened.
+std::string read_text_file(const std::string& path);
 
 }  // namespace magbench

@@ -17,6 +17,7 @@ enum class CanonicalForm { kSymmetric, kUpperTriangular };
 
 template <int Dim>
 struct Calibration {
+  static constexpr int kDim = Dim;
   Matrix<Dim> compensation_matrix = Matrix<Dim>::Identity();  // W
   Vector<Dim> offset = Vector<Dim>::Zero();                  // o, raw units
   double field_norm = 1.0;                                   // |W (raw - o)| for a perfect sample

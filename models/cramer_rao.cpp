@@ -26,8 +26,7 @@ Vector9 residual_gradient(const Matrix3& w, const Vector3& centred) {
 
 }  // namespace
 
-CramerRaoBound cramer_rao_bound(const Calibration<3>& truth, const Samples<3>& noise_free, double sigma) {
-  CramerRaoBound bound;
+Eigen::Matrix<double, 9, 9> fisher_information(const Calibration<3>& truth, const Samples<3>& noise_free, double sigma) {
   const Matrix3 w = compensation_from_metric<3>(truth.metric(), CanonicalForm::kUpperTriangular);
   Eigen::Matrix<double, 9, 9> fisher = Eigen::Matrix<double, 9, 9>::Zero();
   for (Eigen::Index i = 0; i < noise_free.cols(); ++i) {
@@ -37,7 +36,13 @@ CramerRaoBound cramer_rao_bound(const Calibration<3>& truth, const Samples<3>& n
     const Vector9 g = residual_gradient(w, centred) / (w.transpose() * u).norm();
     fisher.noalias() += g * g.transpose();
   }
-  fisher /= sigma * sigma;
+  return fisher / (sigma * sigma);
+}
+
+CramerRaoBound cramer_rao_bound(const Calibration<3>& truth, const Samples<3>& noise_free, double sigma) {
+  CramerRaoBound bound;
+  const Matrix3 w = compensation_from_metric<3>(truth.metric(), CanonicalForm::kUpperTriangular);
+  const Eigen::Matrix<double, 9, 9> fisher = fisher_information(truth, noise_free, sigma);
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 9, 9>> eig(fisher);
   if (!(eig.eigenvalues()(0) > 1e-12 * eig.eigenvalues()(8))) return bound;
   bound.covariance = eig.eigenvectors() * eig.eigenvalues().cwiseInverse().asDiagonal() * eig.eigenvectors().transpose();

@@ -17,6 +17,9 @@ struct CramerRaoBound {
 
 // `truth` maps the noise-free samples onto the sphere of radius truth.field_norm; `noise_free` are the
 // samples the calibration is made from (their directions are what the bound depends on).
+// The Fisher information of those 9 parameters (same order as CramerRaoBound::covariance).
+Eigen::Matrix<double, 9, 9> fisher_information(const Calibration<3>& truth, const Samples<3>& noise_free, double sigma);
+
 CramerRaoBound cramer_rao_bound(const Calibration<3>& truth, const Samples<3>& noise_free, double sigma);
 
 }  // namespace magbench

@@ -36,3 +36,12 @@ print("\n## Absolute time per sample (microseconds; this machine only)\n")
 print("For targets stated in absolute terms (e.g. `ceres` under 0.3 us per sample at N >= 10^4): the same medians "
       "divided by N. These do not compare across machines; the ratios above do.\n")
 table(lambda t, n: f"{t / int(n) / 1000.0:.3g}")
+
+reads = [b for b in runs["benchmarks"] if b["name"].startswith("io/read/") and
+         (b.get("aggregate_name") == "median" or (not medians and b.get("run_type", "iteration") == "iteration"))]
+if reads:
+    print("\n## Reading recordings\n")
+    for b in reads:
+        rows = b["run_name" if "run_name" in b else "name"].split("/")[-1]
+        print(f"- `io/read/{rows}`: {b['bytes_per_second'] / 1e6:.0f} MB/s, {b['items_per_second'] / 1e6:.1f} million rows/s "
+              "(CSV of t,x,y,z at full precision, from a file; the target is 100 MB/s)")

@@ -2,6 +2,9 @@
 
 Run by scripts/main_job.sh with /usr/bin/python3 (Debian's python3-matplotlib). Everything here is computed
 from the files it reads; the verdicts are rules applied to the measured numbers, stated with them.
+
+`report.py inspect SAMPLES.csv PREFIX FIELD` (run by `magbench inspect --plot`) draws one recording instead: the
+raw and the corrected samples in three orthogonal projections, and their magnitude histograms.
 """
 import csv
 import json
@@ -13,6 +16,42 @@ import matplotlib
 matplotlib.use("Agg")
 matplotlib.rcParams["svg.hashsalt"] = "magbench"  # deterministic SVG ids
 import matplotlib.pyplot as plt  # noqa: E402
+
+
+
+def plot_recording(samples_csv, prefix, field):
+    import numpy as np
+
+    data = np.loadtxt(samples_csv, delimiter=",", skiprows=1, ndmin=2)
+    dim = data.shape[1] // 2
+    raw, corrected = data[:, :dim], data[:, dim:]
+    names = "XYZ"
+    pairs = [(0, 1)] if dim == 2 else [(0, 1), (1, 2), (0, 2)]
+    fig, axes = plt.subplots(2, len(pairs) + 1, figsize=(3.2 * (len(pairs) + 1), 6.4))
+    for row, (points, label) in enumerate(((raw, "raw"), (corrected, "corrected"))):
+        for col, (a, b) in enumerate(pairs):
+            ax = axes[row][col]
+            ax.plot(points[:, a], points[:, b], ".", ms=1, rasterized=True)
+            if row == 1:
+                t = np.linspace(0, 2 * np.pi, 200)
+                ax.plot(field * np.cos(t), field * np.sin(t), "k", lw=0.6)
+            ax.set_aspect("equal", adjustable="datalim")
+            ax.set_xlabel(f"{label} {names[a]}")
+            ax.set_ylabel(f"{label} {names[b]}")
+        magnitude = np.linalg.norm(points - (points.mean(axis=0) if row == 0 else 0), axis=1)
+        ax = axes[row][-1]
+        ax.hist(magnitude, bins=60)
+        if row == 1:
+            ax.axvline(field, color="k", lw=0.8)
+        ax.set_xlabel("|raw - mean|" if row == 0 else "|corrected| (line: the field)")
+    fig.tight_layout()
+    for ext in ("png", "svg"):
+        fig.savefig(f"{prefix}.{ext}", dpi=100, metadata={"Date": None} if ext == "svg" else {"Software": None})
+
+
+if len(sys.argv) == 5 and sys.argv[1] == "inspect":
+    plot_recording(sys.argv[2], sys.argv[3], float(sys.argv[4]))
+    sys.exit(0)
 
 results = pathlib.Path(sys.argv[1])
 plots = results / "plots"

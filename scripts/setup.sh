@@ -15,7 +15,8 @@ esac
 packages=(cmake ninja-build g++ pkg-config
           libceres-dev libeigen3-dev libbenchmark-dev libgtest-dev libgmock-dev
           libcli11-dev nlohmann-json3-dev libfmt-dev
-          python3-matplotlib python3-numpy)
+          python3-matplotlib python3-numpy
+          clang libclang-rt-14-dev)  # clang: the libFuzzer target CI runs
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -11,6 +11,8 @@ add_executable(magbench_tests
   test_refinement.cpp
   test_compare.cpp
   test_csv.cpp
+  test_firmware.cpp
+  test_recordings.cpp
   test_cli.cpp
 )
 target_link_libraries(magbench_tests PRIVATE magbench GTest::gtest GTest::gtest_main)

@@ -171,7 +171,7 @@ TEST(Cli, BadFlagsAndFilesExitTwo) {
       {"simulate " + quoted(dir / "missing.json"), "missing.json: cannot open the file"},
       {"simulate " + kScenarios + "default.json --set sensor.hardiron=[1,2,3]", "sensor.hardiron: unknown field"},
       {"evaluate " + raw + " " + raw, "raw.csv:1:1: not valid JSON"},
-      {"frobnicate", "unknown command 'frobnicate'; commands: simulate, calibrate, evaluate, compare, merge, check, methods"},
+      {"frobnicate", "unknown command 'frobnicate'; commands: simulate, calibrate, evaluate, compare, merge, check, methods, apply, inspect, recommend"},
   };
   for (const auto& c : cases) {
     const RunResult r = run_magbench(dir, c.args);

@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
 
+#include <fmt/format.h>
+
 #include "io/csv.hpp"
 #include "models/types.hpp"
 #include "test_support.hpp"
@@ -12,7 +14,7 @@ using testing::write_text;
 
 std::string error_of(const std::string& path, const std::vector<std::string>& columns = {"x", "y", "z"}) {
   try {
-    read_csv_columns(path, columns);
+    read_samples(path, {columns});
   } catch (const InputError& e) {
     return e.what();
   }
@@ -23,7 +25,7 @@ TEST(Csv, ReadsColumnsByNameSkippingPreambleCommentsAndBlanks) {
   ScratchDir dir;
   const auto path = (dir / "r.csv").string();
   write_text(path, "Fs,50.00\nInitialization time,60\n# a comment\n t , \"mx\" ,my,mz\r\n\n1,2.5,-3,4e2\r\n# mid\n2, +5 ,6,7\n");
-  const SampleTable t = read_csv_columns(path, {"mx", "my", "mz"});
+  const SampleTable t = read_samples(path, {{"mx", "my", "mz"}});
   EXPECT_EQ(t.header_line, 4);
   ASSERT_EQ(t.values.cols(), 2);
   ASSERT_EQ(t.values.rows(), 3);
@@ -31,7 +33,7 @@ TEST(Csv, ReadsColumnsByNameSkippingPreambleCommentsAndBlanks) {
   EXPECT_EQ(t.values(2, 0), 400.0);
   EXPECT_EQ(t.values(0, 1), 5.0);
   // Order follows the request, not the file.
-  const SampleTable swapped = read_csv_columns(path, {"mz", "t"});
+  const SampleTable swapped = read_samples(path, {{"mz", "t"}});
   EXPECT_EQ(swapped.values(0, 0), 400.0);
   EXPECT_EQ(swapped.values(1, 1), 2.0);
 }
@@ -41,7 +43,7 @@ TEST(Csv, RoundTripsExactly) {
   Eigen::MatrixXd m(3, 4);
   m << 0.1, 1e-300, -2.5e17, 3.0, 1.0 / 3.0, -0.0, 123456789.123456789, 7, 2.0 / 3.0, 5e-324, 1.7976931348623157e308, -1;
   write_text(dir / "m.csv", format_csv({"x", "y", "z"}, m));
-  EXPECT_EQ(read_csv_columns((dir / "m.csv").string(), {"x", "y", "z"}).values, m);
+  EXPECT_EQ(read_samples((dir / "m.csv").string(), {{"x", "y", "z"}}).values, m);
 }
 
 struct Malformed {
@@ -78,6 +80,68 @@ INSTANTIATE_TEST_SUITE_P(
         Malformed{"DuplicateColumn", "x,y,z,x\n1,2,3,4\n", ":1:7: column 'x' appears twice in the header"},
         Malformed{"Binary", std::string("x,y,z\n1,2\0,3\n", 13), ":2: the file is binary"}),
     [](const ::testing::TestParamInfo<Malformed>& info) { return info.param.name; });
+
+TEST(Csv, ReadsWhitespaceSeparatedTextWithNumberedColumns) {
+  // No header, tabs and runs of spaces, a comment: columns 2 and 4, in that order.
+  const SampleTable t = parse_samples("# t bx by bz\n0\t1.5   2  3\n  1 4 5\t6\n", {{"4", "2"}}, "r.txt");
+  EXPECT_TRUE(t.whitespace_separated);
+  EXPECT_EQ(t.header_line, 0);
+  EXPECT_EQ(t.first_data_line, 2);
+  ASSERT_EQ(t.values.cols(), 2);
+  EXPECT_EQ(t.values(0, 0), 3.0);
+  EXPECT_EQ(t.values(1, 0), 1.5);
+  EXPECT_EQ(t.values(0, 1), 6.0);
+  // A header before numbered columns names them; a preamble with too few fields is skipped.
+  const SampleTable named = parse_samples("Fs,50\nt,mx,my,mz\n0,1,2,3\n", {{"2", "3", "4"}}, "r.csv");
+  EXPECT_EQ(named.header_line, 2);
+  EXPECT_EQ(named.columns, (std::vector<std::string>{"mx", "my", "mz"}));
+  EXPECT_EQ(named.values.col(0), Eigen::Vector3d(1, 2, 3));
+}
+
+TEST(Csv, ScalesValuesAndCollapsesRepeatedRows) {
+  const std::string text = "x y z\n1 2 3\n1 2 3\n1 2 3\n4 5 6\n1 2 3\n";
+  ReadOptions options{{"x", "y", "z"}, 0.5, true};
+  const SampleTable collapsed = parse_samples(text, options, "r.txt");
+  EXPECT_EQ(collapsed.data_rows, 5u);
+  EXPECT_EQ(collapsed.repeated_rows, 2u);  // only rows equal to the row just before
+  ASSERT_EQ(collapsed.values.cols(), 3);
+  EXPECT_EQ(collapsed.values.col(0), Eigen::Vector3d(0.5, 1, 1.5));
+  EXPECT_EQ(collapsed.values.col(1), Eigen::Vector3d(2, 2.5, 3));
+  EXPECT_EQ(collapsed.values.col(2), Eigen::Vector3d(0.5, 1, 1.5));
+  options.collapse_repeats = false;
+  const SampleTable kept = parse_samples(text, options, "r.txt");
+  EXPECT_EQ(kept.repeated_rows, 2u);
+  EXPECT_EQ(kept.values.cols(), 5);
+}
+
+TEST(Csv, StreamsFilesLargerThanItsBufferWithTheSameResultAsInMemory) {
+  // 3 MiB of text: lines cross the 1 MiB buffer's boundaries, the last line has no newline.
+  std::string text = "x,y,z\n";
+  for (int i = 0; text.size() < (3u << 20); ++i) text += fmt::format("{},{},{}\n", i * 0.25, -i, 1e-3 * i);
+  text += "7,8,9";
+  ScratchDir dir;
+  write_text(dir / "big.csv", text);
+  const SampleTable streamed = read_samples((dir / "big.csv").string(), {{"x", "y", "z"}});
+  const SampleTable in_memory = parse_samples(text, {{"x", "y", "z"}}, "big.csv");
+  EXPECT_EQ(streamed.values, in_memory.values);
+  EXPECT_EQ(streamed.values.col(streamed.values.cols() - 1), Eigen::Vector3d(7, 8, 9));
+}
+
+TEST(Csv, RefusesMixedOrZeroColumnNumbersAndAZeroScale) {
+  auto message = [](const ReadOptions& options) {
+    try {
+      parse_samples("1,2,3\n", options, "r.csv");
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(message({{"1", "y", "3"}}).find("by name or every column by number"), std::string::npos);
+  EXPECT_NE(message({{"x", "y", "z"}, 0.0}).find("--scale 0: expected a finite, non-zero factor"), std::string::npos);
+  EXPECT_NE(message({{"5", "6", "7"}}).find("r.csv: no line has numbers in columns 5, 6, 7"), std::string::npos);
+  EXPECT_NE(message({{"1", "2", "3"}, 1e308}).find("r.csv:1:3: '2' times --scale 1e+308 is out of range"), std::string::npos)
+      << message({{"1", "2", "3"}, 1e308});
+}
 
 TEST(Csv, MissingFileIsNamed) {
   EXPECT_NE(error_of("/nonexistent/r.csv").find("/nonexistent/r.csv: cannot open the file"), std::string::npos);

@@ -293,7 +293,7 @@ TEST(LinearSolvers, ReachTheCramerRaoBoundOnTheFullSphere) {
 // full calibration leaves a smaller corrected-magnitude spread than the hard-iron-only sphere.
 TEST(RealRecordings, EverySolverCalibratesThemAndBeatsTheSphere) {
   for (const char* file : {"qmc5883l-tumble/filtered_raw_data.csv", "accmag-tumble/acc_mag_log.csv"}) {
-    const SampleTable table = read_csv_columns(std::string(MAGBENCH_SOURCE_DIR) + "/tests/data/" + file, {"mx", "my", "mz"});
+    const SampleTable table = read_samples(std::string(MAGBENCH_SOURCE_DIR) + "/tests/data/" + file, {{"mx", "my", "mz"}});
     const Samples<3> raw = table.values;
     const SolverSummary<3> sphere = find_solver("sphere").solve(raw, SolverOptions{});
     ASSERT_TRUE(sphere.converged()) << file;

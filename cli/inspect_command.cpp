@@ -1,0 +1,120 @@
+// magbench inspect: the data-quality report of a recording, before any fit.
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include <cstdlib>
+#include <filesystem>
+
+#include "cli/commands.hpp"
+#include "io/atomic_file.hpp"
+#include "io/json_io.hpp"
+#include "quality/inspect.hpp"
+
+namespace magbench::cli {
+namespace {
+
+nlohmann::json report_to_json(const InspectReport& r, const SampleTable& table, bool planar) {
+  nlohmann::json findings = nlohmann::json::array();
+  for (const auto& f : r.findings) findings.push_back({{"problem", f.problem}, {"advice", f.advice}});
+  nlohmann::json out = {
+      {"samples", r.samples},
+      {"rows", table.data_rows},
+      {"repeated_rows", r.repeated_rows},
+      {"motion", motion_name(r.motion)},
+      {"planar", planar},
+      {"coverage", r.coverage},
+      {"largest_gap_deg", r.largest_gap_deg},
+      {"thinness", r.thinness},
+      {"saturated", r.saturated},
+      {"outliers", r.outliers},
+      {"noise_sigma", r.noise_sigma},
+      {"preliminary_fit", r.preliminary_method},
+      {"undetermined", r.undetermined},
+      {"findings", findings},
+  };
+  // JSON has no infinity: an undetermined problem has a null condition number.
+  out["condition_number"] = std::isfinite(r.condition_number) ? nlohmann::json(r.condition_number) : nlohmann::json(nullptr);
+  if (!planar && r.motion != Motion::kPlanar) {
+    out["cap_half_angle_deg"] = r.cap_half_angle_deg;
+    const auto& lo = r.elevation_min_deg;
+    const auto& hi = r.elevation_max_deg;
+    out["elevation_deg"] = {{"min", {lo(0), lo(1), lo(2)}}, {"max", {hi(0), hi(1), hi(2)}}};
+  }
+  return out;
+}
+
+std::string report_text(const InspectReport& r, const SampleTable& table, const std::string& path, bool planar) {
+  std::string t = fmt::format("recording: {} ({} rows, {} samples", path, table.data_rows, r.samples);
+  t += r.repeated_rows > 0 ? fmt::format(" after collapsing {} repeated rows)\n", r.repeated_rows) : ")\n";
+  t += fmt::format("motion: {}\n", motion_name(r.motion));
+  if (!r.preliminary_method.empty()) {
+    t += planar ? fmt::format("coverage: {:.0f} % of 36 ten-degree sectors; largest gap between headings {:.0f} degrees\n",
+                              100.0 * r.coverage, r.largest_gap_deg)
+                : fmt::format("coverage: {:.0f} % of 100 equal-area regions; largest empty cap {:.0f} degrees (half-angle); "
+                              "every direction within {:.0f} degrees of the mean\n",
+                              100.0 * r.coverage, r.largest_gap_deg, r.cap_half_angle_deg);
+    t += fmt::format("preliminary fit: {}; noise about {:.3g} per axis (raw units)\n", r.preliminary_method, r.noise_sigma);
+  }
+  if (!planar) {
+    t += std::isfinite(r.condition_number) ? fmt::format("condition number: {:.3g}", r.condition_number)
+                                           : std::string("condition number: infinite");
+    t += r.undetermined.empty() ? "\n" : fmt::format(" (undetermined: {})\n", fmt::join(r.undetermined, ", "));
+  }
+  t += fmt::format("outliers: {}; saturated axes: {}\n", r.outliers, r.saturated.empty() ? "none" : fmt::format("{}", fmt::join(r.saturated, "; ")));
+  if (r.findings.empty()) return t + "no problems found\n";
+  t += fmt::format("{} problem{}:\n", r.findings.size(), r.findings.size() == 1 ? "" : "s");
+  for (const auto& f : r.findings) t += fmt::format("- {}\n  -> {}\n", f.problem, f.advice);
+  return t;
+}
+
+// Raw and corrected samples, then the plotting script of the comparison draws them.
+template <int Dim>
+void plot(const Samples<Dim>& raw, const Calibration<3>& cal, const std::string& prefix) {
+  Eigen::MatrixXd rows(2 * Dim, raw.cols());
+  rows.topRows(Dim) = raw;
+  rows.bottomRows(Dim) = cal.compensation_matrix.topLeftCorner<Dim, Dim>() * (raw.colwise() - cal.offset.head<Dim>());
+  const std::vector<std::string> header = Dim == 2 ? std::vector<std::string>{"x", "y", "cx", "cy"}
+                                                   : std::vector<std::string>{"x", "y", "z", "cx", "cy", "cz"};
+  write_file_atomically(prefix + ".csv", format_csv(header, rows));
+  const char* env = std::getenv("MAGBENCH_SCRIPTS");
+  const std::string script = (std::filesystem::path(env != nullptr ? env : MAGBENCH_SCRIPTS_DIR) / "report.py").string();
+  const std::string command = fmt::format("/usr/bin/python3 '{}' inspect '{}.csv' '{}' {}", script, prefix, prefix, cal.field_norm);
+  if (std::system(command.c_str()) != 0) {
+    throw InputError(fmt::format("--plot: `{}` failed (it needs Debian's python3-matplotlib)", command));
+  }
+}
+
+}  // namespace
+
+int run_inspect(const InspectArgs& args) {
+  const int dim = args.planar ? 2 : 3;
+  const SampleTable table = read_recording(args.recording, dim);
+  InspectOptions options;
+  options.field_norm = args.field;
+  options.planar = args.planar;
+  options.repeated_rows = args.recording.keep_repeats ? 0 : table.repeated_rows;
+  const std::string& path = args.recording.input_path;
+  InspectReport report;
+  try {
+    if (args.planar) {
+      report = inspect_planar_recording(table.values, options);
+    } else {
+      report = inspect_recording(table.values, options);
+    }
+  } catch (const InputError& e) {
+    throw InputError(fmt::format("{}: {}", path, e.what()));
+  }
+  if (!args.plot_prefix.empty()) {
+    if (report.preliminary_method.empty()) throw InputError(fmt::format("{}: --plot: no fit to plot (planar data: add --planar)", path));
+    if (args.planar) {
+      plot<2>(table.values, report.preliminary, args.plot_prefix);
+    } else {
+      plot<3>(table.values, report.preliminary, args.plot_prefix);
+    }
+  }
+  emit(args.output_path, args.json ? report_to_json(report, table, args.planar).dump(2) + "\n"
+                                   : report_text(report, table, path, args.planar));
+  return 0;
+}
+
+}  // namespace magbench::cli

@@ -1,0 +1,60 @@
+// A recording's data quality before any fit: how much of the sphere (or circle) it covers, how the sensor
+// was moved, which calibration parameters the data cannot determine, outliers, repeats and saturation,
+// with one line of advice per problem.
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "models/calibration.hpp"
+
+namespace magbench {
+
+enum class Motion { kStill, kPlanar, kCap, kGreatCircles, kFullTumble };
+const char* motion_name(Motion motion);  // "still", "planar", "cap", "great circles", "full tumble"
+
+struct InspectOptions {
+  std::optional<double> field_norm;  // the reference field, when known
+  bool planar = false;               // 2-D data (rotation in a horizontal plane): circle coverage
+  std::size_t repeated_rows = 0;     // from the reader, for the report
+  std::size_t saturation_min_count = 5;  // samples at an axis' extreme that count as stuck there
+};
+
+struct Finding {
+  std::string problem;  // one line: what is wrong, with the figure
+  std::string advice;   // one line: what to do about it
+};
+
+struct InspectReport {
+  Motion motion = Motion::kFullTumble;
+  Eigen::Index samples = 0;
+  std::size_t repeated_rows = 0;
+  // 3-D: share of MotionCal's 100 equal-area regions holding a sample direction, and the half-angle of the
+  // largest cap without one. Planar: share of 36 ten-degree sectors, and the largest gap between headings.
+  double coverage = 0.0;
+  double largest_gap_deg = 0.0;
+  double cap_half_angle_deg = 180.0;        // the smallest cap about the mean direction holding every direction
+  Vector3 elevation_min_deg = Vector3::Zero();  // per sensor axis: range of the field's angle to the axis' normal plane
+  Vector3 elevation_max_deg = Vector3::Zero();
+  double thinness = 0.0;  // smallest over largest principal spread of the raw samples (0 for a plane)
+  // The conditioning of the 9-parameter calibration problem on these directions (Fisher information at
+  // the preliminary fit, Jacobi-scaled) and the parameters in its near-null directions.
+  double condition_number = 0.0;
+  std::vector<std::string> undetermined;
+  std::string preliminary_method;  // the fit the directions, outliers and conditioning come from
+  Calibration<3> preliminary;
+  double noise_sigma = 0.0;        // per-axis noise estimated from the preliminary fit's residuals, raw units
+  Eigen::Index outliers = 0;       // residuals beyond 6 robust standard deviations
+  std::vector<std::string> saturated;  // e.g. "x at 4095 (312 samples)"
+  std::vector<Finding> findings;
+};
+
+// Throws InputError for data no fit can use (fewer than 10 distinct samples, all samples equal).
+InspectReport inspect_recording(const Samples<3>& raw, const InspectOptions& options);
+InspectReport inspect_planar_recording(const Samples<2>& raw, const InspectOptions& options);
+
+// The names of the 9 parameters of the Fisher information (W upper triangle, offset).
+const std::vector<std::string>& calibration_parameter_names();
+
+}  // namespace magbench
