@@ -46,13 +46,16 @@ int run_recommend(const RecommendArgs& args) {
                                 {"reason", rec.reason},
                                 {"motion", motion_name(rec.quality.motion)},
                                 {"noise_sigma", rec.quality.noise_sigma},
+                                {"condition_number", rec.quality.condition_number},
                                 {"trials", args.trials},
                                 {"ranked", ranked}};
     emit(args.output_path, out.dump(2) + "\n");
     return rec.recommended.empty() ? kExitSolverFailed : 0;
   }
-  std::string t = fmt::format("recording: {} ({} samples, {}; noise about {:.3g} per axis)\n", path, rec.quality.samples,
-                              motion_name(rec.quality.motion), rec.quality.noise_sigma);
+  std::string t = fmt::format("recording: {} ({} samples, {}; noise about {:.3g} per axis; condition number {:.3g})\n", path,
+                              rec.quality.samples, motion_name(rec.quality.motion), rec.quality.noise_sigma,
+                              rec.quality.condition_number);
+  for (const auto& f : rec.quality.findings) t += fmt::format("data: {} -> {}\n", f.problem, f.advice);
   t += fmt::format("simulated: {} recordings per solver with these directions and noise, truth = the robust fit\n\n",
                    args.trials);
   t += fmt::format("{:<4} {:<10} {:>12} {:>12} {:>10} {:>12} {:>11} {:>10} {:>9}\n", "rank", "method", "fit spread %",

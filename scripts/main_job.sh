@@ -2,15 +2,25 @@
 # The main job: every committed scenario simulated, calibrated by every registered solver and scored, the
 # Monte-Carlo bound ratios of every solver, then the benchmark ratios. Writes results/quickstart/ (deterministic: the same bytes on every run) and
 # results/timing/ (timings, which differ from run to run). Needs a Release build (scripts/setup.sh).
+#   scripts/main_job.sh          the committed, reduced-trial results in results/
+#   scripts/main_job.sh --full   ten times the trials of every experiment, everything under results/full/
 set -euo pipefail
 cd "$(dirname "$0")/.."
+
+root=results
+trials_factor=1
+case "${1:-}" in
+  "") ;;
+  --full) root=results/full; trials_factor=10 ;;
+  *) echo "usage: scripts/main_job.sh [--full]" >&2; exit 2 ;;
+esac
 
 magbench=build/release/magbench
 bench=build/release/bench/magbench_bench
 python=/usr/bin/python3   # Debian's interpreter, which has the python3-* packages
 raw_dir=build/quickstart  # raw samples are regenerated, not committed
-out=results/quickstart
-mkdir -p "$raw_dir" "$out" results/timing
+out=$root/quickstart
+mkdir -p "$raw_dir" "$out" "$root/timing"
 
 mapfile -t methods < <("$magbench" methods | awk '{print $1}')
 for scenario in simulate/scenarios/*.json; do
@@ -44,13 +54,15 @@ mv "$out/SUMMARY.md.tmp" "$out/SUMMARY.md"
 # The experiments (bench/experiments/*.json): Monte Carlo of every solver, each error over its Cramer-Rao
 # bound; results/<experiment>/ holds the same bytes on every run and thread count, time.csv aside.
 for experiment in bench/experiments/*.json; do
-  "$magbench" compare "$experiment" -o "results/$(basename "$experiment" .json)"
+  trials=$("$python" -c 'import json,sys; print(json.load(open(sys.argv[1])).get("trials", 20) * int(sys.argv[2]))' \
+    "$experiment" "$trials_factor")
+  "$magbench" compare "$experiment" --trials "$trials" -o "$root/$(basename "$experiment" .json)"
 done
 
 "$bench" --benchmark_min_time=0.05 --benchmark_repetitions=5 --benchmark_report_aggregates_only=true --benchmark_format=json --benchmark_out_format=json \
-  --benchmark_out=results/timing/bench_time.json.tmp > /dev/null
-mv results/timing/bench_time.json.tmp results/timing/bench_time.json
-"$python" scripts/bench_ratios.py results/timing/bench_time.json > results/timing/ratios_time.md.tmp
-mv results/timing/ratios_time.md.tmp results/timing/ratios_time.md
-"$python" scripts/report.py results "$raw_dir"
-echo "main job done: results/REPORT.md (with results/<experiment>/, $out/, results/timing/)"
+  --benchmark_out="$root/timing/bench_time.json.tmp" > /dev/null
+mv "$root/timing/bench_time.json.tmp" "$root/timing/bench_time.json"
+"$python" scripts/bench_ratios.py "$root/timing/bench_time.json" > "$root/timing/ratios_time.md.tmp"
+mv "$root/timing/ratios_time.md.tmp" "$root/timing/ratios_time.md"
+"$python" scripts/report.py "$root" "$raw_dir"
+echo "main job done: $root/REPORT.md (with $root/<experiment>/, $out/, $root/timing/)"

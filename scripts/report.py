@@ -277,6 +277,26 @@ if rows:
             "fails when the hard iron is too large: failed trials by hard iron / field: "
             + ", ".join(f"{h}x: {f} of {t}" for h, f, t in sf) + ".")
 
+# --- A time-varying disturbance: the offset drifts during the recording.
+rows = load("drift")
+if rows:
+    drift = lambda cell: cell["drift.offset"] / 50.0  # noqa: E731
+    largest = [r for r in rows if r["cell"]["drift.offset"] == max(x["cell"]["drift.offset"] for x in rows)]
+    worst = min((r for r in largest if r["solver"] != "sphere"), key=lambda r: r["offset_rms"])
+    by_name = {r["solver"]: r for r in largest}
+    robust = ""
+    if "ceres huber" in by_name and "ceres" in by_name:
+        gain = by_name["ceres"]["offset_rms"] / by_name["ceres huber"]["offset_rms"]
+        robust = (f"`ceres huber` is {'no better' if gain < 1.1 else f'{gain:.1f}x better'} than `ceres` there "
+                  f"({by_name['ceres huber']['offset_rms']:.3g} against {by_name['ceres']['offset_rms']:.3g})"
+                  + (": drifted samples are not outliers but a consistent bias." if gain < 1.1 else "."))
+    out += section("A drifting offset (time-varying disturbance)", "drift", rows, drift, "offset_rms",
+                   "offset drift over the recording / field", "RMS offset error (raw units)", logx=False,
+                   intro=("No solver here models a moving offset: each fits one ellipsoid to samples whose centre "
+                          f"moved. With a drift of {drift(worst['cell']):.0%} of the field, the most accurate "
+                          f"(`{worst['solver']}`) is off by {worst['offset_rms']:.3g} (RMS, raw units), "
+                          f"{worst['offset_over_bound']:.0f} times the noise-only bound. " + robust, ""))
+
 # --- The paper's Tables 1 and 2, beside ours.
 # Wang et al., Tables 1-2 (../shared/docs/PAPER.md): height (cm) -> (mean |Bh|, RMSE), mG, objects A and B.
 PAPER_TABLES = {

@@ -233,6 +233,14 @@ Scenario scenario_from_json(const json& document, const std::string& source) {
     if (!(d.direction.norm() > 0.0)) f.fail("direction", "must be a non-zero vector");
     f.finish();
   }
+
+  {
+    FieldReader f(top.section("drift"), "drift", source);
+    s.drift_offset = f.number("offset", 0.0, 0.0);
+    s.drift_direction = f.vector3("direction", Vector3::UnitX());
+    if (!(s.drift_direction.norm() > 0.0)) f.fail("direction", "must be a non-zero vector");
+    f.finish();
+  }
   top.finish();
 
   const Matrix3 c = s.effective_sensor().distortion_matrix();
@@ -285,6 +293,7 @@ json scenario_to_json(const Scenario& s) {
         {"remanent_at_contact", vec(s.disturbance.remanent_at_contact)},
         {"induced_at_contact", s.disturbance.induced_at_contact},
         {"direction", vec(s.disturbance.direction)}}},
+      {"drift", {{"offset", s.drift_offset}, {"direction", vec(s.drift_direction)}}},
   };
 }
 

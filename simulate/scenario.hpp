@@ -56,6 +56,11 @@ struct Scenario {
   double sample_rate_hz = 50.0;         // tumble
   double angular_rate_dps = 90.0;       // tumble: RMS angular rate
   Disturbance disturbance;
+  // A slowly drifting offset (temperature, a part becoming magnetised): the offset moves linearly by
+  // drift_offset (raw units) in drift_direction over the recording, from -1/2 to +1/2 of it, so that the
+  // truth's offset is its mean.
+  double drift_offset = 0.0;
+  Vector3 drift_direction = Vector3::UnitX();
   std::uint64_t seed = 1;
 
   // The sensor model with the disturbance folded in: what the raw samples obey.

@@ -86,6 +86,12 @@ Recording simulate(const Scenario& s) {
   rec.truth.field_vector = s.field_vector;
 
   rec.raw = (rec.truth.distortion_matrix * rec.body_field).colwise() + rec.truth.offset;
+  if (s.drift_offset > 0.0 && s.samples > 1) {
+    const Vector3 step = s.drift_offset * s.drift_direction.normalized();
+    for (Eigen::Index i = 0; i < rec.raw.cols(); ++i) {
+      rec.raw.col(i) += (static_cast<double>(i) / static_cast<double>(s.samples - 1) - 0.5) * step;
+    }
+  }
   if (s.noise_sigma > 0.0) {
     for (Eigen::Index i = 0; i < rec.raw.cols(); ++i) {
       for (int j = 0; j < 3; ++j) rec.raw(j, i) += s.noise_sigma * rng.normal();

@@ -26,7 +26,7 @@ const std::string kScenarios = std::string(MAGBENCH_SOURCE_DIR) + "/simulate/sce
 const std::string kQmc = kData + "qmc5883l-tumble/filtered_raw_data.csv";
 const std::string kAccMag = kData + "accmag-tumble/acc_mag_log.csv";
 
-std::string shell_quoted(const std::filesystem::path& p) { return fmt::format("'{}'", p.string()); }
+using testing::shell_quoted;
 
 Samples<3> simulated(const std::string& scenario, const std::vector<std::string>& overrides = {}) {
   nlohmann::json doc = json::parse(read_text(kScenarios + scenario));

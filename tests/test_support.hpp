@@ -44,6 +44,14 @@ class ScratchDir {
   std::filesystem::path path_;
 };
 
+// A path as one shell word, for the command lines of run_magbench.
+inline std::string shell_quoted(const std::filesystem::path& p) {
+  std::string q(1, '\'');
+  q += p.string();
+  q += '\'';
+  return q;
+}
+
 struct RunResult {
   int exit_code = -1;
   std::string out;
