@@ -141,6 +141,114 @@ void common_findings(const Samples<Dim>& raw, const InspectOptions& options, Ins
   }
 }
 
+// Coverage of the sphere by the sample directions: MotionCal's 100 equal-area regions, the largest cap
+// holding no direction, the cap about the mean holding them all, the elevation range per axis; and how
+// concentrated the directions are, with the centre of the largest empty cap.
+struct Coverage {
+  double concentration = 1.0;
+  double near_share = 1.0;
+  Vector3 emptiest = Vector3::UnitZ();
+};
+
+Coverage measure_coverage(const Samples<3>& directions, InspectReport& r) {
+  std::array<bool, 100> hit{};
+  for (Eigen::Index i = 0; i < directions.cols(); ++i) hit[static_cast<std::size_t>(sphere_region(directions.col(i)))] = true;
+  r.coverage = static_cast<double>(std::count(hit.begin(), hit.end(), true)) / 100.0;
+  const Eigen::Index stride = std::max<Eigen::Index>(1, directions.cols() / kGapSampleLimit);
+  Coverage c;
+  const Samples<3> test = fibonacci_sphere(kGapTestDirections);
+  double worst_dot = 1.0;
+  Eigen::Index near = 0;
+  const double near_dot = std::cos(deg_to_rad(kNearDeg));
+  for (Eigen::Index t = 0; t < test.cols(); ++t) {
+    double best = -1.0;
+    for (Eigen::Index i = 0; i < directions.cols(); i += stride) best = std::max(best, test.col(t).dot(directions.col(i)));
+    near += best >= near_dot ? 1 : 0;
+    if (best < worst_dot) {
+      worst_dot = best;
+      c.emptiest = test.col(t);
+    }
+  }
+  // Uniform directions as many as these cover 1 - exp(-n a / 4 pi) of the sphere with caps of area a;
+  // rotations about a few axes leave their samples on bands and cover much less.
+  const double used = static_cast<double>((directions.cols() + stride - 1) / stride);
+  const double uniform_share = 1.0 - std::exp(-used * (1.0 - near_dot) / 2.0);
+  c.near_share = static_cast<double>(near) / static_cast<double>(test.cols());
+  c.concentration = c.near_share / uniform_share;
+  r.largest_gap_deg = rad_to_deg(std::acos(std::clamp(worst_dot, -1.0, 1.0)));
+  const Vector3 sum = directions.rowwise().sum();
+  std::vector<double> angle(static_cast<std::size_t>(directions.cols()));
+  if (sum.norm() > 1e-9 * static_cast<double>(directions.cols())) {
+    const Vector3 mean = sum.normalized();
+    for (Eigen::Index i = 0; i < directions.cols(); ++i) {
+      angle[static_cast<std::size_t>(i)] = rad_to_deg(std::acos(std::clamp(mean.dot(directions.col(i)), -1.0, 1.0)));
+    }
+    r.cap_half_angle_deg = *std::max_element(angle.begin(), angle.end());
+  }
+  for (int k = 0; k < 3; ++k) {
+    r.elevation_min_deg(k) = rad_to_deg(std::asin(std::clamp(directions.row(k).minCoeff(), -1.0, 1.0)));
+    r.elevation_max_deg(k) = rad_to_deg(std::asin(std::clamp(directions.row(k).maxCoeff(), -1.0, 1.0)));
+  }
+
+  return c;
+}
+
+void classify_motion(const Coverage& c, InspectReport& r) {
+  // How the sensor moved.
+  if (r.cap_half_angle_deg < 110.0) {
+    r.motion = Motion::kCap;
+  } else if (c.concentration < kConcentrated) {
+    r.motion = Motion::kGreatCircles;
+  } else {
+    r.motion = Motion::kFullTumble;
+  }
+  if (r.motion == Motion::kGreatCircles) {
+    r.findings.push_back({fmt::format("the directions lie on a few bands (rotations about a few axes): {:.0f} % of the sphere "
+                                      "is within {} degrees of a sample, {:.0f} % of what as many tumbled samples would reach",
+                                      100.0 * c.near_share, kNearDeg, 100.0 * c.concentration),
+                          "also tumble the sensor between those rotations, so that the field visits the whole sphere"});
+  }
+  if (r.motion == Motion::kCap || r.largest_gap_deg > 45.0) {
+    r.findings.push_back(
+        {fmt::format("the directions cover {:.0f} % of the sphere's 100 regions; the largest cap with no sample has a "
+                     "half-angle of {:.0f} degrees, around ({:.2f}, {:.2f}, {:.2f}) in sensor axes",
+                     100.0 * r.coverage, r.largest_gap_deg, c.emptiest(0), c.emptiest(1), c.emptiest(2)),
+         fmt::format("turn the sensor so that the field points into that empty part (a {} so far)", motion_name(r.motion))});
+  }
+  for (int k = 0; k < 3; ++k) {
+    const double span = r.elevation_max_deg(k) - r.elevation_min_deg(k);
+    if (span >= 90.0) continue;
+    const int a = (k + 1) % 3, b = (k + 2) % 3;
+    r.findings.push_back({fmt::format("the field's angle to the sensor's {}{} plane only spans {:.0f} to {:.0f} degrees",
+                                      kAxis[std::min(a, b)], kAxis[std::max(a, b)], r.elevation_min_deg(k),
+                                      r.elevation_max_deg(k)),
+                          fmt::format("rotate about the {} or {} axis too, so that the {} axis points up and down",
+                                      kAxis[std::min(a, b)], kAxis[std::max(a, b)], kAxis[k])});
+  }
+
+}
+
+// Conditioning: the Fisher information at the preliminary fit, with unit diagonal (scale-free).
+void measure_conditioning(const Samples<3>& raw, InspectReport& r) {
+  const Eigen::Matrix<double, 9, 9> fisher = fisher_information(r.preliminary, raw, 1.0);
+  const Eigen::Matrix<double, 9, 1> scale = fisher.diagonal().cwiseSqrt().cwiseInverse();
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 9, 9>> eig(scale.asDiagonal() * fisher * scale.asDiagonal());
+  const double smallest = std::max(eig.eigenvalues()(0), 0.0);
+  r.condition_number = smallest > 0.0 ? eig.eigenvalues()(8) / smallest : std::numeric_limits<double>::infinity();
+  if (r.condition_number > kPoorCondition) {
+    std::vector<std::string> weak;
+    for (int p = 0; p < 9; ++p) {
+      if (std::abs(eig.eigenvectors()(p, 0)) > 0.3) weak.push_back(calibration_parameter_names()[static_cast<std::size_t>(p)]);
+    }
+    if (r.condition_number > kSingularCondition) r.undetermined = weak;
+    r.findings.push_back(
+        {fmt::format("the calibration is {} on these samples (condition number {:.3g}): {} cannot be told apart",
+                     r.condition_number > kSingularCondition ? "undetermined" : "poorly determined", r.condition_number,
+                     fmt::join(weak, ", ")),
+         "cover more orientations; or fit fewer parameters: --fit diag, or --method sphere for the offset only"});
+  }
+}
+
 }  // namespace
 
 const char* motion_name(Motion motion) {
@@ -192,96 +300,8 @@ InspectReport inspect_recording(const Samples<3>& raw, const InspectOptions& opt
   const Samples<3> corrected = r.preliminary.apply(raw);
   const Samples<3> directions = corrected.colwise().normalized();
 
-  // Coverage: MotionCal's 100 equal-area regions, and the largest cap holding no direction.
-  std::array<bool, 100> hit{};
-  for (Eigen::Index i = 0; i < directions.cols(); ++i) hit[static_cast<std::size_t>(sphere_region(directions.col(i)))] = true;
-  r.coverage = static_cast<double>(std::count(hit.begin(), hit.end(), true)) / 100.0;
-  const Eigen::Index stride = std::max<Eigen::Index>(1, directions.cols() / kGapSampleLimit);
-  const Samples<3> test = fibonacci_sphere(kGapTestDirections);
-  double worst_dot = 1.0;
-  Vector3 emptiest = Vector3::UnitZ();
-  Eigen::Index near = 0;
-  const double near_dot = std::cos(deg_to_rad(kNearDeg));
-  for (Eigen::Index t = 0; t < test.cols(); ++t) {
-    double best = -1.0;
-    for (Eigen::Index i = 0; i < directions.cols(); i += stride) best = std::max(best, test.col(t).dot(directions.col(i)));
-    near += best >= near_dot ? 1 : 0;
-    if (best < worst_dot) {
-      worst_dot = best;
-      emptiest = test.col(t);
-    }
-  }
-  // Uniform directions as many as these cover 1 - exp(-n a / 4 pi) of the sphere with caps of area a;
-  // rotations about a few axes leave their samples on bands and cover much less.
-  const double used = static_cast<double>((directions.cols() + stride - 1) / stride);
-  const double uniform_share = 1.0 - std::exp(-used * (1.0 - near_dot) / 2.0);
-  const double concentration = static_cast<double>(near) / static_cast<double>(test.cols()) / uniform_share;
-  r.largest_gap_deg = rad_to_deg(std::acos(std::clamp(worst_dot, -1.0, 1.0)));
-  const Vector3 sum = directions.rowwise().sum();
-  std::vector<double> angle(static_cast<std::size_t>(directions.cols()));
-  if (sum.norm() > 1e-9 * static_cast<double>(directions.cols())) {
-    const Vector3 mean = sum.normalized();
-    for (Eigen::Index i = 0; i < directions.cols(); ++i) {
-      angle[static_cast<std::size_t>(i)] = rad_to_deg(std::acos(std::clamp(mean.dot(directions.col(i)), -1.0, 1.0)));
-    }
-    r.cap_half_angle_deg = *std::max_element(angle.begin(), angle.end());
-  }
-  for (int k = 0; k < 3; ++k) {
-    r.elevation_min_deg(k) = rad_to_deg(std::asin(std::clamp(directions.row(k).minCoeff(), -1.0, 1.0)));
-    r.elevation_max_deg(k) = rad_to_deg(std::asin(std::clamp(directions.row(k).maxCoeff(), -1.0, 1.0)));
-  }
-
-  // How the sensor moved.
-  if (r.cap_half_angle_deg < 110.0) {
-    r.motion = Motion::kCap;
-  } else if (concentration < kConcentrated) {
-    r.motion = Motion::kGreatCircles;
-  } else {
-    r.motion = Motion::kFullTumble;
-  }
-  if (r.motion == Motion::kGreatCircles) {
-    r.findings.push_back({fmt::format("the directions lie on a few bands (rotations about a few axes): {:.0f} % of the sphere "
-                                      "is within {} degrees of a sample, {:.0f} % of what as many tumbled samples would reach",
-                                      100.0 * static_cast<double>(near) / static_cast<double>(test.cols()), kNearDeg,
-                                      100.0 * concentration),
-                          "also tumble the sensor between those rotations, so that the field visits the whole sphere"});
-  }
-  if (r.motion == Motion::kCap || r.largest_gap_deg > 45.0) {
-    r.findings.push_back(
-        {fmt::format("the directions cover {:.0f} % of the sphere's 100 regions; the largest cap with no sample has a "
-                     "half-angle of {:.0f} degrees, around ({:.2f}, {:.2f}, {:.2f}) in sensor axes",
-                     100.0 * r.coverage, r.largest_gap_deg, emptiest(0), emptiest(1), emptiest(2)),
-         fmt::format("turn the sensor so that the field points into that empty part (a {} so far)", motion_name(r.motion))});
-  }
-  for (int k = 0; k < 3; ++k) {
-    const double span = r.elevation_max_deg(k) - r.elevation_min_deg(k);
-    if (span >= 90.0) continue;
-    const int a = (k + 1) % 3, b = (k + 2) % 3;
-    r.findings.push_back({fmt::format("the field's angle to the sensor's {}{} plane only spans {:.0f} to {:.0f} degrees",
-                                      kAxis[std::min(a, b)], kAxis[std::max(a, b)], r.elevation_min_deg(k),
-                                      r.elevation_max_deg(k)),
-                          fmt::format("rotate about the {} or {} axis too, so that the {} axis points up and down",
-                                      kAxis[std::min(a, b)], kAxis[std::max(a, b)], kAxis[k])});
-  }
-
-  // Conditioning: the Fisher information at the preliminary fit, with unit diagonal (scale-free).
-  const Eigen::Matrix<double, 9, 9> fisher = fisher_information(r.preliminary, raw, 1.0);
-  const Eigen::Matrix<double, 9, 1> scale = fisher.diagonal().cwiseSqrt().cwiseInverse();
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 9, 9>> eig(scale.asDiagonal() * fisher * scale.asDiagonal());
-  const double smallest = std::max(eig.eigenvalues()(0), 0.0);
-  r.condition_number = smallest > 0.0 ? eig.eigenvalues()(8) / smallest : std::numeric_limits<double>::infinity();
-  if (r.condition_number > kPoorCondition) {
-    std::vector<std::string> weak;
-    for (int p = 0; p < 9; ++p) {
-      if (std::abs(eig.eigenvectors()(p, 0)) > 0.3) weak.push_back(calibration_parameter_names()[static_cast<std::size_t>(p)]);
-    }
-    if (r.condition_number > kSingularCondition) r.undetermined = weak;
-    r.findings.push_back(
-        {fmt::format("the calibration is {} on these samples (condition number {:.3g}): {} cannot be told apart",
-                     r.condition_number > kSingularCondition ? "undetermined" : "poorly determined", r.condition_number,
-                     fmt::join(weak, ", ")),
-         "cover more orientations; or fit fewer parameters: --fit diag, or --method sphere for the offset only"});
-  }
+  classify_motion(measure_coverage(directions, r), r);
+  measure_conditioning(raw, r);
   noise_and_outliers(r.preliminary, raw, r);
   return r;
 }
