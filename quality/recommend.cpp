@@ -133,26 +133,33 @@ Recommendation recommend_solver(const Samples<3>& raw, const RecommendOptions& o
                                    : "no solver converged on every fold and trial";
     return rec;
   }
-  // Within 10 % of the best heading error, a one-pass solver is preferred to an iterative refinement: the
-  // same accuracy for a fraction of the time (a class, not a timing, so the choice does not vary by run).
+  // Headings within 10 % of the best are equally good for a compass: among those solvers, a one-pass solver
+  // is preferred to an iterative refinement (the same accuracy for a fraction of the time: a class, not a
+  // timing, so the choice does not vary by run), then the smallest offset error decides.
   const SolverScore& most_accurate = rec.ranked.front();
-  const SolverScore* chosen = &most_accurate;
+  std::vector<const SolverScore*> candidates;
   for (const auto& s : rec.ranked) {
-    if (!qualified(s) || s.heading_rms_deg > 1.1 * most_accurate.heading_rms_deg) break;
-    if (find_solver(s.method).reads_samples_once() && !find_solver(chosen->method).reads_samples_once()) {
-      chosen = &s;
-      break;
-    }
+    if (qualified(s) && s.heading_rms_deg <= 1.1 * most_accurate.heading_rms_deg) candidates.push_back(&s);
+  }
+  const bool any_single_pass = std::any_of(candidates.begin(), candidates.end(),
+                                           [](const SolverScore* s) { return find_solver(s->method).reads_samples_once(); });
+  const SolverScore* chosen = nullptr;
+  for (const SolverScore* s : candidates) {
+    if (any_single_pass && !find_solver(s->method).reads_samples_once()) continue;
+    if (chosen == nullptr || s->offset_rms < chosen->offset_rms) chosen = s;
   }
   rec.recommended = chosen->method;
-  rec.reason = chosen == &most_accurate
-                   ? fmt::format("{}: the smallest simulated heading error of a level compass ({:.3g} deg RMS); held-out "
-                                 "magnitude spread {:.3g} %",
-                                 chosen->method, chosen->heading_rms_deg, 100.0 * chosen->held_out_spread)
-                   : fmt::format("{}: a heading error within 10 % of the best ({:.3g} deg RMS against {:.3g} for {}) from a "
-                                 "single pass over the data; held-out magnitude spread {:.3g} %",
-                                 chosen->method, chosen->heading_rms_deg, most_accurate.heading_rms_deg,
-                                 most_accurate.method, 100.0 * chosen->held_out_spread);
+  const std::string heading =
+      chosen == &most_accurate
+          ? fmt::format("the smallest heading error on simulated recordings like this one ({:.3g} deg RMS)",
+                        chosen->heading_rms_deg)
+          : fmt::format("a heading error of {:.3g} deg RMS on simulated recordings like this one ({} has the best, "
+                        "{:.3g} deg; within 10 % counts as equal)",
+                        chosen->heading_rms_deg, most_accurate.method, most_accurate.heading_rms_deg);
+  rec.reason = fmt::format("{}: {}, {}offset error {:.3g} raw units RMS (the smallest among the equals); held-out "
+                           "magnitude spread {:.3g} %",
+                           chosen->method, heading, any_single_pass ? "a single pass over the data, " : "",
+                           chosen->offset_rms, 100.0 * chosen->held_out_spread);
   return rec;
 }
 

@@ -155,9 +155,18 @@ TEST(CliRecordings, RecommendRanksEverySolverAndPrefersAccurateOnes) {
   }
   // The sphere (hard iron only) is the least accurate; the recommendation is within 10 % of the best.
   EXPECT_EQ(rec["ranked"].back()["method"], "sphere");
+  // The recommendation is as good as the best for a compass (within 10 %), and no other such one-pass
+  // solver has a smaller offset error.
+  json chosen;
   for (const auto& row : rec["ranked"]) {
-    if (row["method"] == rec["recommended"]) {
-      EXPECT_LE(row["heading_rms_deg"].get<double>(), 1.1 * best);
+    if (row["method"] == rec["recommended"]) chosen = row;
+  }
+  ASSERT_FALSE(chosen.is_null());
+  EXPECT_LE(chosen["heading_rms_deg"].get<double>(), 1.1 * best);
+  EXPECT_TRUE(find_solver(chosen["method"].get<std::string>()).reads_samples_once());
+  for (const auto& row : rec["ranked"]) {
+    if (row["heading_rms_deg"].get<double>() <= 1.1 * best && find_solver(row["method"].get<std::string>()).reads_samples_once()) {
+      EXPECT_GE(row["offset_rms"].get<double>(), chosen["offset_rms"].get<double>()) << row["method"];
     }
   }
   const RunResult text = run_magbench(dir, "recommend --trials 2 --budget-us 0.001 " + shell_quoted(kAccMag));
