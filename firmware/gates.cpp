@@ -97,7 +97,7 @@ GateReport evaluate_gates(const Calibration<3>& calibration, const Samples<3>& r
   auto& out = report.checks;
 
   // ArduPilot, in milligauss: the residual RMS is sqrt of its "fitness" (mean squared residual).
-  const double fitness = std::sqrt((magnitude - field).square().sum() / n);
+  const double fitness = cal.residual_rms(raw);
   const double offset_max = cal.offset.cwiseAbs().maxCoeff();
   if (gauss_per_data_unit) {
     const double mg = 1000.0 * *gauss_per_data_unit;

@@ -9,6 +9,8 @@
 // Cholesky factor of W^T W, for which C = W^{-1} is the paper's S N).
 #pragma once
 
+#include <cmath>
+
 #include "models/types.hpp"
 
 namespace magbench {
@@ -29,6 +31,20 @@ struct Calibration {
   }
   // M = W^T W, the rotation-invariant part of W.
   Matrix<Dim> metric() const { return compensation_matrix.transpose() * compensation_matrix; }
+  // RMS of |W (raw - o)| - field over the samples (field units): what a fit leaves on its own data. One
+  // pass of fixed-size arithmetic on the contiguous columns (a transposed, structure-of-arrays version
+  // measured slower: the transposition costs more than the vectorisation saves).
+  double residual_rms(const Samples<Dim>& samples) const {
+    const Matrix<Dim> w = compensation_matrix;
+    const Vector<Dim> o = offset;
+    double sum_sq = 0.0;
+    for (Eigen::Index i = 0; i < samples.cols(); ++i) {
+      const Vector<Dim> x = w * (Vector<Dim>(samples.col(i)) - o);
+      const double r = std::sqrt(x.squaredNorm()) - field_norm;
+      sum_sq += r * r;
+    }
+    return std::sqrt(sum_sq / static_cast<double>(samples.cols()));
+  }
 };
 
 // The same calibration in a canonical form (the same M, offset and field). Throws std::invalid_argument

@@ -14,10 +14,8 @@
 namespace magbench {
 namespace {
 
-double spread(const Calibration<3>& cal, const Samples<3>& raw) {
-  const Eigen::ArrayXd m = cal.apply(raw).colwise().norm().transpose().array() / cal.field_norm - 1.0;
-  return std::sqrt(m.square().mean());
-}
+// The corrected-magnitude spread relative to the field.
+double spread(const Calibration<3>& cal, const Samples<3>& raw) { return cal.residual_rms(raw) / cal.field_norm; }
 
 Samples<3> fold(const Samples<3>& raw, int folds, int k, bool held_out) {
   std::vector<Eigen::Index> keep;

@@ -127,25 +127,6 @@ SolverSummary<2> Solver::solve_planar(const SolverInput<2>&) const {
   return summary;
 }
 
-namespace {
-
-// The one pass a solver's answer costs: fixed-size arithmetic on the contiguous columns (a transposed,
-// structure-of-arrays version measured slower: the transposition costs more than the vectorisation saves).
-template <int Dim>
-double residual_rms(const Samples<Dim>& samples, const Calibration<Dim>& cal) {
-  const Matrix<Dim> w = cal.compensation_matrix;
-  const Vector<Dim> o = cal.offset;
-  double sum_sq = 0.0;
-  for (Eigen::Index i = 0; i < samples.cols(); ++i) {
-    const Vector<Dim> x = w * (Vector<Dim>(samples.col(i)) - o);
-    const double r = std::sqrt(x.squaredNorm()) - cal.field_norm;
-    sum_sq += r * r;
-  }
-  return std::sqrt(sum_sq / static_cast<double>(samples.cols()));
-}
-
-}  // namespace
-
 template <int Dim>
 SolverSummary<Dim> Solver::run(const Samples<Dim>& samples, const SolverOptions& options) const {
   const auto start = std::chrono::steady_clock::now();
@@ -207,7 +188,7 @@ SolverSummary<Dim> Solver::run(const Samples<Dim>& samples, const SolverOptions&
       result.uncertainty->scale_factors /= factor;
       result.uncertainty->residual_sigma *= factor;
     }
-    result.residual_rms = residual_rms<Dim>(samples, cal);
+    result.residual_rms = cal.residual_rms(samples);
   }
   if (!cal.compensation_matrix.allFinite() || !cal.offset.allFinite() || !std::isfinite(cal.field_norm) ||
       !(cal.field_norm > 0.0) || !std::isfinite(result.residual_rms) || !(std::abs(det) > 0.0)) {
