@@ -5,23 +5,18 @@
 // iteration costs O(N). Noise: isotropic in the sensor frame.
 #pragma once
 
-#include "solvers/solver.hpp"
+#include "solvers/refinement.hpp"
 
 namespace magbench {
 
-class MaximumLikelihoodSolver final : public Solver {
+class MaximumLikelihoodSolver final : public RefinementSolver {
  public:
   std::string name() const override { return "ml"; }
   std::string description() const override {
     return "exact maximum likelihood (Vasconcelos et al. 2011): orthogonal-distance fit on Ceres, Schur-eliminated "
            "directions, uncertainties";
   }
-  std::vector<FitKind> fit_kinds() const override { return {FitKind::kFull, FitKind::kDiagonal}; }
   std::vector<OptionSpec> option_specs() const override;
-  bool supports_planar() const override { return true; }
-  bool reads_samples_once() const override { return false; }
-  // The distance of a sample to the ellipsoid depends on W^T W and o only.
-  bool rotation_invariant(const OptionValues&, FitKind kind) const override { return kind == FitKind::kFull; }
 
  protected:
   SolverSummary<3> solve_spatial(const SolverInput<3>& input) const override;

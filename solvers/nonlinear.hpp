@@ -8,23 +8,18 @@
 // 9 x 9 normal equations are solved densely: Ceres' per-block machinery would cost more than the residuals.
 #pragma once
 
-#include "solvers/solver.hpp"
+#include "solvers/refinement.hpp"
 
 namespace magbench {
 
-class NonlinearLeastSquaresSolver final : public Solver {
+class NonlinearLeastSquaresSolver final : public RefinementSolver {
  public:
   std::string name() const override { return "ceres"; }
   std::string description() const override {
     return "nonlinear least squares on Ceres over s, alpha, beta, gamma, o: Sampson-weighted magnitude residual, "
            "robust losses, uncertainties";
   }
-  std::vector<FitKind> fit_kinds() const override { return {FitKind::kFull, FitKind::kDiagonal}; }
   std::vector<OptionSpec> option_specs() const override;
-  bool supports_planar() const override { return true; }
-  bool reads_samples_once() const override { return false; }
-  // Every residual depends on W^T W and o only, so the optimum rotates with the data (to the tolerance).
-  bool rotation_invariant(const OptionValues&, FitKind kind) const override { return kind == FitKind::kFull; }
 
  protected:
   SolverSummary<3> solve_spatial(const SolverInput<3>& input) const override;

@@ -116,4 +116,15 @@ CeresRun describe_run(const SolverInput<Dim>& input, double* theta);
 template <int Dim>
 SolverSummary<Dim> run_ceres(CeresRun& run, const SolverInput<Dim>& input, const RefinementFrame<Dim>& frame);
 
+// What the refinements on Ceres (ceres, ml) have in common as solvers: full and diagonal fits, 3-D and
+// planar, a pass over the samples every iteration, and residuals that depend on W^T W and o only, so
+// that the full fit's optimum rotates with the data (to the tolerance).
+class RefinementSolver : public Solver {
+ public:
+  std::vector<FitKind> fit_kinds() const override { return {FitKind::kFull, FitKind::kDiagonal}; }
+  bool supports_planar() const override { return true; }
+  bool reads_samples_once() const override { return false; }
+  bool rotation_invariant(const OptionValues&, FitKind kind) const override { return kind == FitKind::kFull; }
+};
+
 }  // namespace magbench
