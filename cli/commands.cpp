@@ -59,27 +59,17 @@ SampleTable read_recording(const RecordingArgs& args, int dim) {
   ReadOptions options;
   options.scale = args.scale;
   options.collapse_repeats = !args.keep_repeats;
-  if (!args.columns.empty()) {
-    if (static_cast<int>(args.columns.size()) != dim) {
-      throw InputError(fmt::format("--columns names {} columns; {} needs {}", args.columns.size(),
-                                   dim == 2 ? "--planar" : "a 3-D calibration", dim));
-    }
+  if (args.columns.empty()) {
+    const std::vector<std::string> plain = {"x", "y", "z"}, prefixed = {"mx", "my", "mz"};
+    options.columns.assign(plain.begin(), plain.begin() + dim);
+    options.alternative_columns.assign(prefixed.begin(), prefixed.begin() + dim);
+  } else if (static_cast<int>(args.columns.size()) != dim) {
+    throw InputError(fmt::format("--columns names {} columns; {} needs {}", args.columns.size(),
+                                 dim == 2 ? "--planar" : "a 3-D calibration", dim));
+  } else {
     options.columns = args.columns;
-    return read_samples(args.input_path, options);
   }
-  const std::vector<std::string> plain = {"x", "y", "z"}, prefixed = {"mx", "my", "mz"};
-  options.columns.assign(plain.begin(), plain.begin() + dim);
-  try {
-    return read_samples(args.input_path, options);
-  } catch (const InputError& first) {
-    if (std::string_view(first.what()).find("no header line names") == std::string_view::npos) throw;
-    options.columns.assign(prefixed.begin(), prefixed.begin() + dim);
-    try {
-      return read_samples(args.input_path, options);
-    } catch (const InputError&) {
-      throw first;
-    }
-  }
+  return read_samples(args.input_path, options);
 }
 
 namespace {

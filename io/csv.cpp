@@ -147,8 +147,12 @@ class TableParser {
     if (by_number_) {
       for (const auto& c : options.columns) index_.push_back(column_number(c) - 1);
     }
+    if (!options.alternative_columns.empty() && (by_number_ || options.alternative_columns.size() != options.columns.size())) {
+      throw InputError(fmt::format("{}: alternative column names need named columns of the same count", source_));
+    }
     table_.columns = options.columns;
     wanted_ = fmt::format("{}", fmt::join(options.columns, ", "));
+    if (!options.alternative_columns.empty()) wanted_ += fmt::format(" (or {})", fmt::join(options.alternative_columns, ", "));
   }
 
   void line(std::string_view text, int number) {
@@ -162,15 +166,13 @@ class TableParser {
       first_content_ = std::string(text.substr(0, 200));
       table_.whitespace_separated = text.find(',') == std::string_view::npos;
     }
-    if (table_.whitespace_separated) {
-      split_blanks(text, fields_);
-    } else {
-      split_commas(text, fields_);
-    }
-    if (!started_) {
-      // Named columns: rows start after the header. Numbered: at the first row with numbers in them.
-      started_ = by_number_ ? try_first_numbered_row(number) : found_header(number);
-      if (!started_ || !by_number_) return;
+    split(text, fields_);
+    // Numbered columns: rows start at the first row with numbers in them. Named: after the header.
+    if (by_number_) {
+      if (table_.first_data_line == 0 && !try_first_numbered_row(number)) return;
+    } else if (table_.header_line == 0) {
+      found_header(number);
+      return;
     }
     data_row(number);
   }
@@ -182,11 +184,7 @@ class TableParser {
     }
     if (!by_number_ && table_.header_line == 0) {
       std::vector<Field> first;
-      if (table_.whitespace_separated) {
-        split_blanks(first_content_, first);
-      } else {
-        split_commas(first_content_, first);
-      }
+      split(first_content_, first);
       std::vector<std::string> found;
       for (const auto& f : first) found.emplace_back(f.text);
       throw InputError(fmt::format("{}:{}: no header line names the columns {}; the first line has: {} (choose columns "
@@ -205,10 +203,31 @@ class TableParser {
   }
 
  private:
-  // Named columns: is this the header line?
+  void split(std::string_view text, std::vector<Field>& fields) const {
+    if (table_.whitespace_separated) {
+      split_blanks(text, fields);
+    } else {
+      split_commas(text, fields);
+    }
+  }
+
+  // Named columns: is this the header line (naming the columns, or else their alternative)?
   bool found_header(int number) {
+    for (const auto* names : {&options_.columns, &options_.alternative_columns}) {
+      if (names->empty() || !names_columns(*names, number)) continue;
+      table_.columns = *names;
+      table_.header_line = number;
+      row_fields_ = fields_.size();
+      row_fields_line_ = number;
+      return true;
+    }
+    return false;
+  }
+
+  // Sets index_ when the current line names every one of `names`.
+  bool names_columns(const std::vector<std::string>& names, int number) {
     index_.clear();
-    for (const auto& name : options_.columns) {
+    for (const auto& name : names) {
       std::size_t found = fields_.size();
       for (std::size_t f = 0; f < fields_.size(); ++f) {
         if (unquote(fields_[f].text) != name) continue;
@@ -221,9 +240,6 @@ class TableParser {
       if (found == fields_.size()) return false;
       index_.push_back(found);
     }
-    table_.header_line = number;
-    row_fields_ = fields_.size();
-    row_fields_line_ = number;
     return true;
   }
 
@@ -294,7 +310,6 @@ class TableParser {
   SampleTable table_;
   std::string wanted_;
   bool by_number_ = false;
-  bool started_ = false;
   std::vector<std::size_t> index_;  // field index of each requested column
   std::vector<Field> fields_;
   std::vector<double> previous_;

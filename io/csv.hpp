@@ -15,6 +15,9 @@ struct ReadOptions {
   std::vector<std::string> columns;
   double scale = 1.0;            // multiplies every value: raw counts to field units, e.g. 0.15
   bool collapse_repeats = true;  // a row equal to the row before (sample-and-hold) is kept once
+  // Named columns only: another set of names the header may give instead (e.g. mx,my,mz for x,y,z); a line
+  // naming `columns` wins over one naming these.
+  std::vector<std::string> alternative_columns = {};
 };
 
 struct SampleTable {

@@ -143,6 +143,23 @@ TEST(Csv, RefusesMixedOrZeroColumnNumbersAndAZeroScale) {
       << message({{"1", "2", "3"}, 1e308});
 }
 
+TEST(Csv, AlternativeNamesServeWhenTheColumnsAreNotInTheHeader) {
+  ReadOptions options{{"x", "y", "z"}};
+  options.alternative_columns = {"mx", "my", "mz"};
+  const SampleTable t = parse_samples("t,mx,my,mz\n0,1,2,3\n", options, "r.csv");
+  EXPECT_EQ(t.columns, (std::vector<std::string>{"mx", "my", "mz"}));
+  EXPECT_EQ(t.values.col(0), Eigen::Vector3d(1, 2, 3));
+  // A line with the columns themselves wins, and the message names both when neither is there.
+  EXPECT_EQ(parse_samples("mx,my,mz,x,y,z\n1,2,3,4,5,6\n", options, "r.csv").values.col(0), Eigen::Vector3d(4, 5, 6));
+  try {
+    parse_samples("a,b,c\n1,2,3\n", options, "r.csv");
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("r.csv:1: no header line names the columns x, y, z (or mx, my, mz)"), std::string::npos)
+        << e.what();
+  }
+}
+
 TEST(Csv, MissingFileIsNamed) {
   EXPECT_NE(error_of("/nonexistent/r.csv").find("/nonexistent/r.csv: cannot open the file"), std::string::npos);
 }
