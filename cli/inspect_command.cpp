@@ -91,7 +91,6 @@ int run_inspect(const InspectArgs& args) {
   const SampleTable table = read_recording(args.recording, dim);
   InspectOptions options;
   options.field_norm = args.field;
-  options.planar = args.planar;
   options.repeated_rows = args.recording.keep_repeats ? 0 : table.repeated_rows;
   const std::string& path = args.recording.input_path;
   InspectReport report;

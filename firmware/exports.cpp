@@ -14,20 +14,6 @@ namespace {
 
 const std::vector<std::string> kNames = {"json", "c", "ardupilot", "px4", "matlab", "magneto", "motioncal"};
 
-// "file:line:column" of a position in the text.
-std::string where(std::string_view text, std::size_t pos, const std::string& source) {
-  std::size_t line = 1, column = 1;
-  for (std::size_t i = 0; i < pos && i < text.size(); ++i) {
-    if (text[i] == '\n') {
-      ++line;
-      column = 1;
-    } else {
-      ++column;
-    }
-  }
-  return fmt::format("{}:{}:{}", source, line, column);
-}
-
 // The n numbers that follow `label`, separated by blanks and punctuation of the formats.
 std::vector<double> numbers_after(std::string_view text, std::string_view label, int n, const std::string& source,
                                   ExportFormat format) {
@@ -43,7 +29,7 @@ std::vector<double> numbers_after(std::string_view text, std::string_view label,
     const char* begin = text.data() + pos;
     const auto [ptr, ec] = std::from_chars(begin, text.data() + text.size(), x);
     if (pos >= text.size() || ec != std::errc() || !std::isfinite(x)) {
-      throw InputError(fmt::format("{}: expected {} after '{}'", where(text, pos, source),
+      throw InputError(fmt::format("{}: expected {} after '{}'", text_location(text, pos, source),
                                    n == 1 ? std::string("a finite number") : fmt::format("{} finite numbers", n), label));
     }
     values.push_back(x);
@@ -51,11 +37,6 @@ std::vector<double> numbers_after(std::string_view text, std::string_view label,
   }
   return values;
 }
-
-double number_after(std::string_view text, std::string_view label, const std::string& source, ExportFormat format) {
-  return numbers_after(text, label, 1, source, format)[0];
-}
-
 
 std::string row(const Matrix3& m, int r, const char* separator) {
   return fmt::format("{}{}{}{}{}", m(r, 0), separator, m(r, 1), separator, m(r, 2));
@@ -176,17 +157,16 @@ Calibration<3> import_calibration(std::string_view text, ExportFormat format, co
     m << v[0], v[3], v[4], v[3], v[1], v[5], v[4], v[5], v[2];
     return m;
   };
-  // The optional "field F" of the comment line of ardupilot and px4 exports.
-  auto field_of_comment = [&]() {
-    return text.find("; field ") == std::string_view::npos ? 1.0 : number_after(text, "; field ", source, format);
-  };
+  auto numbers = [&](std::string_view label, int n) { return numbers_after(text, label, n, source, format); };
+  auto get1 = [&](std::string_view label) { return numbers(label, 1)[0]; };
   // The named values in order (so that the first missing or malformed one is reported).
   auto get = [&](std::initializer_list<std::string_view> labels) {
     std::vector<double> v;
-    for (const auto label : labels) v.push_back(number_after(text, label, source, format));
+    for (const auto label : labels) v.push_back(get1(label));
     return v;
   };
-  auto get1 = [&](std::string_view label) { return number_after(text, label, source, format); };
+  // The optional "field F" of the comment line of ardupilot and px4 exports.
+  auto field_of_comment = [&]() { return text.find("; field ") == std::string_view::npos ? 1.0 : get1("; field "); };
   switch (format) {
     case ExportFormat::kJson: {
       const auto any = calibration_from_json(parse_json_text(std::string(text), source), source);
@@ -194,8 +174,8 @@ Calibration<3> import_calibration(std::string_view text, ExportFormat format, co
       return std::get<Calibration<3>>(any);
     }
     case ExportFormat::kC:
-      cal.offset = vector_of(numbers_after(text, "magbench_hard_iron_offset[3] =", 3, source, format));
-      w = matrix_of(numbers_after(text, "magbench_compensation_matrix[3][3] =", 9, source, format));
+      cal.offset = vector_of(numbers("magbench_hard_iron_offset[3] =", 3));
+      w = matrix_of(numbers("magbench_compensation_matrix[3][3] =", 9));
       cal.field_norm = get1("magbench_field_norm =");
       break;
     case ExportFormat::kArduPilot:
@@ -211,18 +191,18 @@ Calibration<3> import_calibration(std::string_view text, ExportFormat format, co
       cal.field_norm = field_of_comment();
       break;
     case ExportFormat::kMatlab:
-      w = matrix_of(numbers_after(text, "\nA =", 9, source, format)).transpose();
-      cal.offset = vector_of(numbers_after(text, "\nb =", 3, source, format));
+      w = matrix_of(numbers("\nA =", 9)).transpose();
+      cal.offset = vector_of(numbers("\nb =", 3));
       cal.field_norm = get1("\nexpmfs =");
       break;
     case ExportFormat::kMagneto:
       cal.field_norm = get1("Norm of the magnetic field:");
-      cal.offset = vector_of(numbers_after(text, "Combined bias (b):", 3, source, format));
-      w = matrix_of(numbers_after(text, "soft iron (A^-1):", 9, source, format));
+      cal.offset = vector_of(numbers("Combined bias (b):", 3));
+      w = matrix_of(numbers("soft iron (A^-1):", 9));
       break;
     case ExportFormat::kMotionCal:
-      cal.offset = vector_of(numbers_after(text, "Magnetic Offset", 3, source, format));
-      w = matrix_of(numbers_after(text, "Magnetic Mapping", 9, source, format));
+      cal.offset = vector_of(numbers("Magnetic Offset", 3));
+      w = matrix_of(numbers("Magnetic Mapping", 9));
       cal.field_norm = get1("Magnetic Field");
       break;
   }

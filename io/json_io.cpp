@@ -188,16 +188,20 @@ json metrics_to_json(const ErrorMetrics& m) {
   };
 }
 
+std::string text_location(std::string_view text, std::size_t offset, const std::string& source) {
+  const std::size_t at = std::min(offset, text.size());
+  const auto line = 1 + std::count(text.begin(), text.begin() + static_cast<std::ptrdiff_t>(at), '\n');
+  const std::size_t last_newline = at == 0 ? std::string_view::npos : text.rfind('\n', at - 1);
+  const std::size_t column = last_newline == std::string_view::npos ? at + 1 : at - last_newline;
+  return fmt::format("{}:{}:{}", source, line, column);
+}
+
 json parse_json_text(const std::string& text, const std::string& source) {
   try {
     return json::parse(text);
   } catch (const json::parse_error& e) {
-    // Byte offset to line and column, for an editor to jump to.
-    const std::size_t at = std::min<std::size_t>(e.byte == 0 ? 0 : e.byte - 1, text.size());
-    const auto line = 1 + std::count(text.begin(), text.begin() + static_cast<std::ptrdiff_t>(at), '\n');
-    const std::size_t last_newline = text.rfind('\n', at == 0 ? 0 : at - 1);
-    const std::size_t column = last_newline == std::string::npos || at == 0 ? at + 1 : at - last_newline;
-    throw InputError(fmt::format("{}:{}:{}: not valid JSON: {}", source, line, column, e.what()));
+    // nlohmann counts bytes from 1; the location is of the byte it stopped at.
+    throw InputError(fmt::format("{}: not valid JSON: {}", text_location(text, e.byte == 0 ? 0 : e.byte - 1, source), e.what()));
   }
 }
 

@@ -3,6 +3,7 @@
 
 #include <nlohmann/json.hpp>
 #include <string>
+#include <string_view>
 #include <variant>
 
 #include "models/metrics.hpp"
@@ -31,6 +32,8 @@ nlohmann::json metrics_to_json(const ErrorMetrics& metrics);
 // Parses a JSON file or text; throws InputError with the source, line and column of a syntax error.
 nlohmann::json read_json_file(const std::string& path);
 nlohmann::json parse_json_text(const std::string& text, const std::string& source);
+// "source:line:column" (1-based) of a byte offset in a text, for an editor to jump to.
+std::string text_location(std::string_view text, std::size_t offset, const std::string& source);
 // The whole file as text; throws InputError when it cannot be opened.
 std::string read_text_file(const std::string& path);
 

@@ -177,13 +177,9 @@ Coverage measure_coverage(const Samples<3>& directions, InspectReport& r) {
   c.concentration = c.near_share / uniform_share;
   r.largest_gap_deg = rad_to_deg(std::acos(std::clamp(worst_dot, -1.0, 1.0)));
   const Vector3 sum = directions.rowwise().sum();
-  std::vector<double> angle(static_cast<std::size_t>(directions.cols()));
   if (sum.norm() > 1e-9 * static_cast<double>(directions.cols())) {
-    const Vector3 mean = sum.normalized();
-    for (Eigen::Index i = 0; i < directions.cols(); ++i) {
-      angle[static_cast<std::size_t>(i)] = rad_to_deg(std::acos(std::clamp(mean.dot(directions.col(i)), -1.0, 1.0)));
-    }
-    r.cap_half_angle_deg = *std::max_element(angle.begin(), angle.end());
+    const double lowest = (sum.normalized().transpose() * directions).minCoeff();
+    r.cap_half_angle_deg = rad_to_deg(std::acos(std::clamp(lowest, -1.0, 1.0)));
   }
   for (int k = 0; k < 3; ++k) {
     r.elevation_min_deg(k) = rad_to_deg(std::asin(std::clamp(directions.row(k).minCoeff(), -1.0, 1.0)));

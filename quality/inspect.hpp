@@ -16,7 +16,6 @@ const char* motion_name(Motion motion);  // "still", "planar", "cap", "great cir
 
 struct InspectOptions {
   std::optional<double> field_norm;  // the reference field, when known
-  bool planar = false;               // 2-D data (rotation in a horizontal plane): circle coverage
   std::size_t repeated_rows = 0;     // from the reader, for the report
   std::size_t saturation_min_count = 5;  // samples at an axis' extreme that count as stuck there
 };
