@@ -125,7 +125,7 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
     return kExitSolverFailed;
   }
   const CanonicalForm form = args.canonical == "upper" ? CanonicalForm::kUpperTriangular : CanonicalForm::kSymmetric;
-  nlohmann::json out = summary_to_json<Dim>(summary, solver.name(), form);
+  nlohmann::json out = summary_to_json<Dim>(summary, samples, solver.name(), form);
   out["input"] = input_to_json(table, args.recording);
   if (args.timing) out["wall_time_s"] = summary.wall_time_s;
   if constexpr (Dim == 3) {

@@ -74,7 +74,7 @@ struct TrialRecord {
   int iterations = 0;
   ErrorMetrics metrics;
   double time_s = 0.0;
-  double residual_rms = 0.0;  // the solver's own RMS of |corrected| - field over its samples
+  double residual_rms = 0.0;  // RMS of |corrected| - field over the samples the solver was given
 };
 
 struct TrialBound {
@@ -91,9 +91,9 @@ TrialRecord run_solver(const Solver& solver, const ExperimentSolver& spec, const
   const SolverSummary<Dim> s = solver.solve(samples, options);
   TrialRecord r;
   r.time_s = s.wall_time_s;
-  r.residual_rms = s.residual_rms;
   r.iterations = s.iterations;
   if (!s.converged()) return r;
+  r.residual_rms = s.calibration.residual_rms(samples);
   try {
     r.metrics = evaluate_calibration<Dim>(s.calibration, truth);
     r.converged = true;

@@ -70,7 +70,8 @@ double read_positive(const json& doc, const std::string& key, const std::string&
 }  // namespace
 
 template <int Dim>
-json summary_to_json(const SolverSummary<Dim>& summary, const std::string& method, CanonicalForm form) {
+json summary_to_json(const SolverSummary<Dim>& summary, const Samples<Dim>& samples, const std::string& method,
+                     CanonicalForm form) {
   const Calibration<Dim> cal = to_canonical<Dim>(summary.calibration, form);
   json out = {
       {"method", method},
@@ -80,7 +81,7 @@ json summary_to_json(const SolverSummary<Dim>& summary, const std::string& metho
       {"field", cal.field_norm},
       {"converged", summary.converged()},
       {"iterations", summary.iterations},
-      {"residual_rms", summary.residual_rms},
+      {"residual_rms", summary.converged() ? summary.calibration.residual_rms(samples) : 0.0},
       {"status", status_name(summary.status)},
       {"fit", fit_kind_name(summary.fit_kind)},
       {"canonical", form == CanonicalForm::kSymmetric ? "symmetric" : "upper"},
@@ -123,8 +124,8 @@ json summary_to_json(const SolverSummary<Dim>& summary, const std::string& metho
   return out;
 }
 
-template json summary_to_json<2>(const SolverSummary<2>&, const std::string&, CanonicalForm);
-template json summary_to_json<3>(const SolverSummary<3>&, const std::string&, CanonicalForm);
+template json summary_to_json<2>(const SolverSummary<2>&, const Samples<2>&, const std::string&, CanonicalForm);
+template json summary_to_json<3>(const SolverSummary<3>&, const Samples<3>&, const std::string&, CanonicalForm);
 
 AnyCalibration calibration_from_json(const json& doc, const std::string& source) {
   if (!doc.is_object()) throw InputError(fmt::format("{}: expected a JSON object with offset, matrix and field", source));

@@ -32,6 +32,21 @@ def table(cell, first_row=None):
 
 table(lambda t, n: f"{t / kernel[n]:.2f}",
       "| kernel (ns per sample) | " + " | ".join(f"{kernel[n] / int(n):.2f}" for n in sizes) + " |")
+# The speed targets of the solver issue: at N >= 10^4, at most 1.5 kernel passes for the single-pass linear fits,
+# and 1.5 as the goal for the paper's iteration (run on the moments; done naively it would cost its iteration
+# count plus 0.5).
+targets = {"merayo": 1.5, "ellipsoid": 1.5, "als": 1.5, "iterative": 1.5}
+large = [n for n in sizes if int(n) >= 10000]
+print("\n## Targets (N >= 10^4)\n")
+print("| solver | largest ratio at N >= 10^4 | target | met |")
+print("|---|---|---|---|")
+for solver, target in targets.items():
+    ratios = [times[f"calibrate/{solver}/{n}"] / kernel[n] for n in large if f"calibrate/{solver}/{n}" in times]
+    if not ratios:
+        print(f"| {solver} | not measured | {target} | no |")
+        continue
+    worst = max(ratios)
+    print(f"| {solver} | {worst:.2f} | {target} | {'yes' if worst <= target else 'no'} |")
 print("\n## Absolute time per sample (microseconds; this machine only)\n")
 print("For targets stated in absolute terms (e.g. `ceres` under 0.3 us per sample at N >= 10^4): the same medians "
       "divided by N. These do not compare across machines; the ratios above do.\n")

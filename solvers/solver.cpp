@@ -59,9 +59,8 @@ const char* status_name(SolverStatus status) {
 template <int Dim>
 std::string SolverSummary<Dim>::BriefReport() const {
   if (status == SolverStatus::kConverged || status == SolverStatus::kNoConvergence) {
-    return fmt::format("{}: {} samples, {} fit, {} iteration{}, residual RMS {:.6g}, field {:.6g}", status_name(status),
-                       samples, fit_kind_name(fit_kind), iterations, iterations == 1 ? "" : "s", residual_rms,
-                       calibration.field_norm);
+    return fmt::format("{}: {} samples, {} fit, {} iteration{}, field {:.6g}", status_name(status), samples,
+                       fit_kind_name(fit_kind), iterations, iterations == 1 ? "" : "s", calibration.field_norm);
   }
   return fmt::format("{}: {}", status_name(status), message);
 }
@@ -188,14 +187,12 @@ SolverSummary<Dim> Solver::run(const Samples<Dim>& samples, const SolverOptions&
       result.uncertainty->scale_factors /= factor;
       result.uncertainty->residual_sigma *= factor;
     }
-    result.residual_rms = cal.residual_rms(samples);
   }
   if (!cal.compensation_matrix.allFinite() || !cal.offset.allFinite() || !std::isfinite(cal.field_norm) ||
-      !(cal.field_norm > 0.0) || !std::isfinite(result.residual_rms) || !(std::abs(det) > 0.0)) {
+      !(cal.field_norm > 0.0) || !(std::abs(det) > 0.0)) {
     result.status = SolverStatus::kNumericalFailure;
     result.message = "the solver produced a singular or non-finite calibration";
     result.calibration = Calibration<Dim>{};
-    result.residual_rms = 0.0;
   }
   return finish(result);
 }

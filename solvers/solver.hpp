@@ -84,7 +84,6 @@ struct SolverSummary {
   FitKind fit_kind = FitKind::kFull;
   int samples = 0;
   int iterations = 0;
-  double residual_rms = 0.0;  // RMS of |corrected| - field over the input samples, field units
   double wall_time_s = 0.0;
   std::vector<IterationRecord> history;              // iterative solvers: one record per iteration
   std::vector<std::pair<std::string, double>> diagnostics;  // solver-specific figures (e.g. an estimated noise)
@@ -130,7 +129,9 @@ class Solver {
   virtual bool reads_samples_once() const { return true; }
 
   // Checks the input and options, solves, scales W to the reference field (or unit determinant) and fills
-  // the residual and the wall time. Never returns non-finite numbers with a usable status.
+  // the wall time. Never returns non-finite numbers with a usable status. It reads the samples only as the
+  // solver needs (the single-pass solvers once); what a fit leaves on its data is one more pass, for the
+  // caller who wants it: Calibration::residual_rms.
   SolverSummary<3> solve(const Samples<3>& samples, const SolverOptions& options) const;
   SolverSummary<2> solve(const Samples<2>& samples, const SolverOptions& options) const;
 

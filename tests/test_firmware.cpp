@@ -38,7 +38,7 @@ TEST(Exports, EveryFormatRoundTripsToTheSameCorrectedSamples) {
   for (const auto& name : export_format_names()) {
     const ExportFormat format = parse_export_format(name);
     const std::string text = format == ExportFormat::kJson
-                                 ? summary_to_json<3>(c.summary, "ellipsoid", CanonicalForm::kSymmetric).dump(2)
+                                 ? summary_to_json<3>(c.summary, c.raw, "ellipsoid", CanonicalForm::kSymmetric).dump(2)
                                  : export_calibration(cal, format, "test");
     EXPECT_EQ(detect_export_format(text, name), format) << name;
     const Calibration<3> back = import_calibration(text, format, name);

@@ -297,12 +297,12 @@ TEST(RealRecordings, EverySolverCalibratesThemAndBeatsTheSphere) {
     const Samples<3> raw = table.values;
     const SolverSummary<3> sphere = find_solver("sphere").solve(raw, SolverOptions{});
     ASSERT_TRUE(sphere.converged()) << file;
-    const double sphere_spread = sphere.residual_rms / sphere.calibration.field_norm;
+    const double sphere_spread = sphere.calibration.residual_rms(raw) / sphere.calibration.field_norm;
     for (const auto& solver : registered_solvers()) {
       const SolverSummary<3> s = solver->solve(raw, SolverOptions{});
       ASSERT_TRUE(s.converged()) << solver->name() << " on " << file << ": " << s.BriefReport();
       if (solver->fit_kinds().front() != FitKind::kFull) continue;
-      const double spread = s.residual_rms / s.calibration.field_norm;
+      const double spread = s.calibration.residual_rms(raw) / s.calibration.field_norm;
       EXPECT_LT(spread, 0.5 * sphere_spread) << solver->name() << " on " << file;
     }
   }

@@ -208,10 +208,10 @@ TEST(Ceres, UnweightedOnACapReportsNoConvergence) {
   options.max_iterations = 50;
   const SolverSummary<3> s = find_solver("ceres").solve(rec.raw, options);
   EXPECT_EQ(s.status, SolverStatus::kNoConvergence) << s.BriefReport();
-  EXPECT_LT(s.residual_rms, 0.1 * 0.5) << "the residuals shrink far below the noise: the degenerate direction";
+  EXPECT_LT(s.calibration.residual_rms(rec.raw), 0.1 * 0.5) << "the residuals shrink far below the noise: the degenerate direction";
   const SolverSummary<3> weighted = find_solver("ceres").solve(rec.raw, with_field(kField, FitKind::kFull));
   EXPECT_TRUE(weighted.converged()) << weighted.BriefReport();
-  EXPECT_NEAR(weighted.residual_rms, 0.5, 0.05);
+  EXPECT_NEAR(weighted.calibration.residual_rms(rec.raw), 0.5, 0.05);
 }
 
 // 5 % of the samples replaced by gross errors (10 sigma to half the field): a robust loss keeps the offset

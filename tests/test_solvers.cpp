@@ -45,7 +45,7 @@ TEST_P(SphereRecovers, NoiseFreeOffsetToTheLastDigits) {
   EXPECT_LT((s.calibration.offset - rec.truth.offset).norm(), 1e-9 * field);
   EXPECT_NEAR(s.calibration.field_norm, field, 1e-9 * field);
   EXPECT_NEAR(s.calibration.compensation_matrix.determinant(), 1.0, 1e-12);
-  EXPECT_LT(s.residual_rms, 1e-9 * field);
+  EXPECT_LT(s.calibration.residual_rms(rec.raw), 1e-9 * field);
 }
 
 INSTANTIATE_TEST_SUITE_P(Units, SphereRecovers,
