@@ -3,6 +3,7 @@
 #include <Eigen/LU>
 #include <cmath>
 #include <functional>
+#include <ostream>
 
 #include "simulate/random.hpp"
 #include "simulate/simulator.hpp"
@@ -110,6 +111,8 @@ struct Refusal {
   std::function<Samples<3>()> samples;
   std::string message;
 };
+// gtest prints a parameter with this, rather than as the bytes of the struct.
+void PrintTo(const Refusal& r, std::ostream* os) { *os << r.name; }
 
 class InputChecks : public ::testing::TestWithParam<Refusal> {};
 
