@@ -27,48 +27,48 @@ class SharedInstrument final : public ceres::EvaluationCallback {
   InstrumentBlock<Dim> block_;
 };
 
-// e = kappa (y' - o' - F C' u): the sample's offset from its point on the ellipsoid, in field units
-// (kappa, the start's mean gain, is a constant).
+// e = kappa (y' - o' - C' u): the sample's offset from its point on the ellipsoid, in units of the field
+// (the frame's, where the field is 1; kappa, the start's mean gain, is a constant).
 template <int Dim>
 class OrthogonalDistance final : public ceres::SizedCostFunction<Dim, kInstrumentParameters<Dim>, Dim> {
  public:
   static constexpr int P = kInstrumentParameters<Dim>;
-  OrthogonalDistance(const Vector<Dim>& sample, double field, double kappa, const SharedInstrument<Dim>& shared)
-      : sample_(sample), field_(field), kappa_(kappa), shared_(shared) {}
+  OrthogonalDistance(const Vector<Dim>& sample, double kappa, const SharedInstrument<Dim>& shared)
+      : sample_(sample), kappa_(kappa), shared_(shared) {}
 
   bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
     const InstrumentBlock<Dim>& block = shared_.block();
     const Eigen::Map<const Vector<Dim>> offset(parameters[0] + kShapeParameters<Dim>);
     const Eigen::Map<const Vector<Dim>> u(parameters[1]);
     Eigen::Map<Vector<Dim>> e(residuals);
-    e = kappa_ * (sample_ - offset - field_ * block.distortion * u);
+    e = kappa_ * (sample_ - offset - block.distortion * u);
     if (jacobians == nullptr) return true;
     if (jacobians[0] != nullptr) {
       Eigen::Map<Eigen::Matrix<double, Dim, P, Eigen::RowMajor>> j(jacobians[0]);
       j.setZero();
-      // de_a / dC_ab = -kappa F u_b for the upper entries (a, b).
+      // de_a / dC_ab = -kappa u_b for the upper entries (a, b).
       for (int k = 0; k < kShapeParameters<Dim>; ++k) {
         const int a = upper_row<Dim>(k), b = upper_col<Dim>(k);
-        j.row(a).template head<kShapeParameters<Dim>>() -= (kappa_ * field_ * u(b)) * block.jacobian.row(k);
+        j.row(a).template head<kShapeParameters<Dim>>() -= (kappa_ * u(b)) * block.jacobian.row(k);
       }
       j.template rightCols<Dim>() = -kappa_ * Matrix<Dim>::Identity();
     }
     if (jacobians[1] != nullptr) {
       Eigen::Map<Eigen::Matrix<double, Dim, Dim, Eigen::RowMajor>> de_du(jacobians[1]);
-      de_du = -kappa_ * field_ * block.distortion;
+      de_du = -kappa_ * block.distortion;
     }
     return true;
   }
 
  private:
   Vector<Dim> sample_;
-  double field_, kappa_;
+  double kappa_;
   const SharedInstrument<Dim>& shared_;
 };
 
 // Variable projection: each direction at its optimum given theta, i.e. the sample's closest point on the
-// ellipsoid o + A S^{Dim-1}, A = F C. With A = U diag(sigma) V^T and d' = U^T (y - o), that point is
-// A u, u' = V^T u, u'_k = sigma_k d'_k / (sigma_k^2 - mu), where mu < sigma_min^2 solves
+// ellipsoid o + A S^{Dim-1}, A = C (the field is 1 in the frame). With A = U diag(sigma) V^T and
+// d' = U^T (y - o), that point is A u, u' = V^T u, u'_k = sigma_k d'_k / (sigma_k^2 - mu), where mu < sigma_min^2 solves
 //   f(mu) = sum_k (sigma_k d'_k / (sigma_k^2 - mu))^2 - 1 = 0,
 // f convex and increasing there, so Newton's method from the bracket's upper end closes in from above.
 // The residual is the signed distance r = n^T e (e = y - o - A u, n the outward normal); by the envelope
@@ -85,11 +85,11 @@ struct DistanceModel {
     Vector<Dim> sigma;
   };
 
-  double field = 1.0, kappa = 1.0;
+  double kappa = 1.0;
 
   Prepared prepare(const double* theta) const {
     Prepared p{InstrumentBlock<Dim>(theta), Eigen::Map<const Vector<Dim>>(theta + kShapeParameters<Dim>), {}, {}, {}};
-    const Eigen::JacobiSVD<Matrix<Dim>> svd(field * p.block.distortion, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    const Eigen::JacobiSVD<Matrix<Dim>> svd(p.block.distortion, Eigen::ComputeFullU | Eigen::ComputeFullV);
     p.u = svd.matrixU();
     p.v = svd.matrixV();
     p.sigma = svd.singularValues();
@@ -150,7 +150,7 @@ struct DistanceModel {
     const Vector<Dim> normal = p.u * (m / length);
     const Vector<Dim> direction = p.v * p.sigma.cwiseInverse().cwiseProduct(d - e);  // u = A^{-1} (y - o - e)
     for (int k = 0; k < kShapeParameters<Dim>; ++k) {
-      (*gradient)(k) = -kappa * field * normal(upper_row<Dim>(k)) * direction(upper_col<Dim>(k));
+      (*gradient)(k) = -kappa * normal(upper_row<Dim>(k)) * direction(upper_col<Dim>(k));
     }
     gradient->template tail<Dim>() = -kappa * normal;
     return true;
@@ -187,12 +187,13 @@ SolverSummary<Dim> fit_schur(const SolverInput<Dim>& input) {
       return start;
     }
     Eigen::Map<Vector<Dim>>(directions.data() + Dim * i) = x / radius;
-    start_distances[static_cast<std::size_t>(i)] = kappa * std::abs(radius - frame.field_norm) / radius *
+    start_distances[static_cast<std::size_t>(i)] = kappa * std::abs(radius - 1.0) / radius *
                                                    (initial.distortion * x).norm();
   }
 
   CeresRun run = describe_run<Dim>(input, theta.data());
-  const std::unique_ptr<ceres::LossFunction> loss = make_loss(input.values, start_distances, run.loss_scale);
+  const std::unique_ptr<ceres::LossFunction> loss = make_loss(input.values, start_distances, frame.field_norm,
+                                                                 run.loss_scale);
   SharedInstrument<Dim> shared(theta.data());
   // Ceres 2.1's fixed-size SphereManifold<2> does not compile (a 2 x 1 row-major Jacobian): the circle is dynamic.
   std::conditional_t<Dim == 3, ceres::SphereManifold<3>, ceres::SphereManifold<ceres::DYNAMIC>> sphere(Dim);
@@ -205,7 +206,7 @@ SolverSummary<Dim> fit_schur(const SolverInput<Dim>& input) {
   problem_options.disable_all_safety_checks = true;
   ceres::Problem problem(problem_options);
   for (Eigen::Index i = 0; i < n; ++i) {
-    costs.emplace_back(Vector<Dim>(normalised.col(i)), frame.field_norm, kappa, shared);
+    costs.emplace_back(Vector<Dim>(normalised.col(i)), kappa, shared);
     double* u = directions.data() + Dim * i;
     problem.AddResidualBlock(&costs.back(), loss.get(), theta.data(), u);
     problem.SetManifold(u, &sphere);

@@ -7,10 +7,10 @@
 namespace magbench {
 namespace {
 
-// Each sample's residual in field units, and its gradient over (upper entries of C, offset), for a batch
-// of samples at once: every quantity below is a row across the batch. With the Sampson weight,
-// r = kappa rho / |v|, v = W^T d rho/dx, kappa = the start's mean gain (a constant, so r stays in field
-// units). Its derivatives, with x = W (y - o), z = W v / |v| and t = W^T q (q = d|v|/dx pulled back):
+// Each sample's residual in units of the field (the frame's, refinement.hpp), and its gradient over (upper
+// entries of C, offset), for a batch of samples at once: every quantity below is a row across the batch. With the Sampson weight,
+// r = kappa rho / |v|, v = W^T d rho/dx, kappa = the start's mean gain (a constant, so r stays in units
+// of the field). Its derivatives, with x = W (y - o), z = W v / |v| and t = W^T q (q = d|v|/dx pulled back):
 //   dr/dC = p x^T + q z^T,  dr/do = p,  p = kappa (-v / |v| + rho t / |v|^2),  q = kappa rho v / |v|^2.
 template <int Dim>
 struct MagnitudeModel {
@@ -20,7 +20,7 @@ struct MagnitudeModel {
   };
   using Rows = Eigen::Array<double, Dim, kNormalBatch, Eigen::RowMajor>;
 
-  double field = 1.0, kappa = 1.0;
+  double kappa = 1.0;
   bool squared = false, weighted = true;
 
   Prepared prepare(const double* theta) const {
@@ -49,7 +49,7 @@ struct MagnitudeModel {
     const ResidualBatch n = x.colwise().squaredNorm().sqrt();
     if (!(n > 0.0).all()) return false;  // a sample at the centre: the residual is not differentiable there
     const ResidualBatch inv_n = n.inverse();
-    const ResidualBatch rho = squared ? ResidualBatch(n.square() - field * field) : ResidualBatch(n - field);
+    const ResidualBatch rho = squared ? ResidualBatch(n.square() - 1.0) : ResidualBatch(n - 1.0);
     const Rows g = squared ? Rows(2.0 * x) : Rows(x.rowwise() * inv_n);
     const Rows v = times_transpose(w, g);
     Rows p, q, z;
@@ -66,7 +66,7 @@ struct MagnitudeModel {
       p = t.rowwise() * k - v.rowwise() * (kappa * inv_nv);
       q = v.rowwise() * k;
     } else {
-      const double c = squared ? 0.5 / field : 1.0;  // field units
+      const double c = squared ? 0.5 : 1.0;  // |x|^2 - 1 ~ 2 (|x| - 1): the same units
       r = c * rho;
       if (gradients == nullptr) return true;
       p = -c * v;

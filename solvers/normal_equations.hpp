@@ -158,7 +158,7 @@ class NormalEquationsCost final : public ceres::CostFunction {
   mutable Eigen::Matrix<double, P + 1, P> cached_jacobian_;
 };
 
-// The whole refinement of a per-sample model (with members `field` and `kappa`, set here): the start,
+// The whole refinement of a per-sample model (with a member `kappa`, set here): the start,
 // the robust loss, Ceres, and the summary.
 template <int Dim, class Model>
 SolverSummary<Dim> refine_samples(const SolverInput<Dim>& input, Model model) {
@@ -166,7 +166,6 @@ SolverSummary<Dim> refine_samples(const SolverInput<Dim>& input, Model model) {
   SolverSummary<Dim> start = initial_calibration<Dim>(input, frame);
   if (!start.converged()) return start;
   ParameterVector<Dim> theta = initial_parameters<Dim>(start.calibration, input.kind);
-  model.field = frame.field_norm;
   model.kappa = start_gain<Dim>(start.calibration);
   NormalEquationsCost<Dim, Model> cost(model, input.samples, frame);
   std::vector<double> residuals;  // the start's, for a robust loss's automatic scale only
@@ -176,7 +175,7 @@ SolverSummary<Dim> refine_samples(const SolverInput<Dim>& input, Model model) {
     return start;
   }
   CeresRun run = describe_run<Dim>(input, theta.data());
-  cost.set_loss(make_loss(input.values, residuals, run.loss_scale));
+  cost.set_loss(make_loss(input.values, residuals, frame.field_norm, run.loss_scale));
   ceres::Problem::Options problem_options;
   problem_options.cost_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;

@@ -59,17 +59,18 @@ ParameterVector<Dim> parameters_of(const Calibration<Dim>& calibration) {
 template <int Dim>
 Calibration<Dim> RefinementFrame<Dim>::to_normalised(const Calibration<Dim>& raw) const {
   Calibration<Dim> n = raw;
-  n.compensation_matrix = raw.compensation_matrix * (scale * field_norm / raw.field_norm);
+  n.compensation_matrix = raw.compensation_matrix * (scale / raw.field_norm);
   n.offset = (raw.offset - centre) / scale;
-  n.field_norm = field_norm;
+  n.field_norm = 1.0;
   return n;
 }
 
 template <int Dim>
 Calibration<Dim> RefinementFrame<Dim>::to_raw(const Calibration<Dim>& normalised) const {
   Calibration<Dim> r = normalised;
-  r.compensation_matrix = normalised.compensation_matrix / scale;
+  r.compensation_matrix = normalised.compensation_matrix * (field_norm / scale);
   r.offset = centre + scale * normalised.offset;
+  r.field_norm = field_norm;
   return r;
 }
 
@@ -124,24 +125,26 @@ SolverSummary<Dim> initial_calibration(const SolverInput<Dim>& input, Refinement
 }
 
 std::unique_ptr<ceres::LossFunction> make_loss(const OptionValues& values, const std::vector<double>& start_residuals,
-                                               double& loss_scale) {
+                                               double field_norm, double& loss_scale) {
   const std::string& loss = values.text("loss");
   loss_scale = 0.0;
   if (loss == "none") return nullptr;
+  double scale = 0.0;  // in units of the field, as the residuals
   if (values.text("loss_scale") == "auto") {
     std::vector<double> magnitudes(start_residuals.size());
     std::transform(start_residuals.begin(), start_residuals.end(), magnitudes.begin(), [](double r) { return std::abs(r); });
     const auto middle = magnitudes.begin() + static_cast<std::ptrdiff_t>(magnitudes.size() / 2);
     std::nth_element(magnitudes.begin(), middle, magnitudes.end());
     const double spread = 1.4826 * *middle;  // the standard deviation, for Gaussian residuals
-    loss_scale = (loss == "cauchy" ? 2.385 : 1.345) * spread;
-    if (!(loss_scale > 0.0)) loss_scale = 1e-12;  // noise-free start: any outlier is infinitely far out
+    scale = (loss == "cauchy" ? 2.385 : 1.345) * spread;
+    if (!(scale > 0.0)) scale = 1e-12;  // noise-free start: any outlier is infinitely far out
   } else {
-    loss_scale = values.real("loss_scale");
+    scale = values.real("loss_scale") / field_norm;
   }
-  if (loss == "huber") return std::make_unique<ceres::HuberLoss>(loss_scale);
-  if (loss == "cauchy") return std::make_unique<ceres::CauchyLoss>(loss_scale);
-  return std::make_unique<ceres::SoftLOneLoss>(loss_scale);
+  loss_scale = scale * field_norm;
+  if (loss == "huber") return std::make_unique<ceres::HuberLoss>(scale);
+  if (loss == "cauchy") return std::make_unique<ceres::CauchyLoss>(scale);
+  return std::make_unique<ceres::SoftLOneLoss>(scale);
 }
 
 namespace {
@@ -163,10 +166,11 @@ ParameterUncertainty<Dim> uncertainty_of(ceres::Problem& problem, double* theta,
     return u;
   }
   const ParameterVector<Dim> sd = (c.diagonal() * residual_variance).cwiseMax(0.0).cwiseSqrt();
-  u.scale_factors = sd.template head<Dim>() * frame.scale;
+  // C' = C F / scale in the frame (W' = W scale / F), o' = (o - centre) / scale; residuals in units of F.
+  u.scale_factors = sd.template head<Dim>() * (frame.scale / frame.field_norm);
   for (int k = 0; k < Dim * (Dim - 1) / 2; ++k) u.nonorthogonality_deg(k) = rad_to_deg(sd(Dim + k));
   u.offset = sd.template tail<Dim>() * frame.scale;
-  u.residual_sigma = std::sqrt(residual_variance);
+  u.residual_sigma = std::sqrt(residual_variance) * frame.field_norm;
   return u;
 }
 
@@ -229,8 +233,9 @@ SolverSummary<Dim> run_ceres(CeresRun& run, const SolverInput<Dim>& input, const
   report.initialisation = run.initialisation;
   report.termination = ceres::TerminationTypeToString(ceres_summary.termination_type);
   report.iterations = summary.iterations;
-  report.initial_cost = ceres_summary.initial_cost;
-  report.final_cost = ceres_summary.final_cost;
+  const double cost_unit = frame.field_norm * frame.field_norm;  // Ceres' costs are in units of F^2
+  report.initial_cost = ceres_summary.initial_cost * cost_unit;
+  report.final_cost = ceres_summary.final_cost * cost_unit;
   report.loss = run.loss_name;
   report.loss_scale = run.loss_scale;
   report.brief_report = ceres_summary.BriefReport();
@@ -263,7 +268,6 @@ SolverSummary<Dim> run_ceres(CeresRun& run, const SolverInput<Dim>& input, const
   Calibration<Dim> normalised;
   normalised.compensation_matrix = block.compensation;
   normalised.offset = Eigen::Map<const Vector<Dim>>(run.theta + kShapeParameters<Dim>);
-  normalised.field_norm = frame.field_norm;
   summary.calibration = frame.to_raw(normalised);
   if (input.values.text("uncertainty") == "on" && run.residual_dof > 0) {
     const double variance = 2.0 * ceres_summary.final_cost / run.residual_dof;

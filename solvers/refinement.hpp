@@ -62,12 +62,14 @@ struct InstrumentBlock {
 template <int Dim>
 ParameterVector<Dim> parameters_of(const Calibration<Dim>& calibration);
 
-// The solver's normalised coordinates and the field the residuals are measured in.
+// The solver's normalised coordinates, y' = (y - centre) / scale, with W' scaled so that the field is 1:
+// residuals, costs and the parameters are numbers of order one whatever the unit of the readings, so that
+// Ceres' tolerances (its gradient tolerance is absolute) stop it at the same optimum in tesla and in counts.
 template <int Dim>
 struct RefinementFrame {
   Vector<Dim> centre = Vector<Dim>::Zero();
   double scale = 1.0;
-  double field_norm = 1.0;  // F of the residuals: the reference field, or the start's fitted radius
+  double field_norm = 1.0;  // F, the unit of the residuals: the reference field, or the start's fitted radius
 
   Calibration<Dim> to_normalised(const Calibration<Dim>& raw) const;
   Calibration<Dim> to_raw(const Calibration<Dim>& normalised) const;
@@ -82,16 +84,18 @@ std::vector<OptionSpec> refinement_option_specs(const std::string& solver_name, 
 template <int Dim>
 SolverSummary<Dim> initial_calibration(const SolverInput<Dim>& input, RefinementFrame<Dim>& frame);
 
-// The robust loss named by --opt loss (nullptr for "none"), at --opt loss_scale or, for "auto", at the
-// conventional multiple (95 % efficiency) of a robust spread (1.4826 x median |r|) of the start's residuals.
+// The robust loss named by --opt loss (nullptr for "none"), for residuals in units of the field F, at --opt
+// loss_scale (field units) or, for "auto", at the conventional multiple (95 % efficiency) of a robust spread
+// (1.4826 x median |r|) of the start's residuals. loss_scale is set in field units.
 std::unique_ptr<ceres::LossFunction> make_loss(const OptionValues& values, const std::vector<double>& start_residuals,
-                                               double& loss_scale);
+                                               double field_norm, double& loss_scale);
 
 // theta of the start, with the angles zeroed for a diagonal fit.
 template <int Dim>
 ParameterVector<Dim> initial_parameters(const Calibration<Dim>& start, FitKind kind);
 
-// |det W|^{1/Dim} of the start: the constant that puts residuals measured in raw units into field units.
+// |det W'|^{1/Dim} of the start: the constant that puts residuals measured in normalised raw units into units
+// of the field.
 template <int Dim>
 double start_gain(const Calibration<Dim>& normalised_start);
 

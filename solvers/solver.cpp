@@ -87,8 +87,19 @@ std::string check_samples(const Samples<Dim>& samples, FitKind kind, double dege
   }
   // The one pass over the data: the moments every solver works from, and the spread judged here.
   if (!normalised_moments<Dim>(samples, moments)) return non_finite();
+  // Outside this band the fourth powers of the moment pass, or W^T W and det W after it, run out of
+  // exponent range (measured: fits fail from 1e-77 and 1e103); no magnetometer reports such numbers.
+  constexpr double kSmallest = 1e-30, kLargest = 1e30;
+  if (!(moments.centre.cwiseAbs().maxCoeff() + moments.scale <= kLargest)) {
+    return fmt::format("readings reach {:.3g}: beyond about {:g} the calibration's arithmetic overflows; rescale "
+                       "them (calibrate --scale)", samples.cwiseAbs().maxCoeff(), kLargest);
+  }
   if (!(moments.scale > 1e-12 * moments.centre.norm())) {
     return "all samples are the same point: the sensor did not move, or its readings are stuck";
+  }
+  if (moments.scale < kSmallest) {
+    return fmt::format("the samples spread over only {:.3g}: below {:g} the calibration's arithmetic underflows; rescale "
+                       "the readings (calibrate --scale)", moments.scale, kSmallest);
   }
   const Eigen::SelfAdjointEigenSolver<Matrix<Dim>> eig(second_moments<Dim>(moments) / moments.count);
   // Spreads (standard deviations along the principal axes), largest first.

@@ -62,7 +62,7 @@ struct RefinementReport {
   double final_cost = 0.0;
   std::string loss = "none";
   double loss_scale = 0.0;     // field units; 0 without a robust loss
-  std::string brief_report;    // ceres::Solver::Summary::BriefReport()
+  std::string brief_report;    // ceres::Solver::Summary::BriefReport(): its costs in units of the field squared
 };
 
 // Standard deviations of the instrument parameters (refinement.hpp: C = S N, offset), from the covariance

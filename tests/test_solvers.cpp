@@ -1,3 +1,4 @@
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <Eigen/LU>
@@ -164,7 +165,10 @@ INSTANTIATE_TEST_SUITE_P(
                   return y;
                 },
                 "all samples are the same point"},
-        Refusal{"Zeros", [] { return Samples<3>(Samples<3>::Zero(3, 100)); }, "all samples are the same point"}),
+        Refusal{"Zeros", [] { return Samples<3>(Samples<3>::Zero(3, 100)); }, "all samples are the same point"},
+        // Beyond what any magnetometer reports, where fourth powers leave the exponent range.
+        Refusal{"Huge", [] { return Samples<3>(uniform(50) * 1e200); }, "readings reach"},
+        Refusal{"Tiny", [] { return Samples<3>(uniform(50) * 1e-80); }, "the samples spread over only"}),
     [](const ::testing::TestParamInfo<Refusal>& info) { return info.param.name; });
 
 TEST(InputChecks, PlanarLineIsRefused) {
@@ -216,6 +220,37 @@ TEST(Options, ParsedAgainstTheDeclaration) {
   EXPECT_TRUE(contains(message("scale=abc"), "a number in [0, 1000000000] or auto"));
   EXPECT_TRUE(contains(message("update"), "expected update=VALUE"));
   EXPECT_TRUE(contains(message("x=1"), "method 'm' has no option 'x'"));
+}
+
+// A calibration does not depend on the unit of the readings: tesla (1e-5), microtesla or raw counts of
+// a sensitive chip (1e4) give the same W and iterations, and the offset and field in that unit. Noisy
+// data, so that an iteration has work to do and a tolerance that is absolute somewhere shows.
+TEST(EverySolver, TheAnswerDoesNotDependOnTheUnit) {
+  const Recording rec = record({{"seed", 12},
+                                {"field", {{"magnitude", 50.0}}},
+                                {"sensor", {{"scale_factors", {1.1, 0.93, 1.02}}, {"hard_iron", {30, -12, 8}}}},
+                                {"noise", {{"sigma", 0.5}}},
+                                {"sampling", {{"samples", 400}}}});
+  for (const auto& solver : registered_solvers()) {
+    const SolverSummary<3> base = solver->solve(rec.raw, SolverOptions{});
+    ASSERT_TRUE(base.converged()) << solver->name() << ": " << base.BriefReport();
+    for (const double unit : {1e-6, 1e-2, 1e3}) {
+      const SolverSummary<3> s = solver->solve(Samples<3>(rec.raw * unit), SolverOptions{});
+      const std::string where = fmt::format("{} at unit {:g}", solver->name(), unit);
+      ASSERT_TRUE(s.converged()) << where << ": " << s.BriefReport();
+      EXPECT_EQ(s.iterations, base.iterations) << where;
+      EXPECT_LT((s.calibration.offset / unit - base.calibration.offset).norm(), 1e-9 * 50.0) << where;
+      EXPECT_NEAR(s.calibration.field_norm / unit, base.calibration.field_norm, 1e-9 * 50.0) << where;
+      EXPECT_LT((s.calibration.metric() - base.calibration.metric()).norm(), 1e-9) << where;
+      ASSERT_EQ(s.uncertainty.has_value(), base.uncertainty.has_value()) << where;
+      if (!s.uncertainty) continue;
+      EXPECT_LT((s.uncertainty->offset / unit - base.uncertainty->offset).norm(), 1e-9 * base.uncertainty->offset.norm()) << where;
+      EXPECT_LT((s.uncertainty->scale_factors - base.uncertainty->scale_factors).norm(), 1e-9 * base.uncertainty->scale_factors.norm())
+          << where;
+      EXPECT_NEAR(s.uncertainty->residual_sigma / unit, base.uncertainty->residual_sigma, 1e-9 * base.uncertainty->residual_sigma)
+          << where;
+    }
+  }
 }
 
 }  // namespace
