@@ -90,7 +90,7 @@ std::string gates_table(const GateReport& report) {
                         c.verdict == GateVerdict::kUnknown ? std::string("-") : fmt::format("{:.4g}", c.value), c.limit,
                         gate_verdict_name(c.verdict), c.note.empty() ? "" : fmt::format(" ({})", c.note));
   }
-  for (const char* firmware : {"ardupilot", "px4", "motioncal"}) {
+  for (const std::string& firmware : report.firmwares()) {
     text += fmt::format("{}: {}\n", firmware, gate_verdict_name(report.verdict(firmware)));
   }
   return text;
@@ -98,7 +98,7 @@ std::string gates_table(const GateReport& report) {
 
 nlohmann::json gates_to_json(const GateReport& report) {
   nlohmann::json out = nlohmann::json::object();
-  for (const char* firmware : {"ardupilot", "px4", "motioncal"}) {
+  for (const std::string& firmware : report.firmwares()) {
     nlohmann::json checks = nlohmann::json::array();
     for (const auto& c : report.checks) {
       if (c.firmware != firmware) continue;

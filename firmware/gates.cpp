@@ -42,6 +42,14 @@ const char* gate_verdict_name(GateVerdict verdict) {
   return "unknown";
 }
 
+std::vector<std::string> GateReport::firmwares() const {
+  std::vector<std::string> names;
+  for (const auto& c : checks) {
+    if (std::find(names.begin(), names.end(), c.firmware) == names.end()) names.push_back(c.firmware);
+  }
+  return names;
+}
+
 GateVerdict GateReport::verdict(const std::string& firmware) const {
   GateVerdict v = GateVerdict::kPass;
   for (const auto& c : checks) {

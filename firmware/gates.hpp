@@ -30,6 +30,8 @@ struct GateCheck {
 
 struct GateReport {
   std::vector<GateCheck> checks;
+  // The firmware the checks are of, in the order their first check appears.
+  std::vector<std::string> firmwares() const;
   // kFail if any check of the firmware fails, else kUnknown if any is unknown, else kPass (warnings pass).
   GateVerdict verdict(const std::string& firmware) const;
 };

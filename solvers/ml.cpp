@@ -68,7 +68,8 @@ class OrthogonalDistance final : public ceres::SizedCostFunction<Dim, kInstrumen
 
 // Variable projection: each direction at its optimum given theta, i.e. the sample's closest point on the
 // ellipsoid o + A S^{Dim-1}, A = C (the field is 1 in the frame). With A = U diag(sigma) V^T and
-// d' = U^T (y - o), that point is A u, u' = V^T u, u'_k = sigma_k d'_k / (sigma_k^2 - mu), where mu < sigma_min^2 solves
+// d' = U^T (y - o), that point is A u, u' = V^T u, u'_k = sigma_k d'_k / (sigma_k^2 - mu), where
+// mu < sigma_min^2 solves
 //   f(mu) = sum_k (sigma_k d'_k / (sigma_k^2 - mu))^2 - 1 = 0,
 // f convex and increasing there, so Newton's method from the bracket's upper end closes in from above.
 // The residual is the signed distance r = n^T e (e = y - o - A u, n the outward normal); by the envelope

@@ -8,9 +8,10 @@ namespace magbench {
 namespace {
 
 // Each sample's residual in units of the field (the frame's, refinement.hpp), and its gradient over (upper
-// entries of C, offset), for a batch of samples at once: every quantity below is a row across the batch. With the Sampson weight,
-// r = kappa rho / |v|, v = W^T d rho/dx, kappa = the start's mean gain (a constant, so r stays in units
-// of the field). Its derivatives, with x = W (y - o), z = W v / |v| and t = W^T q (q = d|v|/dx pulled back):
+// entries of C, offset), for a batch of samples at once: every quantity below is a row across the batch.
+// With the Sampson weight, r = kappa rho / |v|, v = W^T d rho/dx, kappa = the start's mean gain (a constant,
+// so r stays in units of the field). Its derivatives, with x = W (y - o), z = W v / |v| and t = W^T q
+// (q = d|v|/dx pulled back):
 //   dr/dC = p x^T + q z^T,  dr/do = p,  p = kappa (-v / |v| + rho t / |v|^2),  q = kappa rho v / |v|^2.
 template <int Dim>
 struct MagnitudeModel {
