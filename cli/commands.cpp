@@ -18,6 +18,7 @@
 #include "io/csv.hpp"
 #include "io/json_io.hpp"
 #include "models/cramer_rao.hpp"
+#include "quality/inspect.hpp"
 #include "simulate/simulator.hpp"
 #include "solvers/registry.hpp"
 
@@ -111,6 +112,31 @@ nlohmann::json gates_to_json(const GateReport& report) {
   return out;
 }
 
+// The human summary of a calibration on stderr (stdout keeps only the JSON or export): what was fitted, how
+// well, and one line of advice when the fit leaves more spread than a still sensor's noise explains.
+template <int Dim>
+void print_calibrate_summary(const SolverSummary<Dim>& summary, const Solver& solver, double residual_rms,
+                             const CalibrateArgs& args) {
+  const double spread = residual_rms / summary.calibration.field_norm;
+  std::string text = fmt::format(
+      "magbench calibrate: {} ({} fit{}), {} samples, field {:.4g} ({}), residual spread {:.3g} % of the field (RMS), "
+      "converged after {} iteration{}\n",
+      solver.name(), fit_kind_name(summary.fit_kind), Dim == 2 ? ", planar" : "", summary.samples,
+      summary.calibration.field_norm, args.field ? "given with --field" : "fitted", 100.0 * spread, summary.iterations,
+      summary.iterations == 1 ? "" : "s");
+  if (spread > kNoisyRecordingShare) {
+    const std::string inspect = fmt::format("magbench inspect {}{}", Dim == 2 ? "--planar " : "", args.recording.input_path);
+    text += summary.fit_kind == FitKind::kFull
+                ? fmt::format("magbench calibrate: advice: {:.3g} % is more than a still sensor's noise ({:.0f} %): look "
+                              "for outliers, poor coverage or nearby iron with `{}`\n",
+                              100.0 * spread, 100.0 * kNoisyRecordingShare, inspect)
+                : fmt::format("magbench calibrate: advice: the {} fit leaves {:.3g} % (more than {:.0f} %): fit the soft "
+                              "iron too (--method als, or `magbench recommend`), and check the recording with `{}`\n",
+                              fit_kind_name(summary.fit_kind), 100.0 * spread, 100.0 * kNoisyRecordingShare, inspect);
+  }
+  std::cerr << text;
+}
+
 template <int Dim>
 int calibrate_with(const Solver& solver, const SampleTable& table, const SolverOptions& options, const CalibrateArgs& args) {
   const std::string& path = args.recording.input_path;
@@ -127,6 +153,7 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
   const CanonicalForm form = args.canonical == "upper" ? CanonicalForm::kUpperTriangular : CanonicalForm::kSymmetric;
   nlohmann::json out = summary_to_json<Dim>(summary, samples, solver.name(), form);
   out["input"] = input_to_json(table, args.recording);
+  if (!args.quiet) print_calibrate_summary<Dim>(summary, solver, out["residual_rms"].get<double>(), args);
   if (args.timing) out["wall_time_s"] = summary.wall_time_s;
   if constexpr (Dim == 3) {
     if (args.gates) {

@@ -43,6 +43,7 @@ struct CalibrateArgs {
   std::string emit = "json";  // --emit: json, c, ardupilot, px4, matlab, magneto, motioncal
   bool gates = false;         // --gates: firmware acceptance checks (table on stderr, "gates" in the JSON)
   std::string units;          // --units nT|uT|mG|G: the data's units, for the gates' absolute limits
+  bool quiet = false;         // --quiet: no human summary on stderr
 };
 
 struct ApplyArgs {
@@ -90,6 +91,7 @@ struct RecommendArgs {
   std::optional<double> field;
   std::optional<double> budget_us;  // --budget-us: time per calibration a product can afford
   int trials = 20;                  // simulated recordings per solver
+  bool planar = false;              // --planar: 2-D recording (columns x,y), the planar solvers
   bool json = false;
   std::string output_path;
 };

@@ -28,17 +28,22 @@ nlohmann::json report_to_json(const InspectReport& r, const SampleTable& table, 
       {"saturated", r.saturated},
       {"outliers", r.outliers},
       {"noise_sigma", r.noise_sigma},
+      {"noise_relative", r.noise_relative},
       {"preliminary_fit", r.preliminary_method},
       {"undetermined", r.undetermined},
       {"findings", findings},
   };
   // JSON has no infinity: an undetermined problem has a null condition number.
   out["condition_number"] = std::isfinite(r.condition_number) ? nlohmann::json(r.condition_number) : nlohmann::json(nullptr);
-  if (!planar && r.motion != Motion::kPlanar) {
+  if (!planar && !r.preliminary_method.empty()) {  // 3-D, with sample directions
     out["cap_half_angle_deg"] = r.cap_half_angle_deg;
     const auto& lo = r.elevation_min_deg;
     const auto& hi = r.elevation_max_deg;
     out["elevation_deg"] = {{"min", {lo(0), lo(1), lo(2)}}, {"max", {hi(0), hi(1), hi(2)}}};
+    // Turned about one axis only: that axis (sensor frame) and the range of the field's angle to its plane.
+    const Vector3& axis = r.rotation_axis;
+    out["one_axis"] = axis.isZero() ? nlohmann::json(nullptr)
+                                    : nlohmann::json{{"axis", {axis(0), axis(1), axis(2)}}, {"tilt_range_deg", r.tilt_range_deg}};
   }
   return out;
 }
@@ -53,7 +58,8 @@ std::string report_text(const InspectReport& r, const SampleTable& table, const 
                 : fmt::format("coverage: {:.0f} % of 100 equal-area regions; largest empty cap {:.0f} degrees (half-angle); "
                               "every direction within {:.0f} degrees of the mean\n",
                               100.0 * r.coverage, r.largest_gap_deg, r.cap_half_angle_deg);
-    t += fmt::format("preliminary fit: {}; noise about {:.3g} per axis (raw units)\n", r.preliminary_method, r.noise_sigma);
+    t += fmt::format("preliminary fit: {}; noise about {:.3g} per axis (raw units; {:.2g} % of the field)\n",
+                     r.preliminary_method, r.noise_sigma, 100.0 * r.noise_relative);
   }
   if (!planar) {
     t += std::isfinite(r.condition_number) ? fmt::format("condition number: {:.3g}", r.condition_number)

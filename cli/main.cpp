@@ -47,7 +47,7 @@ int main(int argc, char** argv) {
   simulate->add_option("--truth", sim.truth_path, "Write the truth (error model, true calibration) as JSON");
 
   CalibrateArgs cal;
-  cal.method = "sphere";
+  cal.method = "als";  // consistent under noise and partial coverage, one pass (README: Real recordings)
   CLI::App* calibrate = app.add_subcommand("calibrate", "Calibrate a recording; prints the calibration as JSON");
   add_recording_options(calibrate, cal.recording);
   calibrate->add_option("--method", cal.method, "Solver name (see `magbench methods`)")->capture_default_str();
@@ -66,6 +66,7 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   calibrate->add_flag("--gates", cal.gates,
                       "Firmware acceptance checks (ArduPilot, PX4, MotionCal): a table on stderr, \"gates\" in the JSON");
+  calibrate->add_flag("-q,--quiet", cal.quiet, "No human summary (method, samples, field, spread, advice) on stderr");
   calibrate->add_option("--units", cal.units, "Units of the data, for the gates' absolute limits: nT, uT, mG or G");
 
   EvaluateArgs eval;
@@ -129,6 +130,7 @@ int main(int argc, char** argv) {
   recommend->add_option("--budget-us", recm.budget_us, "Time per calibration the product can afford, microseconds")
       ->check(CLI::PositiveNumber);
   recommend->add_option("--trials", recm.trials, "Simulated recordings per solver")->check(CLI::PositiveNumber)->capture_default_str();
+  recommend->add_flag("--planar", recm.planar, "2-D recording (rotation in a horizontal plane, columns x,y): planar solvers");
   recommend->add_flag("--json", recm.json, "Print the ranking as JSON");
   recommend->add_option("-o,--output", recm.output_path, "Write the ranking here instead of stdout");
 

@@ -1,5 +1,6 @@
-// magbench recommend: which solver to ship for this recording, and why.
+// magbench recommend: which solver to ship for this recording, why, and the command that calibrates with it.
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <nlohmann/json.hpp>
 
@@ -7,9 +8,114 @@
 #include "quality/recommend.hpp"
 
 namespace magbench::cli {
+namespace {
+
+// One word for a POSIX shell: as it is when it holds only safe characters, else in single quotes.
+std::string shell_word(const std::string& word) {
+  const bool safe = !word.empty() && word.find_first_not_of("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz"
+                                                            "0123456789_./=,:+-@%") == std::string::npos;
+  if (safe) return word;
+  std::string quoted = "'";
+  for (const char c : word) quoted += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return quoted + "'";
+}
+
+// The calibrate command for the recommended solver, with the recording read the same way.
+std::string calibrate_command(const Recommendation& rec, const RecommendArgs& args) {
+  std::string command = "magbench calibrate";
+  if (args.planar) command += " --planar";
+  command += " --method " + shell_word(rec.recommended);
+  for (const auto& o : rec.recommended_options) command += " --opt " + shell_word(o);
+  if (args.field) command += fmt::format(" --field {}", *args.field);
+  if (!args.recording.columns.empty()) command += " --columns " + shell_word(fmt::format("{}", fmt::join(args.recording.columns, ",")));
+  if (args.recording.scale != 1.0) command += fmt::format(" --scale {}", args.recording.scale);
+  if (args.recording.keep_repeats) command += " --keep-repeats";
+  const std::string& path = args.recording.input_path;
+  return command + " " + (!path.empty() && path[0] == '-' ? "-- " : "") + shell_word(path);
+}
+
+nlohmann::json to_json(const Recommendation& rec, const RecommendArgs& args) {
+  nlohmann::json ranked = nlohmann::json::array();
+  for (const auto& s : rec.ranked) {
+    nlohmann::json row = {{"method", s.method}, {"options", s.options}, {"label", s.label()}, {"converged", s.converged}};
+    if (!s.converged) {
+      row["failure"] = s.failure;
+    } else {
+      // The flat simulated keys stay for existing scripts; "simulated" groups them under their name.
+      row.update({{"fit_spread", s.fit_spread},
+                  {"held_out_spread", s.held_out_spread},
+                  {"fits_recording", s.fits_recording},
+                  {"time_us", s.time_us},
+                  {"within_budget", s.within_budget},
+                  {"simulated_failures", s.simulated_failures},
+                  {"offset_rms", s.offset_rms},
+                  {"shape_rms", s.shape_rms},
+                  {"heading_rms_deg", s.heading_rms_deg},
+                  {"simulated",
+                   {{"trials", args.trials},
+                    {"failures", s.simulated_failures},
+                    {"offset_rms", s.offset_rms},
+                    {"shape_rms", s.shape_rms},
+                    {"heading_rms_deg", s.heading_rms_deg}}}});
+    }
+    ranked.push_back(row);
+  }
+  nlohmann::json findings = nlohmann::json::array();
+  for (const auto& f : rec.quality.findings) findings.push_back({{"problem", f.problem}, {"advice", f.advice}});
+  const bool none = rec.recommended.empty();
+  nlohmann::json out = {{"recommended", none ? nlohmann::json(nullptr) : nlohmann::json(rec.recommended)},
+                        {"recommended_options", rec.recommended_options},
+                        {"command", none ? nlohmann::json(nullptr) : nlohmann::json(calibrate_command(rec, args))},
+                        {"reason", rec.reason},
+                        {"rule", kRankingRule},
+                        {"planar", rec.planar},
+                        {"motion", motion_name(rec.quality.motion)},
+                        {"noise_sigma", rec.quality.noise_sigma},
+                        {"noise_relative", rec.quality.noise_relative},
+                        {"outliers", rec.quality.outliers},
+                        {"held_out_excludes_outliers", rec.held_out_excludes_outliers},
+                        {"findings", findings},
+                        {"trials", args.trials},
+                        {"ranked", ranked}};
+  // JSON has no infinity (planar recordings have no 3-D conditioning).
+  const double condition = rec.quality.condition_number;
+  out["condition_number"] = std::isfinite(condition) ? nlohmann::json(condition) : nlohmann::json(nullptr);
+  return out;
+}
+
+std::string to_text(const Recommendation& rec, const RecommendArgs& args) {
+  const InspectReport& q = rec.quality;
+  std::string t = fmt::format("recording: {} ({} samples, {}{}; noise about {:.3g} per axis, {:.2g} % of the field", args.recording.input_path,
+                              q.samples, rec.planar ? "2-D, " : "", motion_name(q.motion), q.noise_sigma, 100.0 * q.noise_relative);
+  t += rec.planar ? ")\n" : fmt::format("; condition number {:.3g})\n", q.condition_number);
+  for (const auto& f : q.findings) t += fmt::format("data: {} -> {}\n", f.problem, f.advice);
+  t += fmt::format("recording columns: {}-fold cross-validated spread of |corrected| over the field{}; time per calibration\n",
+                   5, rec.held_out_excludes_outliers ? " (held-out: the outliers left out)" : "");
+  t += fmt::format("simulated columns (sim): {} recordings per solver with these directions, noise{}; truth = the robust fit\n",
+                   args.trials, q.outliers > 0 ? " and outliers" : "");
+  t += fmt::format("rule: {}\n\n", kRankingRule);
+  t += fmt::format("{:<4} {:<18} {:>12} {:>12} {:>10} {:>14} {:>13} {:>12} {:>10}\n", "rank", "method", "fit spread %",
+                   "held-out %", "time us", "sim offset rms", "sim shape rms", "sim heading", "sim fails");
+  int rank = 0;
+  for (const auto& s : rec.ranked) {
+    if (!s.converged) {
+      t += fmt::format("{:<4} {:<18} did not converge: {}\n", "-", s.label(), s.failure);
+      continue;
+    }
+    t += fmt::format("{:<4} {:<18} {:>12.4f} {:>11.4f}{} {:>10.0f}{} {:>14.4g} {:>13.3g} {:>11.3f}° {:>10}\n", ++rank, s.label(),
+                     100.0 * s.fit_spread, 100.0 * s.held_out_spread, s.fits_recording ? " " : "*", s.time_us,
+                     s.within_budget ? " " : "!", s.offset_rms, s.shape_rms, s.heading_rms_deg, s.simulated_failures);
+  }
+  t += "(* held-out spread more than 5 % above the best: fits the recording worse)\n";
+  if (args.budget_us) t += fmt::format("(! over the budget of {} us)\n", *args.budget_us);
+  if (rec.recommended.empty()) return t + fmt::format("\nno recommendation: {}\n", rec.reason);
+  return t + fmt::format("\nrecommended: {}\nnext: {}\n", rec.reason, calibrate_command(rec, args));
+}
+
+}  // namespace
 
 int run_recommend(const RecommendArgs& args) {
-  const SampleTable table = read_recording(args.recording, 3);
+  const SampleTable table = read_recording(args.recording, args.planar ? 2 : 3);
   RecommendOptions options;
   options.field_norm = args.field;
   options.budget_us = args.budget_us;
@@ -17,64 +123,19 @@ int run_recommend(const RecommendArgs& args) {
   InspectOptions inspect;
   inspect.field_norm = args.field;
   inspect.repeated_rows = args.recording.keep_repeats ? 0 : table.repeated_rows;
-  const std::string& path = args.recording.input_path;
   Recommendation rec;
   try {
-    rec = recommend_solver(table.values, options, inspect);
+    rec = args.planar ? recommend_planar_solver(table.values, options, inspect) : recommend_solver(table.values, options, inspect);
   } catch (const InputError& e) {
-    throw InputError(fmt::format("{}: {}", path, e.what()));
+    throw InputError(fmt::format("{}: {}", args.recording.input_path, e.what()));
   }
-  if (args.json) {
-    nlohmann::json ranked = nlohmann::json::array();
-    for (const auto& s : rec.ranked) {
-      nlohmann::json row = {{"method", s.method}, {"converged", s.converged}};
-      if (!s.converged) {
-        row["failure"] = s.failure;
-      } else {
-        row.update({{"fit_spread", s.fit_spread},
-                    {"held_out_spread", s.held_out_spread},
-                    {"time_us", s.time_us},
-                    {"within_budget", s.within_budget},
-                    {"simulated_failures", s.simulated_failures},
-                    {"offset_rms", s.offset_rms},
-                    {"shape_rms", s.shape_rms},
-                    {"heading_rms_deg", s.heading_rms_deg}});
-      }
-      ranked.push_back(row);
-    }
-    const nlohmann::json out = {{"recommended", rec.recommended.empty() ? nlohmann::json(nullptr) : nlohmann::json(rec.recommended)},
-                                {"reason", rec.reason},
-                                {"motion", motion_name(rec.quality.motion)},
-                                {"noise_sigma", rec.quality.noise_sigma},
-                                {"condition_number", rec.quality.condition_number},
-                                {"trials", args.trials},
-                                {"ranked", ranked}};
-    emit(args.output_path, out.dump(2) + "\n");
-    return rec.recommended.empty() ? kExitSolverFailed : 0;
+  if (rec.recommended.empty()) {
+    // Nothing on stdout when the exit code is not 0: the ranking goes to stderr with the reason.
+    std::fputs(to_text(rec, args).c_str(), stderr);
+    return kExitSolverFailed;
   }
-  std::string t = fmt::format("recording: {} ({} samples, {}; noise about {:.3g} per axis; condition number {:.3g})\n", path,
-                              rec.quality.samples, motion_name(rec.quality.motion), rec.quality.noise_sigma,
-                              rec.quality.condition_number);
-  for (const auto& f : rec.quality.findings) t += fmt::format("data: {} -> {}\n", f.problem, f.advice);
-  t += fmt::format("simulated: {} recordings per solver with these directions and noise, truth = the robust fit\n\n",
-                   args.trials);
-  t += fmt::format("{:<4} {:<10} {:>12} {:>12} {:>10} {:>12} {:>11} {:>10} {:>9}\n", "rank", "method", "fit spread %",
-                   "held-out %", "time us", "offset rms", "shape rms", "heading", "failures");
-  int rank = 0;
-  for (const auto& s : rec.ranked) {
-    if (!s.converged) {
-      t += fmt::format("{:<4} {:<10} did not converge: {}\n", "-", s.method, s.failure);
-      continue;
-    }
-    t += fmt::format("{:<4} {:<10} {:>12.4f} {:>12.4f} {:>10.0f}{} {:>12.4g} {:>11.3g} {:>9.3f}° {:>9}\n", ++rank, s.method,
-                     100.0 * s.fit_spread, 100.0 * s.held_out_spread, s.time_us, s.within_budget ? " " : "!",
-                     s.offset_rms, s.shape_rms, s.heading_rms_deg, s.simulated_failures);
-  }
-  if (args.budget_us) t += fmt::format("(! over the budget of {} us)\n", *args.budget_us);
-  t += rec.recommended.empty() ? fmt::format("\nno recommendation: {}\n", rec.reason)
-                               : fmt::format("\nrecommended: {}\n", rec.reason);
-  emit(args.output_path, t);
-  return rec.recommended.empty() ? kExitSolverFailed : 0;
+  emit(args.output_path, args.json ? to_json(rec, args).dump(2) + "\n" : to_text(rec, args));
+  return 0;
 }
 
 }  // namespace magbench::cli

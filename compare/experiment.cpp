@@ -266,7 +266,11 @@ TrialResults run_trials(const Experiment& e, const ComparisonOptions& options) {
   std::atomic<std::size_t> next{0}, done{0};
   std::mutex mutex;
   std::exception_ptr failure;
-  const bool progress = ::isatty(STDERR_FILENO) != 0;
+  // A terminal gets one line rewritten in place; a log (CI) a new line every kLogProgressS and at the end.
+  const bool terminal = ::isatty(STDERR_FILENO) != 0;
+  constexpr double kLogProgressS = 5.0;
+  double last_logged_s = 0.0;  // guarded by mutex, as last_logged
+  std::size_t last_logged = 0;
   const auto start = std::chrono::steady_clock::now();
   const auto worker = [&] {
     for (std::size_t k; (k = next.fetch_add(1)) < mine.size();) {
@@ -278,18 +282,30 @@ TrialResults run_trials(const Experiment& e, const ComparisonOptions& options) {
         next = mine.size();
       }
       const std::size_t finished = ++done;
-      if (progress && (finished % 8 == 0 || finished == mine.size())) {
-        const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-        const double left = elapsed / static_cast<double>(finished) * static_cast<double>(mine.size() - finished);
+      const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      const bool last = finished == mine.size();
+      const double left = elapsed / static_cast<double>(finished) * static_cast<double>(mine.size() - finished);
+      if (terminal && (finished % 8 == 0 || last)) {
         const std::lock_guard<std::mutex> lock(mutex);
         fmt::print(stderr, "\r{}: {}/{} trials, {:.0f} s left   ", e.name, finished, mine.size(), left);
+      } else if (!terminal) {
+        const std::lock_guard<std::mutex> lock(mutex);
+        if (finished > last_logged && (last || elapsed - last_logged_s >= kLogProgressS)) {
+          last_logged_s = elapsed;
+          last_logged = finished;
+          if (last) {
+            fmt::print(stderr, "{}: {}/{} trials done in {:.0f} s\n", e.name, finished, mine.size(), elapsed);
+          } else {
+            fmt::print(stderr, "{}: {}/{} trials, {:.0f} s left\n", e.name, finished, mine.size(), left);
+          }
+        }
       }
     }
   };
   std::vector<std::thread> pool;
   for (int t = 0; t < threads; ++t) pool.emplace_back(worker);
   for (auto& t : pool) t.join();
-  if (progress) fmt::print(stderr, "\n");
+  if (terminal) fmt::print(stderr, "\n");
   if (failure) std::rethrow_exception(failure);
   return out;
 }

@@ -22,6 +22,8 @@ constexpr double kNearDeg = 10.0;          // a test direction within this of a 
 constexpr double kConcentrated = 0.7;      // covered share over that of as many uniform samples
 constexpr double kPoorCondition = 1e4;     // Jacobi-scaled: above this, parameters trade against each other
 constexpr double kSingularCondition = 1e10;
+constexpr double kOneAxisTiltDeg = 30.0;   // the field's angle to the rotation plane spans less: one axis
+constexpr double kAxisAlignedDeg = 10.0;   // a rotation axis this close to a sensor axis is that axis
 constexpr int kGapTestDirections = 2000;   // about 4.5 degrees apart
 constexpr Eigen::Index kGapSampleLimit = 20000;
 const char* const kAxis[3] = {"X", "Y", "Z"};
@@ -105,7 +107,22 @@ void noise_and_outliers(const Calibration<Dim>& cal, const Samples<Dim>& raw, In
   r.noise_sigma = robust_sd;
   // Noise-free data have no spread to judge by: only departures beyond rounding count.
   const double floor = 1e-9 * cal.field_norm / cal.compensation_matrix.norm();
-  r.outliers = ((e - centre).abs() > std::max(kOutlierSds * robust_sd, floor)).count();
+  const double limit = std::max(kOutlierSds * robust_sd, floor);
+  for (Eigen::Index i = 0; i < e.size(); ++i) {
+    if (std::abs(e(i) - centre) > limit) r.outlier_indices.push_back(i);
+  }
+  r.outliers = static_cast<Eigen::Index>(r.outlier_indices.size());
+  // The field in raw units: the fitted field over the mean gain of W.
+  const double raw_field = cal.field_norm / std::pow(std::abs(cal.compensation_matrix.determinant()), 1.0 / Dim);
+  r.noise_relative = robust_sd / raw_field;
+  if (r.noise_relative > kNoisyRecordingShare) {
+    r.findings.push_back(
+        {fmt::format("the noise is about {:.2g} % of the field per axis ({:.3g} raw units), more than a sensor held still "
+                     "shows (below {:.0f} %): vibration, currents or motion during the recording",
+                     100.0 * r.noise_relative, robust_sd, 100.0 * kNoisyRecordingShare),
+         "record on the ground with motors and radios off, turning the sensor by hand (an in-flight log is no "
+         "calibration recording); any fit of these samples is only as good as that noise"});
+  }
   if (r.outliers > 0) {
     r.findings.push_back(
         {fmt::format("{} samples ({:.2g} %) lie more than {} robust sd ({:.3g} raw units) off the fitted ellipsoid", r.outliers,
@@ -189,9 +206,49 @@ Coverage measure_coverage(const Samples<3>& directions, InspectReport& r) {
   return c;
 }
 
-void classify_motion(const Coverage& c, InspectReport& r) {
+// Turned about one axis only: the directions keep their angle to one plane within kOneAxisTiltDeg (the
+// axis: least spread of the directions) and stay clear of the plane's axis (a ring, where a cap would reach
+// it). Percentiles 1 and 99 so that a few outliers do not hide it. Fills rotation_axis and tilt_range_deg.
+bool turned_about_one_axis(const Samples<3>& directions, InspectReport& r) {
+  const Samples<3> centred = directions.colwise() - directions.rowwise().mean();
+  const Eigen::SelfAdjointEigenSolver<Matrix3> eig(centred * centred.transpose());
+  Vector3 axis = eig.eigenvectors().col(0);
+  Eigen::Index largest = 0;
+  axis.cwiseAbs().maxCoeff(&largest);
+  if (axis(largest) < 0.0) axis = -axis;
+  std::vector<double> elevation(static_cast<std::size_t>(directions.cols()));
+  for (Eigen::Index i = 0; i < directions.cols(); ++i) {
+    elevation[static_cast<std::size_t>(i)] = rad_to_deg(std::asin(std::clamp(axis.dot(directions.col(i)), -1.0, 1.0)));
+  }
+  std::sort(elevation.begin(), elevation.end());
+  const auto at = [&](double share) { return elevation[static_cast<std::size_t>(share * static_cast<double>(elevation.size() - 1))]; };
+  const double low = at(0.01), high = at(0.99), range = high - low;
+  if (range >= kOneAxisTiltDeg || std::max(std::abs(low), std::abs(high)) >= 90.0 - range / 2.0) return false;
+  r.rotation_axis = axis;
+  r.tilt_range_deg = range;
+  const bool aligned = axis(largest) >= std::cos(deg_to_rad(kAxisAlignedDeg));
+  const int a = static_cast<int>(largest == 0 ? 1 : 0), b = static_cast<int>(largest == 2 ? 1 : 2);
+  const std::string planar = !aligned ? std::string()
+                             : largest == 2 ? std::string("--planar (the X and Y columns)")
+                                            : fmt::format("--planar --columns naming the {} and {} columns", kAxis[a], kAxis[b]);
+  r.findings.push_back(
+      {fmt::format("the sensor turned about one axis only, ({:.2f}, {:.2f}, {:.2f}) in sensor axes: the field's angle to "
+                   "the plane across it spans {:.0f} degrees; a 3-D fit cannot pin the gain and offset along that axis "
+                   "(a firmware's gate may still pass it)",
+                   axis(0), axis(1), axis(2), range),
+       aligned ? fmt::format("for a level compass calibrate in 2-D: {}; for a 3-D calibration tumble the sensor through "
+                             "every orientation",
+                             planar)
+               : std::string("the axis is not a sensor axis, so --planar (two sensor axes) does not fit either: mount the "
+                             "sensor with an axis along the turn, or tumble it for a 3-D calibration")});
+  return true;
+}
+
+void classify_motion(const Coverage& c, bool one_axis, InspectReport& r) {
   // How the sensor moved.
-  if (r.cap_half_angle_deg < 110.0) {
+  if (one_axis) {
+    r.motion = Motion::kPlanar;
+  } else if (r.cap_half_angle_deg < 110.0) {
     r.motion = Motion::kCap;
   } else if (c.concentration < kConcentrated) {
     r.motion = Motion::kGreatCircles;
@@ -204,7 +261,7 @@ void classify_motion(const Coverage& c, InspectReport& r) {
                                       100.0 * c.near_share, kNearDeg, 100.0 * c.concentration),
                           "also tumble the sensor between those rotations, so that the field visits the whole sphere"});
   }
-  if (r.motion == Motion::kCap || r.largest_gap_deg > 45.0) {
+  if (r.motion == Motion::kCap || (!one_axis && r.largest_gap_deg > 45.0)) {
     r.findings.push_back(
         {fmt::format("the directions cover {:.0f} % of the sphere's 100 regions; the largest cap with no sample has a "
                      "half-angle of {:.0f} degrees, around ({:.2f}, {:.2f}, {:.2f}) in sensor axes",
@@ -296,7 +353,8 @@ InspectReport inspect_recording(const Samples<3>& raw, const InspectOptions& opt
   const Samples<3> corrected = r.preliminary.apply(raw);
   const Samples<3> directions = corrected.colwise().normalized();
 
-  classify_motion(measure_coverage(directions, r), r);
+  const Coverage coverage = measure_coverage(directions, r);
+  classify_motion(coverage, turned_about_one_axis(directions, r), r);
   measure_conditioning(raw, r);
   noise_and_outliers(r.preliminary, raw, r);
   return r;

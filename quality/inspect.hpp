@@ -11,6 +11,11 @@
 
 namespace magbench {
 
+// Per-axis noise (or a fit's residual spread) above this share of the field is more than a sensor held still
+// shows: ArduPilot's default fit limit COMPASS_CAL_FIT (16 mG) is 3.2 % of a 500 mG field, and the noisiest
+// real recording in tests/data (QMC5883L, 2.0 % when still, 2.5 % over its hand tumble) stays below it.
+inline constexpr double kNoisyRecordingShare = 0.03;
+
 enum class Motion { kStill, kPlanar, kCap, kGreatCircles, kFullTumble };
 const char* motion_name(Motion motion);  // "still", "planar", "cap", "great circles", "full tumble"
 
@@ -44,7 +49,13 @@ struct InspectReport {
   std::string preliminary_method;  // the fit the directions, outliers and conditioning come from
   Calibration<3> preliminary;
   double noise_sigma = 0.0;        // per-axis noise estimated from the preliminary fit's residuals, raw units
+  double noise_relative = 0.0;     // the same over the field in raw units (the raw ellipsoid's mean radius)
   Eigen::Index outliers = 0;       // residuals beyond 6 robust standard deviations
+  std::vector<Eigen::Index> outlier_indices;  // their sample indices, ascending
+  // A 3-D recording turned about one axis only (a wind vane, a level turn with some wobble): the axis in
+  // sensor coordinates and the spread of the field's angle to the plane across it; zero axis otherwise.
+  Vector3 rotation_axis = Vector3::Zero();
+  double tilt_range_deg = 0.0;
   std::vector<std::string> saturated;  // e.g. "x at 4095 (312 samples)"
   std::vector<Finding> findings;
 };

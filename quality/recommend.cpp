@@ -1,6 +1,7 @@
 #include "quality/recommend.hpp"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <Eigen/LU>
 
@@ -15,150 +16,223 @@ namespace magbench {
 namespace {
 
 // The corrected-magnitude spread relative to the field.
-double spread(const Calibration<3>& cal, const Samples<3>& raw) { return cal.residual_rms(raw) / cal.field_norm; }
+template <int Dim>
+double spread(const Calibration<Dim>& cal, const Samples<Dim>& raw) {
+  return cal.residual_rms(raw) / cal.field_norm;
+}
 
-Samples<3> fold(const Samples<3>& raw, int folds, int k, bool held_out) {
+// Fold k of the cross-validation: the samples i with i mod folds == k (held out) or the others; the held-out
+// side leaves out the given sorted indices (the outliers).
+template <int Dim>
+Samples<Dim> fold(const Samples<Dim>& raw, int folds, int k, bool held_out, const std::vector<Eigen::Index>& left_out = {}) {
   std::vector<Eigen::Index> keep;
   for (Eigen::Index i = 0; i < raw.cols(); ++i) {
-    if ((i % folds == k) == held_out) keep.push_back(i);
+    if ((i % folds == k) != held_out) continue;
+    if (held_out && std::binary_search(left_out.begin(), left_out.end(), i)) continue;
+    keep.push_back(i);
   }
-  Samples<3> out(3, static_cast<Eigen::Index>(keep.size()));
+  Samples<Dim> out(Dim, static_cast<Eigen::Index>(keep.size()));
   for (std::size_t j = 0; j < keep.size(); ++j) out.col(static_cast<Eigen::Index>(j)) = raw.col(keep[j]);
   return out;
 }
 
-// The recording's own directions under a known truth, with Gaussian noise of the estimated sigma.
-Samples<3> simulated(const Truth& truth, const Samples<3>& directions, double sigma, Random& rng) {
-  Samples<3> raw = (truth.distortion_matrix * (truth.field_norm() * directions)).colwise() + truth.offset;
-  for (Eigen::Index i = 0; i < raw.cols(); ++i) {
-    for (int k = 0; k < 3; ++k) raw(k, i) += sigma * rng.normal();
-  }
-  return raw;
+template <int Dim>
+Calibration<Dim> preliminary_of(const InspectReport& q) {
+  Calibration<Dim> c;
+  c.compensation_matrix = q.preliminary.compensation_matrix.topLeftCorner<Dim, Dim>();
+  c.offset = q.preliminary.offset.head<Dim>();
+  c.field_norm = q.preliminary.field_norm;
+  return c;
 }
 
-}  // namespace
-
-Recommendation recommend_solver(const Samples<3>& raw, const RecommendOptions& options, const InspectOptions& inspect_options) {
-  Recommendation rec;
-  rec.quality = inspect_recording(raw, inspect_options);
-  if (rec.quality.preliminary_method.empty()) {
-    throw InputError("the samples lie in a plane: no 3-D calibration can be recommended (for a level compass use --planar "
-                     "with calibrate)");
-  }
-  const Calibration<3>& reference = rec.quality.preliminary;
-  const Samples<3> directions = reference.apply(raw).colwise().normalized();
+// The truth of the simulated recordings: the preliminary fit, a field at the given inclination (3-D), or a
+// horizontal field of the fitted magnitude (2-D, the exact planar model of Truth::planar_calibration).
+template <int Dim>
+Truth truth_of(const Calibration<Dim>& reference, double inclination_rad) {
   Truth truth;
-  truth.distortion_matrix = reference.compensation_matrix.inverse();
-  truth.offset = reference.offset;
-  const double incl = deg_to_rad(options.inclination_deg);
-  truth.field_vector = reference.field_norm * Vector3(std::cos(incl), 0.0, std::sin(incl));
-  // Solvers see the field they would see on the recording.
-  SolverOptions solver_options;
-  solver_options.field_norm = options.field_norm;
+  truth.distortion_matrix.topLeftCorner<Dim, Dim>() = reference.compensation_matrix.inverse();
+  truth.offset.head<Dim>() = reference.offset;
+  const double f = reference.field_norm;
+  truth.field_vector = Dim == 3 ? Vector3(f * std::cos(inclination_rad), 0.0, f * std::sin(inclination_rad))
+                                : Vector3(f, 0.0, f * std::tan(inclination_rad));
+  return truth;
+}
 
-  for (const auto& solver : registered_solvers()) {
-    if (!solver->supports_spatial()) continue;
-    SolverScore s;
-    s.method = solver->name();
-    std::vector<double> times;
-    const SolverSummary<3> full = solver->solve(raw, solver_options);
-    times.push_back(full.wall_time_s);
-    s.converged = full.converged();
-    if (!s.converged) {
-      s.failure = full.BriefReport();
-      rec.ranked.push_back(s);
-      continue;
-    }
-    s.fit_spread = spread(full.calibration, raw);
-    double held_sum = 0.0;
-    Eigen::Index held_count = 0;
-    for (int k = 0; k < options.folds; ++k) {
-      const SolverSummary<3> part = solver->solve(fold(raw, options.folds, k, false), solver_options);
-      times.push_back(part.wall_time_s);
-      if (!part.converged()) {
-        s.converged = false;
-        s.failure = fmt::format("fold {} of {}: {}", k + 1, options.folds, part.BriefReport());
-        break;
-      }
-      const Samples<3> held = fold(raw, options.folds, k, true);
-      held_sum += std::pow(spread(part.calibration, held), 2) * static_cast<double>(held.cols());
-      held_count += held.cols();
-    }
-    if (!s.converged) {
-      rec.ranked.push_back(s);
-      continue;
-    }
-    s.held_out_spread = std::sqrt(held_sum / static_cast<double>(held_count));
-    std::nth_element(times.begin(), times.begin() + static_cast<std::ptrdiff_t>(times.size() / 2), times.end());
-    s.time_us = 1e6 * times[times.size() / 2];
-    s.within_budget = !options.budget_us || s.time_us <= *options.budget_us;
-
-    // The same recordings for every solver: one random stream per trial.
-    double offset_sum = 0.0, shape_sum = 0.0, heading_sum = 0.0;
-    int ok = 0;
-    for (int t = 0; t < options.trials; ++t) {
-      Random rng(options.seed + 0x9E3779B97F4A7C15ull * static_cast<std::uint64_t>(t + 1));
-      const Samples<3> sim = simulated(truth, directions, rec.quality.noise_sigma, rng);
-      const SolverSummary<3> fit = solver->solve(sim, solver_options);
-      if (!fit.converged()) {
-        ++s.simulated_failures;
-        continue;
-      }
-      const ErrorMetrics m = evaluate_calibration(fit.calibration, truth);
-      offset_sum += m.offset_error * m.offset_error;
-      shape_sum += m.shape_error * m.shape_error;
-      heading_sum += m.heading_rms_error_deg * m.heading_rms_error_deg;
-      ++ok;
-    }
-    if (ok > 0) {
-      s.offset_rms = std::sqrt(offset_sum / ok);
-      s.shape_rms = std::sqrt(shape_sum / ok);
-      s.heading_rms_deg = std::sqrt(heading_sum / ok);
-    }
-    rec.ranked.push_back(s);
+// The recording's own directions under the known truth, with Gaussian noise of the estimated sigma; the
+// samples inspect flagged as outliers are kept as recorded, so that the simulation has the same outliers.
+template <int Dim>
+Samples<Dim> simulated(const Calibration<Dim>& reference, const Samples<Dim>& directions, const Samples<Dim>& raw,
+                       const InspectReport& quality, Random& rng) {
+  const Matrix<Dim> distortion = reference.compensation_matrix.inverse();
+  Samples<Dim> sim = (distortion * (reference.field_norm * directions)).colwise() + reference.offset;
+  for (Eigen::Index i = 0; i < sim.cols(); ++i) {
+    for (int k = 0; k < Dim; ++k) sim(k, i) += quality.noise_sigma * rng.normal();
   }
+  for (const Eigen::Index i : quality.outlier_indices) sim.col(i) = raw.col(i);
+  return sim;
+}
 
-  // Qualified first (converged everywhere, within budget), then by simulated heading error, then held-out spread.
-  auto qualified = [](const SolverScore& s) { return s.converged && s.within_budget && s.simulated_failures == 0; };
+struct Candidate {
+  const Solver* solver;
+  std::vector<std::string> options;
+};
+
+template <int Dim>
+std::vector<Candidate> candidates(const InspectReport& quality) {
+  std::vector<Candidate> out;
+  for (const auto& solver : registered_solvers()) {
+    if (Dim == 3 ? solver->supports_spatial() : solver->supports_planar()) out.push_back({solver.get(), {}});
+  }
+  // inspect advises a robust loss when it finds outliers: try it.
+  if (quality.outliers > 0) {
+    for (const char* loss : {"loss=huber", "loss=cauchy"}) out.push_back({&find_solver("ceres"), {loss}});
+  }
+  return out;
+}
+
+template <int Dim>
+SolverScore score(const Candidate& c, const Samples<Dim>& raw, const Recommendation& rec, const Calibration<Dim>& reference,
+                  const Samples<Dim>& directions, const RecommendOptions& options) {
+  const Solver& solver = *c.solver;
+  SolverOptions solver_options;  // solvers see the field they would see on the recording
+  solver_options.field_norm = options.field_norm;
+  solver_options.method_options = c.options;
+  SolverScore s;
+  s.method = solver.name();
+  s.options = c.options;
+  std::vector<double> times;
+  const SolverSummary<Dim> full = solver.solve(raw, solver_options);
+  times.push_back(full.wall_time_s);
+  s.converged = full.converged();
+  if (!s.converged) {
+    s.failure = full.BriefReport();
+    return s;
+  }
+  s.fit_spread = spread(full.calibration, raw);
+  const std::vector<Eigen::Index> none;
+  const std::vector<Eigen::Index>& left_out = rec.held_out_excludes_outliers ? rec.quality.outlier_indices : none;
+  double held_sum = 0.0;
+  Eigen::Index held_count = 0;
+  for (int k = 0; k < options.folds; ++k) {
+    const SolverSummary<Dim> part = solver.solve(fold(raw, options.folds, k, false), solver_options);
+    times.push_back(part.wall_time_s);
+    if (!part.converged()) {
+      s.converged = false;
+      s.failure = fmt::format("fold {} of {}: {}", k + 1, options.folds, part.BriefReport());
+      return s;
+    }
+    const Samples<Dim> held = fold(raw, options.folds, k, true, left_out);
+    held_sum += std::pow(spread(part.calibration, held), 2) * static_cast<double>(held.cols());
+    held_count += held.cols();
+  }
+  s.held_out_spread = std::sqrt(held_sum / static_cast<double>(held_count));
+  std::nth_element(times.begin(), times.begin() + static_cast<std::ptrdiff_t>(times.size() / 2), times.end());
+  s.time_us = 1e6 * times[times.size() / 2];
+  s.within_budget = !options.budget_us || s.time_us <= *options.budget_us;
+
+  // The same recordings for every solver: one random stream per trial.
+  const Truth truth = truth_of(reference, deg_to_rad(options.inclination_deg));
+  double offset_sum = 0.0, shape_sum = 0.0, heading_sum = 0.0;
+  int ok = 0;
+  for (int t = 0; t < options.trials; ++t) {
+    Random rng(options.seed + 0x9E3779B97F4A7C15ull * static_cast<std::uint64_t>(t + 1));
+    const SolverSummary<Dim> fit = solver.solve(simulated(reference, directions, raw, rec.quality, rng), solver_options);
+    if (!fit.converged()) {
+      ++s.simulated_failures;
+      continue;
+    }
+    const ErrorMetrics m = evaluate_calibration(fit.calibration, truth);
+    offset_sum += m.offset_error * m.offset_error;
+    shape_sum += m.shape_error * m.shape_error;
+    heading_sum += m.heading_rms_error_deg * m.heading_rms_error_deg;
+    ++ok;
+  }
+  if (ok > 0) {
+    s.offset_rms = std::sqrt(offset_sum / ok);
+    s.shape_rms = std::sqrt(shape_sum / ok);
+    s.heading_rms_deg = std::sqrt(heading_sum / ok);
+  }
+  return s;
+}
+
+bool qualified(const SolverScore& s) { return s.converged && s.within_budget && s.simulated_failures == 0; }
+
+// kRankingRule: ranks rec.ranked and fills the recommendation.
+void rank(Recommendation& rec, const RecommendOptions& options) {
+  double best_held = INFINITY;
+  for (const auto& s : rec.ranked) {
+    if (qualified(s)) best_held = std::min(best_held, s.held_out_spread);
+  }
+  for (auto& s : rec.ranked) s.fits_recording = qualified(s) && s.held_out_spread <= (1.0 + kHeldOutTolerance) * best_held;
+  // Those that fit the recording by simulated heading error, then the other qualified ones by held-out spread,
+  // then the rest.
+  const auto group = [](const SolverScore& s) { return s.fits_recording ? 0 : qualified(s) ? 1 : s.converged ? 2 : 3; };
   std::stable_sort(rec.ranked.begin(), rec.ranked.end(), [&](const SolverScore& a, const SolverScore& b) {
-    if (qualified(a) != qualified(b)) return qualified(a);
-    if (a.converged != b.converged) return a.converged;
-    if (a.heading_rms_deg != b.heading_rms_deg) return a.heading_rms_deg < b.heading_rms_deg;
+    if (group(a) != group(b)) return group(a) < group(b);
+    if (group(a) == 0 && a.heading_rms_deg != b.heading_rms_deg) return a.heading_rms_deg < b.heading_rms_deg;
     return a.held_out_spread < b.held_out_spread;
   });
-  if (rec.ranked.empty() || !qualified(rec.ranked.front())) {
+  if (rec.ranked.empty() || !rec.ranked.front().fits_recording) {
     rec.reason = options.budget_us ? fmt::format("no solver converged on every fold and trial within {} us", *options.budget_us)
                                    : "no solver converged on every fold and trial";
-    return rec;
+    return;
   }
-  // Headings within 10 % of the best are equally good for a compass: among those solvers, a one-pass solver
-  // is preferred to an iterative refinement (the same accuracy for a fraction of the time: a class, not a
-  // timing, so the choice does not vary by run), then the smallest offset error decides.
   const SolverScore& most_accurate = rec.ranked.front();
-  std::vector<const SolverScore*> candidates;
+  std::vector<const SolverScore*> equals;
   for (const auto& s : rec.ranked) {
-    if (qualified(s) && s.heading_rms_deg <= 1.1 * most_accurate.heading_rms_deg) candidates.push_back(&s);
+    if (s.fits_recording && s.heading_rms_deg <= (1.0 + kHeadingTolerance) * most_accurate.heading_rms_deg) equals.push_back(&s);
   }
-  const bool any_single_pass = std::any_of(candidates.begin(), candidates.end(),
-                                           [](const SolverScore* s) { return find_solver(s->method).reads_samples_once(); });
+  const auto single_pass = [](const SolverScore* s) { return find_solver(s->method).reads_samples_once(); };
+  const bool any_single_pass = std::any_of(equals.begin(), equals.end(), single_pass);
   const SolverScore* chosen = nullptr;
-  for (const SolverScore* s : candidates) {
-    if (any_single_pass && !find_solver(s->method).reads_samples_once()) continue;
+  for (const SolverScore* s : equals) {
+    if (any_single_pass && !single_pass(s)) continue;
     if (chosen == nullptr || s->offset_rms < chosen->offset_rms) chosen = s;
   }
   rec.recommended = chosen->method;
+  rec.recommended_options = chosen->options;
   const std::string heading =
       chosen == &most_accurate
           ? fmt::format("the smallest heading error on simulated recordings like this one ({:.3g} deg RMS)",
                         chosen->heading_rms_deg)
           : fmt::format("a heading error of {:.3g} deg RMS on simulated recordings like this one ({} has the best, "
                         "{:.3g} deg; within 10 % counts as equal)",
-                        chosen->heading_rms_deg, most_accurate.method, most_accurate.heading_rms_deg);
-  rec.reason = fmt::format("{}: {}, {}offset error {:.3g} raw units RMS (the smallest among the equals); held-out "
-                           "magnitude spread {:.3g} %",
-                           chosen->method, heading, any_single_pass ? "a single pass over the data, " : "",
-                           chosen->offset_rms, 100.0 * chosen->held_out_spread);
+                        chosen->heading_rms_deg, most_accurate.label(), most_accurate.heading_rms_deg);
+  rec.reason = fmt::format("{}: held-out magnitude spread {:.3g} % on the recording (the best {:.3g} %; within 5 % counts "
+                           "as equal), {}, {}offset error {:.3g} raw units RMS (the smallest among the equals)",
+                           chosen->label(), 100.0 * chosen->held_out_spread, 100.0 * best_held, heading,
+                           any_single_pass ? "a single pass over the data, " : "", chosen->offset_rms);
+}
+
+template <int Dim>
+Recommendation recommend(const Samples<Dim>& raw, const RecommendOptions& options, InspectReport quality) {
+  Recommendation rec;
+  rec.planar = Dim == 2;
+  rec.quality = std::move(quality);
+  rec.held_out_excludes_outliers = rec.quality.outliers > 0;
+  const Calibration<Dim> reference = preliminary_of<Dim>(rec.quality);
+  const Samples<Dim> directions = reference.apply(raw).colwise().normalized();
+  for (const Candidate& c : candidates<Dim>(rec.quality)) rec.ranked.push_back(score<Dim>(c, raw, rec, reference, directions, options));
+  rank(rec, options);
   return rec;
+}
+
+}  // namespace
+
+std::string SolverScore::label() const { return options.empty() ? method : fmt::format("{} {}", method, fmt::join(options, " ")); }
+
+Recommendation recommend_solver(const Samples<3>& raw, const RecommendOptions& options, const InspectOptions& inspect_options) {
+  InspectReport quality = inspect_recording(raw, inspect_options);
+  if (quality.preliminary_method.empty()) {
+    throw InputError("the samples lie in a plane: no 3-D calibration can be recommended (for a level compass: "
+                     "recommend --planar)");
+  }
+  return recommend<3>(raw, options, std::move(quality));
+}
+
+Recommendation recommend_planar_solver(const Samples<2>& raw, const RecommendOptions& options,
+                                       const InspectOptions& inspect_options) {
+  return recommend<2>(raw, options, inspect_planar_recording(raw, inspect_options));
 }
 
 }  // namespace magbench

@@ -96,7 +96,7 @@ TEST(Cli, PlanarCalibrationOfALevelTurn) {
   EXPECT_TRUE(spatial.out.empty());
   EXPECT_NE(spatial.err.find("samples span a plane"), std::string::npos) << spatial.err;
   EXPECT_NE(spatial.err.find("--planar"), std::string::npos);
-  const RunResult planar = run_magbench(dir, "calibrate --planar --field 276.67 " + shell_quoted(dir / "raw.csv"));
+  const RunResult planar = run_magbench(dir, "calibrate --method sphere --planar --field 276.67 " + shell_quoted(dir / "raw.csv"));
   ASSERT_EQ(planar.exit_code, 0) << planar.err;
   const json c = json::parse(planar.out);
   EXPECT_EQ(c["offset"].size(), 2u);
@@ -157,9 +157,9 @@ TEST(Cli, BadFlagsAndFilesExitTwo) {
     std::string args, message;
   } cases[] = {
       {"calibrate --method nope " + raw, "no method named 'nope'; registered methods: sphere"},
-      {"calibrate --opt window=3 " + raw, "method 'sphere' has no option 'window'"},
+      {"calibrate --method sphere --opt window=3 " + raw, "method 'sphere' has no option 'window'"},
       {"calibrate --fit banana " + raw, "--fit 'banana': expected one of eye, diag, full"},
-      {"calibrate --fit full " + raw, "does not fit 'full'"},
+      {"calibrate --method sphere --fit full " + raw, "does not fit 'full'"},
       {"calibrate --field -3 " + raw, "reference field must be a positive number"},
       {"calibrate --columns x,y " + raw, "--columns names 2 columns; a 3-D calibration needs 3"},
       {"calibrate " + shell_quoted(dir / "missing.csv"), "missing.csv: cannot open the file"},
