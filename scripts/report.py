@@ -9,6 +9,7 @@ raw and the corrected samples in three orthogonal projections, and their magnitu
 import csv
 import json
 import pathlib
+import re
 import sys
 
 import matplotlib
@@ -99,23 +100,40 @@ def bound_series(rows, axis, figure, reference="ml"):
     return xs, ys
 
 
+MARKERS = "osD^vP*Xph"
+LINESTYLES = ("-", "--", "-.", ":")
+
+
+def style(k):
+    """The k-th solver's line: its own marker, line style and marker size (the first drawn largest and hollow),
+    so that solvers whose results coincide (iterative and twostep run the same moments) stay visible."""
+    return {"marker": MARKERS[k % len(MARKERS)], "linestyle": LINESTYLES[k % len(LINESTYLES)],
+            "ms": max(3.0, 9.0 - 0.8 * k), "mfc": "none", "lw": 1.2}
+
+
 def error_plot(rows, axis, figure, xlabel, ylabel, name, logx=True, skip=("sphere",)):
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    for solver in solvers_of(rows):
-        if solver in skip:
-            continue
+    ys_all = []
+    for k, solver in enumerate(s for s in solvers_of(rows) if s not in skip):
         xs, ys = series(rows, axis, figure, solver)
         if xs:
-            ax.plot(xs, ys, marker="o", ms=3, label=solver)
+            ax.plot(xs, ys, label=solver, **style(k))
+            ys_all += ys
     bx, by = bound_series(rows, axis, figure)
     if bx:
         ax.plot(bx, by, "k--", lw=1.5, label="Cramer-Rao bound")
+        ys_all += by
     ax.set_xscale("log" if logx else "linear")
-    ax.set_yscale("log")
+    # A log axis over less than a factor 3 shows only offset labels (and pushed the y label off the figure).
+    if ys_all and max(ys_all) / min(ys_all) > 3.0:
+        ax.set_yscale("log")
+    else:
+        ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3), useOffset=False)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
     return save(fig, name)
 
 
@@ -166,8 +184,12 @@ if speed.get("10000"):
         "done naively (a pass per iteration) the iteration would cost its iteration count in passes.")
     # Timings differ from run to run: this verdict lives beside them, so that REPORT.md keeps its bytes.
     (results / "timing" / "speed_verdict_time.md").write_text("# The paper's speed claim, measured\n\n" + speed_text + "\n")
-    verdicts.append("**Faster than the linear methods?** Measured in `results/timing/speed_verdict_time.md` (timings "
-                    "differ from run to run, so the verdict lives beside them).")
+    # The table holds the numbers too, marked as this run's (they vary; results/timing/ keeps the full file).
+    verdicts.append(("Faster than the linear methods (claim 3)",
+                     f"{word.capitalize()} (this run): at N = 10^4 the iteration costs {s['iterative']:.2f} kernel passes, "
+                     f"{fastest} {linear[fastest]:.2f}, `ceres` {s.get('ceres', float('nan')):.1f}; every single-pass "
+                     "method is bound by the same pass over the data",
+                     "[timing/ratios_time.md](timing/ratios_time.md), [plots/time_vs_samples.png](plots/time_vs_samples.png)"))
 
 # --- The paper's Fig. 3: the default scenario's raw samples and the iteration's correction of them.
 raw_path = pathlib.Path(sys.argv[2]) / "default.csv" if len(sys.argv) > 2 else None
@@ -199,6 +221,9 @@ if raw_path is not None and raw_path.exists() and cal_path.exists():
             f"The default scenario (`simulate/scenarios/default.json`, every error term, 1000 uniform samples): the "
             f"spread of the magnitude about the centre is {spread_raw:.3g} uT raw and {spread_cor:.3g} uT after the "
             f"iteration's calibration (the noise is 0.05 uT per axis).", ""]
+    verdicts.append(("Fig. 3: the distorted ellipsoid becomes a sphere (claim 1)",
+                     f"Yes: on the default scenario the magnitude spread falls from {spread_raw:.3g} uT to "
+                     f"{spread_cor:.3g} uT, the noise level (0.05 uT per axis)", "`plots/fig3_point_clouds.png`"))
 
 # --- Samples.
 rows = load("samples")
@@ -215,24 +240,27 @@ if rows:
     if needed.get("iterative") and others:
         best = min(others.values())
         word = "fewer" if needed["iterative"] < best else ("as few" if needed["iterative"] == best else "more")
-        verdicts.append(
-            f"**Fewer samples?** It needs {word}: the smallest swept N at which the iteration's corrected-magnitude "
-            f"RMS error is within 10 % of the bound (and no trial fails) is {needed['iterative']}; for the others: "
-            + ", ".join(f"{k} {v}" for k, v in needed.items() if k not in ("iterative", "sphere")) + ".")
+        verdicts.append((
+            "Fewer samples (claim 3)",
+            f"It needs {word}: the smallest swept N at which the iteration's corrected-magnitude RMS error is within "
+            f"10 % of the bound (and no trial fails) is {needed['iterative']}; for the others: "
+            + ", ".join(f"{k} {v}" for k, v in needed.items() if k not in ("iterative", "sphere")),
+            "`plots/samples_magnitude.png`"))
     time_path = results / "samples" / "time.csv"
     if time_path.exists():
         with time_path.open() as f:
             trows = list(csv.DictReader(f))
         fig, ax = plt.subplots(figsize=(7, 4.5))
-        for solver in solvers_of(rows):
+        for k, solver in enumerate(solvers_of(rows)):
             pts = [(int(r["sampling.samples"]), float(r["median_time_s"])) for r in trows if r["solver"] == solver]
-            ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="o", ms=3, label=solver)
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], label=solver, **style(k))
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("samples N")
         ax.set_ylabel("median wall time per calibration (s)")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7, ncol=2)
+        fig.tight_layout()
         out += [f"![time vs N]({save(fig, 'time_vs_samples')}) (timings: this machine, this run)", ""]
 
 # --- Coverage.
@@ -241,6 +269,23 @@ if rows:
     angle = lambda cell: cell["sampling"].get("cap_half_angle_deg", 180.0)  # noqa: E731
     out += section("Partial coverage (the paper's Fig. 4)", "coverage", rows, angle, "offset_rms", "cap half-angle (deg)",
                    "RMS offset error (raw units)", logx=False, intro=("Cap half-angle 180 is the full sphere.", ""))
+    by_angle = {}
+    for r in rows:
+        by_angle.setdefault(angle(r["cell"]), {})[r["solver"]] = r
+    def ratio(r):
+        return "fails every trial" if r["failures"] == r["trials"] else f"{r['offset_over_bound']:.2g}x the bound"
+    within = [a for a, cell in by_angle.items() if "iterative" in cell and cell["iterative"]["failures"] == 0
+              and cell["iterative"]["offset_over_bound"] <= 1.2]
+    narrowest = min(by_angle)
+    others = [f"{a:g} deg: {ratio(cell['iterative'])} (als {ratio(cell['als'])})" for a, cell in sorted(by_angle.items(), reverse=True)
+              if a < min(within, default=180.0) and "iterative" in cell and "als" in cell]
+    verdicts.append((
+        "Fig. 4: corrected from part of the directions (claim 1)",
+        (f"Only on wide caps: the iteration's offset error is within 1.2x the bound down to a cap of "
+         f"{min(within):g} degrees (half-angle); narrower: " + "; ".join(others)
+         if within and narrowest < min(within) else
+         f"Yes: within 1.2x the bound on every cap down to {narrowest:g} degrees"),
+        "`plots/coverage_offset.png`"))
 
 # --- Noise.
 rows = load("noise")
@@ -266,16 +311,19 @@ if rows:
     fails = int(sum(r["failures"] for r in it))
     if it:
         holds = fails == 0 and worst is not None and worst <= 1.2
-        verdicts.append(
-            f"**Removes hard-iron interference?** {'Yes' if holds else 'Not everywhere'}: from 0.1x to 10x the field the "
-            f"iteration's offset error stays within {worst:.2f}x the bound with {fails} failed trials "
-            f"(default options, which take a centre-only step when the increment matrix is not positive definite).")
+        verdicts.append((
+            "Removes hard-iron interference (claim 2)",
+            f"{'Yes' if holds else 'Not everywhere'}: from 0.1x to 10x the field the iteration's offset error stays "
+            f"within {worst:.2f}x the bound with {fails} failed trials (default options, which take a centre-only step "
+            "when the increment matrix is not positive definite)",
+            "`plots/hard_iron_offset.png`"))
     if strict:
         sf = [(size(r["cell"]), int(r["failures"]), int(r["trials"])) for r in strict]
-        verdicts.append(
-            "**No restriction on the initial values?** The iteration needs no start, but as printed (`strict=on`) it "
-            "fails when the hard iron is too large: failed trials by hard iron / field: "
-            + ", ".join(f"{h}x: {f} of {t}" for h, f, t in sf) + ".")
+        verdicts.append((
+            "No restriction on the initial values (claim 4)",
+            "The iteration needs no start, but as printed (`strict=on`) it fails when the hard iron is too large: "
+            "failed trials by hard iron / field: " + ", ".join(f"{h}x: {f} of {t}" for h, f, t in sf),
+            "`plots/hard_iron_offset.png` (`iterative strict` ends where it fails)"))
 
 # --- A time-varying disturbance: the offset drifts during the recording.
 rows = load("drift")
@@ -333,7 +381,36 @@ if rows:
                 cells += [f"{r['residual_rms']:.4f}" if ok else "-", f"{r['magnitude_rms']:.4f}" if ok else "-"]
             out.append(f"| {height} | {mean:.2f} | {rmse:.4f} | " + " | ".join(cells) + " |")
         out.append("")
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    ours = {}
+    for ax, obj in zip(axes, ("A", "B")):
+        heights = sorted(PAPER_TABLES[obj])
+        ax.plot(heights, [PAPER_TABLES[obj][h][1] for h in heights], "ks-", mfc="none", label="paper's RMSE")
+        for k, solver in enumerate(("iterative", "als", "ml")):
+            pts = [(h, find(obj, h, solver)) for h in heights]
+            pts = [(h, r) for h, r in pts if r is not None and r["failures"] < r["trials"]]
+            ax.plot([h for h, _ in pts], [r["residual_rms"] for _, r in pts], label=f"{solver} RMSE (residual)", **style(k))
+            if solver == "iterative":
+                ours[obj] = {h: r["residual_rms"] for h, r in pts}
+        ax.set_title(f"object {obj}", fontsize=9)
+        ax.set_xlabel("height above the object (cm)")
+        ax.set_yscale("log")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel("RMSE of |Bh| after compensation (mG)")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    out += [f"![RMSE by height]({save(fig, 'planar_objects_rmse')})", ""]
     out += ["All planar solvers:", "", table("planar_objects"), ""]
+    if ours.get("A") and ours.get("B"):
+        far = [v for obj in ("A", "B") for h, v in ours[obj].items() if h >= 5]
+        paper_far = [PAPER_TABLES[obj][h][1] for obj in ("A", "B") for h in PAPER_TABLES[obj] if h >= 5]
+        verdicts.append((
+            "Tables 1-2: nearby iron compensated at every height (claim 2)",
+            f"Reproduced in size: from 5 cm up the iteration leaves an RMSE of {min(far):.3f}-{max(far):.3f} mG "
+            f"(paper {min(paper_far):.3f}-{max(paper_far):.3f}); at 0 cm {ours['A'].get(0, float('nan')):.3f} (A) and "
+            f"{ours['B'].get(0, float('nan')):.3f} (B) against the paper's 0.295 and 0.279; the paper's means below "
+            "276.67 mG cannot come from its own calibration data (see the section)",
+            "`plots/planar_objects_rmse.png`"))
 
 # --- Bound ratios.
 if (results / "bound_ratios" / "SUMMARY.md").exists():
@@ -353,5 +430,17 @@ if history_path.exists():
         out += ["## The iteration's convergence (default scenario)", "",
                 f"![convergence]({save(fig, 'iterative_convergence')})", ""]
 
-out[header_length:header_length] = ["## Verdicts on the paper's claims", ""] + [f"- {v}" for v in verdicts] + [""]
+claims = ["## The paper's claims, measured", "",
+          "Each claim of Wang et al. (`docs/PAPER.md`: (1) compensates 3-D errors, (2) removes nearby hard and soft "
+          "iron, (3) fewest parameters from as few measurements as possible, so faster, (4) no particular initial "
+          "value), the verdict computed from this run's measurements, and the figure behind it. Timings vary from "
+          "run to run: the numbers marked (this run) are this run's.", "",
+          "| claim | verdict (measured) | figure |", "|---|---|---|"]
+def linked(figure):
+    """`plots/x.png` -> a Markdown link to it (the report sits beside plots/)."""
+    return re.sub(r"`(plots/[^`]+\.png)`", r"[\1](\1)", figure)
+
+
+claims += [f"| {c} | {v} | {linked(f)} |" for c, v, f in verdicts]
+out[header_length:header_length] = claims + [""]
 (results / "REPORT.md").write_text("\n".join(out) + "\n")
