@@ -31,7 +31,8 @@ std::string calibrate_command(const Recommendation& rec, const RecommendArgs& ar
   if (args.recording.scale != 1.0) command += fmt::format(" --scale {}", args.recording.scale);
   if (args.recording.keep_repeats) command += " --keep-repeats";
   const std::string& path = args.recording.input_path;
-  return command + " " + (!path.empty() && path[0] == '-' ? "-- " : "") + shell_word(path);
+  // A file whose name starts with '-' (other than "-", standard input) after "--", so that it is not a flag.
+  return command + " " + (path.size() > 1 && path[0] == '-' ? "-- " : "") + shell_word(path);
 }
 
 nlohmann::json to_json(const Recommendation& rec, const RecommendArgs& args) {
