@@ -91,7 +91,7 @@ std::string to_text(const Recommendation& rec, const RecommendArgs& args) {
   t += rec.planar ? ")\n" : fmt::format("; condition number {:.3g})\n", q.condition_number);
   for (const auto& f : q.findings) t += fmt::format("data: {} -> {}\n", f.problem, f.advice);
   t += fmt::format("recording columns: {}-fold cross-validated spread of |corrected| over the field{}; time per calibration\n",
-                   5, rec.held_out_excludes_outliers ? " (held-out: the outliers left out)" : "");
+                   RecommendOptions{}.folds, rec.held_out_excludes_outliers ? " (held-out: the outliers left out)" : "");
   t += fmt::format("simulated columns (sim): {} recordings per solver with these directions, noise{}; truth = the robust fit\n",
                    args.trials, q.outliers > 0 ? " and outliers" : "");
   t += fmt::format("rule: {}\n\n", kRankingRule);

@@ -157,8 +157,9 @@ SolverScore score(const Candidate& c, const Samples<Dim>& raw, const Recommendat
 
 bool qualified(const SolverScore& s) { return s.converged && s.within_budget && s.simulated_failures == 0; }
 
-// kRankingRule: ranks rec.ranked and fills the recommendation.
-void rank(Recommendation& rec, const RecommendOptions& options) {
+}  // namespace
+
+void rank_scores(Recommendation& rec, const RecommendOptions& options) {
   double best_held = INFINITY;
   for (const auto& s : rec.ranked) {
     if (qualified(s)) best_held = std::min(best_held, s.held_out_spread);
@@ -204,6 +205,8 @@ void rank(Recommendation& rec, const RecommendOptions& options) {
                            any_single_pass ? "a single pass over the data, " : "", chosen->offset_rms);
 }
 
+namespace {
+
 template <int Dim>
 Recommendation recommend(const Samples<Dim>& raw, const RecommendOptions& options, InspectReport quality) {
   Recommendation rec;
@@ -213,7 +216,7 @@ Recommendation recommend(const Samples<Dim>& raw, const RecommendOptions& option
   const Calibration<Dim> reference = preliminary_of<Dim>(rec.quality);
   const Samples<Dim> directions = reference.apply(raw).colwise().normalized();
   for (const Candidate& c : candidates<Dim>(rec.quality)) rec.ranked.push_back(score<Dim>(c, raw, rec, reference, directions, options));
-  rank(rec, options);
+  rank_scores(rec, options);
   return rec;
 }
 

@@ -61,6 +61,10 @@ struct Recommendation {
   std::string reason;               // one line
 };
 
+// Orders rec.ranked by kRankingRule and fills recommended, recommended_options and reason (and each score's
+// fits_recording). recommend_solver calls it; exposed to test the rule on given scores.
+void rank_scores(Recommendation& rec, const RecommendOptions& options);
+
 // 3-D recordings. Throws InputError for data no fit can use (see inspect_recording).
 Recommendation recommend_solver(const Samples<3>& raw, const RecommendOptions& options, const InspectOptions& inspect_options);
 // 2-D recordings (a level turn, columns x,y): the planar solvers, a level compass in simulation.
