@@ -127,8 +127,8 @@ void print_calibrate_summary(const SolverSummary<Dim>& summary, const Solver& so
   if (spread > kNoisyRecordingShare) {
     const std::string inspect = fmt::format("magbench inspect {}{}", Dim == 2 ? "--planar " : "", args.recording.input_path);
     text += summary.fit_kind == FitKind::kFull
-                ? fmt::format("magbench calibrate: advice: {:.3g} % is more than a still sensor's noise ({:.0f} %): look "
-                              "for outliers, poor coverage or nearby iron with `{}`\n",
+                ? fmt::format("magbench calibrate: advice: {:.3g} % is more than a sensor held still shows (up to {:.0f} "
+                              "%): look for outliers, poor coverage or nearby iron with `{}`\n",
                               100.0 * spread, 100.0 * kNoisyRecordingShare, inspect)
                 : fmt::format("magbench calibrate: advice: the {} fit leaves {:.3g} % (more than {:.0f} %): fit the soft "
                               "iron too (--method als, or `magbench recommend`), and check the recording with `{}`\n",
