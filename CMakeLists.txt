@@ -60,12 +60,14 @@ target_include_directories(magbench PUBLIC
 target_link_libraries(magbench PUBLIC Eigen3::Eigen Ceres::ceres nlohmann_json::nlohmann_json fmt::fmt Threads::Threads)
 target_compile_options(magbench PRIVATE ${MAGBENCH_WARNINGS})
 
-add_executable(magbench_cli cli/main.cpp cli/commands.cpp cli/inspect_command.cpp cli/recommend_command.cpp)
+add_executable(magbench_cli cli/main.cpp cli/commands.cpp cli/inspect_command.cpp cli/recommend_command.cpp cli/plot.cpp)
 set_target_properties(magbench_cli PROPERTIES OUTPUT_NAME magbench)
 target_link_libraries(magbench_cli PRIVATE magbench CLI11::CLI11)
-# `inspect --plot` runs the plotting script of the comparison (MAGBENCH_SCRIPTS overrides the folder).
-target_compile_definitions(magbench_cli PRIVATE MAGBENCH_SCRIPTS_DIR="${PROJECT_SOURCE_DIR}/scripts")
 target_compile_options(magbench_cli PRIVATE ${MAGBENCH_WARNINGS})
+# `--plot` runs scripts/report.py from share/magbench beside the program: ../share/magbench when installed
+# (bin/magbench), share/magbench in the build tree (build/release/magbench), where it is copied at configure time.
+configure_file(scripts/report.py "${CMAKE_CURRENT_BINARY_DIR}/share/magbench/report.py" COPYONLY)
+install(FILES scripts/report.py DESTINATION share/magbench)
 
 install(TARGETS magbench magbench_cli EXPORT MagBenchTargets
   ARCHIVE DESTINATION lib LIBRARY DESTINATION lib RUNTIME DESTINATION bin)

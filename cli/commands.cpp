@@ -1,4 +1,5 @@
 #include "cli/commands.hpp"
+#include "cli/plot.hpp"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -24,15 +25,13 @@
 namespace magbench::cli {
 
 void emit(const std::string& path, const std::string& text) {
-  if (!path.empty()) {
-    write_file_atomically(path, text);
-    return;
-  }
-  std::cout << text << std::flush;
-  if (!std::cout) throw InputError("cannot write to standard output");
+  OutputSet outputs;
+  outputs.add(path, text);
+  outputs.commit();
 }
 
 int run_simulate(const SimulateArgs& args) {
+  check_output_paths({args.truth_path, args.output_path}, {args.scenario_path});
   nlohmann::json document = read_json_file(args.scenario_path);
   for (const auto& assignment : args.overrides) apply_override(document, assignment);
   if (args.seed) apply_override(document, fmt::format("seed={}", *args.seed));
@@ -49,9 +48,11 @@ int run_simulate(const SimulateArgs& args) {
     rows.bottomRows(3) = recording.raw;
     csv = format_csv({"t", "x", "y", "z"}, rows);
   }
-  // The truth first: a raw file on disk always has its truth beside it.
-  if (!args.truth_path.empty()) write_file_atomically(args.truth_path, truth_to_json(scenario, recording).dump(2) + "\n");
-  emit(args.output_path, csv);
+  // One set, the truth renamed first: a raw file on disk always has its truth beside it.
+  OutputSet outputs;
+  if (!args.truth_path.empty()) outputs.add(args.truth_path, truth_to_json(scenario, recording).dump(2) + "\n");
+  outputs.add(args.output_path, std::move(csv));
+  outputs.commit();
   return 0;
 }
 
@@ -128,6 +129,16 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
   nlohmann::json out = summary_to_json<Dim>(summary, samples, solver.name(), form);
   out["input"] = input_to_json(table, args.recording);
   if (args.timing) out["wall_time_s"] = summary.wall_time_s;
+  const Calibration<Dim> shipped = to_canonical(summary.calibration, form);
+  OutputSet outputs;
+  if (!args.plot_prefix.empty()) {
+    const std::string script = find_plot_script();
+    add_plot(outputs, args.plot_prefix, table.values, shipped.apply(samples));
+    outputs.prepare();
+    const std::string title = fmt::format("magbench calibrate --method {}: {} ({} samples)", solver.name(),
+                                          std::filesystem::path(path).filename().string(), summary.samples);
+    draw_plot(outputs, script, "calibrate", args.plot_prefix, {fmt::format("{}", shipped.field_norm), title});
+  }
   if constexpr (Dim == 3) {
     if (args.gates) {
       const std::optional<double> gauss = args.units.empty() ? std::nullopt : std::optional(gauss_per_unit(args.units));
@@ -139,11 +150,13 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
     if (format != ExportFormat::kJson) {
       const std::string provenance = fmt::format("method {}, {} samples of {}", solver.name(), summary.samples,
                                                  std::filesystem::path(path).filename().string());
-      emit(args.output_path, export_calibration(to_canonical(summary.calibration, form), format, provenance));
+      outputs.add(args.output_path, export_calibration(shipped, format, provenance));
+      outputs.commit();
       return 0;
     }
   }
-  emit(args.output_path, out.dump(2) + "\n");
+  outputs.add(args.output_path, out.dump(2) + "\n");
+  outputs.commit();
   return 0;
 }
 
@@ -169,6 +182,10 @@ int run_calibrate(const CalibrateArgs& args) {
   if (args.fit) options.fit_kind = parse_fit_kind(*args.fit);
   options.method_options = args.options;
   OptionValues::parse(solver.option_specs(), args.options, solver.name());  // refuse bad options before reading
+  std::vector<std::string> outputs = args.plot_prefix.empty() ? std::vector<std::string>{} : plot_outputs(args.plot_prefix);
+  outputs.push_back(args.output_path);
+  check_output_paths(outputs, {args.recording.input_path});
+  if (!args.plot_prefix.empty()) find_plot_script();
 
   const SampleTable table = read_recording(args.recording, dim);
   if (dim == 2) return calibrate_with<2>(solver, table, options, args);
@@ -176,6 +193,7 @@ int run_calibrate(const CalibrateArgs& args) {
 }
 
 int run_apply(const ApplyArgs& args) {
+  check_output_paths({args.output_path}, {args.calibration_path, args.recording.input_path});
   const std::string text = read_text_file(args.calibration_path);
   const ExportFormat format = detect_export_format(text, args.calibration_path);
   // JSON may hold a planar calibration; the firmware formats are 3-D.
@@ -219,6 +237,7 @@ CramerRaoBound bound_for(const nlohmann::json& truth_document, const std::string
 }  // namespace
 
 int run_evaluate(const EvaluateArgs& args) {
+  check_output_paths({args.output_path}, {args.calibration_path, args.truth_path});
   const AnyCalibration calibration =
       calibration_from_json(read_json_file(args.calibration_path), args.calibration_path);
   const nlohmann::json truth_document = read_json_file(args.truth_path);
@@ -255,19 +274,35 @@ int run_evaluate(const EvaluateArgs& args) {
 
 namespace {
 
-// results.csv, results.json, SUMMARY.md (deterministic) and time.csv, each written atomically.
-void write_comparison(const std::string& dir_name, const TrialResults& trials) {
-  const std::vector<ComparisonRow> rows = reduce_trials(trials);
-  std::filesystem::create_directories(dir_name);
+constexpr const char* kTrialsFile = "trials.json";
+
+// What compare -o DIR writes: results.csv, results.json, SUMMARY.md (deterministic) and time.csv (timings
+// differ from run to run: their own file, with "time" in its name); a shard writes trials.json alone.
+std::vector<std::string> comparison_files(const std::string& dir_name, bool shard) {
   const std::filesystem::path dir(dir_name);
-  write_file_atomically((dir / "results.csv").string(), comparison_csv(rows));
-  write_file_atomically((dir / "results.json").string(), comparison_json(trials.experiment, trials.description, rows).dump(2) + "\n");
-  write_file_atomically((dir / "SUMMARY.md").string(), comparison_markdown(trials.experiment, trials.description, rows));
-  // Timings differ from run to run: their own file, with "time" in its name.
-  write_file_atomically((dir / "time.csv").string(), comparison_time_csv(rows));
+  if (shard) return {(dir / kTrialsFile).string()};
+  return {(dir / "results.csv").string(), (dir / "results.json").string(), (dir / "SUMMARY.md").string(),
+          (dir / "time.csv").string()};
 }
 
-constexpr const char* kTrialsFile = "trials.json";
+// Before any work: the folder can be made or is one, and no file in it is a directory or an input.
+void check_comparison_outputs(const std::string& dir, bool shard, const std::vector<std::string>& inputs) {
+  check_output_directory(dir);
+  if (std::filesystem::is_directory(dir)) check_output_paths(comparison_files(dir, shard), inputs);
+}
+
+// The comparison's files, as one set.
+void write_comparison(const std::string& dir_name, const TrialResults& trials) {
+  const std::vector<ComparisonRow> rows = reduce_trials(trials);
+  const std::vector<std::string> files = comparison_files(dir_name, false);
+  OutputSet outputs;
+  outputs.add_directory(dir_name);
+  outputs.add(files[0], comparison_csv(rows));
+  outputs.add(files[1], comparison_json(trials.experiment, trials.description, rows).dump(2) + "\n");
+  outputs.add(files[2], comparison_markdown(trials.experiment, trials.description, rows));
+  outputs.add(files[3], comparison_time_csv(rows));
+  outputs.commit();
+}
 
 // The folder a file's relative references resolve against.
 std::string directory_of(const std::string& path) {
@@ -278,6 +313,7 @@ std::string directory_of(const std::string& path) {
 }  // namespace
 
 int run_compare(const CompareArgs& args) {
+  if (!args.output_dir.empty()) check_comparison_outputs(args.output_dir, !args.shard.empty(), {args.experiment_path});
   const Experiment experiment =
       experiment_from_json(read_json_file(args.experiment_path), args.experiment_path, directory_of(args.experiment_path));
   ComparisonOptions options{args.trials, args.threads, 1, 1};
@@ -294,8 +330,10 @@ int run_compare(const CompareArgs& args) {
   }
   const TrialResults trials = run_trials(experiment, options);
   if (options.shard_count > 1) {
-    std::filesystem::create_directories(args.output_dir);
-    write_file_atomically((std::filesystem::path(args.output_dir) / kTrialsFile).string(), trials_to_json(trials).dump() + "\n");
+    OutputSet outputs;
+    outputs.add_directory(args.output_dir);
+    outputs.add(comparison_files(args.output_dir, true)[0], trials_to_json(trials).dump() + "\n");
+    outputs.commit();
     return 0;
   }
   if (args.output_dir.empty()) {
@@ -309,10 +347,9 @@ int run_compare(const CompareArgs& args) {
 int run_merge(const MergeArgs& args) {
   std::vector<TrialResults> shards;
   std::vector<std::string> sources;
-  for (const auto& dir : args.shard_dirs) {
-    sources.push_back((std::filesystem::path(dir) / kTrialsFile).string());
-    shards.push_back(trials_from_json(read_json_file(sources.back()), sources.back()));
-  }
+  for (const auto& dir : args.shard_dirs) sources.push_back((std::filesystem::path(dir) / kTrialsFile).string());
+  check_comparison_outputs(args.output_dir, false, sources);
+  for (const auto& source : sources) shards.push_back(trials_from_json(read_json_file(source), source));
   write_comparison(args.output_dir, merge_trials(shards, sources));
   return 0;
 }
@@ -321,8 +358,11 @@ int run_check(const CheckArgs& args) {
   const nlohmann::json baseline = read_json_file(args.baseline_path);
   const std::string base_dir = directory_of(args.baseline_path);
   if (args.update) {
-    write_file_atomically(args.baseline_path, make_baseline(baseline, args.baseline_path, base_dir).dump(2) + "\n");
-    emit("", fmt::format("{}: rewritten from the current code\n", args.baseline_path));
+    // Standard output is written before the rename: when it fails, the old baseline stays.
+    OutputSet outputs;
+    outputs.add(args.baseline_path, make_baseline(baseline, args.baseline_path, base_dir).dump(2) + "\n");
+    outputs.add("", fmt::format("{}: rewritten from the current code\n", args.baseline_path));
+    outputs.commit();
     return 0;
   }
   const CheckReport report = check_baseline(baseline, args.baseline_path, base_dir);

@@ -12,6 +12,7 @@ namespace magbench::cli {
 
 inline constexpr int kExitSolverFailed = 1;
 inline constexpr int kExitBadInput = 2;
+inline constexpr int kExitInternalError = 4;
 
 struct SimulateArgs {
   std::string scenario_path;
@@ -43,6 +44,7 @@ struct CalibrateArgs {
   std::string emit = "json";  // --emit: json, c, ardupilot, px4, matlab, magneto, motioncal
   bool gates = false;         // --gates: firmware acceptance checks (table on stderr, "gates" in the JSON)
   std::string units;          // --units nT|uT|mG|G: the data's units, for the gates' absolute limits
+  std::string plot_prefix;    // --plot PREFIX: PREFIX.csv, PREFIX.png, PREFIX.svg of the calibration written
 };
 
 struct ApplyArgs {

@@ -2,10 +2,9 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
-#include <cstdlib>
-#include <filesystem>
 
 #include "cli/commands.hpp"
+#include "cli/plot.hpp"
 #include "io/atomic_file.hpp"
 #include "io/json_io.hpp"
 #include "quality/inspect.hpp"
@@ -67,27 +66,21 @@ std::string report_text(const InspectReport& r, const SampleTable& table, const 
   return t;
 }
 
-// Raw and corrected samples, then the plotting script of the comparison draws them.
+// The preliminary fit's correction of the samples (a planar report's fit is 3-D with a unit third axis).
 template <int Dim>
-void plot(const Samples<Dim>& raw, const Calibration<3>& cal, const std::string& prefix) {
-  Eigen::MatrixXd rows(2 * Dim, raw.cols());
-  rows.topRows(Dim) = raw;
-  rows.bottomRows(Dim) = cal.compensation_matrix.topLeftCorner<Dim, Dim>() * (raw.colwise() - cal.offset.head<Dim>());
-  const std::vector<std::string> header = Dim == 2 ? std::vector<std::string>{"x", "y", "cx", "cy"}
-                                                   : std::vector<std::string>{"x", "y", "z", "cx", "cy", "cz"};
-  write_file_atomically(prefix + ".csv", format_csv(header, rows));
-  const char* env = std::getenv("MAGBENCH_SCRIPTS");
-  const std::string script = (std::filesystem::path(env != nullptr ? env : MAGBENCH_SCRIPTS_DIR) / "report.py").string();
-  const std::string command = fmt::format("/usr/bin/python3 '{}' inspect '{}.csv' '{}' {}", script, prefix, prefix, cal.field_norm);
-  if (std::system(command.c_str()) != 0) {
-    throw InputError(fmt::format("--plot: `{}` failed (it needs Debian's python3-matplotlib)", command));
-  }
+Eigen::MatrixXd corrected_by(const Samples<Dim>& raw, const Calibration<3>& cal) {
+  return cal.compensation_matrix.topLeftCorner<Dim, Dim>() * (raw.colwise() - cal.offset.head<Dim>());
 }
 
 }  // namespace
 
 int run_inspect(const InspectArgs& args) {
   const int dim = args.planar ? 2 : 3;
+  // Every output is checked, and the plotting script found, before any work.
+  const std::string script = args.plot_prefix.empty() ? std::string() : find_plot_script();
+  std::vector<std::string> outputs = args.plot_prefix.empty() ? std::vector<std::string>{} : plot_outputs(args.plot_prefix);
+  outputs.push_back(args.output_path);
+  check_output_paths(outputs, {args.recording.input_path});
   const SampleTable table = read_recording(args.recording, dim);
   InspectOptions options;
   options.field_norm = args.field;
@@ -103,16 +96,17 @@ int run_inspect(const InspectArgs& args) {
   } catch (const InputError& e) {
     throw InputError(fmt::format("{}: {}", path, e.what()));
   }
+  OutputSet files;
+  files.add(args.output_path, args.json ? report_to_json(report, table, args.planar).dump(2) + "\n"
+                                        : report_text(report, table, path, args.planar));
   if (!args.plot_prefix.empty()) {
     if (report.preliminary_method.empty()) throw InputError(fmt::format("{}: --plot: no fit to plot (planar data: add --planar)", path));
-    if (args.planar) {
-      plot<2>(table.values, report.preliminary, args.plot_prefix);
-    } else {
-      plot<3>(table.values, report.preliminary, args.plot_prefix);
-    }
+    add_plot(files, args.plot_prefix, table.values,
+             args.planar ? corrected_by<2>(table.values, report.preliminary) : corrected_by<3>(table.values, report.preliminary));
+    files.prepare();
+    draw_plot(files, script, "inspect", args.plot_prefix, {fmt::format("{}", report.preliminary.field_norm)});
   }
-  emit(args.output_path, args.json ? report_to_json(report, table, args.planar).dump(2) + "\n"
-                                   : report_text(report, table, path, args.planar));
+  files.commit();
   return 0;
 }
 

@@ -5,11 +5,13 @@
 
 #include <algorithm>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <iostream>
 
 #include "cli/commands.hpp"
+#include "cli/plot.hpp"
 #include "models/types.hpp"
 
 namespace {
@@ -26,6 +28,28 @@ void add_recording_options(CLI::App* command, magbench::cli::RecordingArgs& args
       ->capture_default_str();
   command->add_flag("--keep-repeats", args.keep_repeats,
                     "Keep rows equal to the row before (sample-and-hold repeats are collapsed by default)");
+}
+
+// A message as the terminal may show it: bytes of a file in it (a field quoted from a recording) could be
+// escape sequences that move the cursor or retitle the window. Control characters (C0, DEL, C1) and bytes
+// that are not UTF-8 become \xNN; valid UTF-8 text passes.
+std::string printable(std::string_view message) {
+  std::string out;
+  for (std::size_t i = 0; i < message.size();) {
+    const auto byte = static_cast<unsigned char>(message[i]);
+    std::size_t length = byte < 0x80 ? 1 : (byte & 0xE0) == 0xC0 ? 2 : (byte & 0xF0) == 0xE0 ? 3 : (byte & 0xF8) == 0xF0 ? 4 : 0;
+    bool valid = length > 0 && i + length <= message.size() && !(length == 2 && byte < 0xC2) && !(byte > 0xF4);
+    for (std::size_t k = 1; valid && k < length; ++k) valid = (static_cast<unsigned char>(message[i + k]) & 0xC0) == 0x80;
+    const bool c1 = valid && length == 2 && byte == 0xC2 && static_cast<unsigned char>(message[i + 1]) < 0xA0;
+    if (!valid || c1 || byte < 0x20 || byte == 0x7F) {
+      out += fmt::format("\\x{:02x}", byte);
+      i += 1;
+      continue;
+    }
+    out.append(message.substr(i, length));
+    i += length;
+  }
+  return out;
 }
 
 }  // namespace
@@ -67,6 +91,9 @@ int main(int argc, char** argv) {
   calibrate->add_flag("--gates", cal.gates,
                       "Firmware acceptance checks (ArduPilot, PX4, MotionCal): a table on stderr, \"gates\" in the JSON");
   calibrate->add_option("--units", cal.units, "Units of the data, for the gates' absolute limits: nT, uT, mG or G");
+  calibrate->add_option("--plot", cal.plot_prefix,
+                        "Write PREFIX.csv (raw and corrected samples) and PREFIX.png/.svg (projections before and after, "
+                        "magnitude histograms, coverage map)");
 
   EvaluateArgs eval;
   CLI::App* evaluate = app.add_subcommand("evaluate", "Score a calibration against a simulation's truth");
@@ -159,10 +186,13 @@ int main(int argc, char** argv) {
     if (*inspect) return run_inspect(insp);
     if (*recommend) return run_recommend(recm);
   } catch (const magbench::InputError& e) {
-    std::cerr << "magbench: " << e.what() << "\n";
+    std::cerr << "magbench: " << printable(e.what()) << "\n";
     return kExitBadInput;
+  } catch (const ToolError& e) {
+    std::cerr << "magbench: " << printable(e.what()) << "\n";
+    return kExitInternalError;
   } catch (const std::exception& e) {
-    std::cerr << "magbench: internal error: " << e.what() << "\n";
+    std::cerr << "magbench: internal error: " << printable(e.what()) << "\n";
     return kExitSolverFailed;
   }
   return kExitBadInput;

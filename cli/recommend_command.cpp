@@ -4,11 +4,13 @@
 #include <nlohmann/json.hpp>
 
 #include "cli/commands.hpp"
+#include "io/atomic_file.hpp"
 #include "quality/recommend.hpp"
 
 namespace magbench::cli {
 
 int run_recommend(const RecommendArgs& args) {
+  check_output_paths({args.output_path}, {args.recording.input_path});
   const SampleTable table = read_recording(args.recording, 3);
   RecommendOptions options;
   options.field_norm = args.field;

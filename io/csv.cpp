@@ -10,6 +10,7 @@
 #include <cstring>
 #include <memory>
 
+#include "io/atomic_file.hpp"
 #include "models/types.hpp"
 
 namespace magbench {
@@ -336,6 +337,7 @@ SampleTable parse_samples(std::string_view text, const ReadOptions& options, con
 }
 
 SampleTable read_samples(const std::string& path, const ReadOptions& options) {
+  check_input_file(path);
   std::unique_ptr<std::FILE, int (*)(std::FILE*)> file(std::fopen(path.c_str(), "rb"), &std::fclose);
   if (!file) throw InputError(fmt::format("{}: cannot open the file", path));
   TableParser parser(options, path);

@@ -7,6 +7,7 @@
 #include <fstream>
 #include <iterator>
 
+#include "io/atomic_file.hpp"
 #include "models/error_model.hpp"
 #include "solvers/refinement.hpp"
 
@@ -207,6 +208,7 @@ json parse_json_text(const std::string& text, const std::string& source) {
 }
 
 std::string read_text_file(const std::string& path) {
+  check_input_file(path);
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(fmt::format("{}: cannot open the file", path));
   return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());

@@ -3,8 +3,13 @@
 Run by scripts/main_job.sh with /usr/bin/python3 (Debian's python3-matplotlib). Everything here is computed
 from the files it reads; the verdicts are rules applied to the measured numbers, stated with them.
 
-`report.py inspect SAMPLES.csv PREFIX FIELD` (run by `magbench inspect --plot`) draws one recording instead: the
-raw and the corrected samples in three orthogonal projections, and their magnitude histograms.
+`report.py inspect SAMPLES.csv OUT.png OUT.svg FIELD` (run by `magbench inspect --plot`) draws one recording
+instead: the raw and the corrected samples in three orthogonal projections, and their magnitude histograms.
+`report.py calibrate SAMPLES.csv OUT.png OUT.svg FIELD TITLE` (run by `magbench calibrate --plot`) draws the
+calibration being written: the raw and corrected samples in three projections, the magnitude histograms before and
+after, and the coverage map of the corrected directions over MotionCal's 100 equal-area regions. SAMPLES.csv has
+the raw columns then the corrected ones (x,y,z,cx,cy,cz, or x,y,cx,cy); the pictures are written to the names
+given, whatever their extension (magbench gives temporaries and renames them).
 """
 import csv
 import json
@@ -19,12 +24,25 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 
 
-def plot_recording(samples_csv, prefix, field):
+def save_figure(fig, png, svg):
+    fig.savefig(png, format="png", dpi=100, metadata={"Software": None})
+    fig.savefig(svg, format="svg", metadata={"Date": None})
+    plt.close(fig)
+
+
+def read_samples(samples_csv):
     import numpy as np
 
     data = np.loadtxt(samples_csv, delimiter=",", skiprows=1, ndmin=2)
     dim = data.shape[1] // 2
-    raw, corrected = data[:, :dim], data[:, dim:]
+    return data[:, :dim], data[:, dim:]
+
+
+def plot_recording(samples_csv, png, svg, field):
+    import numpy as np
+
+    raw, corrected = read_samples(samples_csv)
+    dim = raw.shape[1]
     names = "XYZ"
     pairs = [(0, 1)] if dim == 2 else [(0, 1), (1, 2), (0, 2)]
     fig, axes = plt.subplots(2, len(pairs) + 1, figsize=(3.2 * (len(pairs) + 1), 6.4))
@@ -45,12 +63,109 @@ def plot_recording(samples_csv, prefix, field):
             ax.axvline(field, color="k", lw=0.8)
         ax.set_xlabel("|raw - mean|" if row == 0 else "|corrected| (line: the field)")
     fig.tight_layout()
-    for ext in ("png", "svg"):
-        fig.savefig(f"{prefix}.{ext}", dpi=100, metadata={"Date": None} if ext == "svg" else {"Software": None})
+    save_figure(fig, png, svg)
 
 
-if len(sys.argv) == 5 and sys.argv[1] == "inspect":
-    plot_recording(sys.argv[2], sys.argv[3], float(sys.argv[4]))
+# MotionCal's 100 equal-area regions of the sphere (firmware/gates.cpp numbers them the same way): in z =
+# sin(latitude), a polar cap above 0.98, 15 regions to 0.68 and 34 to the equator in each hemisphere.
+MOTIONCAL_ZONES = ((0.98, 1.0, 1), (0.68, 0.98, 15), (0.0, 0.68, 34), (-0.68, 0.0, 34), (-0.98, -0.68, 15), (-1.0, -0.98, 1))
+
+
+def coverage_map(ax, corrected):
+    """The corrected directions on an equal-area map (longitude against sin(latitude)), each region shaded by
+    whether a direction falls in it."""
+    import numpy as np
+    from matplotlib.patches import Rectangle
+
+    unit = corrected / np.linalg.norm(corrected, axis=1, keepdims=True)
+    lon = np.degrees(np.arctan2(unit[:, 1], unit[:, 0]))
+    z = unit[:, 2]
+    hit_count = 0
+    for z0, z1, count in MOTIONCAL_ZONES:
+        in_zone = (z > z0) & (z <= z1) if z0 >= 0 else (z >= z0) & (z < z1)
+        cell = np.clip(np.floor((lon[in_zone] + 180.0) * count / 360.0), 0, count - 1)
+        for k in range(count):
+            hit = bool(np.any(cell == k))
+            hit_count += hit
+            ax.add_patch(Rectangle((-180.0 + 360.0 * k / count, z0), 360.0 / count, z1 - z0, lw=0.5, edgecolor="white",
+                                   facecolor="#b9dcb9" if hit else "#f2b8b0"))
+    ax.plot(lon, z, ".", ms=1.5, color="#1f4e79", rasterized=True)
+    ax.set_xlim(-180, 180)
+    ax.set_ylim(-1, 1)
+    latitudes = [-90, -45, -20, 0, 20, 45, 90]
+    ax.set_yticks(np.sin(np.radians(latitudes)), [str(v) for v in latitudes])
+    ax.set_xticks(range(-180, 181, 45))
+    ax.set_xlabel("longitude of the corrected direction (deg, atan2(y, x))")
+    ax.set_ylabel("latitude (deg; equal-area scale)")
+    ax.set_title(f"coverage: {hit_count} of MotionCal's 100 equal-area regions hold a direction (green; red: empty)")
+
+
+def heading_coverage(ax, corrected):
+    import numpy as np
+
+    heading = np.degrees(np.arctan2(corrected[:, 1], corrected[:, 0])) % 360.0
+    counts, edges = np.histogram(heading, bins=36, range=(0.0, 360.0))
+    ax.bar(edges[:-1], counts, width=10.0, align="edge", color=["#1f77b4" if c else "#f2b8b0" for c in counts])
+    for left in edges[:-1][counts == 0]:
+        ax.axvspan(left, left + 10.0, color="#f2b8b0", lw=0)
+    ax.set_xlim(0, 360)
+    ax.set_xticks(range(0, 361, 45))
+    ax.set_xlabel("heading of the corrected sample (deg, atan2(y, x))")
+    ax.set_ylabel("samples per 10-degree sector")
+    ax.set_title(f"coverage: {int(np.count_nonzero(counts))} of 36 ten-degree sectors hold a heading (red: empty)")
+
+
+def plot_calibration(samples_csv, png, svg, field, title):
+    import numpy as np
+
+    raw, corrected = read_samples(samples_csv)
+    dim = raw.shape[1]
+    names = "XYZ"
+    pairs = [(0, 1)] if dim == 2 else [(0, 1), (1, 2), (0, 2)]
+    columns = len(pairs) + 1
+    fig = plt.figure(figsize=(3.6 * columns, 10.5))
+    grid = fig.add_gridspec(3, columns, height_ratios=(1, 1, 1.1))
+    t = np.linspace(0, 2 * np.pi, 200)
+    for row, (points, label) in enumerate(((raw, "raw"), (corrected, "corrected"))):
+        for col, (a, b) in enumerate(pairs):
+            ax = fig.add_subplot(grid[row, col])
+            ax.plot(points[:, a], points[:, b], ".", ms=1, rasterized=True)
+            if row == 1:
+                ax.plot(field * np.cos(t), field * np.sin(t), "k", lw=0.6)
+            ax.set_aspect("equal", adjustable="datalim")
+            ax.set_title(f"{label} {names[a]}-{names[b]}" + (" (circle: the field)" if row == 1 else ""), fontsize=10)
+            ax.set_xlabel(f"{label} {names[a]}")
+            ax.set_ylabel(f"{label} {names[b]}")
+    # Magnitudes relative to what they should be, so that before and after share a scale: about the raw
+    # samples' centroid before, over the field after.
+    before = np.linalg.norm(raw - raw.mean(axis=0), axis=1)
+    before = before / before.mean()
+    after = np.linalg.norm(corrected, axis=1) / field
+    for row, (values, label, xlabel) in enumerate((
+            (before, "before", "|raw - mean of raw| / its mean"),
+            (after, "after", "|corrected| / field"))):
+        ax = fig.add_subplot(grid[row, columns - 1])
+        ax.hist(values, bins=60, color="#7f7f7f" if row == 0 else "#1f77b4")
+        ax.axvline(1.0, color="k", lw=0.8)
+        rms = 100.0 * float(np.sqrt(np.mean((values - 1.0) ** 2)))
+        ax.set_title(f"magnitude {label}: {rms:.3g} % rms from 1", fontsize=10)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("samples")
+    ax = fig.add_subplot(grid[2, :])
+    if dim == 3:
+        coverage_map(ax, corrected)
+    else:
+        heading_coverage(ax, corrected)
+    fig.suptitle(f"{title}; field {field:.6g}")
+    fig.tight_layout()
+    save_figure(fig, png, svg)
+
+
+if len(sys.argv) == 6 and sys.argv[1] == "inspect":
+    plot_recording(sys.argv[2], sys.argv[3], sys.argv[4], float(sys.argv[5]))
+    sys.exit(0)
+if len(sys.argv) == 7 and sys.argv[1] == "calibrate":
+    plot_calibration(sys.argv[2], sys.argv[3], sys.argv[4], float(sys.argv[5]), sys.argv[6])
     sys.exit(0)
 
 results = pathlib.Path(sys.argv[1])

@@ -78,7 +78,7 @@ TEST(Cli, CalibrateWritesAtomicallyAndCanonicalFormsAgree) {
   EXPECT_EQ(a["offset"], b["offset"]);
   std::size_t files = 0;
   for (const auto& entry : std::filesystem::directory_iterator(dir.path())) {
-    EXPECT_EQ(entry.path().filename().string().find(".tmp."), std::string::npos) << "a temporary file was left behind";
+    EXPECT_EQ(entry.path().filename().string().find("magbench-tmp"), std::string::npos) << "a temporary file was left behind";
     ++files;
   }
   EXPECT_EQ(files, 2u);
