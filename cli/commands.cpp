@@ -131,14 +131,7 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
   if (args.timing) out["wall_time_s"] = summary.wall_time_s;
   const Calibration<Dim> shipped = to_canonical(summary.calibration, form);
   OutputSet outputs;
-  if (!args.plot_prefix.empty()) {
-    const std::string script = find_plot_script();
-    add_plot(outputs, args.plot_prefix, table.values, shipped.apply(samples));
-    outputs.prepare();
-    const std::string title = fmt::format("magbench calibrate --method {}: {} ({} samples)", solver.name(),
-                                          std::filesystem::path(path).filename().string(), summary.samples);
-    draw_plot(outputs, script, "calibrate", args.plot_prefix, {fmt::format("{}", shipped.field_norm), title});
-  }
+  bool exported = false;
   if constexpr (Dim == 3) {
     if (args.gates) {
       const std::optional<double> gauss = args.units.empty() ? std::nullopt : std::optional(gauss_per_unit(args.units));
@@ -151,11 +144,18 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
       const std::string provenance = fmt::format("method {}, {} samples of {}", solver.name(), summary.samples,
                                                  std::filesystem::path(path).filename().string());
       outputs.add(args.output_path, export_calibration(shipped, format, provenance));
-      outputs.commit();
-      return 0;
+      exported = true;
     }
   }
-  outputs.add(args.output_path, out.dump(2) + "\n");
+  if (!exported) outputs.add(args.output_path, out.dump(2) + "\n");
+  if (!args.plot_prefix.empty()) {
+    const std::string script = find_plot_script();
+    add_plot(outputs, args.plot_prefix, table.values, shipped.apply(samples));
+    outputs.prepare();
+    const std::string title = fmt::format("magbench calibrate --method {}: {} ({} samples)", solver.name(),
+                                          std::filesystem::path(path).filename().string(), summary.samples);
+    draw_plot(outputs, script, "calibrate", args.plot_prefix, {fmt::format("{}", shipped.field_norm), title});
+  }
   outputs.commit();
   return 0;
 }

@@ -104,7 +104,7 @@ void add_plot(OutputSet& outputs, const std::string& prefix, const Eigen::Matrix
   Eigen::MatrixXd rows(2 * raw.rows(), raw.cols());
   rows << raw, corrected;
   const std::vector<std::string> files = plot_outputs(prefix);
-  outputs.add(files[0], format_csv(header, rows));
+  outputs.add_external(files[0], format_csv(header, rows));  // the script reads it
   outputs.add_external(files[1]);
   outputs.add_external(files[2]);
 }

@@ -14,6 +14,7 @@
 #include <filesystem>
 #include <iostream>
 #include <limits>
+#include <optional>
 
 #include "models/types.hpp"
 
@@ -114,19 +115,33 @@ fs::path final_target(const std::string& path) {
   throw InputError(fmt::format("{}: too many levels of symbolic links", path));
 }
 
+// The descriptor a path names by the conventions of /dev and /proc, so that `-o /dev/stdout >> log` appends to
+// the log instead of replacing it.
+std::optional<int> descriptor_named(const std::string& path) {
+  if (path == "/dev/stdout") return 1;
+  if (path == "/dev/stderr") return 2;
+  for (const std::string_view prefix : {"/dev/fd/", "/proc/self/fd/"}) {
+    if (path.size() <= prefix.size() || path.compare(0, prefix.size(), prefix) != 0) continue;
+    int fd = -1;
+    const auto [rest, failure] = std::from_chars(path.data() + prefix.size(), path.data() + path.size(), fd);
+    if (failure == std::errc() && rest == path.data() + path.size() && fd >= 0) return fd;
+  }
+  return std::nullopt;
+}
+
 std::string folder_of(const fs::path& target) { return target.has_parent_path() ? target.parent_path().string() : "."; }
 
 [[noreturn]] void cannot_write(const std::string& path, int error) {
   throw InputError(fmt::format("{}: cannot write: {}", path, std::strerror(error)));
 }
 
-void write_all(int fd, std::string_view content, const std::string& path) {
+void write_all(int fd, std::string_view content, const std::string& path, bool close_on_error = true) {
   while (!content.empty()) {
     const ssize_t written = ::write(fd, content.data(), content.size());
     if (written < 0 && errno == EINTR) continue;
     if (written <= 0) {
       const int error = written < 0 ? errno : EIO;
-      ::close(fd);
+      if (close_on_error) ::close(fd);
       cannot_write(path, error);
     }
     content.remove_prefix(static_cast<std::size_t>(written));
@@ -168,11 +183,16 @@ bool same_file(const std::string& a, const std::string& b) {
 OutputSet::~OutputSet() { discard(); }
 
 void OutputSet::add(const std::string& path, std::string content) {
+  if (prepared_) throw std::logic_error(fmt::format("OutputSet::add({}) after prepare()", path));
   Entry entry;
   entry.path = path;
   entry.content = std::move(content);
-  if (path.empty()) {
+  const std::optional<int> descriptor = descriptor_named(path);
+  if (path.empty() || descriptor == 1) {
     entry.kind = Kind::kStandardOutput;
+  } else if (descriptor) {
+    entry.kind = Kind::kDescriptor;
+    entry.descriptor = *descriptor;
   } else {
     entry.target = final_target(path).string();
     entry.kind = Kind::kReplace;  // decided at prepare(), which looks at the target
@@ -180,8 +200,8 @@ void OutputSet::add(const std::string& path, std::string content) {
   entries_.push_back(std::move(entry));
 }
 
-void OutputSet::add_external(const std::string& path) {
-  add(path, {});
+void OutputSet::add_external(const std::string& path, std::string content) {
+  add(path, std::move(content));
   entries_.back().kind = Kind::kExternal;
 }
 
@@ -208,12 +228,12 @@ void OutputSet::prepare() {
       if (!fs::is_directory(dir, error)) throw InputError(fmt::format("{}: is not a directory", dir));
     }
     for (Entry& entry : entries_) {
-      if (entry.kind == Kind::kStandardOutput) continue;
+      if (entry.kind == Kind::kStandardOutput || entry.kind == Kind::kDescriptor) continue;
       const fs::path target(entry.target);
       const TargetState state = examine_target(entry.path, target);
       if (state.exists && !state.regular) {
         if (entry.kind == Kind::kExternal) {
-          throw InputError(fmt::format("{}: not a regular file: the plotting script writes regular files", entry.path));
+          throw InputError(fmt::format("{}: is not a regular file, and another program uses it by name", entry.path));
         }
         entry.kind = Kind::kInPlace;
         continue;
@@ -252,9 +272,9 @@ void OutputSet::prepare() {
 
 const std::string& OutputSet::temporary_of(const std::string& path) const {
   for (const Entry& entry : entries_) {
-    if (entry.path == path && !entry.temporary.empty()) return entry.temporary;
+    if (entry.path == path && entry.kind == Kind::kExternal && !entry.temporary.empty()) return entry.temporary;
   }
-  throw std::logic_error(fmt::format("OutputSet::temporary_of({}): not a prepared file output", path));
+  throw std::logic_error(fmt::format("OutputSet::temporary_of({}): not a prepared add_external()", path));
 }
 
 void OutputSet::commit() {
@@ -265,6 +285,8 @@ void OutputSet::commit() {
       if (entry.kind == Kind::kStandardOutput) {
         std::cout << entry.content << std::flush;
         if (!std::cout) throw InputError("cannot write to standard output");
+      } else if (entry.kind == Kind::kDescriptor) {
+        write_all(entry.descriptor, entry.content, entry.path, false);
       } else if (entry.kind == Kind::kInPlace) {
         const int fd = ::open(entry.target.c_str(), O_WRONLY | O_NOCTTY | O_CLOEXEC);
         if (fd < 0) cannot_write(entry.path, errno);
@@ -273,7 +295,7 @@ void OutputSet::commit() {
       } else if (entry.kind == Kind::kExternal) {
         struct stat info {};
         if (::stat(entry.temporary.c_str(), &info) != 0 || info.st_size == 0) {
-          throw InputError(fmt::format("{}: the program that draws it wrote nothing", entry.path));
+          throw std::runtime_error(fmt::format("{}: the program that writes it left it empty", entry.path));
         }
       }
     }
@@ -314,7 +336,7 @@ void write_file_atomically(const std::string& path, std::string_view content) {
 void check_output_paths(const std::vector<std::string>& outputs, const std::vector<std::string>& inputs) {
   std::vector<std::pair<std::string, fs::path>> replaced;  // regular or new files, by where they end up
   for (const std::string& path : outputs) {
-    if (path.empty()) continue;
+    if (path.empty() || descriptor_named(path)) continue;
     const fs::path target = final_target(path);
     const TargetState state = examine_target(path, target);
     if (state.exists && !state.regular) continue;  // written in place: a device or FIFO may be named twice

@@ -4,8 +4,10 @@
 // A regular file (or a new one) is written to a temporary beside it, `.NAME.magbench-tmp.PID`, and renamed
 // over it; the file keeps its permission bits, a new one gets 0666 less the umask as with any open. A symlink
 // is followed: its target is replaced and the link stays. Anything else that is not a directory (a device
-// such as /dev/null, a FIFO) is written in place. Temporaries are removed on SIGINT, SIGTERM, SIGHUP and SIGPIPE;
-// after an uncatchable kill, the next write of the same file removes the ones whose process is gone.
+// such as /dev/null, a FIFO) is written in place. /dev/stdout, /dev/stderr, /dev/fd/N and /proc/self/fd/N are
+// the descriptors the program already has, written as a shell writes them. Temporaries are removed on SIGINT,
+// SIGTERM, SIGHUP and SIGPIPE; after an uncatchable kill, the next write of the same file removes the ones
+// whose process is gone.
 #pragma once
 
 #include <string>
@@ -25,10 +27,12 @@ class OutputSet {
   OutputSet& operator=(const OutputSet&) = delete;
   ~OutputSet();
 
-  // `content` goes to `path`; an empty path is standard output (written after every temporary).
+  // `content` goes to `path`; an empty path is standard output (written after every temporary). Every add
+  // comes before prepare().
   void add(const std::string& path, std::string content);
-  // `path` is written by another program: after prepare(), it writes temporary_of(path), which commit() renames.
-  void add_external(const std::string& path);
+  // `path` is also read or written by another program, by name: after prepare(), it finds `content` in
+  // temporary_of(path) and may write it; commit() renames it. It must be (or become) a regular file.
+  void add_external(const std::string& path, std::string content = {});
   // A folder created at prepare() when missing (with its parents), and removed again on failure.
   void add_directory(const std::string& path);
 
@@ -37,7 +41,7 @@ class OutputSet {
   const std::string& temporary_of(const std::string& path) const;
 
  private:
-  enum class Kind { kStandardOutput, kReplace, kExternal, kInPlace };
+  enum class Kind { kStandardOutput, kDescriptor, kReplace, kExternal, kInPlace };
   struct Entry {
     std::string path;        // as given, for messages
     std::string target;      // the file written: the path with its symlinks followed
@@ -45,6 +49,7 @@ class OutputSet {
     std::string content;
     Kind kind = Kind::kReplace;
     int slot = -1;           // in the signal handler's list while the temporary exists
+    int descriptor = -1;     // kDescriptor: /dev/stderr, /dev/fd/N
   };
   void discard() noexcept;
   std::vector<Entry> entries_;

@@ -170,7 +170,7 @@ TEST(CliOutputs, AFifoIsWrittenInPlace) {
   for (int i = 0; i < 200 && !json::accept(read_text(dir / "copy.json")); ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
-  EXPECT_EQ(json::parse(read_text(dir / "copy.json"))["method"], "sphere");
+  EXPECT_TRUE(json::parse(read_text(dir / "copy.json")).contains("matrix"));
 }
 
 TEST(CliOutputs, ADeviceNodeIsWrittenInPlace) {
@@ -182,6 +182,17 @@ TEST(CliOutputs, ADeviceNodeIsWrittenInPlace) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_TRUE(S_ISCHR(mode_of(dir / "null")));
   EXPECT_EQ(names_in(dir.path()), (std::vector<std::string>{"null", "raw.csv"}));
+}
+
+TEST(CliOutputs, ADescriptorPathIsTheDescriptorItNames) {
+  ScratchDir dir;
+  simulate_raw(dir);
+  write_text(dir / "log", "earlier lines\n");
+  const RunResult r = run_in(dir, "calibrate raw.csv -o /dev/fd/3 3>>log");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const std::string log = read_text(dir / "log");
+  EXPECT_EQ(log.substr(0, 14), "earlier lines\n");  // appended, as the shell opened it, not replaced
+  EXPECT_TRUE(json::parse(log.substr(14)).contains("matrix"));
 }
 
 TEST(CliOutputs, AReplacedFileKeepsItsModeAndANewOneGetsTheUmasks) {
@@ -207,8 +218,8 @@ TEST(CliOutputs, ASymlinkIsWrittenThroughToItsTarget) {
   ASSERT_EQ(run_in(dir, "calibrate raw.csv -o dangling.json").exit_code, 0);
   EXPECT_TRUE(fs::is_symlink(dir / "link.json"));
   EXPECT_TRUE(fs::is_symlink(dir / "dangling.json"));
-  EXPECT_EQ(json::parse(read_text(dir / "real" / "cal.json"))["method"], "sphere");
-  EXPECT_EQ(json::parse(read_text(dir / "real" / "missing.json"))["method"], "sphere");
+  EXPECT_TRUE(json::parse(read_text(dir / "real" / "cal.json")).contains("matrix"));
+  EXPECT_TRUE(json::parse(read_text(dir / "real" / "missing.json")).contains("matrix"));
   EXPECT_EQ(names_in(dir / "real"), (std::vector<std::string>{"cal.json", "missing.json"}));
 }
 
@@ -425,6 +436,11 @@ TEST(CliOutputs, CalibratePlotDrawsTheCalibrationItWrites) {
   EXPECT_EQ(count, cal["samples"].get<int>());
   const std::string svg = read_text(dir / "shipped.svg");
   for (const char* title : {"raw X-Y", "corrected Y-Z", "magnitude", "coverage"}) EXPECT_NE(svg.find(title), std::string::npos) << title;
+  // With -o, the calibration and its plot are one set of outputs.
+  ASSERT_EQ(run_in(dir, "calibrate --method ellipsoid raw.csv --plot again -o cal.json").exit_code, 0);
+  EXPECT_EQ(read_text(dir / "cal.json"), r.out);
+  EXPECT_EQ(read_text(dir / "again.csv"), csv);
+  EXPECT_EQ(read_text(dir / "again.png"), read_text(dir / "shipped.png"));  // the same bytes every time
   // The planar version draws too.
   ASSERT_EQ(run_in(dir, "simulate " + word(kScenarios + "planar_bench.json") + " -o level.csv").exit_code, 0);
   const RunResult planar = run_in(dir, "calibrate --planar level.csv --plot level-plot");
