@@ -262,7 +262,9 @@ void OutputSet::prepare() {
         }
       }
       write_all(fd, entry.content, entry.path);
-      if (::fsync(fd) != 0 || ::close(fd) != 0) cannot_write(entry.path, errno);
+      const bool synced = ::fsync(fd) == 0;
+      const int sync_error = errno;
+      if (::close(fd) != 0 || !synced) cannot_write(entry.path, synced ? errno : sync_error);
     }
   } catch (...) {
     discard();
