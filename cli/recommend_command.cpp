@@ -5,6 +5,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cli/commands.hpp"
+#include "io/atomic_file.hpp"
 #include "quality/recommend.hpp"
 
 namespace magbench::cli {
@@ -116,6 +117,7 @@ std::string to_text(const Recommendation& rec, const RecommendArgs& args) {
 }  // namespace
 
 int run_recommend(const RecommendArgs& args) {
+  check_output_paths({args.output_path}, {args.recording.input_path});
   const SampleTable table = read_recording(args.recording, args.planar ? 2 : 3);
   RecommendOptions options;
   options.field_norm = args.field;
