@@ -3,8 +3,10 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
+#include <iterator>
 #include <optional>
 #include <string_view>
 #include <sstream>
@@ -55,10 +57,11 @@ int run_simulate(const SimulateArgs& args) {
   return 0;
 }
 
-SampleTable read_recording(const RecordingArgs& args, int dim) {
+SampleTable read_recording(const RecordingArgs& args, int dim, bool keep_other_fields) {
   ReadOptions options;
   options.scale = args.scale;
-  options.collapse_repeats = !args.keep_repeats;
+  options.collapse_repeats = !args.keep_repeats && !keep_other_fields;
+  options.keep_other_fields = keep_other_fields;
   if (args.columns.empty()) {
     const std::vector<std::string> plain = {"x", "y", "z"}, prefixed = {"mx", "my", "mz"};
     options.columns.assign(plain.begin(), plain.begin() + dim);
@@ -113,7 +116,7 @@ nlohmann::json gates_to_json(const GateReport& report) {
 
 template <int Dim>
 int calibrate_with(const Solver& solver, const SampleTable& table, const SolverOptions& options, const CalibrateArgs& args) {
-  const std::string& path = args.recording.input_path;
+  const std::string path = args.recording.input_path == "-" ? kStandardInputName : args.recording.input_path;
   const Samples<Dim> samples = table.values;
   const SolverSummary<Dim> summary = solver.solve(samples, options);
   if (summary.status == SolverStatus::kInvalidInput) {
@@ -124,9 +127,15 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
     std::cerr << fmt::format("magbench calibrate: {}: method '{}' failed: {}\n", path, solver.name(), summary.BriefReport());
     return kExitSolverFailed;
   }
+  if (const std::string problem = calibration_problem(summary.calibration); !problem.empty()) {
+    std::cerr << fmt::format("magbench calibrate: {}: method '{}' gave a calibration that cannot be used: {}\n", path,
+                             solver.name(), problem);
+    return kExitSolverFailed;
+  }
   const CanonicalForm form = args.canonical == "upper" ? CanonicalForm::kUpperTriangular : CanonicalForm::kSymmetric;
   nlohmann::json out = summary_to_json<Dim>(summary, samples, solver.name(), form);
   out["input"] = input_to_json(table, args.recording);
+  if (!args.units.empty()) out["units"] = args.units;  // of offset, field and residual_rms; apply converts with it
   if (args.timing) out["wall_time_s"] = summary.wall_time_s;
   if constexpr (Dim == 3) {
     if (args.gates) {
@@ -135,13 +144,14 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
       out["gates"] = gates_to_json(report);
       std::cerr << gates_table(report);
     }
-    const ExportFormat format = parse_export_format(args.emit);
-    if (format != ExportFormat::kJson) {
-      const std::string provenance = fmt::format("method {}, {} samples of {}", solver.name(), summary.samples,
-                                                 std::filesystem::path(path).filename().string());
-      emit(args.output_path, export_calibration(to_canonical(summary.calibration, form), format, provenance));
-      return 0;
-    }
+  }
+  const ExportFormat format = parse_export_format(args.emit);
+  if (format != ExportFormat::kJson) {
+    const std::string provenance = fmt::format("method {}, {} samples of {}", solver.name(), summary.samples,
+                                               std::filesystem::path(path).filename().string());
+    emit(args.output_path, export_calibration(to_canonical(summary.calibration, form), format, provenance, args.units,
+                                              args.recording.scale));
+    return 0;
   }
   emit(args.output_path, out.dump(2) + "\n");
   return 0;
@@ -152,11 +162,22 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
 int run_calibrate(const CalibrateArgs& args) {
   const Solver& solver = find_solver(args.method);
   const int dim = args.planar ? 2 : 3;
-  if (args.planar && (args.gates || args.emit != "json")) {
-    throw InputError("--gates and --emit other than json are for 3-D calibrations (the firmware formats are 3-D)");
+  // Refused before any work: what cannot be written.
+  const ExportFormat format = parse_export_format(args.emit);
+  if (!args.units.empty()) nanotesla_per_unit(args.units);
+  if (args.planar && args.gates) {
+    throw InputError("--gates judges a 3-D calibration: ArduPilot's, PX4's and MotionCal's acceptance checks have no 2-D "
+                     "form (drop --gates, or calibrate in 3-D)");
   }
-  parse_export_format(args.emit);
-  if (!args.units.empty()) gauss_per_unit(args.units);
+  if (args.planar && format != ExportFormat::kJson && format != ExportFormat::kC && format != ExportFormat::kMatlab) {
+    throw InputError(fmt::format("--emit {} with --planar: the format has no 2-D form (its calibrations are 3-D); a planar "
+                                 "calibration exports as json, c or matlab",
+                                 args.emit));
+  }
+  if (*firmware_units(format) != '\0' && args.units.empty()) {
+    throw InputError(fmt::format("--emit {} writes the offset in {}: give the units of the data with --units nT|uT|mG|G",
+                                 args.emit, firmware_units(format)));
+  }
   if (args.planar && !solver.supports_planar()) {
     throw InputError(fmt::format("method '{}' has no planar (2-D) version", solver.name()));
   }
@@ -175,23 +196,111 @@ int run_calibrate(const CalibrateArgs& args) {
   return calibrate_with<3>(solver, table, options, args);
 }
 
+namespace {
+
+std::string read_standard_input() {
+  std::string text((std::istreambuf_iterator<char>(std::cin)), std::istreambuf_iterator<char>());
+  if (std::cin.bad()) throw InputError(fmt::format("{}: read error", kStandardInputName));
+  return text;
+}
+
+// The corrected columns where the raw ones were, every other field as it was, every row. The corrected
+// columns are named x, y[, z] (as before), or keep their own names when another column has one of those.
+template <int Dim>
+std::string corrected_table(const SampleTable& table, const Samples<Dim>& corrected) {
+  const std::size_t fields = table.requested_fields.size() + table.other_field_count;
+  std::vector<std::string> names(fields);
+  for (std::size_t f = 0; f < fields; ++f) {
+    names[f] = f < table.header_fields.size() ? table.header_fields[f] : std::to_string(f + 1);
+  }
+  const std::vector<std::string> plain = {"x", "y", "z"};
+  bool clash = false;
+  for (std::size_t f = 0; f < fields; ++f) {
+    const bool requested = std::find(table.requested_fields.begin(), table.requested_fields.end(), f) != table.requested_fields.end();
+    clash = clash || (!requested && std::find(plain.begin(), plain.begin() + Dim, names[f]) != plain.begin() + Dim);
+  }
+  std::vector<int> axis_of(fields, -1);
+  for (int c = 0; c < Dim; ++c) {
+    const std::size_t f = table.requested_fields[static_cast<std::size_t>(c)];
+    axis_of[f] = c;
+    names[f] = clash ? table.columns[static_cast<std::size_t>(c)] : plain[static_cast<std::size_t>(c)];
+  }
+  std::string out = fmt::format("{}\n", fmt::join(names, ","));
+  std::size_t other = 0;  // read position in table.other_fields
+  for (Eigen::Index i = 0; i < corrected.cols(); ++i) {
+    for (std::size_t f = 0; f < fields; ++f) {
+      if (f > 0) out.push_back(',');
+      if (axis_of[f] >= 0) {
+        fmt::format_to(std::back_inserter(out), "{}", corrected(axis_of[f], i));
+      } else {
+        const std::size_t end = table.other_fields.find('\n', other);
+        out.append(table.other_fields, other, end - other);
+        other = end + 1;
+      }
+    }
+    out.push_back('\n');
+  }
+  return out;
+}
+
+}  // namespace
+
 int run_apply(const ApplyArgs& args) {
-  const std::string text = read_text_file(args.calibration_path);
-  const ExportFormat format = detect_export_format(text, args.calibration_path);
-  // JSON may hold a planar calibration; the firmware formats are 3-D.
-  const AnyCalibration calibration = format == ExportFormat::kJson
-                                         ? calibration_from_json(parse_json_text(text, args.calibration_path), args.calibration_path)
-                                         : AnyCalibration(import_calibration(text, format, args.calibration_path));
+  const bool calibration_from_stdin = args.calibration_path == "-";
+  if (calibration_from_stdin && args.recording.input_path == "-") {
+    throw InputError("apply - -: the calibration and the recording cannot both come from standard input");
+  }
+  const std::string source = calibration_from_stdin ? kStandardInputName : args.calibration_path;
+  const std::string text = calibration_from_stdin ? read_standard_input() : read_text_file(args.calibration_path);
+  const ExportFormat format = detect_export_format(text, source);
+  ImportedCalibration imported = import_calibration(text, format, source);
+
+  // Units: the calibration's numbers into the recording's (--units, else those recorded with the calibration).
+  if (!args.units.empty()) nanotesla_per_unit(args.units);
+  const std::string units = args.units.empty() ? imported.data_units : args.units;
+  std::string units_note;
+  if (!imported.units.empty()) {
+    if (units.empty()) {
+      throw InputError(fmt::format("{}: the calibration's offset is in {} and the units of the recording are not recorded "
+                                   "with it: give them with --units nT|uT|mG|G",
+                                   source, imported.units));
+    }
+    std::visit([&](auto& cal) { cal = convert_units(cal, imported.units, units); }, imported.calibration);
+    units_note = imported.units == units ? fmt::format("units {}", units)
+                                         : fmt::format("units {} (converted from the calibration's {})", units, imported.units);
+  } else {
+    units_note = units.empty() ? "units not recorded (the calibration's taken as the recording's)"
+                               : fmt::format("units {} (the calibration records none: taken as the same)", units);
+  }
+  // The scale the calibration was made with applies to the raw readings again.
+  RecordingArgs recording = args.recording;
+  std::string scale_note;
+  if (imported.input_scale) {
+    if (args.scale_given && recording.scale != *imported.input_scale) {
+      throw InputError(fmt::format("--scale {}: {} was made from readings times {} (its recorded input scale): give "
+                                   "that --scale or none",
+                                   recording.scale, source, *imported.input_scale));
+    }
+    recording.scale = *imported.input_scale;
+    scale_note = fmt::format("input scale {} ({})", recording.scale,
+                             args.scale_given ? "given by --scale, as recorded" : "recorded in the calibration");
+  } else {
+    scale_note = fmt::format("input scale {} ({}; the calibration records none)", recording.scale,
+                             args.scale_given ? "given by --scale" : "the default");
+  }
   std::visit(
       [&](const auto& cal) {
+        if (const std::string problem = calibration_problem(cal); !problem.empty()) {
+          throw InputError(fmt::format("{}: {}", source, problem));
+        }
         constexpr int dim = std::decay_t<decltype(cal)>::kDim;
-        const SampleTable table = read_recording(args.recording, dim);
+        const SampleTable table = read_recording(recording, dim, true);
         const Samples<dim> raw = table.values;
-        const std::vector<std::string> header = dim == 2 ? std::vector<std::string>{"x", "y"}
-                                                         : std::vector<std::string>{"x", "y", "z"};
-        emit(args.output_path, format_csv(header, cal.apply(raw)));
+        emit(args.output_path, fmt::format("# magbench apply: {} ({}); {}; {}\n", source, export_format_name(format),
+                                           units_note, scale_note) +
+                                   corrected_table<dim>(table, cal.apply(raw)));
       },
-      calibration);
+      imported.calibration);
   return 0;
 }
 

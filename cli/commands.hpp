@@ -42,13 +42,15 @@ struct CalibrateArgs {
   bool timing = false;
   std::string emit = "json";  // --emit: json, c, ardupilot, px4, matlab, magneto, motioncal
   bool gates = false;         // --gates: firmware acceptance checks (table on stderr, "gates" in the JSON)
-  std::string units;          // --units nT|uT|mG|G: the data's units, for the gates' absolute limits
+  std::string units;          // --units nT|uT|mG|G: the data's units (recorded; the gates' limits, firmware exports)
 };
 
 struct ApplyArgs {
-  std::string calibration_path;  // any --emit format, detected from its content
+  std::string calibration_path;  // any --emit format, detected from its content; "-" standard input
   RecordingArgs recording;
   std::string output_path;  // -o; stdout when empty
+  std::string units;        // --units: the recording's units, when the calibration does not record them
+  bool scale_given = false; // --scale was given (else the calibration's recorded input scale applies)
 };
 
 struct EvaluateArgs {
@@ -105,8 +107,10 @@ int run_evaluate(const EvaluateArgs& args);
 int run_methods(bool verbose);
 int run_apply(const ApplyArgs& args);
 
-// The recording's columns for `dim` axes (default names x,y[,z], else mx,my[,mz]); throws InputError.
-SampleTable read_recording(const RecordingArgs& args, int dim);
+// The recording's columns for `dim` axes (default names x,y[,z], else mx,my[,mz]); the path "-" reads
+// standard input. `keep_other_fields`: every row and the text of every other field (for apply). Throws
+// InputError.
+SampleTable read_recording(const RecordingArgs& args, int dim, bool keep_other_fields = false);
 
 // Writes text to a file atomically, or to stdout when path is empty.
 void emit(const std::string& path, const std::string& text);

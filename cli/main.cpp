@@ -17,7 +17,7 @@ namespace {
 // The positional recording and how to read it, the same for every command that reads one.
 void add_recording_options(CLI::App* command, magbench::cli::RecordingArgs& args) {
   command->add_option("file", args.input_path,
-                      "Recording: CSV or whitespace-separated text (detected), '#' comments and blank lines skipped")
+                      "Recording: CSV or whitespace-separated text (detected), '#' comments and blank lines skipped; - for standard input")
       ->required();
   command->add_option("--columns", args.columns,
                       "Columns by name (mx,my,mz) or number from 1 (4,5,6); default x,y,z, else mx,my,mz")
@@ -66,7 +66,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   calibrate->add_flag("--gates", cal.gates,
                       "Firmware acceptance checks (ArduPilot, PX4, MotionCal): a table on stderr, \"gates\" in the JSON");
-  calibrate->add_option("--units", cal.units, "Units of the data, for the gates' absolute limits: nT, uT, mG or G");
+  calibrate->add_option("--units", cal.units,
+                        "Units of the data: nT, uT, mG or G (recorded as \"units\"; for the gates' absolute limits and the "
+                        "ardupilot/px4/motioncal exports, which need them)");
 
   EvaluateArgs eval;
   CLI::App* evaluate = app.add_subcommand("evaluate", "Score a calibration against a simulation's truth");
@@ -105,9 +107,11 @@ int main(int argc, char** argv) {
   ApplyArgs app_args;
   CLI::App* apply = app.add_subcommand("apply", "Apply a calibration to a recording; writes corrected samples as CSV");
   apply->add_option("calibration", app_args.calibration_path,
-                    "Calibration: the JSON of calibrate or any --emit format (detected)")->required();
+                    "Calibration: the JSON of calibrate or any --emit format (detected); - for standard input")->required();
   add_recording_options(apply, app_args.recording);
   apply->add_option("-o,--output", app_args.output_path, "Write the CSV here instead of stdout");
+  apply->add_option("--units", app_args.units,
+                    "Units of the recording: nT, uT, mG or G (default: those recorded with the calibration)");
 
 
   InspectArgs insp;
@@ -155,7 +159,10 @@ int main(int argc, char** argv) {
     if (*merge) return run_merge(mrg);
     if (*check) return run_check(chk);
     if (*methods) return run_methods(verbose);
-    if (*apply) return run_apply(app_args);
+    if (*apply) {
+      app_args.scale_given = apply->count("--scale") > 0;
+      return run_apply(app_args);
+    }
     if (*inspect) return run_inspect(insp);
     if (*recommend) return run_recommend(recm);
   } catch (const magbench::InputError& e) {

@@ -3,6 +3,8 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include <algorithm>
+#include <cctype>
 #include <charconv>
 #include <cmath>
 #include <cstring>
@@ -13,33 +15,59 @@ namespace magbench {
 namespace {
 
 const std::vector<std::string> kNames = {"json", "c", "ardupilot", "px4", "matlab", "magneto", "motioncal"};
+constexpr const char* kSeparators = " \t\r\n,;:=[]{}()";
 
-// The n numbers that follow `label`, separated by blanks and punctuation of the formats.
-std::vector<double> numbers_after(std::string_view text, std::string_view label, int n, const std::string& source,
-                                  ExportFormat format) {
+std::size_t line_of(std::string_view text, std::size_t offset) {
+  return 1 + static_cast<std::size_t>(std::count(text.begin(), text.begin() + static_cast<std::ptrdiff_t>(offset), '\n'));
+}
+
+// The label's one occurrence in the text; a second one is refused (which of the two would the user mean?).
+std::size_t find_once(std::string_view text, std::string_view label, const std::string& source, ExportFormat format) {
   const std::size_t at = text.find(label);
   if (at == std::string_view::npos) {
     throw InputError(fmt::format("{}: no '{}' found: expected a MagBench {} export", source, label, export_format_name(format)));
   }
+  if (const std::size_t again = text.find(label, at + 1); again != std::string_view::npos) {
+    std::string_view name = label;
+    while (!name.empty() && std::strchr(kSeparators, name.front()) != nullptr) name.remove_prefix(1);
+    while (!name.empty() && std::strchr(kSeparators, name.back()) != nullptr) name.remove_suffix(1);
+    const std::size_t name_at = label.find(name);
+    throw InputError(fmt::format("{}: '{}' appears again (first on line {})", text_location(text, again + name_at, source),
+                                 name, line_of(text, at + name_at)));
+  }
+  return at;
+}
+
+// The n numbers that follow `label`, separated by blanks and punctuation of the formats. Each number must
+// end at a separator: "1.2.3" is refused, not read as 1.2.
+std::vector<double> numbers_after(std::string_view text, std::string_view label, int n, const std::string& source,
+                                  ExportFormat format) {
   std::vector<double> values;
-  std::size_t pos = at + label.size();
+  std::size_t pos = find_once(text, label, source, format) + label.size();
   while (static_cast<int>(values.size()) < n) {
-    while (pos < text.size() && std::strchr(" \t\r\n,;:=[]{}()", text[pos]) != nullptr) ++pos;
+    while (pos < text.size() && std::strchr(kSeparators, text[pos]) != nullptr) ++pos;
+    std::size_t end = pos;
+    while (end < text.size() && std::strchr(kSeparators, text[end]) == nullptr) ++end;
     double x = 0.0;
     const char* begin = text.data() + pos;
-    const auto [ptr, ec] = std::from_chars(begin, text.data() + text.size(), x);
-    if (pos >= text.size() || ec != std::errc() || !std::isfinite(x)) {
-      throw InputError(fmt::format("{}: expected {} after '{}'", text_location(text, pos, source),
-                                   n == 1 ? std::string("a finite number") : fmt::format("{} finite numbers", n), label));
+    const auto [ptr, ec] = std::from_chars(begin, text.data() + end, x);
+    if (pos >= text.size() || ec != std::errc() || ptr != text.data() + end || !std::isfinite(x)) {
+      throw InputError(fmt::format("{}: expected {} after '{}', found {}", text_location(text, pos, source),
+                                   n == 1 ? std::string("a finite number") : fmt::format("{} finite numbers", n), label,
+                                   pos >= text.size() ? std::string("the end of the file")
+                                                      : fmt::format("'{}'", text.substr(pos, end - pos))));
     }
     values.push_back(x);
-    pos += static_cast<std::size_t>(ptr - begin);
+    pos = end;
   }
   return values;
 }
 
-std::string row(const Matrix3& m, int r, const char* separator) {
-  return fmt::format("{}{}{}{}{}", m(r, 0), separator, m(r, 1), separator, m(r, 2));
+template <typename M>
+std::string row(const M& m, int r, const char* separator) {
+  std::string out;
+  for (int c = 0; c < m.cols(); ++c) out += fmt::format("{}{}", c == 0 ? "" : separator, m(r, c));
+  return out;
 }
 
 // Formats whose parameters describe a symmetric matrix: the symmetric polar factor, symmetric to the last
@@ -52,6 +80,31 @@ Calibration<3> require_symmetric(Calibration<3> cal, ExportFormat format) {
   }
   w = (0.5 * (w + w.transpose())).eval();
   return cal;
+}
+
+// The one line every export carries for `apply`: "data units: uT; input scale: 0.15".
+std::string units_line(const std::string& data_units, double input_scale) {
+  return fmt::format("data units: {}; input scale: {}", data_units.empty() ? "not recorded" : data_units, input_scale);
+}
+
+template <int Dim>
+void check_exportable(const Calibration<Dim>& calibration) {
+  if (const std::string problem = calibration_problem(calibration); !problem.empty()) {
+    throw InputError(fmt::format("the calibration cannot be exported: {}", problem));
+  }
+}
+
+const char* firmware_long_name(ExportFormat format) {
+  switch (format) {
+    case ExportFormat::kArduPilot: return "ArduPilot";
+    case ExportFormat::kPx4: return "PX4";
+    case ExportFormat::kMotionCal: return "MotionCal";
+    default: return "";
+  }
+}
+
+const char* unit_long_name(const std::string& units) {
+  return units == "mG" ? "milligauss" : units == "G" ? "gauss" : units == "uT" ? "microtesla" : "nanotesla";
 }
 
 }  // namespace
@@ -67,12 +120,54 @@ ExportFormat parse_export_format(const std::string& name) {
   throw InputError(fmt::format("--emit '{}': expected one of {}", name, fmt::join(kNames, ", ")));
 }
 
-std::string export_calibration(const Calibration<3>& calibration, ExportFormat format, const std::string& provenance) {
+double nanotesla_per_unit(const std::string& units) {
+  if (units == "nT") return 1.0;
+  if (units == "uT") return 1000.0;
+  if (units == "mG") return 100.0;
+  if (units == "G") return 100000.0;
+  throw InputError(fmt::format("--units '{}': expected nT, uT, mG or G", units));
+}
+
+double convert_units(double value, const std::string& from, const std::string& to) {
+  const double f = nanotesla_per_unit(from), t = nanotesla_per_unit(to);
+  return f >= t ? value * (f / t) : value / (t / f);  // f / t or t / f: an exact integer
+}
+
+template <int Dim>
+Calibration<Dim> convert_units(const Calibration<Dim>& calibration, const std::string& from, const std::string& to) {
+  Calibration<Dim> out = calibration;
+  for (int i = 0; i < Dim; ++i) out.offset(i) = convert_units(calibration.offset(i), from, to);
+  out.field_norm = convert_units(calibration.field_norm, from, to);
+  return out;
+}
+template Calibration<2> convert_units<2>(const Calibration<2>&, const std::string&, const std::string&);
+template Calibration<3> convert_units<3>(const Calibration<3>&, const std::string&, const std::string&);
+
+const char* firmware_units(ExportFormat format) {
+  switch (format) {
+    case ExportFormat::kArduPilot: return "mG";
+    case ExportFormat::kPx4: return "G";
+    case ExportFormat::kMotionCal: return "uT";
+    default: return "";
+  }
+}
+
+std::string export_calibration(const Calibration<3>& calibration, ExportFormat format, const std::string& provenance,
+                               const std::string& data_units, double input_scale) {
+  check_exportable(calibration);
+  const std::string firmware = firmware_units(format);
+  if (!firmware.empty() && data_units.empty()) {
+    throw InputError(fmt::format("--emit {}: {} stores the offset in {}: give the units of the data with --units nT|uT|mG|G",
+                                 export_format_name(format), firmware_long_name(format), unit_long_name(firmware)));
+  }
+  if (!data_units.empty()) nanotesla_per_unit(data_units);
   const bool symmetric_only =
       format == ExportFormat::kArduPilot || format == ExportFormat::kPx4 || format == ExportFormat::kMotionCal;
-  const Calibration<3> cal = symmetric_only ? require_symmetric(calibration, format) : calibration;
+  Calibration<3> cal = symmetric_only ? require_symmetric(calibration, format) : calibration;
+  if (!firmware.empty()) cal = convert_units(cal, data_units, firmware);
   const Matrix3& w = cal.compensation_matrix;
   const Vector3& o = cal.offset;
+  const std::string units = units_line(data_units, input_scale);
   switch (format) {
     case ExportFormat::kJson:
       break;
@@ -80,52 +175,100 @@ std::string export_calibration(const Calibration<3>& calibration, ExportFormat f
       return fmt::format(
           "/* MagBench calibration ({}).\n"
           " * corrected = magbench_compensation_matrix * (raw - magbench_hard_iron_offset), in the units of the data;\n"
-          " * |corrected| = magbench_field_norm for a perfect sample. */\n"
+          " * |corrected| = magbench_field_norm for a perfect sample. Frame: the recording's axes; the matrix is\n"
+          " * dimensionless.\n"
+          " * {} */\n"
           "#ifndef MAGBENCH_CALIBRATION_H\n#define MAGBENCH_CALIBRATION_H\n\n"
           "static const double magbench_hard_iron_offset[3] = {{{}, {}, {}}};\n"
           "static const double magbench_compensation_matrix[3][3] = {{\n"
           "    {{{}}},\n    {{{}}},\n    {{{}}}}};\n"
           "static const double magbench_field_norm = {};\n\n#endif\n",
-          provenance, o(0), o(1), o(2), row(w, 0, ", "), row(w, 1, ", "), row(w, 2, ", "), cal.field_norm);
+          provenance, units, o(0), o(1), o(2), row(w, 0, ", "), row(w, 1, ", "), row(w, 2, ", "), cal.field_norm);
     case ExportFormat::kArduPilot:
       return fmt::format(
-          "# MagBench calibration for ArduPilot ({}); field {}\n"
+          "# MagBench calibration for ArduPilot ({}); field {} mG\n"
+          "# Units: COMPASS_OFS_* and the field in milligauss, ArduPilot's, converted from the data's; DIA and ODI are\n"
+          "# dimensionless. {}\n"
+          "# Frame: ArduPilot applies these after rotating the reading by COMPASS_ORIENT (AHRS_ORIENTATION for an\n"
+          "# internal compass), so they are for a recording in that rotated frame.\n"
           "# ArduPilot: mag += COMPASS_OFS; mag = [DIA_X ODI_X ODI_Y; ODI_X DIA_Y ODI_Z; ODI_Y ODI_Z DIA_Z] * mag\n"
           "COMPASS_OFS_X,{}\nCOMPASS_OFS_Y,{}\nCOMPASS_OFS_Z,{}\n"
           "COMPASS_DIA_X,{}\nCOMPASS_DIA_Y,{}\nCOMPASS_DIA_Z,{}\n"
           "COMPASS_ODI_X,{}\nCOMPASS_ODI_Y,{}\nCOMPASS_ODI_Z,{}\n",
-          provenance, cal.field_norm, -o(0), -o(1), -o(2), w(0, 0), w(1, 1), w(2, 2), w(0, 1), w(0, 2), w(1, 2));
+          provenance, cal.field_norm, units, -o(0), -o(1), -o(2), w(0, 0), w(1, 1), w(2, 2), w(0, 1), w(0, 2), w(1, 2));
     case ExportFormat::kPx4:
       return fmt::format(
-          "# MagBench calibration for PX4 ({}); field {}\n"
+          "# MagBench calibration for PX4 ({}); field {} G\n"
+          "# Units: CAL_MAG0_*OFF and the field in gauss, PX4's, converted from the data's; *SCALE and *ODIAG are\n"
+          "# dimensionless. {}\n"
+          "# Frame: the sensor frame, applied before the board-orientation rotation (CAL_MAG0_ROT, SENS_BOARD_ROT).\n"
           "# PX4: mag = [XSCALE XODIAG YODIAG; XODIAG YSCALE ZODIAG; YODIAG ZODIAG ZSCALE] * (mag - OFF)\n"
           "param set CAL_MAG0_XOFF {}\nparam set CAL_MAG0_YOFF {}\nparam set CAL_MAG0_ZOFF {}\n"
           "param set CAL_MAG0_XSCALE {}\nparam set CAL_MAG0_YSCALE {}\nparam set CAL_MAG0_ZSCALE {}\n"
           "param set CAL_MAG0_XODIAG {}\nparam set CAL_MAG0_YODIAG {}\nparam set CAL_MAG0_ZODIAG {}\n",
-          provenance, cal.field_norm, o(0), o(1), o(2), w(0, 0), w(1, 1), w(2, 2), w(0, 1), w(0, 2), w(1, 2));
+          provenance, cal.field_norm, units, o(0), o(1), o(2), w(0, 0), w(1, 1), w(2, 2), w(0, 1), w(0, 2), w(1, 2));
     case ExportFormat::kMatlab: {
       const Matrix3 a = w.transpose();
       return fmt::format(
           "% MagBench calibration ({}), in magcal's convention for row vectors: C = (D - b) * A\n"
+          "% {} (b and expmfs in the data's units, A dimensionless). Frame: the recording's axes.\n"
           "A = [{}; {}; {}];\nb = [{} {} {}];\nexpmfs = {};\n",
-          provenance, row(a, 0, " "), row(a, 1, " "), row(a, 2, " "), o(0), o(1), o(2), cal.field_norm);
+          provenance, units, row(a, 0, " "), row(a, 1, " "), row(a, 2, " "), o(0), o(1), o(2), cal.field_norm);
     }
     case ExportFormat::kMagneto:
       return fmt::format(
           "MagBench calibration ({}) in Magneto's form: h_calibrated = A^-1 * (h - b)\n"
+          "{} (b and the norm in the data's units, A^-1 dimensionless). Frame: the recording's axes.\n"
           "Norm of the magnetic field: {}\n"
           "Combined bias (b):\n{}  {}  {}\n"
           "Correction for combined scale factors, misalignments and soft iron (A^-1):\n{}\n{}\n{}\n",
-          provenance, cal.field_norm, o(0), o(1), o(2), row(w, 0, "  "), row(w, 1, "  "), row(w, 2, "  "));
+          provenance, units, cal.field_norm, o(0), o(1), o(2), row(w, 0, "  "), row(w, 1, "  "), row(w, 2, "  "));
     case ExportFormat::kMotionCal:
       return fmt::format(
           "MagBench calibration ({}) in MotionCal's form: corrected = mapping * (raw - offset)\n"
+          "Units: offset and field in microtesla, MotionCal's, converted from the data's; the mapping is dimensionless.\n"
+          "{}\n"
+          "Frame: the raw sensor axes MotionCal receives.\n"
           "Magnetic Offset\n{}  {}  {}\n"
           "Magnetic Mapping\n{}\n{}\n{}\n"
           "Magnetic Field\n{}\n",
-          provenance, o(0), o(1), o(2), row(w, 0, "  "), row(w, 1, "  "), row(w, 2, "  "), cal.field_norm);
+          provenance, units, o(0), o(1), o(2), row(w, 0, "  "), row(w, 1, "  "), row(w, 2, "  "), cal.field_norm);
   }
   throw InputError("the json form is written by calibrate itself");
+}
+
+std::string export_calibration(const Calibration<2>& cal, ExportFormat format, const std::string& provenance,
+                               const std::string& data_units, double input_scale) {
+  if (format != ExportFormat::kC && format != ExportFormat::kMatlab) {
+    throw InputError(fmt::format("--emit {} with --planar: the format has no 2-D form (its calibrations are 3-D); a planar "
+                                 "calibration exports as json, c or matlab",
+                                 export_format_name(format)));
+  }
+  check_exportable(cal);
+  if (!data_units.empty()) nanotesla_per_unit(data_units);
+  const Matrix<2>& w = cal.compensation_matrix;
+  const Vector<2>& o = cal.offset;
+  const std::string units = units_line(data_units, input_scale);
+  if (format == ExportFormat::kC) {
+    return fmt::format(
+        "/* MagBench planar calibration ({}), of x and y only.\n"
+        " * corrected = magbench_compensation_matrix * (raw - magbench_hard_iron_offset), in the units of the data;\n"
+        " * |corrected| = magbench_field_norm (the horizontal field) for a perfect sample. Frame: the recording's\n"
+        " * axes; the matrix is dimensionless.\n"
+        " * {} */\n"
+        "#ifndef MAGBENCH_CALIBRATION_H\n#define MAGBENCH_CALIBRATION_H\n\n"
+        "static const double magbench_hard_iron_offset[2] = {{{}, {}}};\n"
+        "static const double magbench_compensation_matrix[2][2] = {{\n"
+        "    {{{}}},\n    {{{}}}}};\n"
+        "static const double magbench_field_norm = {};\n\n#endif\n",
+        provenance, units, o(0), o(1), row(w, 0, ", "), row(w, 1, ", "), cal.field_norm);
+  }
+  const Matrix<2> a = w.transpose();
+  return fmt::format(
+      "% MagBench planar calibration ({}), of x and y only, for row vectors: C = (D - b) * A\n"
+      "% {} (b and expmfs in the data's units, A dimensionless). Frame: the recording's axes.\n"
+      "A = [{}; {}];\nb = [{} {}];\nexpmfs = {};\n",
+      provenance, units, row(a, 0, " "), row(a, 1, " "), o(0), o(1), cal.field_norm);
 }
 
 ExportFormat detect_export_format(std::string_view text, const std::string& source) {
@@ -143,7 +286,79 @@ ExportFormat detect_export_format(std::string_view text, const std::string& sour
                                source, fmt::join(kNames, ", ")));
 }
 
-Calibration<3> import_calibration(std::string_view text, ExportFormat format, const std::string& source) {
+namespace {
+
+// The units and scale line of an export, when it has one.
+void read_units_line(std::string_view text, const std::string& source, ExportFormat format, ImportedCalibration& out) {
+  constexpr std::string_view kUnits = "data units: ";
+  if (text.find(kUnits) == std::string_view::npos) return;
+  const std::size_t at = find_once(text, kUnits, source, format) + kUnits.size();
+  std::size_t end = at;
+  while (end < text.size() && std::isalpha(static_cast<unsigned char>(text[end])) != 0) ++end;
+  const std::string units(text.substr(at, end - at));
+  if (units != "not") {
+    try {
+      nanotesla_per_unit(units);
+    } catch (const InputError&) {
+      throw InputError(fmt::format("{}: data units '{}': expected nT, uT, mG or G", text_location(text, at, source), units));
+    }
+    out.data_units = units;
+  }
+  if (text.find("input scale: ") != std::string_view::npos) {
+    const double scale = numbers_after(text, "input scale: ", 1, source, format)[0];
+    if (!(scale != 0.0)) throw InputError(fmt::format("{}: the input scale must be non-zero", source));
+    out.input_scale = scale;
+  }
+}
+
+ImportedCalibration import_json(std::string_view text, const std::string& source) {
+  const nlohmann::json doc = parse_json_text(std::string(text), source);
+  ImportedCalibration out{calibration_from_json(doc, source), "", "", std::nullopt};
+  if (doc.contains("units")) {
+    const nlohmann::json& units = doc.at("units");
+    if (!units.is_string()) throw InputError(fmt::format("{}: \"units\": expected nT, uT, mG or G", source));
+    try {
+      nanotesla_per_unit(units.get<std::string>());
+    } catch (const InputError&) {
+      throw InputError(fmt::format("{}: \"units\": '{}': expected nT, uT, mG or G", source, units.get<std::string>()));
+    }
+    out.units = out.data_units = units.get<std::string>();
+  }
+  if (doc.contains("input") && doc.at("input").is_object() && doc.at("input").contains("scale")) {
+    const nlohmann::json& scale = doc.at("input").at("scale");
+    if (!scale.is_number() || !std::isfinite(scale.get<double>()) || scale.get<double>() == 0.0) {
+      throw InputError(fmt::format("{}: \"input\": \"scale\": expected a finite, non-zero number", source));
+    }
+    out.input_scale = scale.get<double>();
+  }
+  return out;
+}
+
+}  // namespace
+
+ImportedCalibration import_calibration(std::string_view text, ExportFormat format, const std::string& source) {
+  if (format == ExportFormat::kJson) return import_json(text, source);
+  ImportedCalibration out;
+  read_units_line(text, source, format, out);
+  out.units = firmware_units(format);
+  if (out.units.empty()) out.units = out.data_units;
+  auto numbers = [&](std::string_view label, int n) { return numbers_after(text, label, n, source, format); };
+  auto get1 = [&](std::string_view label) { return numbers(label, 1)[0]; };
+  const bool planar = (format == ExportFormat::kC && text.find("magbench_hard_iron_offset[2]") != std::string_view::npos) ||
+                      (format == ExportFormat::kMatlab && text.find("MagBench planar calibration") != std::string_view::npos);
+  if (planar) {
+    Calibration<2> cal;
+    const bool c = format == ExportFormat::kC;
+    const std::vector<double> o = numbers(c ? "magbench_hard_iron_offset[2] =" : "\nb =", 2);
+    const std::vector<double> m = numbers(c ? "magbench_compensation_matrix[2][2] =" : "\nA =", 4);
+    cal.offset = Vector<2>(o[0], o[1]);
+    cal.compensation_matrix << m[0], m[1], m[2], m[3];
+    if (!c) cal.compensation_matrix.transposeInPlace();
+    cal.field_norm = get1(c ? "magbench_field_norm =" : "\nexpmfs =");
+    if (!(cal.field_norm > 0.0)) throw InputError(fmt::format("{}: the field must be positive", source));
+    out.calibration = cal;
+    return out;
+  }
   Calibration<3> cal;
   Matrix3& w = cal.compensation_matrix;
   auto vector_of = [](const std::vector<double>& v) { return Vector3(v[0], v[1], v[2]); };
@@ -157,8 +372,6 @@ Calibration<3> import_calibration(std::string_view text, ExportFormat format, co
     m << v[0], v[3], v[4], v[3], v[1], v[5], v[4], v[5], v[2];
     return m;
   };
-  auto numbers = [&](std::string_view label, int n) { return numbers_after(text, label, n, source, format); };
-  auto get1 = [&](std::string_view label) { return numbers(label, 1)[0]; };
   // The named values in order (so that the first missing or malformed one is reported).
   auto get = [&](std::initializer_list<std::string_view> labels) {
     std::vector<double> v;
@@ -168,11 +381,8 @@ Calibration<3> import_calibration(std::string_view text, ExportFormat format, co
   // The optional "field F" of the comment line of ardupilot and px4 exports.
   auto field_of_comment = [&]() { return text.find("; field ") == std::string_view::npos ? 1.0 : get1("; field "); };
   switch (format) {
-    case ExportFormat::kJson: {
-      const auto any = calibration_from_json(parse_json_text(std::string(text), source), source);
-      if (!std::holds_alternative<Calibration<3>>(any)) throw InputError(fmt::format("{}: a planar calibration", source));
-      return std::get<Calibration<3>>(any);
-    }
+    case ExportFormat::kJson:
+      break;
     case ExportFormat::kC:
       cal.offset = vector_of(numbers("magbench_hard_iron_offset[3] =", 3));
       w = matrix_of(numbers("magbench_compensation_matrix[3][3] =", 9));
@@ -207,7 +417,8 @@ Calibration<3> import_calibration(std::string_view text, ExportFormat format, co
       break;
   }
   if (!(cal.field_norm > 0.0)) throw InputError(fmt::format("{}: the field must be positive", source));
-  return cal;
+  out.calibration = cal;
+  return out;
 }
 
 }  // namespace magbench

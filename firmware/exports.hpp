@@ -11,13 +11,31 @@
 //
 // Every format keeps the numbers in their shortest exact form, so a read-back is bit-identical. ArduPilot,
 // PX4 and MotionCal store a symmetric matrix only: export the symmetric canonical form (the default of
-// `calibrate`). Units are those of the data (ArduPilot expects milligauss, PX4 gauss, MotionCal microtesla).
+// `calibrate`).
+//
+// Units. W is dimensionless (raw and corrected are in the same units), so only the offset and the field
+// have units. The firmware formats hold them in the firmware's: ArduPilot milligauss, PX4 gauss, MotionCal
+// microtesla, converted from the data's units (which must be known: --units); c, matlab and magneto hold the
+// data's units. Every export's header records the data units and the recording's --scale on one line,
+// "data units: uT; input scale: 0.15", so that `apply` converts back.
+//
+// Frame: the recording's axes. PX4 applies its calibration in the sensor frame, before the board-orientation
+// rotation (CAL_MAG0_ROT, SENS_BOARD_ROT); ArduPilot applies COMPASS_OFS/DIA/ODI after rotating the reading
+// by COMPASS_ORIENT (AHRS_ORIENTATION for an internal compass: AP_Compass_Backend rotates, then corrects),
+// so an ArduPilot export is right for a recording in that rotated frame; MotionCal works on the raw axes it
+// receives.
+//
+// Planar (2-D) calibrations have a form in json, c and matlab; ArduPilot, PX4, MotionCal and Magneto have
+// none (their calibrations are 3-D) and refuse them.
 #pragma once
 
+#include <optional>
 #include <string>
 #include <string_view>
+#include <variant>
 #include <vector>
 
+#include "io/json_io.hpp"  // AnyCalibration
 #include "models/calibration.hpp"
 
 namespace magbench {
@@ -29,17 +47,41 @@ const std::vector<std::string>& export_format_names();
 ExportFormat parse_export_format(const std::string& name);  // throws InputError listing the names
 const char* export_format_name(ExportFormat format);
 
-// The text of a 3-D calibration in one of the formats other than kJson (whose document `calibrate` writes).
-// `provenance` goes into a comment (method, samples). Throws InputError for a non-symmetric W where
-// the format needs a symmetric one.
-std::string export_calibration(const Calibration<3>& calibration, ExportFormat format, const std::string& provenance);
+// Magnetic field units: nanotesla per unit, exact ("nT" 1, "uT" 1000, "mG" 100, "G" 100000). Throws
+// InputError naming --units.
+double nanotesla_per_unit(const std::string& units);
+// The calibration's offset and field from `from` units to `to` units, with one rounding each (the ratio of
+// two units is an integer or the inverse of one).
+template <int Dim>
+Calibration<Dim> convert_units(const Calibration<Dim>& calibration, const std::string& from, const std::string& to);
+double convert_units(double value, const std::string& from, const std::string& to);
+// The units a format stores offsets and field in ("mG", "G", "uT"), or "" for those in the data's units.
+const char* firmware_units(ExportFormat format);
 
-// Reads an exported calibration back (kJson: any document with offset, matrix and field). Formats
-// without a field (ardupilot, px4) give the field of their comment line when present, else 1. Throws
-// InputError naming the source and the missing or malformed entry.
+// The text of a calibration in one of the formats other than kJson (whose document `calibrate` writes).
+// `provenance` goes into a comment (method, samples). `data_units` are the data's ("" unknown: refused by
+// the firmware formats), `input_scale` the --scale the data were read with. Throws InputError for a
+// calibration that fails calibration_problem, a non-symmetric W where the format needs a symmetric one, and
+// a planar calibration in a format without a 2-D form.
+std::string export_calibration(const Calibration<3>& calibration, ExportFormat format, const std::string& provenance,
+                               const std::string& data_units, double input_scale = 1.0);
+std::string export_calibration(const Calibration<2>& calibration, ExportFormat format, const std::string& provenance,
+                               const std::string& data_units, double input_scale = 1.0);
+
 // The format of an exported calibration, from its content; throws InputError naming the source.
 ExportFormat detect_export_format(std::string_view text, const std::string& source);
 
-Calibration<3> import_calibration(std::string_view text, ExportFormat format, const std::string& source);
+struct ImportedCalibration {
+  AnyCalibration calibration;   // as written: offset and field in `units`
+  std::string units;            // the units of the numbers as written; "" when not recorded
+  std::string data_units;       // the units of the recording it was made from; "" when not recorded
+  std::optional<double> input_scale;  // the --scale that recording was read with, when recorded
+};
+
+// Reads an exported calibration back (kJson: any document with offset, matrix and field, and the optional
+// "units" and "input": {"scale"} of `calibrate`). Formats without a field (ardupilot, px4) give the field of
+// their comment line when present, else 1. Throws InputError naming the source, and the line and column of
+// a missing, malformed or repeated entry.
+ImportedCalibration import_calibration(std::string_view text, ExportFormat format, const std::string& source);
 
 }  // namespace magbench

@@ -77,7 +77,10 @@ std::size_t column_number(const std::string& text) {
 enum class NumberStatus { kOk, kNotANumber, kOutOfRange, kNotFinite };
 
 NumberStatus parse_number(std::string_view text, double& x) {
-  if (!text.empty() && text.front() == '+') text.remove_prefix(1);
+  if (!text.empty() && text.front() == '+') {
+    text.remove_prefix(1);
+    if (!text.empty() && (text.front() == '-' || text.front() == '+')) return NumberStatus::kNotANumber;  // "+-1"
+  }
   const auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), x);
   if (text.empty() || ptr != text.data() + text.size()) return NumberStatus::kNotANumber;
   if (ec == std::errc::result_out_of_range) return NumberStatus::kOutOfRange;
@@ -144,6 +147,14 @@ class TableParser {
                                    fmt::join(options.columns, ",")));
     }
     by_number_ = numbered != 0;
+    for (auto c = options.columns.begin(); c != options.columns.end(); ++c) {
+      const bool twice = by_number_ ? std::any_of(options.columns.begin(), c, [&](const auto& d) { return column_number(d) == column_number(*c); })
+                                    : std::find(options.columns.begin(), c, *c) != c;
+      if (twice) {
+        throw InputError(fmt::format("--columns {}: column '{}' is requested twice: name each sensor axis once",
+                                     fmt::join(options.columns, ","), *c));
+      }
+    }
     if (by_number_) {
       for (const auto& c : options.columns) index_.push_back(column_number(c) - 1);
     }
@@ -155,10 +166,12 @@ class TableParser {
     if (!options.alternative_columns.empty()) wanted_ += fmt::format(" (or {})", fmt::join(options.alternative_columns, ", "));
   }
 
-  void line(std::string_view text, int number) {
+  void line(std::string_view text, std::int64_t number) {
+    constexpr std::string_view kByteOrderMark = "\xEF\xBB\xBF";  // UTF-8's, written by some spreadsheet programs
+    if (number == 1 && text.substr(0, kByteOrderMark.size()) == kByteOrderMark) text.remove_prefix(kByteOrderMark.size());
     if (std::memchr(text.data(), '\0', text.size()) != nullptr) {
-      throw InputError(fmt::format("{}:{}: the file is binary (it contains NUL bytes), expected text with one sample per line",
-                                   source_, number));
+      throw InputError(fmt::format("{}: the file is binary (it contains NUL bytes), expected text with one sample per line",
+                                   line_location(source_, number)));
     }
     if (is_skipped(text)) return;
     if (first_content_line_ == 0) {
@@ -187,18 +200,19 @@ class TableParser {
       split(first_content_, first);
       std::vector<std::string> found;
       for (const auto& f : first) found.emplace_back(f.text);
-      throw InputError(fmt::format("{}:{}: no header line names the columns {}; the first line has: {} (choose columns "
+      throw InputError(fmt::format("{}: no header line names the columns {}; the first line has: {} (choose columns "
                                    "with --columns, by name or by number)",
-                                   source_, first_content_line_, wanted_, fmt::join(found, ", ")));
+                                   line_location(source_, first_content_line_), wanted_, fmt::join(found, ", ")));
     }
     if (table_.data_rows == 0) {
       if (by_number_) {
         throw InputError(fmt::format("{}: no line has numbers in columns {}; the first line has: {}", source_, wanted_,
                                      first_content_));
       }
-      throw InputError(fmt::format("{}:{}: the header is not followed by any data rows", source_, table_.header_line));
+      throw InputError(fmt::format("{}: the header is not followed by any data rows", line_location(source_, table_.header_line)));
     }
     table_.values = store_.to_matrix();
+    if (options_.keep_other_fields) table_.requested_fields = index_;
     return std::move(table_);
   }
 
@@ -212,28 +226,35 @@ class TableParser {
   }
 
   // Named columns: is this the header line (naming the columns, or else their alternative)?
-  bool found_header(int number) {
+  bool found_header(std::int64_t number) {
     for (const auto* names : {&options_.columns, &options_.alternative_columns}) {
       if (names->empty() || !names_columns(*names, number)) continue;
       table_.columns = *names;
       table_.header_line = number;
       row_fields_ = fields_.size();
       row_fields_line_ = number;
+      keep_header_fields();
       return true;
     }
     return false;
   }
 
+  void keep_header_fields() {
+    if (!options_.keep_other_fields) return;
+    table_.header_fields.clear();
+    for (const auto& f : fields_) table_.header_fields.emplace_back(unquote(f.text));
+  }
+
   // Sets index_ when the current line names every one of `names`.
-  bool names_columns(const std::vector<std::string>& names, int number) {
+  bool names_columns(const std::vector<std::string>& names, std::int64_t number) {
     index_.clear();
     for (const auto& name : names) {
       std::size_t found = fields_.size();
       for (std::size_t f = 0; f < fields_.size(); ++f) {
         if (unquote(fields_[f].text) != name) continue;
         if (found != fields_.size()) {
-          throw InputError(fmt::format("{}:{}:{}: column '{}' appears twice in the header", source_, number,
-                                       fields_[f].column, name));
+          throw InputError(fmt::format("{}: column '{}' appears twice in the header",
+                                       line_location(source_, number, fields_[f].column), name));
         }
         found = f;
       }
@@ -245,7 +266,7 @@ class TableParser {
 
   // Numbered columns: is this the first data row (numbers in every requested column)? If not, it is
   // a header (its names are kept when it has enough fields) or a preamble line.
-  bool try_first_numbered_row(int number) {
+  bool try_first_numbered_row(std::int64_t number) {
     const bool enough = std::all_of(index_.begin(), index_.end(), [&](std::size_t i) { return i < fields_.size(); });
     double x = 0.0;
     if (enough && std::all_of(index_.begin(), index_.end(),
@@ -258,14 +279,15 @@ class TableParser {
     if (enough) {
       table_.header_line = number;
       for (std::size_t c = 0; c < index_.size(); ++c) table_.columns[c] = std::string(unquote(fields_[index_[c]].text));
+      keep_header_fields();
     }
     return false;
   }
 
-  void data_row(int number) {
+  void data_row(std::int64_t number) {
     if (table_.first_data_line == 0) table_.first_data_line = number;
     if (fields_.size() != row_fields_) {
-      throw InputError(fmt::format("{}:{}: {} fields, but the {} on line {} has {}", source_, number, fields_.size(),
+      throw InputError(fmt::format("{}: {} fields, but the {} on line {} has {}", line_location(source_, number), fields_.size(),
                                    by_number_ ? "first data row" : "header", row_fields_line_, row_fields_));
     }
     double* row = store_.new_row();
@@ -276,32 +298,43 @@ class TableParser {
         case NumberStatus::kOk:
           break;
         case NumberStatus::kOutOfRange:
-          throw InputError(fmt::format("{}:{}:{}: the number '{}' in column '{}' is out of range", source_, number,
-                                       field.column, field.text, table_.columns[c]));
+          throw InputError(fmt::format("{}: the number '{}' in column '{}' is out of range",
+                                       line_location(source_, number, field.column), field.text, table_.columns[c]));
         case NumberStatus::kNotFinite:
-          throw InputError(fmt::format("{}:{}:{}: column '{}' holds '{}', expected a finite number", source_, number,
-                                       field.column, table_.columns[c], field.text));
+          throw InputError(fmt::format("{}: column '{}' holds '{}', expected a finite number",
+                                       line_location(source_, number, field.column), table_.columns[c], field.text));
         case NumberStatus::kNotANumber:
-          throw InputError(fmt::format("{}:{}:{}: expected a number in column '{}', found {}", source_, number,
-                                       field.column, table_.columns[c],
+          throw InputError(fmt::format("{}: expected a number in column '{}', found {}",
+                                       line_location(source_, number, field.column), table_.columns[c],
                                        field.text.empty() ? std::string("an empty field") : fmt::format("'{}'", field.text)));
       }
       row[c] = x * options_.scale;
       if (!std::isfinite(row[c])) {
-        throw InputError(fmt::format("{}:{}:{}: '{}' times --scale {} is out of range", source_, number, field.column,
+        throw InputError(fmt::format("{}: '{}' times --scale {} is out of range", line_location(source_, number, field.column),
                                      field.text, options_.scale));
       }
     }
+    if (options_.keep_other_fields) keep_other_fields();
     ++table_.data_rows;
     const std::size_t n = index_.size();
     if (!previous_.empty() && std::equal(row, row + n, previous_.begin())) {
       ++table_.repeated_rows;
-      if (options_.collapse_repeats) {
+      if (options_.collapse_repeats && !options_.keep_other_fields) {
         store_.drop_last_row();
         return;
       }
     }
     previous_.assign(row, row + n);
+  }
+
+  // Every field not requested, in file order (apply passes them on; rows are never collapsed there).
+  void keep_other_fields() {
+    table_.other_field_count = fields_.size() - index_.size();
+    for (std::size_t f = 0; f < fields_.size(); ++f) {
+      if (std::find(index_.begin(), index_.end(), f) != index_.end()) continue;
+      table_.other_fields.append(fields_[f].text);
+      table_.other_fields.push_back('\n');
+    }
   }
 
   const ReadOptions& options_;
@@ -314,8 +347,8 @@ class TableParser {
   std::vector<Field> fields_;
   std::vector<double> previous_;
   std::size_t row_fields_ = 0;
-  int row_fields_line_ = 0;
-  int first_content_line_ = 0;
+  std::int64_t row_fields_line_ = 0;
+  std::int64_t first_content_line_ = 0;
   std::string first_content_;
 };
 
@@ -323,9 +356,13 @@ constexpr std::size_t kBufferBytes = 1 << 20;
 
 }  // namespace
 
+std::string line_location(const std::string& source, std::int64_t line, std::size_t column) {
+  return column == 0 ? fmt::format("{}:{}", source, line) : fmt::format("{}:{}:{}", source, line, column);
+}
+
 SampleTable parse_samples(std::string_view text, const ReadOptions& options, const std::string& source) {
   TableParser parser(options, source);
-  int number = 0;
+  std::int64_t number = 0;
   while (!text.empty()) {
     const std::size_t end = text.find('\n');
     parser.line(text.substr(0, end), ++number);
@@ -335,13 +372,16 @@ SampleTable parse_samples(std::string_view text, const ReadOptions& options, con
   return parser.finish();
 }
 
-SampleTable read_samples(const std::string& path, const ReadOptions& options) {
-  std::unique_ptr<std::FILE, int (*)(std::FILE*)> file(std::fopen(path.c_str(), "rb"), &std::fclose);
+SampleTable read_samples(const std::string& path_or_dash, const ReadOptions& options) {
+  const bool standard_input = path_or_dash == "-";
+  const std::string path = standard_input ? kStandardInputName : path_or_dash;
+  std::unique_ptr<std::FILE, int (*)(std::FILE*)> file(standard_input ? stdin : std::fopen(path.c_str(), "rb"),
+                                                       standard_input ? +[](std::FILE*) { return 0; } : &std::fclose);
   if (!file) throw InputError(fmt::format("{}: cannot open the file", path));
   TableParser parser(options, path);
   const auto buffer = std::make_unique<char[]>(kBufferBytes);
   std::size_t kept = 0;  // bytes of an unfinished line at the start of the buffer
-  int number = 0;
+  std::int64_t number = 0;
   for (;;) {
     const std::size_t got = std::fread(buffer.get() + kept, 1, kBufferBytes - kept, file.get());
     if (got == 0 && std::ferror(file.get())) throw InputError(fmt::format("{}: read error", path));
@@ -361,8 +401,8 @@ SampleTable read_samples(const std::string& path, const ReadOptions& options) {
       break;
     }
     if (kept == kBufferBytes) {
-      throw InputError(fmt::format("{}:{}: the line is longer than {} bytes: expected text with one sample per line",
-                                   path, number + 1, kBufferBytes));
+      throw InputError(fmt::format("{}: the line is longer than {} bytes: expected text with one sample per line",
+                                   line_location(path, number + 1), kBufferBytes));
     }
     std::memmove(buffer.get(), buffer.get() + start, kept);
   }

@@ -3,6 +3,8 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
+#include <Eigen/SVD>
+#include <fmt/format.h>
 #include <stdexcept>
 
 namespace magbench {
@@ -28,6 +30,33 @@ Matrix<Dim> compensation_from_metric(const Matrix<Dim>& metric, CanonicalForm fo
 }
 
 template <int Dim>
+std::string calibration_problem(const Calibration<Dim>& c) {
+  constexpr double kSmallest = 1e-30, kLargest = 1e30;
+  if (!c.compensation_matrix.allFinite() || !c.offset.allFinite() || !std::isfinite(c.field_norm)) {
+    return "the calibration has non-finite values";
+  }
+  if (!(c.field_norm >= kSmallest && c.field_norm <= kLargest)) {
+    return fmt::format("the field {:g} is outside {:g} .. {:g}", c.field_norm, kSmallest, kLargest);
+  }
+  if (!(c.offset.cwiseAbs().maxCoeff() <= kLargest)) {
+    return fmt::format("the offset reaches {:g}, beyond {:g}", c.offset.cwiseAbs().maxCoeff(), kLargest);
+  }
+  const Vector<Dim> sv = Eigen::JacobiSVD<Matrix<Dim>>(c.compensation_matrix).singularValues();  // largest first
+  if (!(sv(0) > 0.0) || !(sv(Dim - 1) > 0.0)) {
+    return fmt::format("the matrix W is singular (singular values {:g} .. {:g})", sv(0), sv(Dim - 1));
+  }
+  if (sv(0) > kLargest || sv(Dim - 1) < kSmallest) {
+    return fmt::format("the matrix W has singular values {:g} .. {:g}, outside {:g} .. {:g}", sv(Dim - 1), sv(0), kSmallest,
+                       kLargest);
+  }
+  if (sv(0) > kMaxConditionNumber * sv(Dim - 1)) {
+    return fmt::format("the condition number {:.3g} of the matrix W exceeds {:g}: it is nearly singular", sv(0) / sv(Dim - 1),
+                       kMaxConditionNumber);
+  }
+  return {};
+}
+
+template <int Dim>
 Calibration<Dim> to_canonical(const Calibration<Dim>& calibration, CanonicalForm form) {
   Calibration<Dim> result = calibration;
   result.compensation_matrix = compensation_from_metric<Dim>(calibration.metric(), form);
@@ -47,6 +76,8 @@ Calibration<3> calibration_from_distortion(const Matrix3& distortion_matrix, con
   return calibration;
 }
 
+template std::string calibration_problem<2>(const Calibration<2>&);
+template std::string calibration_problem<3>(const Calibration<3>&);
 template Calibration<2> to_canonical<2>(const Calibration<2>&, CanonicalForm);
 template Calibration<3> to_canonical<3>(const Calibration<3>&, CanonicalForm);
 template Matrix<2> compensation_from_metric<2>(const Matrix<2>&, CanonicalForm);

@@ -52,14 +52,7 @@ void heading_errors(const Samples<Dim>& corrected, const Samples<Dim>& body, Err
 
 template <int Dim>
 void shape_offset_gain(const Calibration<Dim>& estimate, const Calibration<Dim>& truth, ErrorMetrics& m) {
-  if (!estimate.compensation_matrix.allFinite() || !estimate.offset.allFinite() ||
-      !std::isfinite(estimate.field_norm) || estimate.field_norm <= 0.0) {
-    throw std::invalid_argument("calibration has non-finite values or a non-positive field");
-  }
-  const Eigen::JacobiSVD<Matrix<Dim>> svd(estimate.compensation_matrix);
-  if (!(svd.singularValues()(Dim - 1) > 1e-12 * svd.singularValues()(0))) {
-    throw std::invalid_argument("calibration matrix is singular");
-  }
+  if (const std::string problem = calibration_problem(estimate); !problem.empty()) throw std::invalid_argument(problem);
   const Matrix<Dim> true_shape = unit_determinant<Dim>(truth.metric());
   m.shape_error = (unit_determinant<Dim>(estimate.metric()) - true_shape).norm() / true_shape.norm();
   m.offset_error = (estimate.offset - truth.offset).norm();

@@ -184,7 +184,12 @@ bool normalised_moments(const Samples<Dim>& samples, Moments<Dim>& moments) {
   const double variance = (second - mean_offset.cwiseAbs2()).sum();
   const double scale = variance > 0.0 ? std::sqrt(variance) : 1.0;
   moments = recentred<Dim>(raw, Vector<Dim>(shift + mean_offset), scale);
-  if (!(variance > 0.0)) moments.scale = 0.0;  // a constant recording: the check reports it
+  if (!(variance > 0.0)) {
+    // A constant recording (the check reports it), or readings so small that their squares underflow: then
+    // the spread is the largest difference from the first sample (one more pass, on this failing path only),
+    // which the check reports as below its representable range.
+    moments.scale = (samples.colwise() - shift).cwiseAbs().maxCoeff();
+  }
   return true;
 }
 

@@ -39,9 +39,11 @@ TEST(Exports, EveryFormatRoundTripsToTheSameCorrectedSamples) {
     const ExportFormat format = parse_export_format(name);
     const std::string text = format == ExportFormat::kJson
                                  ? summary_to_json<3>(c.summary, c.raw, "ellipsoid", CanonicalForm::kSymmetric).dump(2)
-                                 : export_calibration(cal, format, "test");
+                                 : export_calibration(cal, format, "test", "uT");
     EXPECT_EQ(detect_export_format(text, name), format) << name;
-    const Calibration<3> back = import_calibration(text, format, name);
+    const ImportedCalibration imported = import_calibration(text, format, name);
+    Calibration<3> back = std::get<Calibration<3>>(imported.calibration);
+    if (!imported.units.empty()) back = convert_units(back, imported.units, "uT");  // firmware units back to the data's
     EXPECT_LT((back.apply(c.raw) - expected).cwiseAbs().maxCoeff(), 1e-9 * cal.field_norm) << name;
     EXPECT_LT((back.offset - cal.offset).norm(), 1e-12 * cal.offset.norm()) << name;
     if (format != ExportFormat::kArduPilot && format != ExportFormat::kPx4) {
@@ -56,15 +58,15 @@ TEST(Exports, ConventionsOfTheFirmware) {
   cal.offset = Vector3(10, 20, 30);
   cal.field_norm = 500;
   // ArduPilot adds COMPASS_OFS; PX4 subtracts CAL_MAG0_*OFF; MATLAB's A is W transposed.
-  const std::string ardupilot = export_calibration(cal, ExportFormat::kArduPilot, "t");
+  const std::string ardupilot = export_calibration(cal, ExportFormat::kArduPilot, "t", "mG");
   EXPECT_NE(ardupilot.find("COMPASS_OFS_X,-10\n"), std::string::npos) << ardupilot;
   EXPECT_NE(ardupilot.find("COMPASS_ODI_Z,0.3\n"), std::string::npos) << ardupilot;
-  const std::string px4 = export_calibration(cal, ExportFormat::kPx4, "t");
+  const std::string px4 = export_calibration(cal, ExportFormat::kPx4, "t", "G");
   EXPECT_NE(px4.find("param set CAL_MAG0_ZOFF 30\n"), std::string::npos) << px4;
   EXPECT_NE(px4.find("param set CAL_MAG0_YODIAG 0.2\n"), std::string::npos) << px4;
   cal.compensation_matrix(0, 1) = 0.5;  // no longer symmetric
-  EXPECT_THROW(export_calibration(cal, ExportFormat::kPx4, "t"), InputError);
-  const std::string matlab = export_calibration(cal, ExportFormat::kMatlab, "t");
+  EXPECT_THROW(export_calibration(cal, ExportFormat::kPx4, "t", "G"), InputError);
+  const std::string matlab = export_calibration(cal, ExportFormat::kMatlab, "t", "");
   EXPECT_NE(matlab.find("A = [1 0.1 0.2; 0.5 2 0.3; 0.2 0.3 3];"), std::string::npos) << matlab;
 }
 

@@ -188,7 +188,7 @@ TEST(CliRecordings, GatesAndEveryExportApplyToTheSameCorrectedSamples) {
   const SampleTable expected = parse_samples(reference.out, {{"x", "y", "z"}}, "reference");
   for (const char* format : {"c", "ardupilot", "px4", "matlab", "magneto", "motioncal"}) {
     const auto file = dir / (std::string("cal.") + format);
-    ASSERT_EQ(run_magbench(dir, fmt::format("calibrate --method ellipsoid --emit {} {} -o {}", format, shell_quoted(kAccMag), shell_quoted(file)))
+    ASSERT_EQ(run_magbench(dir, fmt::format("calibrate --method ellipsoid --units G --emit {} {} -o {}", format, shell_quoted(kAccMag), shell_quoted(file)))
                   .exit_code,
               0)
         << format;
