@@ -198,6 +198,8 @@ int run_calibrate(const CalibrateArgs& args) {
 
 namespace {
 
+std::string display_name(const std::string& path) { return path == "-" ? kStandardInputName : path; }
+
 std::string read_standard_input() {
   std::string text((std::istreambuf_iterator<char>(std::cin)), std::istreambuf_iterator<char>());
   if (std::cin.bad()) throw InputError(fmt::format("{}: read error", kStandardInputName));
@@ -207,7 +209,7 @@ std::string read_standard_input() {
 // The corrected columns where the raw ones were, every other field as it was, every row. The corrected
 // columns are named x, y[, z] (as before), or keep their own names when another column has one of those.
 template <int Dim>
-std::string corrected_table(const SampleTable& table, const Samples<Dim>& corrected) {
+std::string corrected_table(const SampleTable& table, const Samples<Dim>& corrected, const std::string& source) {
   const std::size_t fields = table.requested_fields.size() + table.other_field_count;
   std::vector<std::string> names(fields);
   for (std::size_t f = 0; f < fields; ++f) {
@@ -234,7 +236,12 @@ std::string corrected_table(const SampleTable& table, const Samples<Dim>& correc
         fmt::format_to(std::back_inserter(out), "{}", corrected(axis_of[f], i));
       } else {
         const std::size_t end = table.other_fields.find('\n', other);
-        out.append(table.other_fields, other, end - other);
+        const std::string_view field = std::string_view(table.other_fields).substr(other, end - other);
+        if (field.find(',') != std::string_view::npos) {  // whitespace-separated input: it would split the CSV row
+          throw InputError(fmt::format("{}: data row {}, column {} holds '{}': a comma cannot pass into the CSV output",
+                                       source, i + 1, names[f], field));
+        }
+        out.append(field);
         other = end + 1;
       }
     }
@@ -298,7 +305,7 @@ int run_apply(const ApplyArgs& args) {
         const Samples<dim> raw = table.values;
         emit(args.output_path, fmt::format("# magbench apply: {} ({}); {}; {}\n", source, export_format_name(format),
                                            units_note, scale_note) +
-                                   corrected_table<dim>(table, cal.apply(raw)));
+                                   corrected_table<dim>(table, cal.apply(raw), display_name(args.recording.input_path)));
       },
       imported.calibration);
   return 0;

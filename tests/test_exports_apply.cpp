@@ -5,6 +5,7 @@
 #include <fmt/format.h>
 
 #include <cstdint>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <type_traits>
 
@@ -205,6 +206,15 @@ TEST(CliApply, KeepsEveryRowAndPassesThroughTheOtherColumns) {
   }
 }
 
+TEST(CliApply, RefusesAFieldItCannotPassThrough) {
+  ScratchDir dir;
+  write_text(dir / "log.txt", "t x y z\n0 1 2 3\n1,5 2 3 4\n");
+  write_text(dir / "cal.json", R"({"offset": [0, 0, 0], "matrix": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "field": 50})");
+  const std::string args = "apply " + shell_quoted(dir / "cal.json") + " " + shell_quoted(dir / "log.txt");
+  expect_refused(run_magbench(dir, args), "log.txt: data row 2, column t holds '1,5': a comma cannot pass into the CSV output",
+                 args);
+}
+
 TEST(CliCalibrationCheck, SingularAbsurdAndIllConditionedCalibrationsAreRefusedByApplyEvaluateAndImports) {
   ScratchDir dir;
   ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios + "hard_iron_only.json -o " + shell_quoted(dir / "raw.csv") + " --truth " +
@@ -235,6 +245,18 @@ TEST(CliCalibrationCheck, SingularAbsurdAndIllConditionedCalibrationsAreRefusedB
     if (name == "json") continue;
     EXPECT_THROW(export_calibration(singular, parse_export_format(name), "test", "uT"), InputError) << name;
   }
+}
+
+// The stated limit is the one applied: condition number 1e6 passes, a little more does not.
+TEST(CliCalibrationCheck, TheConditionNumberLimitIsTheDocumentedOne) {
+  Calibration<3> c;
+  c.compensation_matrix(2, 2) = 1.0 / kMaxConditionNumber;
+  EXPECT_EQ(calibration_problem(c), "");
+  c.compensation_matrix(2, 2) = 0.99 / kMaxConditionNumber;
+  EXPECT_NE(calibration_problem(c).find("condition number 1.01e+06"), std::string::npos) << calibration_problem(c);
+  Calibration<2> planar;
+  planar.offset(0) = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_NE(calibration_problem(planar).find("non-finite"), std::string::npos);
 }
 
 TEST(CliCalibrationCheck, MalformedNumbersAndRepeatedKeysInAnExportAreRefusedWithTheirPlace) {
