@@ -50,6 +50,7 @@ add_library(magbench
   firmware/gates.cpp
   quality/inspect.cpp
   quality/recommend.cpp
+  quality/planarity.cpp
   compare/experiment.cpp
   compare/check.cpp
 )

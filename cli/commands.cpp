@@ -39,6 +39,9 @@ int run_simulate(const SimulateArgs& args) {
   if (args.samples) apply_override(document, fmt::format("sampling.samples={}", *args.samples));
   const Scenario scenario = scenario_from_json(document, args.scenario_path);
   const Recording recording = simulate(scenario);
+  if (!recording.raw.allFinite()) {
+    throw InputError(fmt::format("{}: the scenario's values give non-finite readings", args.scenario_path));
+  }
 
   std::string csv;
   if (recording.time_s.empty()) {
@@ -70,6 +73,15 @@ SampleTable read_recording(const RecordingArgs& args, int dim) {
     options.columns = args.columns;
   }
   return read_samples(args.input_path, options);
+}
+
+std::optional<Finding> planarity_finding(const RecordingArgs& args) {
+  if (!args.columns.empty() || args.input_path == "-") return std::nullopt;
+  try {
+    return not_planar_finding(read_recording(args, 3).values);
+  } catch (const InputError&) {
+    return std::nullopt;  // no z column: nothing to judge by
+  }
 }
 
 namespace {
@@ -171,7 +183,13 @@ int run_calibrate(const CalibrateArgs& args) {
   OptionValues::parse(solver.option_specs(), args.options, solver.name());  // refuse bad options before reading
 
   const SampleTable table = read_recording(args.recording, dim);
-  if (dim == 2) return calibrate_with<2>(solver, table, options, args);
+  if (dim == 2) {
+    if (const std::optional<Finding> finding = planarity_finding(args.recording)) {
+      std::cerr << fmt::format("magbench calibrate: warning: {}: {}; {}\n", args.recording.input_path, finding->problem,
+                               finding->advice);
+    }
+    return calibrate_with<2>(solver, table, options, args);
+  }
   return calibrate_with<3>(solver, table, options, args);
 }
 
@@ -223,6 +241,18 @@ int run_evaluate(const EvaluateArgs& args) {
       calibration_from_json(read_json_file(args.calibration_path), args.calibration_path);
   const nlohmann::json truth_document = read_json_file(args.truth_path);
   const Truth truth = truth_from_json(truth_document, args.truth_path);
+  // The 2-D model holds for a sensor turned level; scoring it against a 3-D recording's truth would
+  // report the horizontal channels' errors as if the calibration were meant for that recording.
+  const nlohmann::json* pattern = truth_document.is_object() ? &truth_document : nullptr;
+  for (const char* key : {"scenario", "sampling", "pattern"}) {
+    pattern = pattern && pattern->is_object() && pattern->contains(key) ? &(*pattern)[key] : nullptr;
+  }
+  if (std::holds_alternative<Calibration<2>>(calibration) && pattern && *pattern != "planar") {
+    throw InputError(fmt::format("{}: a planar (2-D) calibration, and {} is the truth of a 3-D recording (sampling "
+                                 "pattern {}): score it against the truth of a planar simulation, or calibrate "
+                                 "without --planar",
+                                 args.calibration_path, args.truth_path, pattern->dump()));
+  }
   if (args.noise_sigma && std::holds_alternative<Calibration<2>>(calibration)) {
     throw InputError(fmt::format("{}: --noise: the Cramer-Rao bound is implemented for 3-D calibrations only",
                                  args.calibration_path));
@@ -293,7 +323,7 @@ int run_compare(const CompareArgs& args) {
     options.shard_count = n;
   }
   const TrialResults trials = run_trials(experiment, options);
-  if (options.shard_count > 1) {
+  if (!args.shard.empty()) {  // 1/1 too: what merge needs
     std::filesystem::create_directories(args.output_dir);
     write_file_atomically((std::filesystem::path(args.output_dir) / kTrialsFile).string(), trials_to_json(trials).dump() + "\n");
     return 0;
@@ -318,7 +348,9 @@ int run_merge(const MergeArgs& args) {
 }
 
 int run_check(const CheckArgs& args) {
-  const nlohmann::json baseline = read_json_file(args.baseline_path);
+  const JsonDocument document = read_json_document(args.baseline_path);
+  validate_baseline(document, !args.update);
+  const nlohmann::json& baseline = document.value;
   const std::string base_dir = directory_of(args.baseline_path);
   if (args.update) {
     write_file_atomically(args.baseline_path, make_baseline(baseline, args.baseline_path, base_dir).dump(2) + "\n");
@@ -335,7 +367,7 @@ int run_check(const CheckArgs& args) {
                                         "`magbench check --update {}` and commit it)\n",
                                         report.accuracy_changes.size(), report.slowdowns.size(), args.baseline_path);
   emit("", text);
-  return report.passed() ? 0 : kExitSolverFailed;
+  return report.passed() ? 0 : kExitGateFailed;
 }
 
 int run_methods(bool verbose) {

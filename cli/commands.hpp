@@ -1,5 +1,6 @@
 // The subcommands of the `magbench` program. Each returns the process exit code:
-// 0 success, 1 a solver that failed or did not converge, 2 bad input (a message on stderr).
+// 0 success, 1 a solver that failed or did not converge, 2 bad input (a message on stderr), 3 the
+// regression gate (`check`) failed, 4 an internal error (any other exception: a bug or no memory).
 #pragma once
 
 #include <optional>
@@ -7,11 +8,14 @@
 #include <vector>
 
 #include "io/csv.hpp"
+#include "quality/planarity.hpp"
 
 namespace magbench::cli {
 
 inline constexpr int kExitSolverFailed = 1;
 inline constexpr int kExitBadInput = 2;
+inline constexpr int kExitGateFailed = 3;
+inline constexpr int kExitInternalError = 4;
 
 struct SimulateArgs {
   std::string scenario_path;
@@ -107,6 +111,10 @@ int run_apply(const ApplyArgs& args);
 
 // The recording's columns for `dim` axes (default names x,y[,z], else mx,my[,mz]); throws InputError.
 SampleTable read_recording(const RecordingArgs& args, int dim);
+
+// For a --planar recording: the not-planar finding from its x, y and z columns; nothing when they are
+// level, or there is no z to judge by (--columns names two, or standard input, which is read once).
+std::optional<Finding> planarity_finding(const RecordingArgs& args);
 
 // Writes text to a file atomically, or to stdout when path is empty.
 void emit(const std::string& path, const std::string& text);

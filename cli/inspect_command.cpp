@@ -103,6 +103,9 @@ int run_inspect(const InspectArgs& args) {
   } catch (const InputError& e) {
     throw InputError(fmt::format("{}: {}", path, e.what()));
   }
+  if (args.planar) {
+    if (std::optional<Finding> finding = planarity_finding(args.recording)) report.findings.push_back(std::move(*finding));
+  }
   if (!args.plot_prefix.empty()) {
     if (report.preliminary_method.empty()) throw InputError(fmt::format("{}: --plot: no fit to plot (planar data: add --planar)", path));
     if (args.planar) {

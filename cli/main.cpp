@@ -4,15 +4,63 @@
 #include <fmt/ranges.h>
 
 #include <algorithm>
+#include <charconv>
+#include <climits>
+#include <cmath>
+#include <cstdint>
 #include <string>
+#include <system_error>
 #include <vector>
 
 #include <iostream>
 
 #include "cli/commands.hpp"
 #include "models/types.hpp"
+#include "simulate/scenario.hpp"
+#include "solvers/solver.hpp"
 
 namespace {
+
+// CLI11's own number checks let nan and inf through and print their bounds with 300 digits; these parse
+// the text exactly (std::from_chars: no sign wrap-around, no silent rounding) and say the range readably.
+std::string finite_number_problem(const std::string& text, double low, double high, bool low_open) {
+  double value = 0.0;
+  const auto [end, error] = std::from_chars(text.data(), text.data() + text.size(), value);
+  const std::string range = fmt::format("{}{:g} .. {:g}]", low_open ? "(" : "[", low, high);
+  if (error == std::errc::result_out_of_range) return fmt::format("{} is beyond double's range; expected {}", text, range);
+  if (error != std::errc() || end != text.data() + text.size() || !std::isfinite(value)) {
+    return fmt::format("expected a finite number in {}, not '{}'", range, text);
+  }
+  if (value < low || value > high || (low_open && value == low)) return fmt::format("{} is outside {}", text, range);
+  return {};
+}
+
+CLI::Validator number_in(double low, double high, bool low_open, const std::string& name) {
+  return CLI::Validator([=](std::string& text) { return finite_number_problem(text, low, high, low_open); }, name);
+}
+
+const CLI::Validator kFiniteNumber = number_in(-HUGE_VAL, HUGE_VAL, false, "FINITE");
+const CLI::Validator kPositiveNumber = number_in(0.0, HUGE_VAL, true, "POSITIVE");
+const CLI::Validator kFieldMagnitude =
+    number_in(magbench::kSmallestField, magbench::kLargestField, false,
+              fmt::format("in {:g} .. {:g}", magbench::kSmallestField, magbench::kLargestField));
+
+// A whole number, digits only, within [low, high]: "-1" is not wrapped to 2^64 - 1, "1.5" not cut to 1.
+CLI::Validator whole_number_in(std::uint64_t low, std::uint64_t high) {
+  return CLI::Validator(
+      [=](std::string& text) -> std::string {
+        std::uint64_t value = 0;
+        const auto [end, error] = std::from_chars(text.data(), text.data() + text.size(), value);
+        const bool digits = !text.empty() && text.find_first_not_of("0123456789") == std::string::npos;
+        if (!digits || error != std::errc() || end != text.data() + text.size() || value < low || value > high) {
+          return fmt::format("expected a whole number in {} .. {}, not '{}'", low, high, text);
+        }
+        return {};
+      },
+      fmt::format("INT in {} .. {}", low, high));
+}
+
+const CLI::Validator kCount = whole_number_in(1, INT_MAX);
 
 // The positional recording and how to read it, the same for every command that reads one.
 void add_recording_options(CLI::App* command, magbench::cli::RecordingArgs& args) {
@@ -23,6 +71,7 @@ void add_recording_options(CLI::App* command, magbench::cli::RecordingArgs& args
                       "Columns by name (mx,my,mz) or number from 1 (4,5,6); default x,y,z, else mx,my,mz")
       ->delimiter(',');
   command->add_option("--scale", args.scale, "Multiply every value, e.g. 0.15 for counts to microtesla")
+      ->check(kFiniteNumber)
       ->capture_default_str();
   command->add_flag("--keep-repeats", args.keep_repeats,
                     "Keep rows equal to the row before (sample-and-hold repeats are collapsed by default)");
@@ -39,8 +88,9 @@ int main(int argc, char** argv) {
   SimulateArgs sim;
   CLI::App* simulate = app.add_subcommand("simulate", "Simulate a sensor recording from a scenario JSON file");
   simulate->add_option("scenario", sim.scenario_path, "Scenario JSON file (see simulate/scenarios/README.md)")->required();
-  simulate->add_option("--seed", sim.seed, "Random seed (overrides the scenario's)");
-  simulate->add_option("--samples", sim.samples, "Number of samples (overrides the scenario's)")->check(CLI::PositiveNumber);
+  simulate->add_option("--seed", sim.seed, "Random seed, a whole number in 0 .. 2^53 - 1 (overrides the scenario's)")
+      ->check(whole_number_in(0, magbench::kLargestSeed));
+  simulate->add_option("--samples", sim.samples, "Number of samples (overrides the scenario's)")->check(kCount);
   simulate->add_option("--set", sim.overrides, "Override a scenario field: path=value, e.g. noise.sigma=0.1")
       ->allow_extra_args(false);
   simulate->add_option("-o,--output", sim.output_path, "Raw samples CSV (default: stdout)");
@@ -51,7 +101,8 @@ int main(int argc, char** argv) {
   CLI::App* calibrate = app.add_subcommand("calibrate", "Calibrate a recording; prints the calibration as JSON");
   add_recording_options(calibrate, cal.recording);
   calibrate->add_option("--method", cal.method, "Solver name (see `magbench methods`)")->capture_default_str();
-  calibrate->add_option("--field", cal.field, "Reference field magnitude; without it W has unit determinant");
+  calibrate->add_option("--field", cal.field, "Reference field magnitude; without it W has unit determinant")
+      ->check(kFieldMagnitude);
   calibrate->add_option("--fit", cal.fit, "Fit kind: eye, diag or full (sym); default: the method's");
   calibrate->add_flag("--planar", cal.planar, "2-D calibration of rotation in a horizontal plane (columns x,y)");
   // One value per --opt (and per --set), so a positional file may follow.
@@ -74,15 +125,15 @@ int main(int argc, char** argv) {
   evaluate->add_option("truth", eval.truth_path, "Truth JSON (from simulate --truth)")->required();
   evaluate->add_option("--noise", eval.noise_sigma,
                        "Noise sigma per axis, raw units: also report the Cramer-Rao bounds and each error over its bound")
-      ->check(CLI::PositiveNumber);
+      ->check(kPositiveNumber);
   evaluate->add_option("-o,--output", eval.output_path, "Write the JSON here instead of stdout");
 
   CompareArgs cmp;
   CLI::App* compare = app.add_subcommand("compare", "Monte-Carlo comparison of solvers over an experiment's grid");
   compare->add_option("experiment", cmp.experiment_path, "Experiment JSON (see bench/experiments/README.md)")->required();
-  compare->add_option("--trials", cmp.trials, "Trials per cell (default: the experiment's)")->check(CLI::PositiveNumber);
+  compare->add_option("--trials", cmp.trials, "Trials per cell (default: the experiment's)")->check(kCount);
   compare->add_option("--threads", cmp.threads, "Worker threads (default: every core); results do not depend on it")
-      ->check(CLI::PositiveNumber);
+      ->check(kCount);
   compare->add_option("-o,--output", cmp.output_dir,
                       "Directory for results.csv, results.json, SUMMARY.md and time.csv (default: SUMMARY.md on stdout)");
   compare->add_option("--shard", cmp.shard, "i/n: run the i-th of n deterministic slices of the trials into DIR/trials.json "
@@ -94,7 +145,7 @@ int main(int argc, char** argv) {
   merge->add_option("-o,--output", mrg.output_dir, "Directory for the combined outputs")->required();
 
   CheckArgs chk;
-  CLI::App* check = app.add_subcommand("check", "Regression gate: rerun the baseline's cells and time ratios; exit 1 on a change");
+  CLI::App* check = app.add_subcommand("check", "Regression gate: rerun the baseline's cells and time ratios; exit 3 on a change");
   check->add_option("baseline", chk.baseline_path, "Baseline JSON (results/baseline.json)")->required();
   check->add_flag("--update", chk.update, "Rewrite the baseline from the current code (on purpose only; commit it)");
 
@@ -115,7 +166,7 @@ int main(int argc, char** argv) {
                                                     "outliers, repeats, saturation, with advice");
   add_recording_options(inspect, insp.recording);
   inspect->add_flag("--planar", insp.planar, "2-D data (rotation in a horizontal plane, columns x,y)");
-  inspect->add_option("--field", insp.field, "Reference field magnitude, when known");
+  inspect->add_option("--field", insp.field, "Reference field magnitude, when known")->check(kFieldMagnitude);
   inspect->add_flag("--json", insp.json, "Print the report as JSON");
   inspect->add_option("-o,--output", insp.output_path, "Write the report here instead of stdout");
   inspect->add_option("--plot", insp.plot_prefix,
@@ -125,10 +176,10 @@ int main(int argc, char** argv) {
   CLI::App* recommend = app.add_subcommand("recommend", "Rank every solver on a recording (cross-validated, and on simulated "
                                                         "recordings like it) and recommend one");
   add_recording_options(recommend, recm.recording);
-  recommend->add_option("--field", recm.field, "Reference field magnitude, when known");
+  recommend->add_option("--field", recm.field, "Reference field magnitude, when known")->check(kFieldMagnitude);
   recommend->add_option("--budget-us", recm.budget_us, "Time per calibration the product can afford, microseconds")
-      ->check(CLI::PositiveNumber);
-  recommend->add_option("--trials", recm.trials, "Simulated recordings per solver")->check(CLI::PositiveNumber)->capture_default_str();
+      ->check(kPositiveNumber);
+  recommend->add_option("--trials", recm.trials, "Simulated recordings per solver")->check(kCount)->capture_default_str();
   recommend->add_flag("--json", recm.json, "Print the ranking as JSON");
   recommend->add_option("-o,--output", recm.output_path, "Write the ranking here instead of stdout");
 
@@ -163,7 +214,10 @@ int main(int argc, char** argv) {
     return kExitBadInput;
   } catch (const std::exception& e) {
     std::cerr << "magbench: internal error: " << e.what() << "\n";
-    return kExitSolverFailed;
+    return kExitInternalError;
+  } catch (...) {
+    std::cerr << "magbench: internal error: an exception of unknown type\n";
+    return kExitInternalError;
   }
   return kExitBadInput;
 }

@@ -3,6 +3,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include <iostream>
+
 #include "cli/commands.hpp"
 #include "quality/recommend.hpp"
 
@@ -49,8 +51,13 @@ int run_recommend(const RecommendArgs& args) {
                                 {"condition_number", rec.quality.condition_number},
                                 {"trials", args.trials},
                                 {"ranked", ranked}};
+    // Nothing on stdout (or -o) without a recommendation: the failure goes to stderr with the exit code.
+    if (rec.recommended.empty()) {
+      std::cerr << fmt::format("magbench recommend: {}: no recommendation: {}\n", path, rec.reason);
+      return kExitSolverFailed;
+    }
     emit(args.output_path, out.dump(2) + "\n");
-    return rec.recommended.empty() ? kExitSolverFailed : 0;
+    return 0;
   }
   std::string t = fmt::format("recording: {} ({} samples, {}; noise about {:.3g} per axis; condition number {:.3g})\n", path,
                               rec.quality.samples, motion_name(rec.quality.motion), rec.quality.noise_sigma,
@@ -73,8 +80,12 @@ int run_recommend(const RecommendArgs& args) {
   if (args.budget_us) t += fmt::format("(! over the budget of {} us)\n", *args.budget_us);
   t += rec.recommended.empty() ? fmt::format("\nno recommendation: {}\n", rec.reason)
                                : fmt::format("\nrecommended: {}\n", rec.reason);
+  if (rec.recommended.empty()) {
+    std::cerr << t;
+    return kExitSolverFailed;
+  }
   emit(args.output_path, t);
-  return rec.recommended.empty() ? kExitSolverFailed : 0;
+  return 0;
 }
 
 }  // namespace magbench::cli

@@ -1,8 +1,12 @@
 #include "compare/check.hpp"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <algorithm>
+#include <cstdint>
+#include <limits>
+#include <set>
 #include <ctime>
 #include <cmath>
 #include <filesystem>
@@ -52,6 +56,26 @@ Settings settings_of(const json& baseline, const std::string& source) {
   return s;
 }
 
+// Where a value of the baseline is wrong, and how.
+[[noreturn]] void refuse(const JsonDocument& doc, const std::string& pointer, const std::string& what) {
+  throw InputError(fmt::format("{}: \"{}\": {}", doc.where(pointer), pointer.substr(1), what));
+}
+
+void require_whole(const JsonDocument& doc, const std::string& key, std::uint64_t low, std::uint64_t high) {
+  if (!doc.value.contains(key)) return;
+  const json& v = doc.value[key];
+  const bool whole = v.is_number_unsigned() || (v.is_number_integer() && v.get<std::int64_t>() >= 0);
+  if (!whole || v.get<std::uint64_t>() < low || v.get<std::uint64_t>() > high) {
+    refuse(doc, "/" + key, fmt::format("expected a whole number in {} .. {}, found {}", low, high, v.dump()));
+  }
+}
+
+void require_number(const JsonDocument& doc, const std::string& pointer, const json& v, double low, bool low_open) {
+  if (!v.is_number() || !(v.get<double>() > low || (!low_open && v.get<double>() == low))) {
+    refuse(doc, pointer, fmt::format("expected a number {} {:g}, found {}", low_open ? ">" : ">=", low, v.dump()));
+  }
+}
+
 json figures_now(const Settings& s, const std::string& base_dir) {
   const std::filesystem::path path = std::filesystem::path(base_dir) / s.experiment_path;
   const Experiment e = experiment_from_json(read_json_file(path.string()), path.string(), path.parent_path().string());
@@ -69,6 +93,38 @@ double seconds_of(const std::function<void()>& run) {
 }
 
 }  // namespace
+
+void validate_baseline(const JsonDocument& doc, bool complete) {
+  const json& b = doc.value;
+  if (!b.is_object()) refuse(doc, "", "expected a baseline object (README: regression gate)");
+  static const std::set<std::string> known = {"experiment",   "trials",       "tolerance", "max_slowdown",
+                                              "time_samples", "time_repetitions", "figures", "time_ratios"};
+  for (const auto& [key, value] : b.items()) {
+    if (!known.count(key)) refuse(doc, "/" + key, fmt::format("unknown key; the keys are {}", fmt::join(known, ", ")));
+  }
+  if (!b.contains("experiment") || !b["experiment"].is_string()) refuse(doc, "/experiment", "expected the experiment's path, a string");
+  require_whole(doc, "trials", 1, std::numeric_limits<int>::max());
+  require_whole(doc, "time_samples", 100, 100000000);
+  require_whole(doc, "time_repetitions", 1, 100000);
+  if (b.contains("tolerance")) require_number(doc, "/tolerance", b["tolerance"], 0.0, false);
+  if (b.contains("max_slowdown")) require_number(doc, "/max_slowdown", b["max_slowdown"], 1.0, true);
+  if (!complete && !b.contains("figures") && !b.contains("time_ratios")) return;
+  if (!b.contains("figures") || !b["figures"].is_array()) refuse(doc, "/figures", "expected an array of rows (write it with `magbench check --update`)");
+  for (std::size_t i = 0; i < b["figures"].size(); ++i) {
+    const json& row = b["figures"][i];
+    const std::string at = fmt::format("/figures/{}", i);
+    if (!row.is_object() || !row.contains("cell") || !row["cell"].is_object() || !row.contains("solver") || !row["solver"].is_string()) {
+      refuse(doc, at, "expected a row object with \"cell\" (an object), \"solver\" (a string) and its figures");
+    }
+    for (const auto& [key, value] : row.items()) {
+      if (key != "cell" && key != "solver" && !value.is_number()) refuse(doc, at + "/" + key, fmt::format("expected a number, found {}", value.dump()));
+    }
+  }
+  if (!b.contains("time_ratios") || !b["time_ratios"].is_object()) {
+    refuse(doc, "/time_ratios", "expected an object of solver: time ratio (write it with `magbench check --update`)");
+  }
+  for (const auto& [solver, value] : b["time_ratios"].items()) require_number(doc, "/time_ratios/" + solver, value, 0.0, true);
+}
 
 json measure_time_ratios(int samples, int repetitions) {
   json doc = {{"sensor", {{"scale_factors", {1.08, 0.95, 1.03}}, {"hard_iron", {12.0, -8.0, 20.0}}}},

@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "io/json_io.hpp"
+
 namespace magbench {
 
 struct CheckReport {
@@ -15,6 +17,11 @@ struct CheckReport {
   std::vector<std::string> notes;             // what was checked
   bool passed() const { return accuracy_changes.empty() && slowdowns.empty(); }
 };
+
+// Refuses a baseline file whose keys or value types are wrong (file:line:column of the value), before any
+// work: "trials" a whole number >= 1, "time_ratios" an object of positive numbers, and so on. Without
+// `complete`, the figures and time ratios may be absent (check --update writes them).
+void validate_baseline(const JsonDocument& baseline, bool complete);
 
 // Each solver's median calibration time over the median moment-kernel time, at `samples` samples, the
 // cases interleaved and repeated so that a loaded machine slows both alike.

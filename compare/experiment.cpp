@@ -8,7 +8,9 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <filesystem>
+#include <limits>
 #include <mutex>
 #include <thread>
 
@@ -24,6 +26,34 @@ using nlohmann::json;
 
 [[noreturn]] void bad(const std::string& source, const std::string& what) {
   throw InputError(fmt::format("{}: {}", source, what));
+}
+
+constexpr std::uint64_t kMaxTrials = std::numeric_limits<int>::max();
+
+// A non-negative JSON integer (signed when built in code, unsigned when parsed from text).
+bool whole_number(const json& value) {
+  return value.is_number_unsigned() || (value.is_number_integer() && value.get<std::int64_t>() >= 0);
+}
+
+// Trial t runs with seed first + t: the last one must still be a seed (scenario.hpp's range).
+void check_seeds(unsigned long long first_seed, int trials, const std::string& source) {
+  if (first_seed > kLargestSeed - static_cast<std::uint64_t>(trials - 1)) {
+    bad(source, fmt::format("\"seed\" {} + {} trials passes the largest seed, {}: give a smaller seed", first_seed,
+                            trials, kLargestSeed));
+  }
+}
+
+// The result slots of a run, estimated from nlohmann's node sizes (about 400 bytes per (cell, trial) and
+// 200 more per solver), refused before any work when the machine's memory cannot hold them.
+void check_result_memory(std::size_t cells, int trials, std::size_t solvers, const std::string& name) {
+  const double items = static_cast<double>(cells) * trials;
+  const double bytes = items * (400.0 + 200.0 * static_cast<double>(solvers));
+  const double physical = static_cast<double>(::sysconf(_SC_PHYS_PAGES)) * static_cast<double>(::sysconf(_SC_PAGE_SIZE));
+  if (bytes > physical || items > static_cast<double>(std::numeric_limits<std::ptrdiff_t>::max() / 64)) {
+    throw InputError(fmt::format("{}: {} cells x {} trials x {} solvers need about {:.3g} GB for their results, more than "
+                                 "this machine's {:.3g} GB: use fewer trials, or --shard i/n over several runs",
+                                 name, cells, trials, solvers, bytes / 1e9, physical / 1e9));
+  }
 }
 
 std::vector<ExperimentSolver> parse_solvers(const json& list, const std::string& source) {
@@ -56,6 +86,12 @@ std::vector<ExperimentSolver> parse_solvers(const json& list, const std::string&
     OptionValues::parse(solver.option_specs(), s.options, s.method);  // refuse bad options before any trial
     if (s.label.empty()) s.label = s.options.empty() ? s.method : fmt::format("{} {}", s.method, fmt::join(s.options, " "));
     if (s.label.find_first_of(",\"\n") != std::string::npos) bad(source, fmt::format("label '{}': no commas or quotes", s.label));
+    for (const auto& other : solvers) {
+      if (other.label == s.label) {
+        bad(source, fmt::format("\"solvers\": the label '{}' is given twice: the result columns would be ambiguous "
+                                "(give each entry its own \"label\")", s.label));
+      }
+    }
     solvers.push_back(std::move(s));
   }
   return solvers;
@@ -149,9 +185,15 @@ Experiment experiment_from_json(const json& doc, const std::string& source, cons
       }
     } else if (key == "solvers") {
       e.solvers = parse_solvers(value, source);
-    } else if (key == "trials" && value.is_number_integer() && value.get<int>() > 0) {
+    } else if (key == "trials") {
+      if (!whole_number(value) || value.get<std::uint64_t>() < 1 || value.get<std::uint64_t>() > kMaxTrials) {
+        bad(source, fmt::format("\"trials\": expected a whole number in 1 .. {}, found {}", kMaxTrials, value.dump()));
+      }
       e.trials = value.get<int>();
-    } else if (key == "seed" && value.is_number_unsigned()) {
+    } else if (key == "seed") {
+      if (!whole_number(value) || value.get<std::uint64_t>() > kLargestSeed) {
+        bad(source, fmt::format("\"seed\": expected a whole number in 0 .. {}, found {}", kLargestSeed, value.dump()));
+      }
       e.first_seed = value.get<unsigned long long>();
     } else if (key == "field" && value.is_boolean()) {
       e.give_field = value.get<bool>();
@@ -165,6 +207,7 @@ Experiment experiment_from_json(const json& doc, const std::string& source, cons
   }
   if (!e.base_scenario.is_object()) bad(source, "\"scenario\": a scenario file name or object is required");
   if (e.solvers.empty()) bad(source, "\"solvers\" is required");
+  check_seeds(e.first_seed, e.trials, source);
   // Every cell's scenario must parse before any trial runs.
   std::vector<std::size_t> index(e.grid.size(), 0);
   while (true) {
@@ -176,6 +219,21 @@ Experiment experiment_from_json(const json& doc, const std::string& source, cons
     if (a == 0) break;
   }
   return e;
+}
+
+std::string experiment_digest(const Experiment& e, int trials) {
+  json grid = json::array(), solvers = json::array();
+  for (const auto& [path, values] : e.grid) grid.push_back({path, values});
+  for (const auto& s : e.solvers) solvers.push_back({s.label, s.method, s.options});
+  const std::string canonical = json{{"scenario", e.base_scenario}, {"grid", grid},       {"solvers", solvers},
+                                     {"field", e.give_field},       {"planar", e.planar}, {"trials", trials},
+                                     {"seed", e.first_seed}}.dump();
+  std::uint64_t hash = 14695981039346656037ULL;  // FNV-1a 64: offset basis and prime
+  for (const char c : canonical) {
+    hash ^= static_cast<unsigned char>(c);
+    hash *= 1099511628211ULL;
+  }
+  return fmt::format("{:016x}", hash);
 }
 
 namespace {
@@ -227,6 +285,11 @@ TrialResults run_trials(const Experiment& e, const ComparisonOptions& options) {
   std::vector<const Solver*> solvers;
   for (const auto& s : e.solvers) solvers.push_back(&find_solver(s.method));
 
+  check_seeds(e.first_seed, trials, e.name);
+  check_result_memory(cells.size(), trials, solvers.size(), e.name);
+  out.digest = experiment_digest(e, trials);
+  out.shard = options.shard;
+  out.shard_count = options.shard_count;
   const std::size_t n_solvers = solvers.size(), n_items = cells.size() * static_cast<std::size_t>(trials);
   out.items.assign(n_items, json());
   std::vector<std::size_t> mine;  // this shard's items
@@ -303,7 +366,7 @@ json trials_to_json(const TrialResults& r) {
   }
   return {{"experiment", r.experiment}, {"description", r.description}, {"trials", r.trials},
           {"first_seed", r.first_seed}, {"solvers", r.solvers},         {"cells", cells},
-          {"items", r.items}};
+          {"digest", r.digest},         {"shard", {r.shard, r.shard_count}}, {"items", r.items}};
 }
 
 TrialResults trials_from_json(const json& doc, const std::string& source) {
@@ -320,6 +383,10 @@ TrialResults trials_from_json(const json& doc, const std::string& source) {
       r.cells.push_back(cell);
     }
     r.items = doc.at("items").get<std::vector<json>>();
+    r.digest = doc.at("digest").get<std::string>();
+    r.shard = doc.at("shard").at(0).get<int>();
+    r.shard_count = doc.at("shard").at(1).get<int>();
+    if (r.shard_count < 1 || r.shard < 1 || r.shard > r.shard_count) throw std::invalid_argument("shard out of range");
     if (r.items.size() != r.cells.size() * static_cast<std::size_t>(r.trials)) throw std::invalid_argument("item count");
     return r;
   } catch (const std::exception& e) {
@@ -330,6 +397,26 @@ TrialResults trials_from_json(const json& doc, const std::string& source) {
 TrialResults merge_trials(const std::vector<TrialResults>& shards, const std::vector<std::string>& sources) {
   if (shards.empty()) throw InputError("merge: no shard directories given");
   TrialResults merged = shards.front();
+  // One run's shards, each once, all of them: the digests name the run, the shard numbers the slices.
+  std::vector<std::string> source_of_shard(static_cast<std::size_t>(merged.shard_count));
+  for (std::size_t k = 0; k < shards.size(); ++k) {
+    const TrialResults& s = shards[k];
+    if (s.digest != merged.digest || s.shard_count != merged.shard_count) {
+      throw InputError(fmt::format("{}: a shard of another run (experiment digest {}, shard {}/{}) than {} (digest {}, "
+                                   "{} shards): merge the shards of one `compare --shard` run",
+                                   sources[k], s.digest, s.shard, s.shard_count, sources[0], merged.digest, merged.shard_count));
+    }
+    std::string& first = source_of_shard[static_cast<std::size_t>(s.shard - 1)];
+    if (!first.empty()) throw InputError(fmt::format("{}: shard {}/{} is given twice (also {})", sources[k], s.shard, s.shard_count, first));
+    first = sources[k];
+  }
+  std::vector<std::string> missing;
+  for (std::size_t i = 0; i < source_of_shard.size(); ++i) {
+    if (source_of_shard[i].empty()) missing.push_back(fmt::format("{}/{}", i + 1, merged.shard_count));
+  }
+  if (!missing.empty()) throw InputError(fmt::format("merge: shard {} missing: every shard of the run is needed", fmt::join(missing, ", ")));
+  merged.shard = 1;
+  merged.shard_count = 1;
   for (std::size_t k = 1; k < shards.size(); ++k) {
     const TrialResults& s = shards[k];
     if (s.experiment != merged.experiment || s.trials != merged.trials || s.first_seed != merged.first_seed ||

@@ -70,7 +70,14 @@ struct TrialResults {
   int trials = 0;
   unsigned long long first_seed = 0;
   std::vector<nlohmann::json> items;  // per (cell, trial): null when another shard runs it
+  // experiment_digest of what ran, and which shard of how many: merge combines one run's complete set.
+  std::string digest;
+  int shard = 1, shard_count = 1;
 };
+
+// 64-bit FNV-1a, as 16 hex digits, of the canonical JSON (keys sorted, doubles round-tripping) of the
+// resolved experiment: base scenario, grid, solvers (label, method, options), field, planar, trials, seed.
+std::string experiment_digest(const Experiment& experiment, int trials);
 
 TrialResults run_trials(const Experiment& experiment, const ComparisonOptions& options);
 // Every item present, from the shards of one experiment, each item from exactly one. Throws InputError.

@@ -1,6 +1,7 @@
 // JSON forms of calibrations, truths and metrics: the keys scripts depend on.
 #pragma once
 
+#include <map>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <string_view>
@@ -31,9 +32,23 @@ Truth truth_from_json(const nlohmann::json& document, const std::string& source)
 
 nlohmann::json metrics_to_json(const ErrorMetrics& metrics);
 
-// Parses a JSON file or text; throws InputError with the source, line and column of a syntax error.
+// Parses a JSON file or text; throws InputError with the source, line and column of a syntax error, a
+// number beyond double's range (1e400) or a repeated key in an object (which nlohmann would keep the
+// last of without a word).
 nlohmann::json read_json_file(const std::string& path);
 nlohmann::json parse_json_text(const std::string& text, const std::string& source);
+
+// A parsed JSON file that also knows where each of its values starts, for errors found after parsing
+// (a wrong type, a value out of range) to name the file:line:column.
+struct JsonDocument {
+  nlohmann::json value;
+  std::string source;
+  std::string text;
+  std::map<std::string, std::size_t> offsets;  // JSON pointer ("/figures/0/cell") -> byte offset of its value
+  // "source:line:column" of the value at the pointer, or the source alone when it has no such value.
+  std::string where(const std::string& pointer) const;
+};
+JsonDocument read_json_document(const std::string& path);
 // "source:line:column" (1-based) of a byte offset in a text, for an editor to jump to.
 std::string text_location(std::string_view text, std::size_t offset, const std::string& source);
 // The whole file as text; throws InputError when it cannot be opened.

@@ -1,5 +1,7 @@
 #include "simulate/scenario.hpp"
 
+#include "solvers/solver.hpp"
+
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
@@ -15,6 +17,11 @@ namespace {
 
 using nlohmann::json;
 
+// Every value in raw or field units (and every dimensionless factor) stays within this: the readings the
+// solvers accept reach 1e30 (solvers/solver.cpp), and the simulator's products and squares of such values
+// stay finite, where a field of 1e155 squared overflowed to rows of nan.
+constexpr double kLargestMagnitude = 1e30;
+
 // Reads the fields of one JSON object, remembering which were asked for, so unknown ones can be named.
 class FieldReader {
  public:
@@ -28,9 +35,22 @@ class FieldReader {
     return object_.contains(key);
   }
 
-  double number(const std::string& key, double fallback, double low = -HUGE_VAL, double high = HUGE_VAL) {
+  double number(const std::string& key, double fallback, double low = -kLargestMagnitude, double high = kLargestMagnitude) {
     if (!has(key)) return fallback;
     return checked_number(object_.at(key), key, low, high);
+  }
+
+  // A whole number, read exactly (a seed of 2^53 + 1 is not rounded, 1.5 is not cut to 1).
+  std::uint64_t whole(const std::string& key, std::uint64_t fallback, std::uint64_t low, std::uint64_t high) {
+    if (!has(key)) return fallback;
+    const json& value = object_.at(key);
+    if (!value.is_number_integer()) fail(key, fmt::format("expected a whole number in {} .. {}, found {}", low, high, value.dump()));
+    // nlohmann keeps a non-negative integer built in code as signed, and one parsed from text as unsigned.
+    const bool negative = !value.is_number_unsigned() && value.get<std::int64_t>() < 0;
+    if (negative || value.get<std::uint64_t>() < low || value.get<std::uint64_t>() > high) {
+      fail(key, fmt::format("{} is out of range {} .. {}", value.dump(), low, high));
+    }
+    return value.get<std::uint64_t>();
   }
 
   std::string text(const std::string& key, const std::string& fallback, const std::vector<std::string>& allowed) {
@@ -52,7 +72,7 @@ class FieldReader {
     const json& value = object_.at(key);
     if (!value.is_array() || value.size() != 3) fail(key, "expected an array of 3 numbers");
     Vector3 v;
-    for (int i = 0; i < 3; ++i) v(i) = checked_number(value[i], key, -HUGE_VAL, HUGE_VAL);
+    for (int i = 0; i < 3; ++i) v(i) = checked_number(value[i], key, -kLargestMagnitude, kLargestMagnitude);
     return v;
   }
 
@@ -63,7 +83,7 @@ class FieldReader {
     Matrix3 m;
     for (int r = 0; r < 3; ++r) {
       if (!value[r].is_array() || value[r].size() != 3) fail(key, "expected 3 rows of 3 numbers");
-      for (int c = 0; c < 3; ++c) m(r, c) = checked_number(value[r][c], key, -HUGE_VAL, HUGE_VAL);
+      for (int c = 0; c < 3; ++c) m(r, c) = checked_number(value[r][c], key, -kLargestMagnitude, kLargestMagnitude);
     }
     return m;
   }
@@ -94,7 +114,7 @@ class FieldReader {
     if (!value.is_number()) fail(key, fmt::format("expected a number, found {}", value.dump()));
     const double x = value.get<double>();
     if (!std::isfinite(x) || x < low || x > high) {
-      fail(key, fmt::format("{} is out of range [{}, {}]", x, low, high));
+      fail(key, fmt::format("{:g} is out of range [{:g}, {:g}]", x, low, high));
     }
     return x;
   }
@@ -153,7 +173,7 @@ Scenario scenario_from_json(const json& document, const std::string& source) {
   FieldReader top(document, "", source);
   s.description = top.text("description", "", {});
   s.units = top.text("units", s.units, {});
-  s.seed = static_cast<std::uint64_t>(top.number("seed", 1.0, 0.0, 9007199254740992.0));
+  s.seed = top.whole("seed", 1, 0, kLargestSeed);
 
   {
     FieldReader f(top.section("field"), "field", source);
@@ -162,8 +182,11 @@ Scenario scenario_from_json(const json& document, const std::string& source) {
         if (f.has(key)) f.fail(key, "give either 'vector' or magnitude/inclination/declination, not both");
       }
       s.field_vector = f.vector3("vector", Vector3::Zero());
+      if (!(s.field_norm() >= kSmallestField && s.field_norm() <= kLargestField)) {
+        f.fail("vector", fmt::format("its magnitude {:g} is outside {:g} .. {:g}", s.field_norm(), kSmallestField, kLargestField));
+      }
     } else {
-      const double magnitude = f.number("magnitude", 50.0, 0.0);
+      const double magnitude = f.number("magnitude", 50.0, kSmallestField, kLargestField);
       const double inclination = deg_to_rad(f.number("inclination_deg", 60.0, -90.0, 90.0));
       const double declination = deg_to_rad(f.number("declination_deg", 0.0, -360.0, 360.0));
       s.field_vector = magnitude * Vector3(std::cos(inclination) * std::cos(declination),
@@ -206,10 +229,7 @@ Scenario scenario_from_json(const json& document, const std::string& source) {
     for (std::size_t i = 0; i < kPatternNames.size(); ++i) {
       if (pattern == kPatternNames[i]) s.pattern = static_cast<SamplingPattern>(i);
     }
-    s.samples = static_cast<int>(f.number("samples", 1000.0, 1.0, 1e8));
-    if (f.has("samples") && std::floor(sampling.at("samples").get<double>()) != sampling.at("samples").get<double>()) {
-      f.fail("samples", "expected a whole number");
-    }
+    s.samples = static_cast<int>(f.whole("samples", 1000, 1, 100000000));
     s.cap_half_angle_deg = f.number("cap_half_angle_deg", 60.0, 1e-6, 180.0);
     s.cap_axis = f.vector3("cap_axis", Vector3::UnitZ());
     if (!(s.cap_axis.norm() > 0.0)) f.fail("cap_axis", "must be a non-zero vector");

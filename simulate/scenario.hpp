@@ -34,6 +34,9 @@ struct Disturbance {
   Matrix3 soft_iron() const;
 };
 
+// Seeds are whole numbers up to 2^53 - 1, so that every JSON reader, double-based or not, keeps them exact.
+inline constexpr std::uint64_t kLargestSeed = (std::uint64_t{1} << 53) - 1;
+
 struct Scenario {
   std::string description;
   std::string units = "uT";

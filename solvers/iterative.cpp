@@ -49,7 +49,10 @@ class Iteration {
  public:
   Iteration(const SolverInput<Dim>& input, const Settings& settings)
       : y_(input.samples),
-        field_(input.options.field_norm.value_or(1.0)),
+        // The iteration is equivariant in the field: it runs with a field of 1 and Solver::run scales W to
+        // the reference, since |x|^2 of eq. (9) with a reference far from the readings (1e158 against 50)
+        // underflows to a Q that looks converged.
+        field_(1.0),
         settings_(settings),
         basis_(unknowns_basis<Dim>(input.kind)),
         moments_(input.moments) {

@@ -1,6 +1,8 @@
 #include "solvers/options.hpp"
 
 #include <fmt/format.h>
+
+#include <set>
 #include <fmt/ranges.h>
 
 #include <charconv>
@@ -53,6 +55,7 @@ OptionValues OptionValues::parse(const std::vector<OptionSpec>& specs, const std
                                  const std::string& solver_name) {
   OptionValues values;
   for (const auto& spec : specs) values.values_[spec.key] = spec.default_value;
+  std::set<std::string> given;
   for (const auto& assignment : assignments) {
     const auto equals = assignment.find('=');
     const std::string key = assignment.substr(0, equals);
@@ -70,6 +73,9 @@ OptionValues OptionValues::parse(const std::vector<OptionSpec>& specs, const std
       throw InputError(fmt::format("--opt '{}': expected {}=VALUE with VALUE {}", assignment, key, spec->allowed()));
     }
     const std::string value = assignment.substr(equals + 1);
+    if (!given.insert(key).second) {
+      throw InputError(fmt::format("--opt {}: given twice for method '{}' (which one was meant?)", key, solver_name));
+    }
     if (const std::string problem = check_value(*spec, value); !problem.empty()) {
       throw InputError(fmt::format("--opt {}: {}", key, problem));
     }

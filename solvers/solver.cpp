@@ -160,6 +160,12 @@ SolverSummary<Dim> Solver::run(const Samples<Dim>& samples, const SolverOptions&
     summary.message = fmt::format("the reference field must be a positive number, not {}", *options.field_norm);
     return finish(summary);
   }
+  if (options.field_norm && !(*options.field_norm >= kSmallestField && *options.field_norm <= kLargestField)) {
+    summary.message = fmt::format("the reference field {:g} is outside {:g} .. {:g}, the range the calibration's "
+                                  "arithmetic represents: give it in another unit (and --scale the readings alike)",
+                                  *options.field_norm, kSmallestField, kLargestField);
+    return finish(summary);
+  }
   OptionValues values;
   try {
     values = OptionValues::parse(option_specs(), options.method_options, name());

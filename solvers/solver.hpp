@@ -25,6 +25,10 @@ FitKind parse_fit_kind(const std::string& name);
 // Unknowns of the fit in Dim dimensions, the field magnitude counted: also the fewest samples it needs.
 int fit_unknowns(FitKind kind, int dim);
 
+// The reference fields the solvers represent: W scales with the field, and beyond these (with readings
+// anywhere in the band check_samples accepts, 1e-30 .. 1e30) W, W^T W or det W would leave double's range.
+inline constexpr double kSmallestField = 1e-30, kLargestField = 1e30;
+
 struct SolverOptions {
   // Reference field magnitude. Without it W is scaled to unit determinant and the summary's field is the
   // fitted radius; with it W is scaled so that the corrected magnitude is this value.

@@ -25,7 +25,9 @@ template <int Dim>
 SolverSummary<Dim> fit_twostep(const Moments<Dim>& moments, const SolverOptions& options, const OptionValues& values) {
   constexpr int n = kQuadricSize<Dim>;
   constexpr int params = Dim * (Dim + 1) / 2 + Dim;
-  const double field = options.field_norm.value_or(1.0);
+  // Gauss-Newton is equivariant in the field (rho scales as its square): it runs with a field of 1 and
+  // Solver::run scales W to the reference, since J^T J holds the fourth power of W (overflow at 1e100).
+  const double field = 1.0;
   const double variance = std::pow(values.real("sigma"), 2);
   const int max_iterations = options.max_iterations;
 

@@ -14,6 +14,7 @@ add_executable(magbench_tests
   test_firmware.cpp
   test_recordings.cpp
   test_cli.cpp
+  test_refusals.cpp
 )
 target_link_libraries(magbench_tests PRIVATE magbench GTest::gtest GTest::gtest_main)
 target_compile_options(magbench_tests PRIVATE ${MAGBENCH_WARNINGS})

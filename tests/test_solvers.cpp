@@ -250,6 +250,29 @@ TEST(EverySolver, TheAnswerDoesNotDependOnTheUnit) {
       EXPECT_NEAR(s.uncertainty->residual_sigma / unit, base.uncertainty->residual_sigma, 1e-9 * base.uncertainty->residual_sigma)
           << where;
     }
+    // And over every reference field the solvers accept, at the ends of their range, with the readings in
+    // those units too: W scales with the field over the unit, nothing else moves.
+    SolverOptions at_50;
+    at_50.field_norm = 50.0;
+    const SolverSummary<3> given = solver->solve(rec.raw, at_50);
+    ASSERT_TRUE(given.converged()) << solver->name() << ": " << given.BriefReport();
+    for (const double unit : {1e-6, 1.0, 1e3}) {
+      for (const double field : {kSmallestField, kLargestField}) {
+        SolverOptions options;
+        options.field_norm = field;
+        const Samples<3> raw = rec.raw * unit;
+        const SolverSummary<3> s = solver->solve(raw, options);
+        const std::string where = fmt::format("{} at unit {:g}, field {:g}", solver->name(), unit, field);
+        ASSERT_TRUE(s.converged()) << where << ": " << s.BriefReport();
+        EXPECT_EQ(s.iterations, given.iterations) << where;
+        EXPECT_LT((s.calibration.offset / unit - given.calibration.offset).norm(), 1e-9 * 50.0) << where;
+        EXPECT_NEAR(s.calibration.field_norm / field, 1.0, 1e-12) << where;
+        const Matrix3 metric = s.calibration.metric() * (unit * unit / (field * field));
+        EXPECT_LT((metric - given.calibration.metric() / 2500.0).norm(), 1e-9 * given.calibration.metric().norm() / 2500.0)
+            << where;
+        EXPECT_NEAR(s.calibration.residual_rms(raw) / field, given.calibration.residual_rms(rec.raw) / 50.0, 1e-9) << where;
+      }
+    }
   }
 }
 
