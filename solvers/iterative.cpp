@@ -49,10 +49,12 @@ class Iteration {
  public:
   Iteration(const SolverInput<Dim>& input, const Settings& settings)
       : y_(input.samples),
-        // The iteration is equivariant in the field: it runs with a field of 1 and Solver::run scales W to
-        // the reference, since |x|^2 of eq. (9) with a reference far from the readings (1e158 against 50)
-        // underflows to a Q that looks converged.
-        field_(1.0),
+        // The consistent update runs in units of the data's own radius (the RMS distance from their mean),
+        // so that C_0 = I starts at the right size whatever the reference, and Solver::run scales W to the
+        // reference after: in units of a reference far from the readings' size (1e158, or 1e-100, against
+        // 50) |x|^2 of eq. (9) started 1e-312 or 1e202 away and ended in a false convergence or an overflow.
+        // The literal eq. (7) update is not scale-free (ALGORITHMS.md 1.3): it keeps the paper's units.
+        field_(settings.literal_update ? input.options.field_norm.value_or(1.0) : input.moments.scale),
         settings_(settings),
         basis_(unknowns_basis<Dim>(input.kind)),
         moments_(input.moments) {

@@ -160,7 +160,7 @@ TEST(Cli, BadFlagsAndFilesExitTwo) {
       {"calibrate --opt window=3 " + raw, "method 'sphere' has no option 'window'"},
       {"calibrate --fit banana " + raw, "--fit 'banana': expected one of eye, diag, full"},
       {"calibrate --fit full " + raw, "does not fit 'full'"},
-      {"calibrate --field -3 " + raw, "reference field must be a positive number"},
+      {"calibrate --field -3 " + raw, "--field: -3 is outside [1e-30 .. 1e+30]"},
       {"calibrate --columns x,y " + raw, "--columns names 2 columns; a 3-D calibration needs 3"},
       {"calibrate " + shell_quoted(dir / "missing.csv"), "missing.csv: cannot open the file"},
       {"simulate " + shell_quoted(dir / "missing.json"), "missing.json: cannot open the file"},

@@ -171,8 +171,9 @@ TEST(CliRecordings, RecommendRanksEverySolverAndPrefersAccurateOnes) {
   }
   const RunResult text = run_magbench(dir, "recommend --trials 2 --budget-us 0.001 " + shell_quoted(kAccMag));
   EXPECT_EQ(text.exit_code, 1);
-  EXPECT_NE(text.out.find("no recommendation: no solver converged on every fold and trial within 0.001 us"), std::string::npos)
-      << text.out;
+  EXPECT_EQ(text.out, "");  // without a recommendation the table goes to stderr
+  EXPECT_NE(text.err.find("no recommendation: no solver converged on every fold and trial within 0.001 us"), std::string::npos)
+      << text.err;
 }
 
 TEST(CliRecordings, GatesAndEveryExportApplyToTheSameCorrectedSamples) {
