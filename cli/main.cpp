@@ -26,12 +26,17 @@ namespace {
 std::string finite_number_problem(const std::string& text, double low, double high, bool low_open) {
   double value = 0.0;
   const auto [end, error] = std::from_chars(text.data(), text.data() + text.size(), value);
-  const std::string range = fmt::format("{}{:g} .. {:g}]", low_open ? "(" : "[", low, high);
-  if (error == std::errc::result_out_of_range) return fmt::format("{} is beyond double's range; expected {}", text, range);
+  const bool bounded = std::isfinite(high);
+  const std::string range = bounded ? fmt::format("in {}{:g} .. {:g}]", low_open ? "(" : "[", low, high)
+                            : std::isfinite(low) ? fmt::format("{} {:g}", low_open ? ">" : ">=", low)
+                                                 : std::string();
+  if (error == std::errc::result_out_of_range) return fmt::format("{} is beyond double's range", text);
   if (error != std::errc() || end != text.data() + text.size() || !std::isfinite(value)) {
-    return fmt::format("expected a finite number in {}, not '{}'", range, text);
+    return fmt::format("expected a finite number{}{}, not '{}'", range.empty() ? "" : " ", range, text);
   }
-  if (value < low || value > high || (low_open && value == low)) return fmt::format("{} is outside {}", text, range);
+  if (value < low || value > high || (low_open && value == low)) {
+    return fmt::format("{} is {} {}", text, bounded ? "outside" : "not", bounded ? range.substr(3) : range);
+  }
   return {};
 }
 

@@ -242,7 +242,7 @@ TEST(NumericFlags, NanAndInfinityAreRefusedEverywhere) {
   const RunResult zero = run_magbench(dir, "simulate " + shell_quoted(dir / "scenario.json") + " --samples 0");
   expect_refused(zero, "expected a whole number in 1 .. 2147483647", "samples 0");
   EXPECT_LT(zero.err.size(), 200u) << zero.err;
-  expect_refused(run_magbench(dir, "recommend --budget-us 0 " + raw), "outside (0 .. inf]", "budget 0");
+  expect_refused(run_magbench(dir, "recommend --budget-us 0 " + raw), "--budget-us: 0 is not > 0", "budget 0");
 }
 
 TEST(Recommend, NothingOnStdoutWithoutARecommendation) {
