@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <limits>
+#include <map>
 #include <mutex>
 #include <thread>
 
@@ -398,7 +399,7 @@ TrialResults merge_trials(const std::vector<TrialResults>& shards, const std::ve
   if (shards.empty()) throw InputError("merge: no shard directories given");
   TrialResults merged = shards.front();
   // One run's shards, each once, all of them: the digests name the run, the shard numbers the slices.
-  std::vector<std::string> source_of_shard(static_cast<std::size_t>(merged.shard_count));
+  std::map<int, std::string> source_of_shard;  // a map: a shard file may claim any n
   for (std::size_t k = 0; k < shards.size(); ++k) {
     const TrialResults& s = shards[k];
     if (s.digest != merged.digest || s.shard_count != merged.shard_count) {
@@ -406,15 +407,18 @@ TrialResults merge_trials(const std::vector<TrialResults>& shards, const std::ve
                                    "{} shards): merge the shards of one `compare --shard` run",
                                    sources[k], s.digest, s.shard, s.shard_count, sources[0], merged.digest, merged.shard_count));
     }
-    std::string& first = source_of_shard[static_cast<std::size_t>(s.shard - 1)];
-    if (!first.empty()) throw InputError(fmt::format("{}: shard {}/{} is given twice (also {})", sources[k], s.shard, s.shard_count, first));
-    first = sources[k];
+    const auto [it, inserted] = source_of_shard.emplace(s.shard, sources[k]);
+    if (!inserted) throw InputError(fmt::format("{}: shard {}/{} is given twice (also {})", sources[k], s.shard, s.shard_count, it->second));
   }
-  std::vector<std::string> missing;
-  for (std::size_t i = 0; i < source_of_shard.size(); ++i) {
-    if (source_of_shard[i].empty()) missing.push_back(fmt::format("{}/{}", i + 1, merged.shard_count));
+  if (static_cast<int>(source_of_shard.size()) != merged.shard_count) {
+    std::vector<std::string> missing;
+    for (int i = 1; i <= merged.shard_count && missing.size() < 5; ++i) {
+      if (!source_of_shard.count(i)) missing.push_back(fmt::format("{}/{}", i, merged.shard_count));
+    }
+    throw InputError(fmt::format("merge: {} of the run's {} shards given; shard {}{} missing: every shard is needed",
+                                 source_of_shard.size(), merged.shard_count, fmt::join(missing, ", "),
+                                 merged.shard_count - static_cast<int>(source_of_shard.size()) > 5 ? ", ..." : ""));
   }
-  if (!missing.empty()) throw InputError(fmt::format("merge: shard {} missing: every shard of the run is needed", fmt::join(missing, ", ")));
   merged.shard = 1;
   merged.shard_count = 1;
   for (std::size_t k = 1; k < shards.size(); ++k) {

@@ -192,9 +192,10 @@ TEST(Trials, CountsBeyondTheirTypeOrTheMemoryAreRefusedBeforeAnyWork) {
   ScratchDir dir;
   write_text(dir / "beyond.json", R"({"scenario": {}, "solvers": [{"method": "sphere"}], "trials": 4294967297})");
   expect_refused(run_magbench(dir, "compare " + shell_quoted(dir / "beyond.json")), "1 .. 2147483647", "trials 2^32 + 1");
-  write_text(dir / "huge.json", R"({"scenario": {}, "solvers": [{"method": "sphere"}], "trials": 2000000000})");
+  // 2^31 - 1 trials of every solver: terabytes.
+  write_text(dir / "huge.json", R"({"scenario": {}, "solvers": "all", "trials": 2147483647})");
   expect_refused(run_magbench(dir, "compare " + shell_quoted(dir / "huge.json") + " -o " + shell_quoted(dir / "out")),
-                 "GB for their results", "trials 2e9");
+                 "GB for their results", "trials 2^31 - 1");
   EXPECT_FALSE(std::filesystem::exists(dir / "out"));
 }
 
