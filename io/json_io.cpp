@@ -321,7 +321,11 @@ JsonDocument parse_document(std::string text, const std::string& source, bool re
     parse_failure = e.what();  // a number out of range (406): the scan below finds where
   }
   JsonScanner scanner(text, record_offsets && parse_failure.empty());
-  scanner.scan();
+  try {
+    scanner.scan();
+  } catch (const json::exception&) {
+    // Only possible past what nlohmann refused: the text may break off anywhere after it.
+  }
   if (!scanner.problem.empty()) {
     throw InputError(fmt::format("{}: {}", text_location(text, scanner.problem_at, source), scanner.problem));
   }
