@@ -33,11 +33,14 @@ void emit(const std::string& path, const std::string& text) {
 }
 
 int run_simulate(const SimulateArgs& args) {
-  nlohmann::json document = read_json_file(args.scenario_path);
+  const JsonDocument file = read_json_document(args.scenario_path);
+  nlohmann::json document = file.value;
   for (const auto& assignment : args.overrides) apply_override(document, assignment);
   if (args.seed) apply_override(document, fmt::format("seed={}", *args.seed));
   if (args.samples) apply_override(document, fmt::format("sampling.samples={}", *args.samples));
-  const Scenario scenario = scenario_from_json(document, args.scenario_path);
+  // Errors name the file's line and column only when the document is the file as written.
+  const bool as_written = args.overrides.empty() && !args.seed && !args.samples;
+  const Scenario scenario = as_written ? scenario_from_json(file) : scenario_from_json(document, args.scenario_path);
   const Recording recording = simulate(scenario);
   if (!recording.raw.allFinite()) {
     throw InputError(fmt::format("{}: the scenario's values give non-finite readings", args.scenario_path));

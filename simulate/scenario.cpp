@@ -1,11 +1,13 @@
 #include "simulate/scenario.hpp"
 
+#include "io/json_io.hpp"
 #include "solvers/solver.hpp"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
 #include <Eigen/LU>
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <set>
@@ -25,8 +27,8 @@ constexpr double kLargestMagnitude = 1e30;
 // Reads the fields of one JSON object, remembering which were asked for, so unknown ones can be named.
 class FieldReader {
  public:
-  FieldReader(const json& object, std::string path, const std::string& source)
-      : object_(object), path_(std::move(path)), source_(source) {
+  FieldReader(const json& object, std::string path, const std::string& source, const JsonDocument* locations)
+      : object_(object), path_(std::move(path)), source_(source), locations_(locations) {
     if (!object_.is_object()) fail(path_.empty() ? "the document" : path_, "expected a JSON object");
   }
 
@@ -106,7 +108,9 @@ class FieldReader {
 
   [[noreturn]] void fail(const std::string& key, const std::string& what) const {
     const std::string where = path_.empty() ? key : (key == path_ ? key : child_path(key));
-    throw InputError(fmt::format("{}: {}: {}", source_, where, what));
+    std::string pointer = "/" + where;
+    std::replace(pointer.begin(), pointer.end(), '.', '/');
+    throw InputError(fmt::format("{}: {}: {}", locations_ ? locations_->where(pointer) : source_, where, what));
   }
 
  private:
@@ -122,6 +126,7 @@ class FieldReader {
   const json& object_;
   std::string path_;
   const std::string& source_;
+  const JsonDocument* locations_;  // the file's value positions, when the document is that file as read
   std::set<std::string> known_;
 };
 
@@ -168,15 +173,17 @@ SensorErrorModel Scenario::effective_sensor() const {
   return model;
 }
 
-Scenario scenario_from_json(const json& document, const std::string& source) {
+namespace {
+
+Scenario read_scenario(const json& document, const std::string& source, const JsonDocument* locations) {
   Scenario s;
-  FieldReader top(document, "", source);
+  FieldReader top(document, "", source, locations);
   s.description = top.text("description", "", {});
   s.units = top.text("units", s.units, {});
   s.seed = top.whole("seed", 1, 0, kLargestSeed);
 
   {
-    FieldReader f(top.section("field"), "field", source);
+    FieldReader f(top.section("field"), "field", source, locations);
     if (f.has("vector")) {
       for (const char* key : {"magnitude", "inclination_deg", "declination_deg"}) {
         if (f.has(key)) f.fail(key, "give either 'vector' or magnitude/inclination/declination, not both");
@@ -197,7 +204,7 @@ Scenario scenario_from_json(const json& document, const std::string& source) {
   if (!(s.field_norm() > 0.0)) top.fail("field", "the field magnitude must be positive");
 
   {
-    FieldReader f(top.section("sensor"), "sensor", source);
+    FieldReader f(top.section("sensor"), "sensor", source, locations);
     s.sensor.instrument.scale_factors = f.vector3("scale_factors", Vector3::Ones());
     if (s.sensor.instrument.scale_factors.minCoeff() <= 0.0) f.fail("scale_factors", "must be positive");
     const Vector3 angles = f.vector3("nonorthogonality_deg", Vector3::Zero());
@@ -212,7 +219,7 @@ Scenario scenario_from_json(const json& document, const std::string& source) {
   }
 
   {
-    FieldReader f(top.section("noise"), "noise", source);
+    FieldReader f(top.section("noise"), "noise", source, locations);
     s.noise_sigma = f.number("sigma", 0.0, 0.0);
     s.quantisation_step = f.number("quantisation_step", 0.0, 0.0);
     s.saturation = f.number("saturation", 0.0, 0.0);
@@ -224,7 +231,7 @@ Scenario scenario_from_json(const json& document, const std::string& source) {
 
   {
     const json& sampling = top.section("sampling");
-    FieldReader f(sampling, "sampling", source);
+    FieldReader f(sampling, "sampling", source, locations);
     const std::string pattern = f.text("pattern", "uniform", kPatternNames);
     for (std::size_t i = 0; i < kPatternNames.size(); ++i) {
       if (pattern == kPatternNames[i]) s.pattern = static_cast<SamplingPattern>(i);
@@ -240,7 +247,7 @@ Scenario scenario_from_json(const json& document, const std::string& source) {
   }
 
   {
-    FieldReader f(top.section("disturbance"), "disturbance", source);
+    FieldReader f(top.section("disturbance"), "disturbance", source, locations);
     Disturbance& d = s.disturbance;
     d.object = f.text("object", "none", {"none", "A", "B", "custom"});
     ObjectPreset preset{1.0, Vector3::Zero(), 0.0};
@@ -255,7 +262,7 @@ Scenario scenario_from_json(const json& document, const std::string& source) {
   }
 
   {
-    FieldReader f(top.section("drift"), "drift", source);
+    FieldReader f(top.section("drift"), "drift", source, locations);
     s.drift_offset = f.number("offset", 0.0, 0.0);
     s.drift_direction = f.vector3("direction", Vector3::UnitX());
     if (!(s.drift_direction.norm() > 0.0)) f.fail("direction", "must be a non-zero vector");
@@ -274,6 +281,12 @@ Scenario scenario_from_json(const json& document, const std::string& source) {
   if (s.outlier_max < s.outlier_min) top.fail("noise", "outlier_max must not be below outlier_min");
   return s;
 }
+
+}  // namespace
+
+Scenario scenario_from_json(const json& document, const std::string& source) { return read_scenario(document, source, nullptr); }
+
+Scenario scenario_from_json(const JsonDocument& file) { return read_scenario(file.value, file.source, &file); }
 
 json scenario_to_json(const Scenario& s) {
   const auto vec = [](const Vector3& v) { return json::array({v(0), v(1), v(2)}); };

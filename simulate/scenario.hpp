@@ -73,6 +73,9 @@ struct Scenario {
 
 // Parses and validates a scenario; `source` names it in error messages. Throws InputError.
 Scenario scenario_from_json(const nlohmann::json& document, const std::string& source);
+// The same for a scenario file as read (no --set applied): errors name the file:line:column of the value.
+struct JsonDocument;
+Scenario scenario_from_json(const JsonDocument& file);
 // The fully resolved scenario, every field present (what the truth file records).
 nlohmann::json scenario_to_json(const Scenario& scenario);
 

@@ -266,8 +266,8 @@ TEST(Seeds, WholeNumbersInTheStatedRangeParsedExactly) {
   expect_refused(run_magbench(dir, "simulate " + scenario + " --seed 1.5"), "0 .. 9007199254740991", "seed 1.5");
   EXPECT_EQ(run_magbench(dir, "simulate " + scenario + " --seed 9007199254740991").exit_code, 0);
   write_text(dir / "fractional.json", R"({"seed": 1.5})");
-  expect_refused(run_magbench(dir, "simulate " + shell_quoted(dir / "fractional.json")), "seed: expected a whole number",
-                 "JSON seed 1.5");
+  expect_refused(run_magbench(dir, "simulate " + shell_quoted(dir / "fractional.json")),
+                 "fractional.json:1:10: seed: expected a whole number", "JSON seed 1.5");
   // Trial seeds first + t must stay seeds: 2^53 - 1 with 2 trials would pass the largest.
   const std::string last = small_experiment(dir, "last.json", ", \"seed\": 9007199254740991");
   expect_refused(run_magbench(dir, "compare " + last), "passes the largest seed", "experiment seed 2^53 - 1");
