@@ -1,5 +1,6 @@
 // The subcommands of the `magbench` program. Each returns the process exit code:
-// 0 success, 1 a solver that failed or did not converge, 2 bad input (a message on stderr).
+// 0 success, 1 a solver that failed or did not converge, 2 bad input (a message on stderr), 3 the
+// regression gate (`check`) failed, 4 an internal error (any other exception: a bug or no memory).
 #pragma once
 
 #include <optional>
@@ -7,11 +8,13 @@
 #include <vector>
 
 #include "io/csv.hpp"
+#include "quality/planarity.hpp"
 
 namespace magbench::cli {
 
 inline constexpr int kExitSolverFailed = 1;
 inline constexpr int kExitBadInput = 2;
+inline constexpr int kExitGateFailed = 3;
 inline constexpr int kExitInternalError = 4;
 
 struct SimulateArgs {
@@ -115,6 +118,10 @@ int run_apply(const ApplyArgs& args);
 // standard input. `keep_other_fields`: every row and the text of every other field (for apply). Throws
 // InputError.
 SampleTable read_recording(const RecordingArgs& args, int dim, bool keep_other_fields = false);
+
+// For a --planar recording: the not-planar finding from its x, y and z columns; nothing when they are
+// level, or there is no z to judge by (--columns names two, or standard input, which is read once).
+std::optional<Finding> planarity_finding(const RecordingArgs& args);
 
 // Writes text to a file atomically, or to stdout when path is empty.
 void emit(const std::string& path, const std::string& text);

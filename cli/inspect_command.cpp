@@ -102,6 +102,9 @@ int run_inspect(const InspectArgs& args) {
   } catch (const InputError& e) {
     throw InputError(fmt::format("{}: {}", path, e.what()));
   }
+  if (args.planar) {
+    if (std::optional<Finding> finding = planarity_finding(args.recording)) report.findings.push_back(std::move(*finding));
+  }
   OutputSet files;
   files.add(args.output_path, args.json ? report_to_json(report, table, args.planar).dump(2) + "\n"
                                         : report_text(report, table, path, args.planar));

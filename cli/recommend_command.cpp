@@ -4,6 +4,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include <iostream>
+
 #include "cli/commands.hpp"
 #include "io/atomic_file.hpp"
 #include "quality/recommend.hpp"
