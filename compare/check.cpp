@@ -7,6 +7,7 @@
 #include <cmath>
 #include <filesystem>
 #include <functional>
+#include <set>
 #include <stdexcept>
 
 #include "compare/experiment.hpp"
@@ -104,14 +105,15 @@ json measure_time_ratios(int samples, int repetitions) {
   return ratios;
 }
 
-CheckReport check_baseline(const json& baseline, const std::string& source, const std::string& base_dir, bool check_times) {
+CheckReport compare_with_baseline(const json& baseline, const std::string& source, const json& now,
+                                  const json* ratios) {
   const Settings s = settings_of(baseline, source);
   CheckReport report;
   if (!baseline.contains("figures") || !baseline["figures"].is_array() || !baseline.contains("time_ratios")) {
     throw InputError(fmt::format("{}: no \"figures\" or \"time_ratios\": write it with `magbench check --update`", source));
   }
-  const json now = figures_now(s, base_dir);
   const json& then = baseline["figures"];
+  std::size_t figures_checked = 0;
   if (now.size() != then.size()) {
     report.accuracy_changes.push_back(fmt::format("the experiment has {} rows, the baseline {}", now.size(), then.size()));
   }
@@ -122,25 +124,38 @@ CheckReport check_baseline(const json& baseline, const std::string& source, cons
                                                     then[i]["cell"].dump(), then[i]["solver"].dump()));
       continue;
     }
-    for (const auto& [key, value] : now[i].items()) {
-      if (!value.is_number()) continue;
-      const double a = then[i].value(key, std::nan("")), b = value.get<double>();
-      if (!(std::abs(a - b) <= s.tolerance * std::max(std::abs(a), std::abs(b)) + 1e-300)) {
-        report.accuracy_changes.push_back(fmt::format("{} {}: baseline {:.9g}, now {:.9g}", where, key, a, b));
+    // Every figure of either row: one the baseline has and the code no longer gives (or gives as null, e.g.
+    // a bound that became infinite) is a change too.
+    std::set<std::string> keys;
+    for (const json* row : {&now[i], &then[i]}) {
+      for (const auto& [key, value] : row->items()) {
+        if (key != "cell" && key != "solver") keys.insert(key);
+      }
+    }
+    for (const std::string& key : keys) {
+      ++figures_checked;
+      const json a = then[i].value(key, json()), b = now[i].value(key, json());
+      if (a.is_null() && b.is_null()) continue;
+      if (!a.is_number() || !b.is_number()) {
+        report.accuracy_changes.push_back(fmt::format("{} {}: baseline {}, now {}", where, key, a.dump(), b.dump()));
+        continue;
+      }
+      const double x = a.get<double>(), y = b.get<double>();
+      if (!(std::abs(x - y) <= s.tolerance * std::max(std::abs(x), std::abs(y)) + 1e-300)) {
+        report.accuracy_changes.push_back(fmt::format("{} {}: baseline {:.9g}, now {:.9g}", where, key, x, y));
       }
     }
   }
-  report.notes.push_back(fmt::format("{} figures of {} rows ({} trials per cell) within {:g} relative", now.size() * 14,
+  report.notes.push_back(fmt::format("{} figures of {} rows ({} trials per cell) within {:g} relative", figures_checked,
                                      now.size(), s.trials, s.tolerance));
 
-  if (!check_times) return report;
-  const json ratios = measure_time_ratios(s.time_samples, s.time_repetitions);
+  if (ratios == nullptr) return report;
   for (const auto& [solver, value] : baseline["time_ratios"].items()) {
-    if (!ratios.contains(solver)) {
+    if (!ratios->contains(solver)) {
       report.slowdowns.push_back(fmt::format("{}: in the baseline but no longer registered", solver));
       continue;
     }
-    const double then_ratio = value.get<double>(), now_ratio = ratios[solver].get<double>();
+    const double then_ratio = value.get<double>(), now_ratio = (*ratios)[solver].get<double>();
     if (now_ratio > s.max_slowdown * then_ratio) {
       report.slowdowns.push_back(fmt::format("{}: {:.3g} kernel passes at N = {}, baseline {:.3g} (limit {:.3g})", solver,
                                              now_ratio, s.time_samples, then_ratio, s.max_slowdown * then_ratio));
@@ -149,6 +164,16 @@ CheckReport check_baseline(const json& baseline, const std::string& source, cons
   report.notes.push_back(fmt::format("{} time ratios at N = {} within {:g}x of the baseline", baseline["time_ratios"].size(),
                                      s.time_samples, s.max_slowdown));
   return report;
+}
+
+CheckReport check_baseline(const json& baseline, const std::string& source, const std::string& base_dir, bool check_times) {
+  const Settings s = settings_of(baseline, source);
+  if (!baseline.contains("figures") || !baseline["figures"].is_array() || !baseline.contains("time_ratios")) {
+    throw InputError(fmt::format("{}: no \"figures\" or \"time_ratios\": write it with `magbench check --update`", source));
+  }
+  const json now = figures_now(s, base_dir);
+  const json ratios = check_times ? measure_time_ratios(s.time_samples, s.time_repetitions) : json();
+  return compare_with_baseline(baseline, source, now, check_times ? &ratios : nullptr);
 }
 
 json make_baseline(const json& previous, const std::string& source, const std::string& base_dir) {

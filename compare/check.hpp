@@ -25,6 +25,12 @@ nlohmann::json measure_time_ratios(int samples, int repetitions);
 CheckReport check_baseline(const nlohmann::json& baseline, const std::string& source, const std::string& base_dir,
                            bool check_times = true);
 
+// The reading half of check_baseline, without a rerun: the baseline's settings, its figures against `now`
+// (the "rows" of a comparison) and, when `ratios` is given, its time ratios against those. Throws InputError
+// for a document that is not a baseline.
+CheckReport compare_with_baseline(const nlohmann::json& baseline, const std::string& source, const nlohmann::json& now,
+                                  const nlohmann::json* ratios);
+
 // A new baseline from the current code: the experiment's figures and the time ratios.
 nlohmann::json make_baseline(const nlohmann::json& previous, const std::string& source, const std::string& base_dir);
 

@@ -50,7 +50,15 @@ TEST(Compare, ShardsMergeIntoTheUnshardedBytes) {
   for (int i = 1; i <= 3; ++i) shards.push_back(trials_from_json(json::parse(trials_to_json(run_trials(e, {0, 1, i, 3})).dump()), "shard"));
   const auto merged = reduce_trials(merge_trials(shards, {"a", "b", "c"}));
   EXPECT_EQ(comparison_csv(merged), comparison_csv(whole));
-  EXPECT_EQ(comparison_time_csv(merged).substr(0, 40), comparison_time_csv(whole).substr(0, 40));
+  // Timings differ between runs: the same (cell, solver) rows, each with a measured time.
+  for (const auto& [m, w] : {std::pair{merged, whole}}) {
+    ASSERT_EQ(m.size(), w.size());
+    for (std::size_t i = 0; i < m.size(); ++i) {
+      EXPECT_EQ(m[i].cell, w[i].cell);
+      EXPECT_EQ(m[i].solver, w[i].solver);
+      EXPECT_GT(m[i].median_time_s, 0.0) << m[i].solver;
+    }
+  }
   EXPECT_THROW(merge_trials({shards[0], shards[2]}, {"a", "c"}), InputError);  // shard 2 of 3 missing
   EXPECT_THROW(merge_trials({shards[0], shards[0], shards[1], shards[2]}, {"a", "a", "b", "c"}), InputError);
 
@@ -75,7 +83,9 @@ TEST(Compare, ShardsMergeIntoTheUnshardedBytes) {
 
 TEST(Compare, NoiseFreeDataAreRecoveredAndHaveNoBound) {
   const Experiment e = experiment_from_json(experiment_doc(0.0, 3), "test.json", ".");
-  for (const ComparisonRow& row : run_comparison(e, {})) {
+  const auto rows = run_comparison(e, {});
+  ASSERT_EQ(rows.size(), 2 * e.solvers.size());
+  for (const ComparisonRow& row : rows) {
     EXPECT_EQ(row.failures, 0) << row.solver;
     EXPECT_EQ(row.offset_over_bound, 0.0) << "no noise, no bound";
     if (row.solver == "sphere") {
@@ -93,7 +103,9 @@ TEST(Compare, BoundRatiosOfEfficientSolversAreNearOne) {
   doc["grid"] = json::array();
   doc["solvers"] = {{{"method", "ceres"}}, {{"method", "ml"}}, {{"method", "als"}}};
   const Experiment e = experiment_from_json(doc, "test.json", ".");
-  for (const ComparisonRow& row : run_comparison(e, {})) {
+  const auto rows = run_comparison(e, {});
+  ASSERT_EQ(rows.size(), 3u);
+  for (const ComparisonRow& row : rows) {
     EXPECT_NEAR(row.offset_over_bound, 1.0, 0.15) << row.solver;
     EXPECT_NEAR(row.shape_over_bound, 1.0, 0.15) << row.solver;
     EXPECT_NEAR(row.magnitude_over_bound, 1.0, 0.15) << row.solver;
@@ -157,7 +169,21 @@ TEST(Check, PassesOnItsOwnBaselineAndNamesWhatGotWorse) {
   const json settings = {{"experiment", "gate.json"}, {"trials", 2}, {"time_samples", 2000}, {"time_repetitions", 3}};
   const json baseline = make_baseline(settings, "baseline.json", dir.path().string());
   ASSERT_EQ(baseline["figures"].size(), 4u);
-  EXPECT_TRUE(check_baseline(baseline, "baseline.json", dir.path().string(), false).passed());
+  const CheckReport same = check_baseline(baseline, "baseline.json", dir.path().string(), false);
+  EXPECT_TRUE(same.passed());
+  // The note counts the figures the rows carry (everything but the cell and the solver's label), not a literal.
+  std::size_t figures = 0;
+  for (const json& row : baseline["figures"]) figures += row.size() - 2;
+  EXPECT_EQ(figures, 4u * 15u);
+  ASSERT_FALSE(same.notes.empty());
+  EXPECT_EQ(same.notes[0].rfind(fmt::format("{} figures of 4 rows", figures), 0), 0u) << same.notes[0];
+
+  // A figure the code no longer gives as a number (null: e.g. a bound that became infinite) is a change.
+  json gone = baseline;
+  gone["figures"][2]["residual_rms"] = nullptr;
+  const CheckReport vanished = check_baseline(gone, "baseline.json", dir.path().string(), false);
+  ASSERT_EQ(vanished.accuracy_changes.size(), 1u);
+  EXPECT_NE(vanished.accuracy_changes[0].find("residual_rms"), std::string::npos) << vanished.accuracy_changes[0];
 
   json worse = baseline;
   worse["figures"][1]["offset_rms"] = 0.9 * worse["figures"][1]["offset_rms"].get<double>();
