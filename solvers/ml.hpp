@@ -1,8 +1,10 @@
 // The exact maximum-likelihood calibration (Vasconcelos et al. 2011, eq. 8; ALGORITHMS.md section 8): an
-// orthogonal-distance fit of the ellipsoid y = o + C F u to every sample, with the 9 instrument parameters
-// (refinement.hpp) and one unit direction u_i per sample on Ceres' SphereManifold, 2N + 9 unknowns. The
-// directions are eliminated first by a Schur complement (DENSE_SCHUR, as in bundle adjustment), so an
-// iteration costs O(N). Noise: isotropic in the sensor frame.
+// orthogonal-distance fit of the ellipsoid y = o + C F u to every sample over the 9 instrument parameters
+// (refinement.hpp), noise isotropic in the sensor frame. By default (`--opt elimination=projection`) each
+// sample's direction u_i is not an unknown: it is the sample's closest point on the current ellipsoid
+// (variable projection, ml.cpp), so Ceres sees 9 unknowns and one signed distance per sample, an iteration
+// O(N). `--opt elimination=schur` is the literal 2N + 9 formulation, the directions on Ceres'
+// SphereManifold and eliminated by DENSE_SCHUR as in bundle adjustment; it reaches the same optimum.
 #pragma once
 
 #include "solvers/refinement.hpp"
@@ -13,8 +15,9 @@ class MaximumLikelihoodSolver final : public RefinementSolver {
  public:
   std::string name() const override { return "ml"; }
   std::string description() const override {
-    return "exact maximum likelihood (Vasconcelos et al. 2011): orthogonal-distance fit on Ceres, Schur-eliminated "
-           "directions, uncertainties";
+    return "exact maximum likelihood (Vasconcelos et al. 2011): orthogonal-distance fit on Ceres, each sample's "
+           "direction its closest point on the ellipsoid (variable projection; --opt elimination=schur for the "
+           "2N + 9 Schur form), uncertainties";
   }
   std::vector<OptionSpec> option_specs() const override;
 

@@ -108,6 +108,21 @@ TEST(Ml, ProjectionAndSchurFormulationsReachTheSameOptimum) {
                          ml.solve(horizontal, with_field(30.0, FitKind::kFull, {"elimination=schur"})), "planar");
 }
 
+// `magbench methods` describes the formulation that runs by default: the description names the default of
+// the elimination option as the method and the other one as the alternative.
+TEST(Ml, DescriptionNamesTheDefaultFormulation) {
+  const Solver& ml = find_solver("ml");
+  std::string default_elimination;
+  for (const OptionSpec& spec : ml.option_specs()) {
+    if (spec.key == "elimination") default_elimination = spec.default_value;
+  }
+  ASSERT_EQ(default_elimination, "projection");
+  const std::string text = ml.description();
+  EXPECT_NE(text.find("variable projection"), std::string::npos) << text;
+  EXPECT_NE(text.find("elimination=schur"), std::string::npos) << text;
+  EXPECT_EQ(text.find("Schur-eliminated"), std::string::npos) << text;
+}
+
 struct Method {
   std::string solver;
   std::vector<std::string> options;
