@@ -14,6 +14,7 @@ add_executable(magbench_tests
   test_firmware.cpp
   test_recordings.cpp
   test_cli.cpp
+  test_memory.cpp
 )
 target_link_libraries(magbench_tests PRIVATE magbench GTest::gtest GTest::gtest_main)
 target_compile_options(magbench_tests PRIVATE ${MAGBENCH_WARNINGS})
@@ -22,3 +23,10 @@ target_compile_definitions(magbench_tests PRIVATE
   MAGBENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(magbench_tests magbench_cli)
 gtest_discover_tests(magbench_tests DISCOVERY_TIMEOUT 60 NO_PRETTY_VALUES)
+
+# The installed package: find_package(MagBench) from another project (tests/install/check_install.cmake).
+add_test(NAME Install.FindPackageFindsEveryDependency
+         COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DCONSUMER_DIR=${CMAKE_CURRENT_SOURCE_DIR}/install/consumer
+                 -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install_check -DCXX=${CMAKE_CXX_COMPILER}
+                 "-DCXX_FLAGS=${CMAKE_CXX_FLAGS}" "-DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS}" -DBUILD_TYPE=${CMAKE_BUILD_TYPE}
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/install/check_install.cmake)
