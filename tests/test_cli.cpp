@@ -220,6 +220,11 @@ TEST(Cli, MethodsListsTheRegistry) {
   ASSERT_EQ(r.exit_code, 0);
   EXPECT_NE(r.out.find("sphere"), std::string::npos);
   EXPECT_NE(r.out.find("fits: eye"), std::string::npos);
+  // ml's line describes the formulation that runs by default.
+  const std::size_t ml = r.out.find("\nml ");
+  ASSERT_NE(ml, std::string::npos) << r.out;
+  const std::string ml_line = r.out.substr(ml + 1, r.out.find('\n', ml + 1) - ml - 1);
+  EXPECT_NE(ml_line.find("variable projection"), std::string::npos) << ml_line;
 }
 
 }  // namespace

@@ -97,13 +97,16 @@ TEST(Gates, AGoodCalibrationPassesEveryFirmwareAndUnitsDecideTheAbsoluteLimits) 
 TEST(Gates, FailuresAreTheOnesTheFirmwareWouldReport) {
   const Calibrated c = calibrated(1500.0);  // 15 G of hard iron in uT units: ArduPilot's offset limit
   const GateReport report = evaluate_gates(c.summary.calibration, c.raw, gauss_per_unit("uT"));
+  int offset_checks = 0;
   for (const auto& check : report.checks) {
     const bool should_fail = check.firmware == "ardupilot" && check.check == "offset";
+    if (check.check == "offset" && (check.firmware == "ardupilot" || check.firmware == "px4")) ++offset_checks;
     EXPECT_EQ(check.verdict == GateVerdict::kFail, should_fail) << check.firmware << " " << check.check << " " << check.value;
     if (check.firmware == "px4" && check.check == "offset") {
       EXPECT_EQ(check.verdict, GateVerdict::kWarning);
     }
   }
+  EXPECT_EQ(offset_checks, 2) << "ArduPilot's and PX4's offset checks were not among the checks";
   // Only the hard-iron part of the calibration (the sphere): MotionCal's variance and fit error fail.
   Calibration<3> sphere = c.summary.calibration;
   sphere.compensation_matrix = Matrix3::Identity();

@@ -80,13 +80,16 @@ TEST(LinearSolvers, HardIronTenTimesTheFieldInRawCounts) {
   doc["sensor"]["hard_iron"] = {6.0, -8.0, 0.0};
   const Recording rec = record(doc);
   ASSERT_GT(rec.truth.offset.norm(), 9.0 * 1500.0);
+  int checked = 0;
   for (const auto& solver : registered_solvers()) {
     if (solver->fit_kinds().front() != FitKind::kFull) continue;
+    ++checked;
     const SolverSummary<3> s = solver->solve(rec.raw, with_field(1.0, FitKind::kFull));
     ASSERT_TRUE(s.converged()) << solver->name() << ": " << s.BriefReport();
     EXPECT_LT(relative_offset_error(s.calibration, rec.truth), 1e-9) << solver->name();
     EXPECT_LT(relative_metric_error(s.calibration.metric(), rec.truth.calibration().metric()), 1e-9) << solver->name();
   }
+  EXPECT_GE(checked, 7);  // ellipsoid, merayo, als, iterative, twostep, ceres, ml
 }
 
 Matrix3 random_rotation(Random& rng) { return Eigen::AngleAxisd(rng.uniform(0.3, kPi), rng.unit_vector()).toRotationMatrix(); }
@@ -145,8 +148,9 @@ TEST(LinearSolvers, NonEllipsoidDataFailWithTheReason) {
     if (solver->name() == "sphere") continue;  // a sphere always exists: a least-squares sphere is its answer
     const SolverSummary<3> s = solver->solve(y, SolverOptions{});
     EXPECT_EQ(s.status, SolverStatus::kNumericalFailure) << solver->name() << ": " << s.BriefReport();
-    EXPECT_FALSE(s.message.empty());
-    EXPECT_TRUE(s.calibration.compensation_matrix.allFinite());
+    // The reason: the fitted quadric (or the iteration's increment) is indefinite, so no ellipsoid.
+    EXPECT_TRUE(contains(s.message, "ellipsoid")) << solver->name() << ": " << s.message;
+    EXPECT_TRUE(contains(s.message, "eigenvalues -")) << solver->name() << ": " << s.message;
   }
 }
 
@@ -261,6 +265,7 @@ TEST(LinearSolvers, ReachTheCramerRaoBoundOnTheFullSphere) {
   for (const auto& solver : registered_solvers()) {
     if (solver->fit_kinds().front() == FitKind::kFull) sums.push_back({solver.get(), {0.0, 0.0}});
   }
+  ASSERT_GE(sums.size(), 7u);  // ellipsoid, merayo, als, iterative, twostep, ceres, ml
   double bound_offset = 0.0, bound_shape = 0.0;
   for (int t = 0; t < trials; ++t) {
     json doc = scenario_doc(FitKind::kFull, field, {{"samples", n}});

@@ -195,22 +195,29 @@ TEST(Refinement, ReachesTheCramerRaoBoundOnTheFullSphere) {
 }
 
 // A 60-degree cap and a ring (yaw all round, pitch and roll within +-20 degrees, inclination 58.5 degrees) at
-// sigma = 1 %: the weighted NLS and ML stay within 1.5x the bound and beat the paper's iteration.
-TEST(Refinement, StaysNearTheBoundWhereTheLinearFitsFallShort) {
+// sigma = 1 %: the paper's iteration gives no calibration in any trial (its increment stays indefinite);
+// ALS stays within 1.5x the bound, and the weighted NLS and ML, refining its answer, do at least as well.
+TEST(Refinement, StaysNearTheBoundWhereThePapersIterationFails) {
+  const int trials = 200;
   const std::vector<Method> methods = {{"ceres", {}}, {"ml", {}}, {"iterative", {}}, {"als", {}}};
   const std::vector<std::pair<std::string, json>> geometries = {
       {"cap60", {{"pattern", "cap"}, {"samples", 1000}, {"cap_half_angle_deg", 60.0}}},
       {"ring", {{"pattern", "planar"}, {"samples", 1000}, {"tilt_wobble_deg", 20.0}}}};
   for (const auto& [name, sampling] : geometries) {
-    const auto ratios = ratios_to_bound(sampling, 0.01 * kField, 200, 60000, methods, 58.5);
+    const auto ratios = ratios_to_bound(sampling, 0.01 * kField, trials, 60000, methods, 58.5);
     print(name, ratios);
-    const BoundRatios& paper = ratios.at("iterative");
+    EXPECT_EQ(ratios.at("iterative").failures, trials) << name;
+    const BoundRatios& linear = ratios.at("als");
+    EXPECT_EQ(linear.failures, 0) << name;
+    EXPECT_LT(linear.offset, 1.5) << name;
+    EXPECT_LT(linear.shape, 1.5) << name;
     for (const char* label : {"ceres", "ml"}) {
       const BoundRatios& r = ratios.at(label);
       EXPECT_EQ(r.failures, 0) << name << " " << label;
       EXPECT_LT(r.offset, 1.5) << name << " " << label;
       EXPECT_LT(r.shape, 1.5) << name << " " << label;
-      EXPECT_TRUE(paper.failures > 0 || (r.offset < paper.offset && r.shape < paper.shape)) << name << " " << label;
+      EXPECT_LE(r.offset, linear.offset) << name << " " << label << " against als";
+      EXPECT_LE(r.shape, linear.shape) << name << " " << label << " against als";
     }
   }
 }

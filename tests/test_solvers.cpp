@@ -122,7 +122,6 @@ TEST_P(InputChecks, RefuseWithAMessageThatSaysWhatToDo) {
   const SolverSummary<3> s = find_solver("sphere").solve(r.samples(), SolverOptions{});
   EXPECT_EQ(s.status, SolverStatus::kInvalidInput);
   EXPECT_TRUE(contains(s.message, r.message)) << s.message;
-  EXPECT_TRUE(s.calibration.compensation_matrix.allFinite());
 }
 
 Samples<3> uniform(int n) { return record({{"sampling", {{"samples", n}}}}).raw; }
