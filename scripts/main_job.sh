@@ -1,18 +1,25 @@
 #!/usr/bin/env bash
 # The main job: every committed scenario simulated, calibrated by every registered solver and scored, the
-# Monte-Carlo bound ratios of every solver, then the benchmark ratios. Writes results/quickstart/ (deterministic: the same bytes on every run) and
-# results/timing/ (timings, which differ from run to run). Needs a Release build (scripts/setup.sh).
+# Monte-Carlo bound ratios of every solver, then the benchmark ratios. Everything that varies from run to run
+# (timings: each experiment's time.csv, the benchmarks, their ratios, the speed verdict and the timing plot)
+# goes under results/timing/; every other file it writes holds the same bytes on every run.
 #   scripts/main_job.sh          the committed, reduced-trial results in results/
+#   scripts/main_job.sh --quick  the same deterministic files, without the benchmarks (results/timing/ keeps
+#                                the committed benchmark files): what CI runs to check that a run changes
+#                                nothing outside results/timing/
 #   scripts/main_job.sh --full   ten times the trials of every experiment, everything under results/full/
+# Needs a Release build (scripts/setup.sh).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 root=results
 trials_factor=1
+benchmarks=yes
 case "${1:-}" in
   "") ;;
+  --quick) benchmarks=no ;;
   --full) root=results/full; trials_factor=10 ;;
-  *) echo "usage: scripts/main_job.sh [--full]" >&2; exit 2 ;;
+  *) echo "usage: scripts/main_job.sh [--quick|--full]" >&2; exit 2 ;;
 esac
 
 magbench=build/release/magbench
@@ -52,17 +59,22 @@ done
 mv "$out/SUMMARY.md.tmp" "$out/SUMMARY.md"
 
 # The experiments (bench/experiments/*.json): Monte Carlo of every solver, each error over its Cramer-Rao
-# bound; results/<experiment>/ holds the same bytes on every run and thread count, time.csv aside.
+# bound; results/<experiment>/ holds the same bytes on every run and thread count. Its time.csv (which
+# compare writes beside them) varies: it moves to results/timing/<experiment>_time.csv.
 for experiment in bench/experiments/*.json; do
+  name=$(basename "$experiment" .json)
   trials=$("$python" -c 'import json,sys; print(json.load(open(sys.argv[1])).get("trials", 20) * int(sys.argv[2]))' \
     "$experiment" "$trials_factor")
-  "$magbench" compare "$experiment" --trials "$trials" -o "$root/$(basename "$experiment" .json)"
+  "$magbench" compare "$experiment" --trials "$trials" -o "$root/$name"
+  mv "$root/$name/time.csv" "$root/timing/${name}_time.csv"
 done
 
-"$bench" --benchmark_min_time=0.05 --benchmark_repetitions=5 --benchmark_report_aggregates_only=true --benchmark_format=json --benchmark_out_format=json \
-  --benchmark_out="$root/timing/bench_time.json.tmp" > /dev/null
-mv "$root/timing/bench_time.json.tmp" "$root/timing/bench_time.json"
-"$python" scripts/bench_ratios.py "$root/timing/bench_time.json" > "$root/timing/ratios_time.md.tmp"
-mv "$root/timing/ratios_time.md.tmp" "$root/timing/ratios_time.md"
+if [ "$benchmarks" = yes ]; then
+  "$bench" --benchmark_min_time=0.05 --benchmark_repetitions=5 --benchmark_report_aggregates_only=true --benchmark_format=json --benchmark_out_format=json \
+    --benchmark_out="$root/timing/bench_time.json.tmp" > /dev/null
+  mv "$root/timing/bench_time.json.tmp" "$root/timing/bench_time.json"
+  "$python" scripts/bench_ratios.py "$root/timing/bench_time.json" > "$root/timing/ratios_time.md.tmp"
+  mv "$root/timing/ratios_time.md.tmp" "$root/timing/ratios_time.md"
+fi
 "$python" scripts/report.py "$root" "$raw_dir"
 echo "main job done: $root/REPORT.md (with $root/<experiment>/, $out/, $root/timing/)"

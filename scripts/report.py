@@ -63,11 +63,13 @@ def load(name):
     return json.loads(path.read_text())["rows"] if path.exists() else None
 
 
-def save(fig, name):
+def save(fig, name, folder="plots"):
+    # folder "timing" for plots of timings, which differ from run to run (results/timing/ holds all of those).
     for ext in ("png", "svg"):
-        fig.savefig(plots / f"{name}.{ext}", dpi=110, metadata={"Date": None} if ext == "svg" else {"Software": None})
+        fig.savefig(results / folder / f"{name}.{ext}", dpi=110,
+                    metadata={"Date": None} if ext == "svg" else {"Software": None})
     plt.close(fig)
-    return f"plots/{name}.png"
+    return f"{folder}/{name}.png"
 
 
 def solvers_of(rows):
@@ -219,7 +221,7 @@ if rows:
             f"**Fewer samples?** It needs {word}: the smallest swept N at which the iteration's corrected-magnitude "
             f"RMS error is within 10 % of the bound (and no trial fails) is {needed['iterative']}; for the others: "
             + ", ".join(f"{k} {v}" for k, v in needed.items() if k not in ("iterative", "sphere")) + ".")
-    time_path = results / "samples" / "time.csv"
+    time_path = results / "timing" / "samples_time.csv"
     if time_path.exists():
         with time_path.open() as f:
             trows = list(csv.DictReader(f))
@@ -233,7 +235,7 @@ if rows:
         ax.set_ylabel("median wall time per calibration (s)")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7, ncol=2)
-        out += [f"![time vs N]({save(fig, 'time_vs_samples')}) (timings: this machine, this run)", ""]
+        out += [f"![time vs N]({save(fig, 'time_vs_samples', 'timing')}) (timings: this machine, this run)", ""]
 
 # --- Coverage.
 rows = load("coverage")
