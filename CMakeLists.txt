@@ -8,7 +8,7 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(MAGBENCH_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(MAGBENCH_BUILD_BENCH "Build the Google Benchmark program" ON)
-option(MAGBENCH_FUZZ "Build the libFuzzer target of the recording reader (clang)" OFF)
+option(MAGBENCH_FUZZ "Build the libFuzzer targets of every parser (clang; tests/fuzz)" OFF)
 
 # Every dependency is a Debian 12 package; nothing is downloaded.
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)

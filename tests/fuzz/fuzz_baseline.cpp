@@ -1,0 +1,35 @@
+// libFuzzer target of `magbench check BASELINE`'s reading of the baseline: its settings, figures and time
+// ratios compared with a fixed rerun (two rows of results/baseline.json's form and two time ratios), so
+// that no experiment runs.
+#include <cstddef>
+#include <cstdint>
+
+#include "compare/check.hpp"
+#include "io/json_io.hpp"
+#include "tests/fuzz/fuzz_support.hpp"
+
+namespace {
+
+const nlohmann::json& rerun_rows() {
+  static const nlohmann::json rows = nlohmann::json::parse(R"([
+    {"cell": {"noise.sigma": 0.25}, "solver": "sphere", "failures": 0.0, "heading_p95_deg": 3.7, "heading_rms_deg": 3.7,
+     "magnitude_over_bound": 55.1, "magnitude_p95": 2.38, "magnitude_rms": 2.36, "median_iterations": 1.0,
+     "offset_over_bound": 8.4, "offset_p95": 0.53, "offset_rms": 0.37, "residual_rms": 2.32, "shape_over_bound": 76.2,
+     "shape_p95": 0.15, "shape_rms": 0.15, "trials": 5.0},
+    {"cell": {"noise.sigma": 0.25}, "solver": "ml", "failures": 0.0, "heading_p95_deg": 0.02, "heading_rms_deg": 0.01,
+     "magnitude_over_bound": 0.72, "magnitude_p95": 0.03, "magnitude_rms": 0.02, "median_iterations": 6.0,
+     "offset_over_bound": null, "offset_p95": 0.05, "offset_rms": 0.04, "residual_rms": 0.25, "shape_over_bound": 1.01,
+     "shape_p95": 0.001, "shape_rms": 0.001, "trials": 5.0}])");
+  return rows;
+}
+
+}  // namespace
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  const std::string text(magbench::fuzz::text_of(data, size));
+  static const nlohmann::json ratios = {{"sphere", 1.5}, {"ml", 40.0}};
+  magbench::fuzz::accept_or_refuse([&] {
+    magbench::compare_with_baseline(magbench::parse_json_text(text, "fuzz.json"), "fuzz.json", rerun_rows(), &ratios);
+  });
+  return 0;
+}
