@@ -405,6 +405,21 @@ TrialResults trials_from_json(const json& doc, const std::string& source) {
     r.shard_count = doc.at("shard").at(1).get<int>();
     if (r.shard_count < 1 || r.shard < 1 || r.shard > r.shard_count) throw std::invalid_argument("shard out of range");
     if (r.items.size() != r.cells.size() * static_cast<std::size_t>(r.trials)) throw std::invalid_argument("item count");
+    // Every item as reduce_trials reads it, here, so that a malformed one is refused as the file's fault.
+    for (std::size_t i = 0; i < r.items.size(); ++i) {
+      const json& item = r.items[i];
+      if (item.is_null()) continue;  // another shard's
+      const json& records = item.at("solvers");
+      if (!records.is_array() || records.size() != r.solvers.size()) {
+        throw std::invalid_argument(fmt::format("item {}: expected one record per solver ({})", i, r.solvers.size()));
+      }
+      for (const json& record : records) record_from_json(record);
+      const json& bound = item.at("bound");
+      if (!bound.is_null() && (!bound.is_array() || bound.size() != 3)) {
+        throw std::invalid_argument(fmt::format("item {}: expected a bound of 3 numbers or null", i));
+      }
+      for (const json& value : bound) value.get<double>();
+    }
     return r;
   } catch (const std::exception& e) {
     throw InputError(fmt::format("{}: not a trials file of `magbench compare --shard` ({})", source, e.what()));

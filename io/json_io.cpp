@@ -349,6 +349,10 @@ json parse_json_text(const std::string& text, const std::string& source) {
 
 JsonDocument read_json_document(const std::string& path) { return parse_document(read_text_file(path), path, true); }
 
+JsonDocument parse_json_document(const std::string& text, const std::string& source) {
+  return parse_document(text, source, true);
+}
+
 std::string read_text_file(const std::string& path) {
   check_input_file(path);
   std::ifstream in(path, std::ios::binary);

@@ -49,6 +49,7 @@ struct JsonDocument {
   std::string where(const std::string& pointer) const;
 };
 JsonDocument read_json_document(const std::string& path);
+JsonDocument parse_json_document(const std::string& text, const std::string& source);
 // "source:line:column" (1-based) of a byte offset in a text, for an editor to jump to.
 std::string text_location(std::string_view text, std::size_t offset, const std::string& source);
 // The whole file as text; throws InputError when it cannot be opened.

@@ -32,6 +32,8 @@ Matrix<Dim> compensation_from_metric(const Matrix<Dim>& metric, CanonicalForm fo
 template <int Dim>
 std::string calibration_problem(const Calibration<Dim>& c) {
   constexpr double kSmallest = 1e-30, kLargest = 1e30;
+  // W is the field over the readings' scale: both in 1e-30 .. 1e30, so its singular values in 1e-60 .. 1e60.
+  constexpr double kSmallestGain = kSmallest * kSmallest, kLargestGain = kLargest * kLargest;
   if (!c.compensation_matrix.allFinite() || !c.offset.allFinite() || !std::isfinite(c.field_norm)) {
     return "the calibration has non-finite values";
   }
@@ -45,9 +47,9 @@ std::string calibration_problem(const Calibration<Dim>& c) {
   if (!(sv(0) > 0.0) || !(sv(Dim - 1) > 0.0)) {
     return fmt::format("the matrix W is singular (singular values {:g} .. {:g})", sv(0), sv(Dim - 1));
   }
-  if (sv(0) > kLargest || sv(Dim - 1) < kSmallest) {
-    return fmt::format("the matrix W has singular values {:g} .. {:g}, outside {:g} .. {:g}", sv(Dim - 1), sv(0), kSmallest,
-                       kLargest);
+  if (sv(0) > kLargestGain || sv(Dim - 1) < kSmallestGain) {
+    return fmt::format("the matrix W has singular values {:g} .. {:g}, outside {:g} .. {:g}", sv(Dim - 1), sv(0),
+                       kSmallestGain, kLargestGain);
   }
   if (sv(0) > kMaxConditionNumber * sv(Dim - 1)) {
     return fmt::format("the condition number {:.3g} of the matrix W exceeds {:g}: it is nearly singular", sv(0) / sv(Dim - 1),

@@ -49,8 +49,8 @@ struct Calibration {
 };
 
 // The one check of a calibration before it is applied, exported or scored: every value finite, the field
-// positive, W's singular values, the offset and the field within 1e-30 .. 1e30 (the band of readings the
-// solvers accept), and W's condition number (largest over smallest singular value) at most
+// positive, the offset and the field within 1e-30 .. 1e30 (the band of readings and fields the solvers
+// accept), W's singular values within 1e-60 .. 1e60 (a field over a reading's scale, both in that band), and W's condition number (largest over smallest singular value) at most
 // kMaxConditionNumber. 1e6 is far beyond any physical sensor (soft iron and scale errors give a few),
 // and keeps about ten digits in W^-1 and four in W^T W (condition 1e12) in double precision. Returns why the
 // calibration cannot be used, or an empty string.

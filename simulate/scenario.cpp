@@ -337,6 +337,11 @@ void apply_override(json& document, const std::string& assignment) {
   }
   const std::string path = assignment.substr(0, equals);
   const std::string text = assignment.substr(equals + 1);
+  try {
+    (void)json(assignment).dump();  // the whole assignment goes into the scenario and its messages: it must be UTF-8
+  } catch (const json::type_error&) {
+    throw InputError("--set: the assignment is not valid UTF-8 text");
+  }
   json value = json::parse(text, nullptr, /*allow_exceptions=*/false);
   if (value.is_discarded()) value = text;
   json* node = &document;

@@ -226,7 +226,7 @@ TEST(CliCalibrationCheck, SingularAbsurdAndIllConditionedCalibrationsAreRefusedB
   } cases[] = {
       {"zero", "[[0,0,0],[0,0,0],[0,0,0]]", "singular"},
       {"rank2", "[[1,0,0],[0,1,0],[0,0,0]]", "singular"},
-      {"huge", "[[1e308,0,0],[0,1e308,0],[0,0,1e308]]", "outside 1e-30 .. 1e+30"},
+      {"huge", "[[1e308,0,0],[0,1e308,0],[0,0,1e308]]", "outside 1e-60 .. 1e+60"},
       {"illconditioned", "[[1,0,0],[0,1,0],[0,0,1e-7]]", "condition number"},
   };
   for (const auto& c : cases) {

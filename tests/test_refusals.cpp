@@ -227,6 +227,47 @@ TEST(Merge, RefusesShardsOfAnotherRunAShardTwiceAndAnIncompleteSet) {
   EXPECT_EQ(read_text(dir / "out" / "results.csv"), read_text(dir / "direct" / "results.csv"));
 }
 
+// A shard whose trial records are not what compare writes is the file's fault (exit 2), not an internal
+// error when merge reduces them (found by fuzz_shard).
+TEST(Merge, RefusesMalformedTrialRecords) {
+  ScratchDir dir;
+  const std::string a = small_experiment(dir, "a.json");
+  ASSERT_EQ(run_magbench(dir, "compare " + a + " --shard 1/1 -o " + shell_quoted(dir / "whole")).exit_code, 0);
+  const std::string good = read_text(dir / "whole" / "trials.json");
+  const json shard = json::parse(good);
+  ASSERT_FALSE(shard["items"].empty());
+  const auto refused_with = [&](const std::string& name, json doctored) {
+    std::filesystem::create_directories(dir / name);
+    write_text(dir / name / "trials.json", doctored.dump());
+    expect_refused(run_magbench(dir, "merge " + shell_quoted(dir / name) + " -o " + shell_quoted(dir / (name + "_out"))),
+                   "not a trials file", name);
+    EXPECT_FALSE(std::filesystem::exists(dir / (name + "_out"))) << name;
+  };
+  json number_item = shard;
+  number_item["items"][0] = 5;
+  refused_with("number_item", number_item);
+  json string_figure = shard;
+  string_figure["items"][0]["solvers"][0][2] = "x";
+  refused_with("string_figure", string_figure);
+  json short_records = shard;
+  short_records["items"][0]["solvers"] = json::array();
+  refused_with("short_records", short_records);
+  json bad_bound = shard;
+  bad_bound["items"][0]["bound"] = "none";
+  refused_with("bad_bound", bad_bound);
+  ASSERT_EQ(run_magbench(dir, "merge " + shell_quoted(dir / "whole") + " -o " + shell_quoted(dir / "out")).exit_code, 0);
+}
+
+// A --set value goes into the scenario, the truth file and messages as JSON text: bytes that are not UTF-8
+// are refused (found by fuzz_scenario; the JSON library threw on them).
+TEST(ScenarioRange, ASetAssignmentThatIsNotUtf8IsRefused) {
+  ScratchDir dir;
+  write_text(dir / "empty.json", "{}");
+  expect_refused(run_magbench(dir, "simulate " + shell_quoted(dir / "empty.json") +
+                                      " --set \"$(printf 'sampling.samples=4\\377\\376')\""),
+                 "not valid UTF-8", "--set with 0xff");
+}
+
 TEST(NumericFlags, NanAndInfinityAreRefusedEverywhere) {
   ScratchDir dir;
   const std::string raw = simulated_recording(dir);

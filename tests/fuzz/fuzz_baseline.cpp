@@ -29,7 +29,10 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   const std::string text(magbench::fuzz::text_of(data, size));
   static const nlohmann::json ratios = {{"sphere", 1.5}, {"ml", 40.0}};
   magbench::fuzz::accept_or_refuse([&] {
-    magbench::compare_with_baseline(magbench::parse_json_text(text, "fuzz.json"), "fuzz.json", rerun_rows(), &ratios);
+    // As `check` reads it: the document's types first (with their places), then the comparison.
+    const magbench::JsonDocument document = magbench::parse_json_document(text, "fuzz.json");
+    magbench::validate_baseline(document, true);
+    magbench::compare_with_baseline(document.value, "fuzz.json", rerun_rows(), &ratios);
   });
   return 0;
 }

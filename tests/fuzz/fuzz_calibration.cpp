@@ -6,7 +6,6 @@
 #include <variant>
 
 #include "firmware/exports.hpp"
-#include "io/json_io.hpp"
 #include "tests/fuzz/fuzz_support.hpp"
 
 namespace {
@@ -22,10 +21,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   const std::string_view text = magbench::fuzz::text_of(data, size);
   magbench::fuzz::accept_or_refuse([&] {
     const magbench::ExportFormat format = magbench::detect_export_format(text, "fuzz.cal");
-    const magbench::AnyCalibration calibration =
-        format == magbench::ExportFormat::kJson
-            ? magbench::calibration_from_json(magbench::parse_json_text(std::string(text), "fuzz.cal"), "fuzz.cal")
-            : magbench::AnyCalibration(magbench::import_calibration(text, format, "fuzz.cal"));
+    const magbench::ImportedCalibration imported = magbench::import_calibration(text, format, "fuzz.cal");
+    const magbench::AnyCalibration& calibration = imported.calibration;
     magbench::fuzz::require(std::visit([](const auto& c) { return finite(c); }, calibration),
                             "an accepted calibration is finite");
   });
