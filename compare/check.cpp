@@ -59,6 +59,7 @@ Settings settings_of(const json& baseline, const std::string& source) {
 
 // Where a value of the baseline is wrong, and how.
 [[noreturn]] void refuse(const JsonDocument& doc, const std::string& pointer, const std::string& what) {
+  if (pointer.empty()) throw InputError(fmt::format("{}: {}", doc.where(pointer), what));  // the whole document
   throw InputError(fmt::format("{}: \"{}\": {}", doc.where(pointer), pointer.substr(1), what));
 }
 

@@ -351,7 +351,10 @@ void apply_override(json& document, const std::string& assignment) {
   while (std::getline(parts, part, '.')) keys.push_back(part);
   for (std::size_t i = 0; i < keys.size(); ++i) {
     if (keys[i].empty()) throw InputError(fmt::format("--set '{}': empty field name in the path", assignment));
-    if (!node->is_object() && !node->is_null()) throw InputError(fmt::format("--set '{}': '{}' is not an object", assignment, keys[i - 1]));
+    if (!node->is_object() && !node->is_null()) {
+      throw InputError(i == 0 ? fmt::format("--set '{}': the scenario is not a JSON object", assignment)
+                              : fmt::format("--set '{}': '{}' is not an object", assignment, keys[i - 1]));
+    }
     node = &(*node)[keys[i]];
   }
   *node = value;

@@ -268,6 +268,16 @@ TEST(ScenarioRange, ASetAssignmentThatIsNotUtf8IsRefused) {
                  "not valid UTF-8", "--set with 0xff");
 }
 
+// A JSON input that is not an object at all (a number) is refused as such: `--set` on it crashed, and the
+// baseline's check threw (found by fuzz_scenario and fuzz_baseline).
+TEST(Json, ADocumentThatIsNotAnObjectIsRefused) {
+  ScratchDir dir;
+  write_text(dir / "number.json", "230\n");
+  const std::string number = shell_quoted(dir / "number.json");
+  expect_refused(run_magbench(dir, "simulate " + number + " --set sampling.samples=50"), "not a JSON object", "--set on 230");
+  expect_refused(run_magbench(dir, "check " + number), "expected a baseline object", "check 230");
+}
+
 TEST(NumericFlags, NanAndInfinityAreRefusedEverywhere) {
   ScratchDir dir;
   const std::string raw = simulated_recording(dir);

@@ -8,7 +8,7 @@
 #   fuzz_shard        a shard's trials.json, as `merge` reads it
 # `cmake --preset fuzz && cmake --build --preset fuzz`, then e.g.
 # `build/fuzz/tests/fuzz/fuzz_scenario -max_total_time=20 NEW_CORPUS_DIR tests/fuzz/corpus/scenario`
-# (.ci/run runs each). Inputs that found a defect are kept in tests/fuzz/findings/<target>/.
+# (.ci/run runs each). Inputs that found a defect, once refused, stay in the seed corpus as finding_*.
 if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
   message(FATAL_ERROR "MAGBENCH_FUZZ needs clang (libFuzzer): configure with the fuzz preset")
 endif()
