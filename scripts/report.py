@@ -306,7 +306,7 @@ if speed.get("10000"):
                      f"{word.capitalize()} (this run): at N = 10^4 the iteration costs {s['iterative']:.2f} kernel passes, "
                      f"{fastest} {linear[fastest]:.2f}, `ceres` {s.get('ceres', float('nan')):.1f}; every single-pass "
                      "method is bound by the same pass over the data",
-                     "[timing/ratios_time.md](timing/ratios_time.md), [plots/time_vs_samples.png](plots/time_vs_samples.png)"))
+                     "[timing/ratios_time.md](timing/ratios_time.md), [timing/time_vs_samples.png](timing/time_vs_samples.png)"))
 
 # --- The paper's Fig. 3: the default scenario's raw samples and the iteration's correction of them.
 raw_path = pathlib.Path(sys.argv[2]) / "default.csv" if len(sys.argv) > 2 else None
