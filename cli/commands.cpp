@@ -94,6 +94,9 @@ std::optional<Finding> planarity_finding(const RecordingArgs& args) {
 
 namespace {
 
+// A recording's or calibration's path as messages name it ("-" is standard input).
+std::string display_name(const std::string& path) { return path == "-" ? kStandardInputName : path; }
+
 nlohmann::json input_to_json(const SampleTable& table, const RecordingArgs& args) {
   return {{"columns", table.columns},
           {"rows", table.data_rows},
@@ -158,7 +161,7 @@ void print_calibrate_summary(const SolverSummary<Dim>& summary, const Solver& so
 
 template <int Dim>
 int calibrate_with(const Solver& solver, const SampleTable& table, const SolverOptions& options, const CalibrateArgs& args) {
-  const std::string path = args.recording.input_path == "-" ? kStandardInputName : args.recording.input_path;
+  const std::string path = display_name(args.recording.input_path);
   const Samples<Dim> samples = table.values;
   const SolverSummary<Dim> summary = solver.solve(samples, options);
   if (summary.status == SolverStatus::kInvalidInput) {
@@ -182,7 +185,6 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
   if (args.timing) out["wall_time_s"] = summary.wall_time_s;
   const Calibration<Dim> shipped = to_canonical(summary.calibration, form);
   OutputSet outputs;
-  bool exported = false;
   if constexpr (Dim == 3) {
     if (args.gates) {
       const std::optional<double> gauss = args.units.empty() ? std::nullopt : std::optional(gauss_per_unit(args.units));
@@ -196,9 +198,9 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
     const std::string provenance = fmt::format("method {}, {} samples of {}", solver.name(), summary.samples,
                                                std::filesystem::path(path).filename().string());
     outputs.add(args.output_path, export_calibration(shipped, format, provenance, args.units, args.recording.scale));
-    exported = true;
+  } else {
+    outputs.add(args.output_path, out.dump(2) + "\n");
   }
-  if (!exported) outputs.add(args.output_path, out.dump(2) + "\n");
   if (!args.plot_prefix.empty()) {
     const std::string script = find_plot_script();
     add_plot(outputs, args.plot_prefix, table.values, shipped.apply(samples));
@@ -262,8 +264,6 @@ int run_calibrate(const CalibrateArgs& args) {
 
 namespace {
 
-std::string display_name(const std::string& path) { return path == "-" ? kStandardInputName : path; }
-
 std::string read_standard_input() {
   std::string text((std::istreambuf_iterator<char>(std::cin)), std::istreambuf_iterator<char>());
   if (std::cin.bad()) throw InputError(fmt::format("{}: read error", kStandardInputName));
@@ -322,7 +322,7 @@ int run_apply(const ApplyArgs& args) {
   if (calibration_from_stdin && args.recording.input_path == "-") {
     throw InputError("apply - -: the calibration and the recording cannot both come from standard input");
   }
-  const std::string source = calibration_from_stdin ? kStandardInputName : args.calibration_path;
+  const std::string source = display_name(args.calibration_path);
   const std::string text = calibration_from_stdin ? read_standard_input() : read_text_file(args.calibration_path);
   const ExportFormat format = detect_export_format(text, source);
   ImportedCalibration imported = import_calibration(text, format, source);

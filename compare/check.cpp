@@ -66,8 +66,7 @@ Settings settings_of(const json& baseline, const std::string& source) {
 void require_whole(const JsonDocument& doc, const std::string& key, std::uint64_t low, std::uint64_t high) {
   if (!doc.value.contains(key)) return;
   const json& v = doc.value[key];
-  const bool whole = v.is_number_unsigned() || (v.is_number_integer() && v.get<std::int64_t>() >= 0);
-  if (!whole || v.get<std::uint64_t>() < low || v.get<std::uint64_t>() > high) {
+  if (!is_whole_number(v) || v.get<std::uint64_t>() < low || v.get<std::uint64_t>() > high) {
     refuse(doc, "/" + key, fmt::format("expected a whole number in {} .. {}, found {}", low, high, v.dump()));
   }
 }

@@ -31,11 +31,6 @@ using nlohmann::json;
 
 constexpr std::uint64_t kMaxTrials = std::numeric_limits<int>::max();
 
-// A non-negative JSON integer (signed when built in code, unsigned when parsed from text).
-bool whole_number(const json& value) {
-  return value.is_number_unsigned() || (value.is_number_integer() && value.get<std::int64_t>() >= 0);
-}
-
 // Trial t runs with seed first + t: the last one must still be a seed (scenario.hpp's range).
 void check_seeds(unsigned long long first_seed, int trials, const std::string& source) {
   if (first_seed > kLargestSeed - static_cast<std::uint64_t>(trials - 1)) {
@@ -187,12 +182,12 @@ Experiment experiment_from_json(const json& doc, const std::string& source, cons
     } else if (key == "solvers") {
       e.solvers = parse_solvers(value, source);
     } else if (key == "trials") {
-      if (!whole_number(value) || value.get<std::uint64_t>() < 1 || value.get<std::uint64_t>() > kMaxTrials) {
+      if (!is_whole_number(value) || value.get<std::uint64_t>() < 1 || value.get<std::uint64_t>() > kMaxTrials) {
         bad(source, fmt::format("\"trials\": expected a whole number in 1 .. {}, found {}", kMaxTrials, value.dump()));
       }
       e.trials = value.get<int>();
     } else if (key == "seed") {
-      if (!whole_number(value) || value.get<std::uint64_t>() > kLargestSeed) {
+      if (!is_whole_number(value) || value.get<std::uint64_t>() > kLargestSeed) {
         bad(source, fmt::format("\"seed\": expected a whole number in 0 .. {}, found {}", kLargestSeed, value.dump()));
       }
       e.first_seed = value.get<unsigned long long>();

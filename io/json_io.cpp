@@ -4,6 +4,7 @@
 
 #include <Eigen/LU>
 #include <cmath>
+#include <cstdint>
 #include <fstream>
 #include <iterator>
 #include <set>
@@ -351,6 +352,10 @@ JsonDocument read_json_document(const std::string& path) { return parse_document
 
 JsonDocument parse_json_document(const std::string& text, const std::string& source) {
   return parse_document(text, source, true);
+}
+
+bool is_whole_number(const json& value) {
+  return value.is_number_unsigned() || (value.is_number_integer() && value.get<std::int64_t>() >= 0);
 }
 
 std::string read_text_file(const std::string& path) {

@@ -50,6 +50,8 @@ struct JsonDocument {
 };
 JsonDocument read_json_document(const std::string& path);
 JsonDocument parse_json_document(const std::string& text, const std::string& source);
+// A non-negative JSON integer: nlohmann keeps one built in code as signed and one parsed from text as unsigned.
+bool is_whole_number(const nlohmann::json& value);
 // "source:line:column" (1-based) of a byte offset in a text, for an editor to jump to.
 std::string text_location(std::string_view text, std::size_t offset, const std::string& source);
 // The whole file as text; throws InputError when it cannot be opened.

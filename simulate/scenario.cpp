@@ -47,9 +47,7 @@ class FieldReader {
     if (!has(key)) return fallback;
     const json& value = object_.at(key);
     if (!value.is_number_integer()) fail(key, fmt::format("expected a whole number in {} .. {}, found {}", low, high, value.dump()));
-    // nlohmann keeps a non-negative integer built in code as signed, and one parsed from text as unsigned.
-    const bool negative = !value.is_number_unsigned() && value.get<std::int64_t>() < 0;
-    if (negative || value.get<std::uint64_t>() < low || value.get<std::uint64_t>() > high) {
+    if (!is_whole_number(value) || value.get<std::uint64_t>() < low || value.get<std::uint64_t>() > high) {
       fail(key, fmt::format("{} is out of range {} .. {}", value.dump(), low, high));
     }
     return value.get<std::uint64_t>();
