@@ -60,6 +60,7 @@ void register_all() {
     });
     for (const auto& solver : registered_solvers()) {
       if (!solver->supports_spatial() || (n > 100000 && !solver->reads_samples_once())) continue;
+      if (solver->working_units() != nullptr) continue;  // firmware emulations: timed with their units elsewhere
       const Solver* s = solver.get();
       benchmark::RegisterBenchmark(("calibrate/" + s->name() + "/" + std::to_string(n)).c_str(),
                                    [s, n](benchmark::State& state) {

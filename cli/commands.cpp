@@ -245,6 +245,7 @@ int run_calibrate(const CalibrateArgs& args) {
   options.field_norm = args.field;
   if (args.fit) options.fit_kind = parse_fit_kind(*args.fit);
   options.method_options = args.options;
+  options.data_units = args.units;
   OptionValues::parse(solver.option_specs(), args.options, solver.name());  // refuse bad options before reading
   std::vector<std::string> outputs = args.plot_prefix.empty() ? std::vector<std::string>{} : plot_outputs(args.plot_prefix);
   outputs.push_back(args.output_path);

@@ -146,6 +146,7 @@ json measure_time_ratios(int samples, int repetitions) {
       }
     }) / 10.0);
     for (std::size_t s = 0; s < registered_solvers().size(); ++s) {
+      if (registered_solvers()[s]->working_units() != nullptr) continue;  // a firmware emulation: no units here
       solver_times[s].push_back(seconds_of([&] { registered_solvers()[s]->solve(y, SolverOptions{}); }));
     }
   }
@@ -156,6 +157,7 @@ json measure_time_ratios(int samples, int repetitions) {
   json ratios = json::object();
   const double k = median(kernel);
   for (std::size_t s = 0; s < registered_solvers().size(); ++s) {
+    if (solver_times[s].empty()) continue;
     ratios[registered_solvers()[s]->name()] = median(solver_times[s]) / k;
   }
   return ratios;

@@ -55,7 +55,10 @@ void check_result_memory(std::size_t cells, int trials, std::size_t solvers, con
 std::vector<ExperimentSolver> parse_solvers(const json& list, const std::string& source) {
   std::vector<ExperimentSolver> solvers;
   if (list.is_string() && list.get<std::string>() == "all") {
-    for (const auto& s : registered_solvers()) solvers.push_back({s->name(), s->name(), {}});
+    // "all": the solvers that work in any units; a firmware emulation needs the data's units and is named.
+    for (const auto& s : registered_solvers()) {
+      if (s->working_units() == nullptr) solvers.push_back({s->name(), s->name(), {}});
+    }
     return solvers;
   }
   if (!list.is_array() || list.empty()) bad(source, "\"solvers\": expected \"all\" or a non-empty array of {\"method\", \"options\", \"label\"}");

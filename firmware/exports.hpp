@@ -37,6 +37,7 @@
 
 #include "io/json_io.hpp"  // AnyCalibration
 #include "models/calibration.hpp"
+#include "models/units.hpp"  // nanotesla_per_unit, convert_units
 
 namespace magbench {
 
@@ -47,14 +48,7 @@ const std::vector<std::string>& export_format_names();
 ExportFormat parse_export_format(const std::string& name);  // throws InputError listing the names
 const char* export_format_name(ExportFormat format);
 
-// Magnetic field units: nanotesla per unit, exact ("nT" 1, "uT" 1000, "mG" 100, "G" 100000). Throws
-// InputError naming --units.
-double nanotesla_per_unit(const std::string& units);
-// The calibration's offset and field from `from` units to `to` units, with one rounding each (the ratio of
-// two units is an integer or the inverse of one).
-template <int Dim>
-Calibration<Dim> convert_units(const Calibration<Dim>& calibration, const std::string& from, const std::string& to);
-double convert_units(double value, const std::string& from, const std::string& to);
+
 // The units a format stores offsets and field in ("mG", "G", "uT"), or "" for those in the data's units.
 const char* firmware_units(ExportFormat format);
 

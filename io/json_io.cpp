@@ -118,6 +118,16 @@ json summary_to_json(const SolverSummary<Dim>& summary, const Samples<Dim>& samp
                           {"nonorthogonality_deg", to_json_array(u.nonorthogonality_deg)},
                           {"residual_sigma", u.residual_sigma}};
   }
+  if (summary.firmware) {
+    // As the firmware stores them, by its own names and in its own units (FirmwareReport).
+    const FirmwareReport& f = *summary.firmware;
+    json firmware = {{"name", f.firmware}, {"units", f.units}};
+    for (const auto& [key, value] : f.values) {
+      firmware[key] = value.size() == 1 ? json(value(0, 0)) : to_json_array(value);
+    }
+    for (const auto& [key, word] : f.words) firmware[key] = word;
+    out["firmware"] = firmware;
+  }
   // The paper's instrument parameters: C = W^{-1} with W upper triangular is S N (raw units per field unit);
   // in 2-D, C = diag(s1, s2) [[cos alpha, sin alpha], [0, 1]] (solvers/refinement.hpp).
   const ParameterVector<Dim> theta = parameters_of<Dim>(cal);

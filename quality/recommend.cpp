@@ -81,6 +81,7 @@ template <int Dim>
 std::vector<Candidate> candidates(const InspectReport& quality) {
   std::vector<Candidate> out;
   for (const auto& solver : registered_solvers()) {
+    if (solver->working_units() != nullptr) continue;  // firmware emulations need the data's units
     if (Dim == 3 ? solver->supports_spatial() : solver->supports_planar()) out.push_back({solver.get(), {}});
   }
   // inspect advises a robust loss when it finds outliers: try it.

@@ -77,7 +77,7 @@ Calibration<Dim> RefinementFrame<Dim>::to_raw(const Calibration<Dim>& normalised
 std::vector<OptionSpec> refinement_option_specs(const std::string& solver_name, const std::string& default_init) {
   std::vector<std::string> starts;
   for (const auto& solver : registered_solvers()) {
-    if (solver->name() != solver_name) starts.push_back(solver->name());
+    if (solver->name() != solver_name && solver->working_units() == nullptr) starts.push_back(solver->name());
   }
   starts.emplace_back("identity");
   return {

@@ -9,6 +9,8 @@
 #include <chrono>
 #include <cmath>
 
+#include "models/units.hpp"
+
 namespace magbench {
 
 const char* fit_kind_name(FitKind kind) {
@@ -139,6 +141,42 @@ SolverSummary<2> Solver::solve_planar(const SolverInput<2>&) const {
 
 template <int Dim>
 SolverSummary<Dim> Solver::run(const Samples<Dim>& samples, const SolverOptions& options) const {
+  if (const char* units = working_units(); units != nullptr) {
+    // A firmware emulation: solve in the firmware's units, report in the data's (Solver::working_units).
+    SolverSummary<Dim> summary;
+    summary.samples = static_cast<int>(samples.cols());
+    summary.fit_kind = options.fit_kind.value_or(fit_kinds().front());
+    if (options.data_units.empty()) {
+      summary.message = fmt::format("method '{}' works in {}, as the firmware does: give the data's units (--units "
+                                    "nT, uT, mG or G)", name(), units);
+      return summary;
+    }
+    try {
+      nanotesla_per_unit(options.data_units);
+    } catch (const InputError& e) {
+      summary.message = e.what();
+      return summary;
+    }
+    const double factor = convert_units(1.0, options.data_units, units);
+    SolverOptions converted = options;
+    converted.data_units.clear();
+    if (options.field_norm) converted.field_norm = convert_units(*options.field_norm, options.data_units, units);
+    const Samples<Dim> in_units = options.data_units == units ? samples : Samples<Dim>(samples * factor);
+    SolverSummary<Dim> result = run_in_own_units<Dim>(in_units, converted);
+    if (result.status == SolverStatus::kConverged || result.status == SolverStatus::kNoConvergence) {
+      result.calibration = convert_units(result.calibration, units, options.data_units);
+      if (result.uncertainty) {
+        result.uncertainty->offset /= factor;
+        result.uncertainty->residual_sigma /= factor;
+      }
+    }
+    return result;
+  }
+  return run_in_own_units<Dim>(samples, options);
+}
+
+template <int Dim>
+SolverSummary<Dim> Solver::run_in_own_units(const Samples<Dim>& samples, const SolverOptions& options) const {
   const auto start = std::chrono::steady_clock::now();
   SolverSummary<Dim> summary;
   const std::vector<FitKind> kinds = fit_kinds();

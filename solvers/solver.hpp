@@ -41,6 +41,9 @@ struct SolverOptions {
   double degeneracy_ratio = 0.02;
   // Solver-specific "key=value" assignments, checked against the solver's option_specs() by solve().
   std::vector<std::string> method_options;
+  // The units of the samples and of field_norm ("nT", "uT", "mG", "G"; models/units.hpp), "" when unknown.
+  // A solver that works in a firmware's units (Solver::working_units) refuses samples without them.
+  std::string data_units;
 };
 
 enum class SolverStatus {
@@ -80,6 +83,16 @@ struct ParameterUncertainty {
   double residual_sigma = 0.0;                      // the residuals' standard deviation, field units
 };
 
+// What a firmware calibrator stores, by the firmware's own names and in its own units (ArduPilot's ofs,
+// diag, offdiag in milligauss, ...), beside the common calibration.
+struct FirmwareReport {
+  std::string firmware;  // "ardupilot", "px4", "motioncal"
+  std::string units;     // of the numbers below that carry units
+  // A 1x1 value is written as a number, a single column as a list, anything else as a list of rows.
+  std::vector<std::pair<std::string, Eigen::MatrixXd>> values;
+  std::vector<std::pair<std::string, std::string>> words;  // e.g. the solver MotionCal chose, a failure reason
+};
+
 template <int Dim>
 struct SolverSummary {
   SolverStatus status = SolverStatus::kInvalidInput;
@@ -93,6 +106,7 @@ struct SolverSummary {
   std::vector<std::pair<std::string, double>> diagnostics;  // solver-specific figures (e.g. an estimated noise)
   std::optional<RefinementReport> refinement;                // solvers on Ceres
   std::optional<ParameterUncertainty<Dim>> uncertainty;       // solvers on Ceres, unless turned off
+  std::optional<FirmwareReport> firmware;                     // firmware emulations: what the firmware stores
 
   bool converged() const { return status == SolverStatus::kConverged; }
   std::string BriefReport() const;
@@ -131,6 +145,12 @@ class Solver {
   // Whether its cost at large N is one pass over the samples (the moment kernel), rather than several
   // passes per iteration; the benchmarks time only these at N = 10^6.
   virtual bool reads_samples_once() const { return true; }
+  // The units a firmware emulation works in ("mG", "G", "uT"), or nullptr for a solver that works in any.
+  // solve() refuses samples without SolverOptions::data_units for such a solver, converts the samples and
+  // the reference field into these units before solve_spatial and the calibration back after it; the
+  // summary's FirmwareReport stays in the firmware's units. Registry-wide property tests skip these solvers
+  // (their behaviour depends on absolute values, as the firmware's does); each has tests of its own.
+  virtual const char* working_units() const { return nullptr; }
 
   // Checks the input and options, solves, scales W to the reference field (or unit determinant) and fills
   // the wall time. Never returns non-finite numbers with a usable status. It reads the samples only as the
@@ -148,6 +168,8 @@ class Solver {
  private:
   template <int Dim>
   SolverSummary<Dim> run(const Samples<Dim>& samples, const SolverOptions& options) const;
+  template <int Dim>
+  SolverSummary<Dim> run_in_own_units(const Samples<Dim>& samples, const SolverOptions& options) const;
 };
 
 }  // namespace magbench

@@ -31,6 +31,7 @@ const std::vector<Geometry> kGeometries = {
 TEST(LinearSolvers, RecoverNoiseFreeTruthToTheLastDigits) {
   int checked = 0;
   for (const auto& solver : registered_solvers()) {
+    if (solver->working_units() != nullptr) continue;  // a firmware emulation: tests of its own
     if (!solver->supports_spatial()) continue;
     for (const FitKind kind : solver->fit_kinds()) {
       for (const auto& geometry : kGeometries) {
@@ -53,6 +54,7 @@ TEST(LinearSolvers, RecoverNoiseFreeTruthToTheLastDigits) {
 TEST(LinearSolvers, PlanarVersionsRecoverTheRing) {
   int checked = 0;
   for (const auto& solver : registered_solvers()) {
+    if (solver->working_units() != nullptr) continue;  // a firmware emulation: tests of its own
     if (!solver->supports_planar()) continue;
     for (const FitKind kind : solver->fit_kinds()) {
       for (const double field : {0.5, 500.0, 50000.0}) {
@@ -82,6 +84,7 @@ TEST(LinearSolvers, HardIronTenTimesTheFieldInRawCounts) {
   ASSERT_GT(rec.truth.offset.norm(), 9.0 * 1500.0);
   int checked = 0;
   for (const auto& solver : registered_solvers()) {
+    if (solver->working_units() != nullptr) continue;  // a firmware emulation: tests of its own
     if (solver->fit_kinds().front() != FitKind::kFull) continue;
     ++checked;
     const SolverSummary<3> s = solver->solve(rec.raw, with_field(1.0, FitKind::kFull));
@@ -101,6 +104,7 @@ TEST(LinearSolvers, RotationInvarianceHoldsWhereClaimed) {
   Random rng(9);
   int invariant = 0, not_invariant = 0;
   for (const auto& solver : registered_solvers()) {
+    if (solver->working_units() != nullptr) continue;  // a firmware emulation: tests of its own
     for (const FitKind kind : solver->fit_kinds()) {
       // Each option that changes the normalisation is tried too.
       std::vector<std::vector<std::string>> option_sets = {{}};
@@ -145,6 +149,7 @@ TEST(LinearSolvers, NonEllipsoidDataFailWithTheReason) {
     y.col(i) = Vector3(std::cosh(t) * std::cos(phi), std::cosh(t) * std::sin(phi), std::sinh(t));
   }
   for (const auto& solver : registered_solvers()) {
+    if (solver->working_units() != nullptr) continue;  // a firmware emulation: tests of its own
     if (solver->name() == "sphere") continue;  // a sphere always exists: a least-squares sphere is its answer
     const SolverSummary<3> s = solver->solve(y, SolverOptions{});
     EXPECT_EQ(s.status, SolverStatus::kNumericalFailure) << solver->name() << ": " << s.BriefReport();
@@ -263,6 +268,7 @@ TEST(LinearSolvers, ReachTheCramerRaoBoundOnTheFullSphere) {
   const double field = 50.0, sigma = 0.001 * field;
   std::vector<std::pair<const Solver*, std::array<double, 2>>> sums;
   for (const auto& solver : registered_solvers()) {
+    if (solver->working_units() != nullptr) continue;  // a firmware emulation: tests of its own
     if (solver->fit_kinds().front() == FitKind::kFull) sums.push_back({solver.get(), {0.0, 0.0}});
   }
   ASSERT_GE(sums.size(), 7u);  // ellipsoid, merayo, als, iterative, twostep, ceres, ml
@@ -304,6 +310,7 @@ TEST(RealRecordings, EverySolverCalibratesThemAndBeatsTheSphere) {
     ASSERT_TRUE(sphere.converged()) << file;
     const double sphere_spread = sphere.calibration.residual_rms(raw) / sphere.calibration.field_norm;
     for (const auto& solver : registered_solvers()) {
+      if (solver->working_units() != nullptr) continue;  // a firmware emulation: tests of its own
       const SolverSummary<3> s = solver->solve(raw, SolverOptions{});
       ASSERT_TRUE(s.converged()) << solver->name() << " on " << file << ": " << s.BriefReport();
       if (solver->fit_kinds().front() != FitKind::kFull) continue;

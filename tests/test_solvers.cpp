@@ -231,6 +231,7 @@ TEST(EverySolver, TheAnswerDoesNotDependOnTheUnit) {
                                 {"noise", {{"sigma", 0.5}}},
                                 {"sampling", {{"samples", 400}}}});
   for (const auto& solver : registered_solvers()) {
+    if (solver->working_units() != nullptr) continue;  // a firmware emulation: tests of its own
     const SolverSummary<3> base = solver->solve(rec.raw, SolverOptions{});
     ASSERT_TRUE(base.converged()) << solver->name() << ": " << base.BriefReport();
     for (const double unit : {1e-6, 1e-2, 1e3}) {
