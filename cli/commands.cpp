@@ -565,6 +565,9 @@ int run_methods(bool verbose) {
     if (!verbose) continue;
     text += fmt::format("{:<12}   fits: {} (default {}); 3-D: {}; planar: {}\n", "", fmt::join(kinds, ", "), kinds.front(),
                         solver->supports_spatial() ? "yes" : "no", solver->supports_planar() ? "yes" : "no");
+    if (const char* units = solver->working_units(); units != nullptr) {
+      text += fmt::format("{:<12}   works in {}, as the firmware does: needs the data's units (--units)\n", "", units);
+    }
     const auto specs = solver->option_specs();
     if (specs.empty()) text += fmt::format("{:<12}   options: none\n", "");
     for (const auto& spec : specs) {

@@ -119,9 +119,10 @@ struct TrialBound {
 
 template <int Dim>
 TrialRecord run_solver(const Solver& solver, const ExperimentSolver& spec, const Samples<Dim>& samples,
-                       const Truth& truth, double field) {
+                       const Truth& truth, double field, const std::string& units) {
   SolverOptions options;
   if (field > 0.0) options.field_norm = field;
+  options.data_units = units;  // the scenario's: a firmware emulation works in its own units (Solver::working_units)
   options.method_options = spec.options;
   const SolverSummary<Dim> s = solver.solve(samples, options);
   TrialRecord r;
@@ -312,10 +313,11 @@ TrialResults run_trials(const Experiment& e, const ComparisonOptions& options) {
       if (e.planar) {
         if (solvers[s]->supports_planar()) {
           const Samples<2> horizontal = rec.raw.topRows<2>();
-          r = run_solver<2>(*solvers[s], e.solvers[s], horizontal, rec.truth, e.give_field ? rec.truth.horizontal_field() : 0.0);
+          r = run_solver<2>(*solvers[s], e.solvers[s], horizontal, rec.truth, e.give_field ? rec.truth.horizontal_field() : 0.0,
+                              scenario.units);
         }
       } else if (solvers[s]->supports_spatial()) {
-        r = run_solver<3>(*solvers[s], e.solvers[s], rec.raw, rec.truth, e.give_field ? rec.truth.field_norm() : 0.0);
+        r = run_solver<3>(*solvers[s], e.solvers[s], rec.raw, rec.truth, e.give_field ? rec.truth.field_norm() : 0.0, scenario.units);
       }
       records.push_back(record_to_json(r));
     }

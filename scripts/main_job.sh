@@ -30,6 +30,8 @@ out=$root/quickstart
 mkdir -p "$raw_dir" "$out" "$root/timing"
 
 mapfile -t methods < <("$magbench" methods | awk '{print $1}')
+# The firmware emulations work in the firmware's units: they are given the scenario's (`methods --verbose`).
+mapfile -t firmware_methods < <("$magbench" methods --verbose | awk '/^[^ ]/ {m = $1} /works in .*--units/ {print m}')
 for scenario in simulate/scenarios/*.json; do
   name=$(basename "$scenario" .json)
   mkdir -p "$out/$name"
@@ -44,8 +46,11 @@ for scenario in simulate/scenarios/*.json; do
     sigma=$("$python" -c 'import json,sys; print(json.load(open(sys.argv[1]))["scenario"]["noise"]["sigma"])' "$out/$name/truth.json")
     if [ "$sigma" != "0.0" ]; then noise=(--noise "$sigma"); fi
   fi
+  units=$("$python" -c 'import json,sys; print(json.load(open(sys.argv[1]))["scenario"]["units"])' "$out/$name/truth.json")
   for method in "${methods[@]}"; do
-    if "$magbench" calibrate --method "$method" "${planar[@]}" "$raw_dir/$name.csv" -o "$out/$name/$method.json" \
+    unit_args=()
+    if printf '%s\n' "${firmware_methods[@]}" | grep -qx -- "$method"; then unit_args=(--units "$units"); fi
+    if "$magbench" calibrate --method "$method" "${planar[@]}" "${unit_args[@]}" "$raw_dir/$name.csv" -o "$out/$name/$method.json" \
         2> "$raw_dir/$name.$method.err"; then
       "$magbench" evaluate "$out/$name/$method.json" "$out/$name/truth.json" "${noise[@]}" -o "$out/$name/$method.eval.json"
     else

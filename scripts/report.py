@@ -529,6 +529,99 @@ if rows:
             "276.67 mG cannot come from its own calibration data (see the section)",
             "`plots/planar_objects_rmse.png`"))
 
+# --- What firmware ships (ArduPilot, PX4, MotionCal emulations) against the best batch fits.
+rows = load("firmware")
+if rows:
+    FIRMWARE = [s for s in ("ardupilot", "px4", "motioncal") if s in solvers_of(rows)]
+    BEST = [s for s in ("ellipsoid", "als", "ml") if s in solvers_of(rows)]
+    field = 50.0  # the default scenario's field, uT
+
+    def cell_name(cell):
+        s = cell["sampling"]
+        if s["pattern"] == "uniform":
+            return f"N = {s['samples']:g}, uniform"
+        if s["pattern"] == "cap":
+            return f"N = {s['samples']:g}, cap {s['cap_half_angle_deg']:g} deg"
+        return f"N = {s['samples']:g}, {s['pattern']}"
+
+    def entry(r, figure):
+        if r["failures"] >= r["trials"]:
+            return "fails"
+        value = r[figure] if figure == "heading_rms_deg" else 100.0 * r[figure] / field
+        failed = f" ({int(r['failures'])}/{int(r['trials'])} fail)" if r["failures"] else ""
+        return f"{value:.3g}{failed}"
+
+    def grid_table(sigma, figure):
+        names = solvers_of(rows)
+        lines = ["| cell | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+        cells = []
+        for r in rows:
+            if r["cell"]["noise.sigma"] == sigma and cell_name(r["cell"]) not in cells:
+                cells.append(cell_name(r["cell"]))
+        for c in cells:
+            by = {r["solver"]: r for r in rows if r["cell"]["noise.sigma"] == sigma and cell_name(r["cell"]) == c}
+            lines.append(f"| {c} | " + " | ".join(entry(by[n], figure) for n in names) + " |")
+        return lines
+
+    def at(solver, pattern, samples, sigma=0.05):
+        for r in rows:
+            s = r["cell"]["sampling"]
+            if (r["solver"] == solver and s["pattern"] == pattern and s["samples"] == samples
+                    and r["cell"]["noise.sigma"] == sigma):
+                return r
+        return None
+
+    def ok(r):
+        return r is not None and r["failures"] < r["trials"]
+
+    findings = []
+    for n in (1000, 100000):
+        best = [at(b, "uniform", n) for b in BEST]
+        best = [b for b in best if ok(b)]
+        if not best:
+            continue
+        top = min(best, key=lambda r: r["heading_rms_deg"])
+        parts = []
+        for f in FIRMWARE:
+            r = at(f, "uniform", n)
+            parts.append(f"`{f}` fails" if not ok(r) else
+                         f"`{f}` {r['heading_rms_deg'] / top['heading_rms_deg']:.2g}x")
+        findings.append(f"at N = {n:g} (uniform attitudes, noise 0.1 %) against `{top['solver']}` "
+                        f"({top['heading_rms_deg']:.3g} deg RMS heading error): " + ", ".join(parts))
+    failing = []
+    for f in FIRMWARE:
+        cells = [f"{cell_name(r['cell'])}, noise {100 * r['cell']['noise.sigma'] / field:g} %"
+                 for r in rows if r["solver"] == f and r["failures"] >= r["trials"]]
+        some = [f"{cell_name(r['cell'])}, noise {100 * r['cell']['noise.sigma'] / field:g} % "
+                f"({int(r['failures'])} of {int(r['trials'])})"
+                for r in rows if r["solver"] == f and 0 < r["failures"] < r["trials"]]
+        failing.append(f"`{f}`: " + ("fails every trial on " + "; ".join(cells) if cells else "never fails every trial")
+                       + ("; fails some trials on " + "; ".join(some) if some else ""))
+    embedded = []
+    for label, n in (("als float", 1000), ("als buffer 650", 100000)):
+        r, base = at(label, "uniform", n), at("als", "uniform", n)
+        if ok(r) and ok(base):
+            embedded.append(f"`{label}` at N = {n:g}: {r['heading_rms_deg'] / base['heading_rms_deg']:.3g}x the heading "
+                            f"error of `als` in double on every sample")
+    uniform = [r for r in rows if r["cell"]["sampling"]["pattern"] == "uniform" and r["cell"]["noise.sigma"] == 0.05]
+    plot = error_plot(uniform, lambda cell: cell["sampling"]["samples"], "heading_rms_deg", "samples N (uniform attitudes)",
+                      "RMS level-heading error (deg)", "firmware_heading", skip=())
+    out += ["## What firmware ships against the best", "",
+            "ArduPilot's `CompassCalibrator`, PX4's `lm_fit` with its checks and MotionCal's `magcal`, each emulated "
+            "in its own arithmetic with its own buffer and sample selection (`docs/firmware-*.md`), on the same "
+            "recordings as MagBench's batch fits (`bench/experiments/firmware.json`: the default scenario, field "
+            "50 uT). Figures computed from this run:", "",
+            *[f"- Heading error {x}." for x in findings],
+            *[f"- Where it fails: {x}." for x in failing],
+            *[f"- Embedded constraints: {x}." for x in embedded], "",
+            f"![heading error against N]({plot})", "",
+            "RMS level-heading error (degrees), noise 0.1 % of the field (`fails`: every trial failed):", "",
+            *grid_table(0.05, "heading_rms_deg"), "",
+            "RMS offset error (% of the field), noise 0.1 %:", "",
+            *grid_table(0.05, "offset_rms"), "",
+            "RMS level-heading error (degrees), noise 1 %:", "",
+            *grid_table(0.5, "heading_rms_deg"), ""]
+
 # --- Bound ratios.
 if (results / "bound_ratios" / "SUMMARY.md").exists():
     out += ["## Every solver against the Cramer-Rao bound", "", table("bound_ratios"), ""]
