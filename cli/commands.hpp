@@ -101,6 +101,8 @@ struct RecommendArgs {
   bool planar = false;              // --planar: 2-D recording (columns x,y), the planar solvers
   bool json = false;
   std::string output_path;
+  std::string units;                // --units: the data's; ranks the firmware emulations too
+  std::string firmware;             // --firmware: the emulation to compare with the recommendation
 };
 
 int run_simulate(const SimulateArgs& args);

@@ -220,6 +220,12 @@ int main(int argc, char** argv) {
   recommend->add_flag("--planar", recm.planar, "2-D recording (rotation in a horizontal plane, columns x,y): planar solvers");
   recommend->add_flag("--json", recm.json, "Print the ranking as JSON");
   recommend->add_option("-o,--output", recm.output_path, "Write the ranking here instead of stdout");
+  recommend->add_option("--units", recm.units,
+                        "Units of the data: nT, uT, mG or G; the firmware emulations (ardupilot, px4, motioncal) are "
+                        "ranked too");
+  recommend->add_option("--firmware", recm.firmware,
+                        "A firmware emulation (ardupilot, px4 or motioncal): what it gets on this recording against the "
+                        "recommended solver (needs --units)");
 
   // CLI11 would only say that a subcommand is required; name the one that is not known.
   if (argc > 1 && argv[1][0] != '-') {

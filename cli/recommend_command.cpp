@@ -8,7 +8,9 @@
 
 #include "cli/commands.hpp"
 #include "io/atomic_file.hpp"
+#include "models/units.hpp"
 #include "quality/recommend.hpp"
+#include "solvers/registry.hpp"
 
 namespace magbench::cli {
 namespace {
@@ -30,12 +32,57 @@ std::string calibrate_command(const Recommendation& rec, const RecommendArgs& ar
   command += " --method " + shell_word(rec.recommended);
   for (const auto& o : rec.recommended_options) command += " --opt " + shell_word(o);
   if (args.field) command += fmt::format(" --field {}", *args.field);
+  if (!args.units.empty()) command += " --units " + shell_word(args.units);
   if (!args.recording.columns.empty()) command += " --columns " + shell_word(fmt::format("{}", fmt::join(args.recording.columns, ",")));
   if (args.recording.scale != 1.0) command += fmt::format(" --scale {}", args.recording.scale);
   if (args.recording.keep_repeats) command += " --keep-repeats";
   const std::string& path = args.recording.input_path;
   // A file whose name starts with '-' (other than "-", standard input) after "--", so that it is not a flag.
   return command + " " + (path.size() > 1 && path[0] == '-' ? "-- " : "") + shell_word(path);
+}
+
+const SolverScore* score_of(const Recommendation& rec, const std::string& method) {
+  for (const auto& s : rec.ranked) {
+    if (s.method == method && s.options.empty()) return &s;
+  }
+  return nullptr;
+}
+
+// What the firmware named by --firmware gets on this recording, against the recommended solver.
+nlohmann::json firmware_json(const Recommendation& rec, const RecommendArgs& args) {
+  const SolverScore* fw = score_of(rec, args.firmware);
+  const SolverScore* best = nullptr;
+  for (const auto& s : rec.ranked) {
+    if (!rec.recommended.empty() && s.method == rec.recommended && s.options == rec.recommended_options) best = &s;
+  }
+  nlohmann::json out = {{"method", args.firmware}, {"converged", fw != nullptr && fw->converged}};
+  if (fw == nullptr || !fw->converged) {
+    out["failure"] = fw == nullptr ? std::string("not ranked") : fw->failure;
+    return out;
+  }
+  out.update({{"held_out_spread", fw->held_out_spread}, {"heading_rms_deg", fw->heading_rms_deg},
+              {"offset_rms", fw->offset_rms}, {"simulated_failures", fw->simulated_failures}});
+  if (best != nullptr && best->converged) {
+    out["held_out_ratio"] = best->held_out_spread > 0.0 ? nlohmann::json(fw->held_out_spread / best->held_out_spread)
+                                                        : nlohmann::json(nullptr);
+    out["heading_ratio"] = best->heading_rms_deg > 0.0 ? nlohmann::json(fw->heading_rms_deg / best->heading_rms_deg)
+                                                       : nlohmann::json(nullptr);
+  }
+  return out;
+}
+
+std::string firmware_text(const Recommendation& rec, const RecommendArgs& args) {
+  const nlohmann::json f = firmware_json(rec, args);
+  if (!f["converged"].get<bool>()) {
+    return fmt::format("firmware: {} fails on this recording: {}\n", args.firmware, f["failure"].get<std::string>());
+  }
+  std::string t = fmt::format("firmware: {} gets a held-out spread of {:.4f} % and a simulated heading error of {:.3f}° RMS",
+                              args.firmware, 100.0 * f["held_out_spread"].get<double>(), f["heading_rms_deg"].get<double>());
+  if (f.contains("heading_ratio") && !f["heading_ratio"].is_null() && !f["held_out_ratio"].is_null()) {
+    t += fmt::format(": {:.3g}x the held-out spread and {:.3g}x the heading error of the recommended {}",
+                     f["held_out_ratio"].get<double>(), f["heading_ratio"].get<double>(), rec.recommended);
+  }
+  return t + "\n";
 }
 
 nlohmann::json to_json(const Recommendation& rec, const RecommendArgs& args) {
@@ -82,6 +129,8 @@ nlohmann::json to_json(const Recommendation& rec, const RecommendArgs& args) {
                         {"trials", args.trials},
                         {"ranked", ranked}};
   // JSON has no infinity (planar recordings have no 3-D conditioning).
+  if (!args.firmware.empty()) out["firmware"] = firmware_json(rec, args);
+  if (!args.units.empty()) out["units"] = args.units;
   const double condition = rec.quality.condition_number;
   out["condition_number"] = std::isfinite(condition) ? nlohmann::json(condition) : nlohmann::json(nullptr);
   return out;
@@ -113,18 +162,29 @@ std::string to_text(const Recommendation& rec, const RecommendArgs& args) {
   t += "(* held-out spread more than 5 % above the best: fits the recording worse)\n";
   if (args.budget_us) t += fmt::format("(! over the budget of {} us)\n", *args.budget_us);
   if (rec.recommended.empty()) return t + fmt::format("\nno recommendation: {}\n", rec.reason);
-  return t + fmt::format("\nrecommended: {}\nnext: {}\n", rec.reason, calibrate_command(rec, args));
+  t += fmt::format("\nrecommended: {}\nnext: {}\n", rec.reason, calibrate_command(rec, args));
+  return args.firmware.empty() ? t : t + firmware_text(rec, args);
 }
 
 }  // namespace
 
 int run_recommend(const RecommendArgs& args) {
   check_output_paths({args.output_path}, {args.recording.input_path});
+  if (!args.units.empty()) nanotesla_per_unit(args.units);
+  if (!args.firmware.empty()) {
+    if (find_solver(args.firmware).working_units() == nullptr) {
+      throw InputError(fmt::format("--firmware '{}': expected a firmware emulation (a method that works in a firmware's "
+                                   "units, `magbench methods --verbose`)", args.firmware));
+    }
+    if (args.units.empty()) throw InputError(fmt::format("--firmware {} needs the data's units (--units nT, uT, mG or G)", args.firmware));
+    if (args.planar) throw InputError("--firmware compares 3-D calibrations: the firmware calibrators have no 2-D form");
+  }
   const SampleTable table = read_recording(args.recording, args.planar ? 2 : 3);
   RecommendOptions options;
   options.field_norm = args.field;
   options.budget_us = args.budget_us;
   options.trials = args.trials;
+  options.data_units = args.units;
   InspectOptions inspect;
   inspect.field_norm = args.field;
   inspect.repeated_rows = args.recording.keep_repeats ? 0 : table.repeated_rows;

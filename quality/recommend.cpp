@@ -78,10 +78,10 @@ struct Candidate {
 };
 
 template <int Dim>
-std::vector<Candidate> candidates(const InspectReport& quality) {
+std::vector<Candidate> candidates(const InspectReport& quality, const RecommendOptions& options) {
   std::vector<Candidate> out;
   for (const auto& solver : registered_solvers()) {
-    if (solver->working_units() != nullptr) continue;  // firmware emulations need the data's units
+    if (solver->working_units() != nullptr && options.data_units.empty()) continue;  // they need the data's units
     if (Dim == 3 ? solver->supports_spatial() : solver->supports_planar()) out.push_back({solver.get(), {}});
   }
   // inspect advises a robust loss when it finds outliers: try it.
@@ -98,6 +98,7 @@ SolverScore score(const Candidate& c, const Samples<Dim>& raw, const Recommendat
   SolverOptions solver_options;  // solvers see the field they would see on the recording
   solver_options.field_norm = options.field_norm;
   solver_options.method_options = c.options;
+  solver_options.data_units = options.data_units;
   SolverScore s;
   s.method = solver.name();
   s.options = c.options;
@@ -216,7 +217,7 @@ Recommendation recommend(const Samples<Dim>& raw, const RecommendOptions& option
   rec.held_out_excludes_outliers = rec.quality.outliers > 0;
   const Calibration<Dim> reference = preliminary_of<Dim>(rec.quality);
   const Samples<Dim> directions = reference.apply(raw).colwise().normalized();
-  for (const Candidate& c : candidates<Dim>(rec.quality)) rec.ranked.push_back(score<Dim>(c, raw, rec, reference, directions, options));
+  for (const Candidate& c : candidates<Dim>(rec.quality, options)) rec.ranked.push_back(score<Dim>(c, raw, rec, reference, directions, options));
   rank_scores(rec, options);
   return rec;
 }

@@ -30,6 +30,7 @@ struct RecommendOptions {
   int folds = 5;                      // cross-validation: sample i is held out in fold i mod folds
   int trials = 20;                    // simulated recordings per solver
   double inclination_deg = 60.0;      // of the simulated field, for the heading of a level compass
+  std::string data_units;             // "" unknown; given, the firmware emulations are ranked too
   std::uint64_t seed = 1;
 };
 
