@@ -48,6 +48,7 @@ add_library(magbench
   io/csv.cpp
   io/json_io.cpp
   firmware/exports.cpp
+  firmware/orientation.cpp
   firmware/gates.cpp
   quality/inspect.cpp
   quality/recommend.cpp
