@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstring>
 
+#include "firmware/orientation.hpp"
 #include "io/json_io.hpp"
 
 namespace magbench {
@@ -107,6 +108,91 @@ const char* unit_long_name(const std::string& units) {
   return units == "mG" ? "milligauss" : units == "G" ? "gauss" : units == "uT" ? "microtesla" : "nanotesla";
 }
 
+// The residual an aligned export could not represent, for its header: angle and axis (body frame).
+std::string residual_text(const MountOrientation& o) {
+  const Matrix3 skew = o.residual - o.residual.transpose();
+  Vector3 axis(skew(2, 1), skew(0, 2), skew(1, 0));
+  const std::string about =
+      axis.norm() > 0.0 ? fmt::format(" about the body axis ({:.4f}, {:.4f}, {:.4f})", (axis = axis.normalized())(0), axis(1), axis(2))
+                        : std::string();
+  return fmt::format("{:.4f} deg{}", o.residual_deg, about);
+}
+
+// The firmware formats store offsets in their own units, so the data's must be known.
+void check_data_units(ExportFormat format, const std::string& data_units) {
+  const std::string firmware = firmware_units(format);
+  if (!firmware.empty() && data_units.empty()) {
+    throw InputError(fmt::format("--emit {}: {} stores the offset in {}: give the units of the data with --units nT|uT|mG|G",
+                                 export_format_name(format), firmware_long_name(format), unit_long_name(firmware)));
+  }
+  if (!data_units.empty()) nanotesla_per_unit(data_units);
+}
+
+// ArduPilot's parameter file; with an orientation, the aligned form (exports.hpp: COMPASS_ORIENT = P, OFS = -P o,
+// M = P W P^T, `cal` already in that rotated frame).
+std::string ardupilot_text(const Calibration<3>& cal, const std::string& provenance, const std::string& units,
+                           const MountOrientation* orientation) {
+  const Matrix3& w = cal.compensation_matrix;
+  const Vector3& o = cal.offset;
+  const std::string frame =
+      orientation == nullptr
+          ? std::string("# Frame: ArduPilot applies these after rotating the reading by COMPASS_ORIENT (AHRS_ORIENTATION for an\n"
+                        "# internal compass), so they are for a recording in that rotated frame.\n")
+          : fmt::format("# Frame: body (aligned with the accelerometer). ArduPilot rotates the reading by COMPASS_ORIENT = P, then\n"
+                        "# applies these (AP_Compass_Backend: rotate_field, then correct_field), so they are the calibration in\n"
+                        "# the rotated frame: offset P*o, matrix P W P^T (o, W the magnetometer-frame fit).\n"
+                        "# Orientation: COMPASS_ORIENT {} = {}, the nearest standard rotation to the alignment (sensor to\n"
+                        "# body). Residual not represented: {}.\n"
+                        "# ArduPilot's matrix is symmetric, so it cannot carry a rotation: the output is the aligned\n"
+                        "# calibration's turned back by the residual, its magnitude exact. COMPASS_ORIENT rotates an external\n"
+                        "# compass; an internal one is rotated by AHRS_ORIENTATION instead.\n",
+                        orientation->number, orientation->name, residual_text(*orientation));
+  return fmt::format(
+      "# MagBench calibration for ArduPilot ({}); field {} mG\n"
+      "# Units: COMPASS_OFS_* and the field in milligauss, ArduPilot's, converted from the data's; DIA and ODI are\n"
+      "# dimensionless. {}\n"
+      "{}"
+      "# ArduPilot: mag += COMPASS_OFS; mag = [DIA_X ODI_X ODI_Y; ODI_X DIA_Y ODI_Z; ODI_Y ODI_Z DIA_Z] * mag\n"
+      "{}"
+      "COMPASS_OFS_X,{}\nCOMPASS_OFS_Y,{}\nCOMPASS_OFS_Z,{}\n"
+      "COMPASS_DIA_X,{}\nCOMPASS_DIA_Y,{}\nCOMPASS_DIA_Z,{}\n"
+      "COMPASS_ODI_X,{}\nCOMPASS_ODI_Y,{}\nCOMPASS_ODI_Z,{}\n",
+      provenance, cal.field_norm, units, frame,
+      orientation == nullptr ? std::string() : fmt::format("COMPASS_ORIENT,{}\n", orientation->number), -o(0), -o(1),
+      -o(2), w(0, 0), w(1, 1), w(2, 2), w(0, 1), w(0, 2), w(1, 2));
+}
+
+// PX4's `param set` lines; with an orientation, the aligned form (CAL_MAG0_ROT = P, OFF and S the fit's).
+std::string px4_text(const Calibration<3>& cal, const std::string& provenance, const std::string& units,
+                     const MountOrientation* orientation) {
+  const Matrix3& w = cal.compensation_matrix;
+  const Vector3& o = cal.offset;
+  const std::string frame =
+      orientation == nullptr
+          ? std::string("# Frame: the sensor frame, applied before the board-orientation rotation (CAL_MAG0_ROT, SENS_BOARD_ROT).\n")
+          : fmt::format("# Frame: the sensor frame; PX4 applies these, then rotates by CAL_MAG0_ROT = P into the body frame (aligned\n"
+                        "# with the accelerometer): body = P * S * (mag - OFF) (calibration::Magnetometer::Correct).\n"
+                        "# Orientation: CAL_MAG0_ROT {} = {}, the nearest standard rotation to the alignment (sensor to\n"
+                        "# body). Residual not represented: {}.\n"
+                        "# PX4's matrix is symmetric, so it cannot carry a rotation: the output is the aligned calibration's\n"
+                        "# turned back by the residual, its magnitude exact. CAL_MAG0_ROT rotates an external magnetometer; an\n"
+                        "# internal one is rotated by SENS_BOARD_ROT instead.\n",
+                        orientation->number, orientation->name, residual_text(*orientation));
+  return fmt::format(
+      "# MagBench calibration for PX4 ({}); field {} G\n"
+      "# Units: CAL_MAG0_*OFF and the field in gauss, PX4's, converted from the data's; *SCALE and *ODIAG are\n"
+      "# dimensionless. {}\n"
+      "{}"
+      "# PX4: mag = [XSCALE XODIAG YODIAG; XODIAG YSCALE ZODIAG; YODIAG ZODIAG ZSCALE] * (mag - OFF)\n"
+      "{}"
+      "param set CAL_MAG0_XOFF {}\nparam set CAL_MAG0_YOFF {}\nparam set CAL_MAG0_ZOFF {}\n"
+      "param set CAL_MAG0_XSCALE {}\nparam set CAL_MAG0_YSCALE {}\nparam set CAL_MAG0_ZSCALE {}\n"
+      "param set CAL_MAG0_XODIAG {}\nparam set CAL_MAG0_YODIAG {}\nparam set CAL_MAG0_ZODIAG {}\n",
+      provenance, cal.field_norm, units, frame,
+      orientation == nullptr ? std::string() : fmt::format("param set CAL_MAG0_ROT {}\n", orientation->number), o(0),
+      o(1), o(2), w(0, 0), w(1, 1), w(2, 2), w(0, 1), w(0, 2), w(1, 2));
+}
+
 }  // namespace
 
 const std::vector<std::string>& export_format_names() { return kNames; }
@@ -132,12 +218,8 @@ const char* firmware_units(ExportFormat format) {
 std::string export_calibration(const Calibration<3>& calibration, ExportFormat format, const std::string& provenance,
                                const std::string& data_units, double input_scale) {
   check_exportable(calibration);
+  check_data_units(format, data_units);
   const std::string firmware = firmware_units(format);
-  if (!firmware.empty() && data_units.empty()) {
-    throw InputError(fmt::format("--emit {}: {} stores the offset in {}: give the units of the data with --units nT|uT|mG|G",
-                                 export_format_name(format), firmware_long_name(format), unit_long_name(firmware)));
-  }
-  if (!data_units.empty()) nanotesla_per_unit(data_units);
   const bool symmetric_only =
       format == ExportFormat::kArduPilot || format == ExportFormat::kPx4 || format == ExportFormat::kMotionCal;
   Calibration<3> cal = symmetric_only ? require_symmetric(calibration, format) : calibration;
@@ -162,28 +244,9 @@ std::string export_calibration(const Calibration<3>& calibration, ExportFormat f
           "static const double magbench_field_norm = {};\n\n#endif\n",
           provenance, units, o(0), o(1), o(2), row(w, 0, ", "), row(w, 1, ", "), row(w, 2, ", "), cal.field_norm);
     case ExportFormat::kArduPilot:
-      return fmt::format(
-          "# MagBench calibration for ArduPilot ({}); field {} mG\n"
-          "# Units: COMPASS_OFS_* and the field in milligauss, ArduPilot's, converted from the data's; DIA and ODI are\n"
-          "# dimensionless. {}\n"
-          "# Frame: ArduPilot applies these after rotating the reading by COMPASS_ORIENT (AHRS_ORIENTATION for an\n"
-          "# internal compass), so they are for a recording in that rotated frame.\n"
-          "# ArduPilot: mag += COMPASS_OFS; mag = [DIA_X ODI_X ODI_Y; ODI_X DIA_Y ODI_Z; ODI_Y ODI_Z DIA_Z] * mag\n"
-          "COMPASS_OFS_X,{}\nCOMPASS_OFS_Y,{}\nCOMPASS_OFS_Z,{}\n"
-          "COMPASS_DIA_X,{}\nCOMPASS_DIA_Y,{}\nCOMPASS_DIA_Z,{}\n"
-          "COMPASS_ODI_X,{}\nCOMPASS_ODI_Y,{}\nCOMPASS_ODI_Z,{}\n",
-          provenance, cal.field_norm, units, -o(0), -o(1), -o(2), w(0, 0), w(1, 1), w(2, 2), w(0, 1), w(0, 2), w(1, 2));
+      return ardupilot_text(cal, provenance, units, nullptr);
     case ExportFormat::kPx4:
-      return fmt::format(
-          "# MagBench calibration for PX4 ({}); field {} G\n"
-          "# Units: CAL_MAG0_*OFF and the field in gauss, PX4's, converted from the data's; *SCALE and *ODIAG are\n"
-          "# dimensionless. {}\n"
-          "# Frame: the sensor frame, applied before the board-orientation rotation (CAL_MAG0_ROT, SENS_BOARD_ROT).\n"
-          "# PX4: mag = [XSCALE XODIAG YODIAG; XODIAG YSCALE ZODIAG; YODIAG ZODIAG ZSCALE] * (mag - OFF)\n"
-          "param set CAL_MAG0_XOFF {}\nparam set CAL_MAG0_YOFF {}\nparam set CAL_MAG0_ZOFF {}\n"
-          "param set CAL_MAG0_XSCALE {}\nparam set CAL_MAG0_YSCALE {}\nparam set CAL_MAG0_ZSCALE {}\n"
-          "param set CAL_MAG0_XODIAG {}\nparam set CAL_MAG0_YODIAG {}\nparam set CAL_MAG0_ZODIAG {}\n",
-          provenance, cal.field_norm, units, o(0), o(1), o(2), w(0, 0), w(1, 1), w(2, 2), w(0, 1), w(0, 2), w(1, 2));
+      return px4_text(cal, provenance, units, nullptr);
     case ExportFormat::kMatlab: {
       const Matrix3 a = w.transpose();
       return fmt::format(
@@ -212,6 +275,35 @@ std::string export_calibration(const Calibration<3>& calibration, ExportFormat f
           provenance, units, o(0), o(1), o(2), row(w, 0, "  "), row(w, 1, "  "), row(w, 2, "  "), cal.field_norm);
   }
   throw InputError("the json form is written by calibrate itself");
+}
+
+std::string export_calibration(const Calibration<3>& calibration, ExportFormat format, const std::string& provenance,
+                               const std::string& data_units, double input_scale, const ExportAlignment& alignment) {
+  if (format != ExportFormat::kArduPilot && format != ExportFormat::kPx4) {
+    throw InputError(fmt::format("--emit {}: the mount orientation of an aligned calibration is written by --emit ardupilot "
+                                 "and px4 only",
+                                 export_format_name(format)));
+  }
+  const Firmware firmware = format == ExportFormat::kArduPilot ? Firmware::kArduPilot : Firmware::kPx4;
+  check_exportable(calibration);
+  check_data_units(format, data_units);
+  Calibration<3> cal = require_symmetric(calibration, format);
+  const MountOrientation orientation = nearest_standard_rotation(alignment.sensor_to_body, firmware);
+  if (orientation.warning()) {
+    throw InputError(fmt::format("--emit {}: {}; {} stores a symmetric matrix, which cannot carry the residual rotation, "
+                                 "so its heading would be off by up to {:.1f} degrees",
+                                 export_format_name(format), mount_orientation_warning(orientation),
+                                 firmware_long_name(format), orientation.residual_deg));
+  }
+  cal = convert_units(cal, data_units, firmware_units(format));
+  const std::string units = units_line(data_units, input_scale);
+  if (firmware == Firmware::kPx4) return px4_text(cal, provenance, units, &orientation);
+  // ArduPilot corrects after rotating: body = M (P raw + OFS) = P W (raw - o) for M = P W P^T, OFS = -P o.
+  const Matrix3& p = orientation.standard;
+  cal.offset = (p * cal.offset).eval();
+  const Matrix3 m = p * cal.compensation_matrix * p.transpose();
+  cal.compensation_matrix = 0.5 * (m + m.transpose());  // symmetric to the last bit, as ArduPilot stores it
+  return ardupilot_text(cal, provenance, units, &orientation);
 }
 
 std::string export_calibration(const Calibration<2>& cal, ExportFormat format, const std::string& provenance,

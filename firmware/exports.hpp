@@ -62,6 +62,32 @@ std::string export_calibration(const Calibration<3>& calibration, ExportFormat f
 std::string export_calibration(const Calibration<2>& calibration, ExportFormat format, const std::string& provenance,
                                const std::string& data_units, double input_scale = 1.0);
 
+// An aligned calibration (issue 15, docs/orientation.md): the body-frame output is
+//     body = sensor_to_body * W * (raw - offset)
+// with W the calibration's symmetric matrix (the magnitude fit, in the magnetometer's frame) and sensor_to_body the
+// rotation R from that frame into the body (accelerometer) frame. (A body-frame matrix A = R W splits into both by
+// polar_decomposition, firmware/orientation.hpp.)
+//
+// --emit ardupilot and px4 of it write the orientation parameter of the nearest standard rotation P (R = E P, E the
+// residual in the body frame) and the calibration that P turns into the body frame:
+//   ArduPilot rotates, then corrects (AP_Compass_Backend::accumulate_sample: rotate_field, then correct_field):
+//       body = M (P raw + OFS), so  COMPASS_ORIENT = P,  OFS = -P offset,  M = P W P^T   (then body = P W (raw - offset))
+//   PX4 corrects, then rotates (calibration::Magnetometer::Correct: body = P S (raw - OFF)):
+//       CAL_MAG0_ROT = P,  OFF = offset,  S = W                                        (then body = P W (raw - offset))
+// Both reproduce the aligned calibration exactly when the residual E is the identity. A residual cannot be folded
+// into the matrix: both firmwares store a symmetric M or S, and with M (or S) symmetric positive definite the
+// rotation factor of M P (or P S) is exactly P, so the firmware's output is the aligned one turned by E^T, its
+// magnitude exact. (An exact fold would need M = E P W P^T, or S = P^T E P W, to be symmetric, which for a
+// positive definite W holds only for E = I.) The header states E (angle and axis); a residual above
+// kMountResidualWarningDeg (3 degrees, a mount no standard rotation describes) is refused (InputError), as are the
+// other formats (their alignment is not written here) and an R that is not a rotation. Without an alignment, use
+// the overloads above: their output is unchanged.
+struct ExportAlignment {
+  Matrix3 sensor_to_body = Matrix3::Identity();  // R: corrected magnetometer frame -> body (accelerometer) frame
+};
+std::string export_calibration(const Calibration<3>& calibration, ExportFormat format, const std::string& provenance,
+                               const std::string& data_units, double input_scale, const ExportAlignment& alignment);
+
 // The format of an exported calibration, from its content; throws InputError naming the source.
 ExportFormat detect_export_format(std::string_view text, const std::string& source);
 
