@@ -4,6 +4,7 @@
 #include <fmt/ranges.h>
 
 #include "solvers/als.hpp"
+#include "solvers/ardupilot.hpp"
 #include "solvers/ellipsoid.hpp"
 #include "solvers/iterative.hpp"
 #include "solvers/merayo.hpp"
@@ -25,6 +26,7 @@ const std::vector<std::unique_ptr<const Solver>>& registered_solvers() {
     list.push_back(std::make_unique<TwoStepSolver>());
     list.push_back(std::make_unique<NonlinearLeastSquaresSolver>());
     list.push_back(std::make_unique<MaximumLikelihoodSolver>());
+    list.push_back(std::make_unique<ArduPilotSolver>());
     return list;
   }();
   return solvers;
