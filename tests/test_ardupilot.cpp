@@ -219,6 +219,60 @@ TEST(ArduPilotSolver, RadiusFixNeedsTheFieldAndRefusesAFarOne) {
   EXPECT_TRUE(contains(refused.message, "bad radius")) << refused.message;
 }
 
+// Bit-for-bit values from a scratch transcription of the firmware's own functions (CompassCalibrator.cpp
+// @32c5e6b and matrix_alg.cpp @6c082e8 as read, with minimal Vector3f / Matrix3f stand-ins; not part of the
+// project, docs/firmware-ardupilot.md) run on the same two streams: one success, and one whose four attempts
+// fail on fitness (20 mG noise) and whose fifth is still in step two when the stream ends.
+struct Golden {
+  nlohmann::json scenario;
+  Status status;
+  int attempts;
+  long samples_read;
+  int collected;
+  float p[10];
+  float fitness_mG;
+  long buffer_checksum;  // sum over slots k = 1.. of k * (stream index)
+};
+
+TEST(ArduPilotGolden, MatchesTheFirmwareTranscriptionToTheBit) {
+  const auto sensor = [](std::vector<double> scale, std::vector<double> angles, std::vector<double> iron) {
+    return nlohmann::json{{"scale_factors", scale}, {"nonorthogonality_deg", angles}, {"hard_iron", iron}};
+  };
+  const Golden cases[] = {
+      {{{"units", "mG"}, {"seed", 100}, {"field", {{"magnitude", 500.0}, {"inclination_deg", 62.70115048526884}}},
+        {"sensor", sensor({0.968447048926952, 0.8644859270880437, 1.0963822875973923},
+                          {-2.435219748361905, 0.4967280354201309, 2.4582243788586133},
+                          {-228.24145533147063, -331.2422130486627, -65.46227890339242})},
+        {"noise", {{"sigma", 2.0}}}, {"sampling", {{"pattern", "uniform"}, {"samples", 800}}}},
+       Status::kSuccess, 1, 762, 300,
+       {0x1.e84f2cp+8f, 0x1.a34c24p+7f, 0x1.1ec534p+8f, 0x1.1f5ab4p+6f, 0x1.027996p+0f, 0x1.218134p+0f,
+        0x1.c8a634p-1f, 0x1.7212cep-6f, -0x1.4b7984p-6f, -0x1.6dfd2p-8f},
+       0x1.148174p+1f, 19958072},
+      {{{"units", "mG"}, {"seed", 103}, {"field", {{"magnitude", 500.0}, {"inclination_deg", 25.25599624545002}}},
+        {"sensor", sensor({0.9782776917008208, 0.9442441511130374, 1.0256685590522916},
+                          {-0.28089374177534765, -1.2013980188179059, 1.7662768891349465},
+                          {159.19554698365698, -204.72279142227768, 59.53896820693683})},
+        {"noise", {{"sigma", 20.0}}}, {"sampling", {{"pattern", "uniform"}, {"samples", 3000}}}},
+       Status::kRunningStepTwo, 5, 3000, 267,
+       {0x1.ed183cp+8f, -0x1.3ef47ap+7f, 0x1.83a08p+7f, -0x1.cb994ep+5f, 1, 1, 1, 0, 0, 0},
+       0x1.81ef16p+4f, 100715642},
+  };
+  for (const Golden& g : cases) {
+    const Recording rec = simulate(scenario_from_json(g.scenario, "golden"));
+    const ArduPilotRun run = run_ardupilot(rec.raw);
+    EXPECT_EQ(run.status, g.status);
+    EXPECT_EQ(run.attempts, g.attempts);
+    EXPECT_EQ(run.samples_read, g.samples_read);
+    EXPECT_EQ(run.samples_collected, g.collected);
+    for (int i = 0; i < 10; ++i) EXPECT_EQ(run.params.p[i], g.p[i]) << "parameter " << i;
+    EXPECT_EQ(run.fitness_mG, g.fitness_mG);
+    long checksum = 0;
+    for (std::size_t k = 0; k < run.buffer.size(); ++k) checksum += static_cast<long>(k + 1) * run.buffer[k];
+    EXPECT_EQ(checksum, g.buffer_checksum);
+    EXPECT_EQ(static_cast<int>(run.failures.size()), g.attempts - 1);
+  }
+}
+
 class ArduPilotCli : public ::testing::Test {
  protected:
   void write_stream(int samples, const std::string& name) {
