@@ -75,7 +75,9 @@ std::vector<Eigen::Index> ardupilot_buffer(const Samples<3>& samples_mG, const a
 std::vector<OptionSpec> ArduPilotSolver::option_specs() const {
   return {
       {"fitness_mG", OptionSpec::Kind::kReal, "16",
-       "COMPASS_CAL_FIT: the RMS residual (mG) the final fit must reach to be accepted", {}, 0.01, 1000.0, ""},
+       "COMPASS_CAL_FIT: the RMS residual (mG) the final fit must reach to be accepted (the vehicle applies it to "
+       "its primary external compass and twice it, 32 by default, to internal and secondary ones)",
+       {}, 0.01, 1000.0, ""},
       {"offset_max_mG", OptionSpec::Kind::kInteger, "1800",
        "COMPASS_OFFS_MAX: each offset component (mG) must stay below this", {}, 1.0, 32767.0, ""},
       {"retry", OptionSpec::Kind::kChoice, "on",
