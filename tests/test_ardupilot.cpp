@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <set>
 
+#include "models/metrics.hpp"
 #include "simulate/simulator.hpp"
 #include "solvers/ardupilot.hpp"
 #include "solvers/registry.hpp"
@@ -124,6 +125,34 @@ TEST(ArduPilotBuffer, NeverExceedsItsSizeAndThinningKeepsHalf) {
   const std::vector<Eigen::Index> buffer = ardupilot_buffer(rec.raw);
   ASSERT_EQ(buffer.size(), sources.size());
   for (std::size_t k = 0; k < buffer.size(); ++k) EXPECT_EQ(buffer[k], sources[k]);
+}
+
+TEST(ArduPilotBuffer, ThinningKeepsTheShuffledLastHalfInReverse) {
+  // 300 points spread evenly (all accepted), then ten more that arrive during the ten sphere steps and are
+  // dropped; then the thinning: a Fisher-Yates shuffle with j = get_random16() % (i + 1), i = 299 .. 1, the
+  // generator worked out here from its definition, after which slot k holds shuffled slot 299 - k.
+  const Samples<3> unit = fibonacci_sphere(kNumSamples + kStepOneFitSteps);
+  Calibrator cal(Settings{});
+  for (int i = 0; i < unit.cols(); ++i) {
+    const Vector3 v = 500.0 * unit.col(i) + Vector3(50.0, -30.0, 20.0);
+    cal.feed({static_cast<float>(v(0)), static_cast<float>(v(1)), static_cast<float>(v(2))}, i);
+    if (i == kNumSamples - 1) {
+      ASSERT_EQ(cal.samples_collected(), kNumSamples);  // all far apart: every one accepted
+    }
+  }
+  ASSERT_EQ(cal.status(), Status::kRunningStepTwo);
+  std::vector<long> slots(kNumSamples);
+  for (int i = 0; i < kNumSamples; ++i) slots[i] = i;
+  std::uint64_t z = 1234, w = 76542;
+  for (int i = kNumSamples - 1; i >= 1; --i) {
+    z = (36969 * (z % 65536) + z / 65536) % 4294967296ull;
+    w = (18000 * (w % 65536) + w / 65536) % 4294967296ull;
+    const std::uint64_t draw = (z * 65536 + w) % 65536;
+    std::swap(slots[i], slots[draw % static_cast<std::uint64_t>(i + 1)]);
+  }
+  std::vector<long> kept;
+  for (int k = 0; k < kNumSamples / 2; ++k) kept.push_back(slots[kNumSamples - 1 - k]);
+  EXPECT_EQ(cal.buffer_sources(), kept);
 }
 
 TEST(ArduPilotInverse, FourAndNineDimensionalInversesMatchDoublePrecision) {
