@@ -46,6 +46,7 @@ add_library(magbench
   solvers/ml.cpp
   solvers/ardupilot.cpp
   solvers/ardupilot_fit.cpp
+  solvers/ardupilot_inverse.cpp
   io/atomic_file.cpp
   io/csv.cpp
   io/json_io.cpp
@@ -64,8 +65,9 @@ target_include_directories(magbench PUBLIC
 target_link_libraries(magbench PUBLIC Eigen3::Eigen Ceres::ceres nlohmann_json::nlohmann_json fmt::fmt Threads::Threads)
 target_compile_options(magbench PRIVATE ${MAGBENCH_WARNINGS})
 # The ArduPilot emulation reproduces the firmware's float arithmetic operation by operation: no fused
-# multiply-add may merge two of its roundings (solvers/ardupilot_fit.cpp).
-set_source_files_properties(solvers/ardupilot_fit.cpp PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")
+# multiply-add may merge two of its roundings (solvers/ardupilot_fit.cpp, ardupilot_inverse.cpp).
+set_source_files_properties(solvers/ardupilot_fit.cpp solvers/ardupilot_inverse.cpp PROPERTIES COMPILE_OPTIONS
+                            "-ffp-contract=off")
 
 add_executable(magbench_cli cli/main.cpp cli/commands.cpp cli/inspect_command.cpp cli/recommend_command.cpp cli/plot.cpp)
 set_target_properties(magbench_cli PROPERTIES OUTPUT_NAME magbench)
