@@ -44,6 +44,7 @@ add_library(magbench
   solvers/refinement.cpp
   solvers/nonlinear.cpp
   solvers/ml.cpp
+  solvers/px4.cpp
   io/atomic_file.cpp
   io/csv.cpp
   io/json_io.cpp
@@ -56,6 +57,8 @@ add_library(magbench
   compare/check.cpp
 )
 add_library(MagBench::magbench ALIAS magbench)
+# PX4's float arithmetic operation by operation: no fused multiply-add (solvers/px4.cpp).
+set_source_files_properties(solvers/px4.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
 target_include_directories(magbench PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}>
   $<INSTALL_INTERFACE:include/magbench>)

@@ -9,6 +9,7 @@
 #include "solvers/merayo.hpp"
 #include "solvers/ml.hpp"
 #include "solvers/nonlinear.hpp"
+#include "solvers/px4.hpp"
 #include "solvers/sphere.hpp"
 #include "solvers/twostep.hpp"
 
@@ -25,6 +26,7 @@ const std::vector<std::unique_ptr<const Solver>>& registered_solvers() {
     list.push_back(std::make_unique<TwoStepSolver>());
     list.push_back(std::make_unique<NonlinearLeastSquaresSolver>());
     list.push_back(std::make_unique<MaximumLikelihoodSolver>());
+    list.push_back(std::make_unique<Px4Solver>());
     return list;
   }();
   return solvers;
