@@ -197,8 +197,8 @@ TEST(Px4Solver, CleanStreamInGaussGivesTheTruth) {
   options.field_norm = truth.field;
   const SolverSummary<3> s = find_solver("px4").solve(clean_stream(truth, 240), options);
   ASSERT_TRUE(s.converged()) << s.message;
-  EXPECT_LT((s.calibration.offset - truth.offset).norm(), 1e-4);
-  EXPECT_LT((s.calibration.compensation_matrix - truth.w).cwiseAbs().maxCoeff(), 1e-3);
+  EXPECT_LT((s.calibration.offset - truth.offset).norm(), 1e-6);  // measured 1.6e-8 G
+  EXPECT_LT((s.calibration.compensation_matrix - truth.w).cwiseAbs().maxCoeff(), 1e-5);  // measured 2.9e-8
   ASSERT_TRUE(s.firmware.has_value());
   EXPECT_EQ(s.firmware->firmware, "px4");
   EXPECT_EQ(s.firmware->units, "G");
