@@ -151,6 +151,24 @@ TEST(Px4Firmware, ReplayTestDataAsPx4Tests) {
   }
 }
 
+// The replay to the last bit of float: the values below were printed (%.9g, which round-trips a float) by
+// PX4's own lm_fit.cpp @15c4f08 with SquareMatrix.hpp @5d2e7c8, compiled from PX4's source with g++ 12.2 -O2
+// on x86-64 and run on tests/data/px4/ (a local check, not part of this project; the harness called
+// lm_mag_fit as mag_calibrate_all does: radius 0.2, then the sphere fit, then the ellipsoid fit).
+TEST(Px4Firmware, ReplayMatchesPx4sCompiledFitToTheBit) {
+  const FloatSamples s = replay_data();
+  px4::SphereParams p;
+  p.radius = 0.2f;
+  ASSERT_TRUE(px4::lm_mag_fit(s.x.data(), s.y.data(), s.z.data(), s.size(), p, false).ok);
+  EXPECT_EQ(p.offset, (std::array<float, 3>{-0.188634217f, 0.0465531126f, -0.578405559f}));
+  EXPECT_EQ(p.radius, 0.362430573f);
+  ASSERT_TRUE(px4::lm_mag_fit(s.x.data(), s.y.data(), s.z.data(), s.size(), p, true).ok);
+  EXPECT_EQ(p.offset, (std::array<float, 3>{-0.189152539f, 0.0451737568f, -0.578576446f}));
+  EXPECT_EQ(p.diag, (std::array<float, 3>{1.00465798f, 1.05974174f, 0.940493584f}));
+  EXPECT_EQ(p.offdiag, (std::array<float, 3>{0.012658176f, 0.00409315387f, 0.0136320088f}));
+  EXPECT_EQ(p.radius, 0.362430573f);
+}
+
 // The same replay through the command line: PX4's flow (sphere, then ellipsoid) gives PX4's expected values.
 TEST(Px4Cli, ReplayTestDataThroughCalibrate) {
   ScratchDir dir;
