@@ -6,6 +6,7 @@
 #include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <filesystem>
 #include <fstream>
 #include <vector>
@@ -320,7 +321,7 @@ TEST(Px4Cli, SameFileSameBytes) {
   EXPECT_EQ(a.out, b.out);
 }
 
-TEST(Px4Cli, FailureExitsOneWithPx4sReason) {
+TEST(Px4Cli, FitFailureExitsOneWithPx4sReason) {
   // A 0.1 G field: lm_mag_fit only succeeds with a radius in 0.2 .. 0.7 G, so PX4 says it cannot fit.
   Truth truth;
   truth.field = 0.1;
@@ -331,6 +332,65 @@ TEST(Px4Cli, FailureExitsOneWithPx4sReason) {
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.err.find("Retry calibration (unable to fit mag 0)"), std::string::npos) << r.err;
   EXPECT_FALSE(std::filesystem::exists(dir / "out.json"));
+}
+
+// A stream PX4 accepts from its fits but check_calibration_result refuses: 600 samples of 0.245 G over the
+// cap z >= -0.5, 15 % soft iron, offsets up to 1 G, 0.01 G noise, from a 64-bit LCG (seed 195). PX4's own
+// compiled lm_fit (see ReplayMatchesPx4sCompiledFitToTheBit) ends this stream's ellipsoid fit "successfully"
+// with the z scale at -0.1085, so PX4 refuses it for a non-positive scale.
+Samples<3> lcg_cap_stream(std::uint64_t seed, int n) {
+  std::uint64_t state = seed;
+  const auto uniform = [&state] {
+    state = 6364136223846793005ULL * state + 1442695040888963407ULL;
+    return static_cast<double>(state >> 11) * 0x1p-53;
+  };
+  const double field = 0.245, z_low = -0.5, soft = 0.15, offsets = 1.0, noise = 0.01;
+  Matrix3 a = Matrix3::Identity();
+  for (int i = 0; i < 3; ++i) {
+    for (int j = i; j < 3; ++j) {
+      const double e = soft * (2.0 * uniform() - 1.0);
+      a(i, j) += e;
+      if (i != j) a(j, i) += e;
+    }
+  }
+  Vector3 o;
+  for (int k = 0; k < 3; ++k) o(k) = offsets * (2.0 * uniform() - 1.0);
+  Samples<3> raw(3, n);
+  for (int i = 0; i < n; ++i) {
+    const double z = z_low + (1.0 - z_low) * uniform(), phi = 2.0 * kPi * uniform(), r = std::sqrt(1.0 - z * z);
+    const double u[3] = {r * std::cos(phi), r * std::sin(phi), z};
+    for (int k = 0; k < 3; ++k) {
+      double sum = 0.0;
+      for (int j = 0; j < 3; ++j) sum += a(k, j) * field * u[j];
+      raw(k, i) = sum + o(k) + noise * (2.0 * uniform() - 1.0);
+    }
+  }
+  return raw;
+}
+
+TEST(Px4Cli, CheckFailureExitsOneWithPx4sReason) {
+  ScratchDir dir;
+  write_stream(dir / "cap.csv", lcg_cap_stream(195, 600));
+  const auto r = run_magbench(dir, "calibrate " + shell_quoted(dir / "cap.csv") + " --method px4 --units G");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_TRUE(r.out.empty());
+  EXPECT_NE(r.err.find("Retry calibration (mag 0 with non-positive scale)"), std::string::npos) << r.err;
+  // The library says the same, with the fit's words: both fits succeeded, the check did not.
+  SolverOptions options;
+  options.data_units = "G";
+  const SolverSummary<3> s = find_solver("px4").solve(lcg_cap_stream(195, 600), options);
+  EXPECT_EQ(s.status, SolverStatus::kNumericalFailure);
+  ASSERT_TRUE(s.firmware.has_value());
+  const auto& words = s.firmware->words;
+  const auto word = [&words](const std::string& key) {
+    for (const auto& [k, v] : words) {
+      if (k == key) return v;
+    }
+    return std::string("(none)");
+  };
+  EXPECT_EQ(word("sphere_fit"), "ok");
+  EXPECT_EQ(word("ellipsoid_fit"), "ok");
+  EXPECT_EQ(word("check"), "failed");
 }
 
 }  // namespace
