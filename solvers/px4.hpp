@@ -7,7 +7,7 @@
 // Sources (PX4/PX4-Autopilot, src/modules/commander/):
 //   lm_fit.cpp  @15c4f0887da95b50c9b17e2a64dabe42dbd7a683 (stored at that commit; the same text as
 //               f2bca92221301493e0b87b5aa50efca231b518b5, its last change, 2024-05-22)
-//   lm_fit.hpp  @59e86c490d9cc4fd2ef368ccdac88994325bc4d3 (its last change before 15c4f08; not stored at 15c4f08)
+//   lm_fit.hpp  @59e86c490d9cc4fd2ef368ccdac88994325bc4d3 (not stored at 15c4f08; its last change in the history read)
 //   mag_calibration.cpp @e3fd50667d1b4cd272544258ec9952550f0b2236 (2025-02-11, the nearest version read:
 //               mag_calibrate_all, check_calibration_result)
 //   src/lib/matrix/matrix/SquareMatrix.hpp @5d2e7c8748c306b81bebf1092dfee41f4b6c6efc (inv(), the LU inverse
