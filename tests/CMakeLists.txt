@@ -21,6 +21,7 @@ add_executable(magbench_tests
   test_memory.cpp
   test_orientation.cpp
   test_ardupilot.cpp
+  test_px4.cpp
 )
 target_link_libraries(magbench_tests PRIVATE magbench GTest::gtest GTest::gtest_main)
 target_compile_options(magbench_tests PRIVATE ${MAGBENCH_WARNINGS})
