@@ -44,6 +44,8 @@ add_library(magbench
   solvers/refinement.cpp
   solvers/nonlinear.cpp
   solvers/ml.cpp
+  solvers/motioncal_magcal.cpp
+  solvers/motioncal.cpp
   io/atomic_file.cpp
   io/csv.cpp
   io/json_io.cpp

@@ -8,6 +8,7 @@
 #include "solvers/iterative.hpp"
 #include "solvers/merayo.hpp"
 #include "solvers/ml.hpp"
+#include "solvers/motioncal.hpp"
 #include "solvers/nonlinear.hpp"
 #include "solvers/sphere.hpp"
 #include "solvers/twostep.hpp"
@@ -25,6 +26,7 @@ const std::vector<std::unique_ptr<const Solver>>& registered_solvers() {
     list.push_back(std::make_unique<TwoStepSolver>());
     list.push_back(std::make_unique<NonlinearLeastSquaresSolver>());
     list.push_back(std::make_unique<MaximumLikelihoodSolver>());
+    list.push_back(std::make_unique<MotionCalSolver>());
     return list;
   }();
   return solvers;
