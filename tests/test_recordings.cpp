@@ -146,7 +146,8 @@ TEST(CliRecordings, RecommendRanksEverySolverAndPrefersAccurateOnes) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const json rec = json::parse(r.out);
   std::size_t spatial = 0;
-  for (const auto& s : registered_solvers()) spatial += s->supports_spatial() ? 1 : 0;
+  // recommend ranks the solvers that work in any units (firmware emulations need the data's units)
+  for (const auto& s : registered_solvers()) spatial += s->supports_spatial() && s->working_units() == nullptr ? 1 : 0;
   ASSERT_EQ(rec["ranked"].size(), spatial);
   double best = 1e9;
   for (const auto& row : rec["ranked"]) {
