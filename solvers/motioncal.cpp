@@ -368,13 +368,15 @@ SolverSummary<3> MotionCalSolver::solve_spatial(const SolverInput<3>& input) con
     summary.status = SolverStatus::kNumericalFailure;
     const int needed = options.forced_solver == 0 ? motioncal::kMinimum4 : minimum_for(options.forced_solver);
     if (stream.runs() == 0) {
+      const Eigen::Index last_run = input.samples.cols() / motioncal::kRunEvery * motioncal::kRunEvery;
       summary.message = fmt::format(
-          "MotionCal never calibrated: its {} fit needs {} samples in the buffer at one of its runs (every {}th reading), "
-          "and it held {} at its last run of {} readings",
+          "MotionCal never calibrated: its {} fit needs {} samples in the buffer at one of its runs (every {}th "
+          "reading), and {}",
           options.forced_solver == 0 ? std::string("smallest (4-element)") : solver_word(options.forced_solver), needed,
-          motioncal::kRunEvery, std::min<Eigen::Index>(input.samples.cols() / motioncal::kRunEvery * motioncal::kRunEvery,
-                                                        stream.filled()),
-          input.samples.cols());
+          motioncal::kRunEvery,
+          last_run == 0 ? fmt::format("there were only {} readings", input.samples.cols())
+                        : fmt::format("its last run (reading {} of {}) had {}", last_run, input.samples.cols(),
+                                      std::min<Eigen::Index>(last_run, stream.filled())));
     } else {
       summary.message = fmt::format(
           "MotionCal accepted no calibration: each of its {} trial fits gave a field B outside {:g} .. {:g} uT "
