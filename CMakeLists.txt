@@ -48,6 +48,8 @@ add_library(magbench
   solvers/ardupilot_fit.cpp
   solvers/ardupilot_inverse.cpp
   solvers/px4.cpp
+  solvers/motioncal_magcal.cpp
+  solvers/motioncal.cpp
   io/atomic_file.cpp
   io/csv.cpp
   io/json_io.cpp

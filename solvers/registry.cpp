@@ -9,6 +9,7 @@
 #include "solvers/iterative.hpp"
 #include "solvers/merayo.hpp"
 #include "solvers/ml.hpp"
+#include "solvers/motioncal.hpp"
 #include "solvers/nonlinear.hpp"
 #include "solvers/px4.hpp"
 #include "solvers/sphere.hpp"
@@ -29,6 +30,7 @@ const std::vector<std::unique_ptr<const Solver>>& registered_solvers() {
     list.push_back(std::make_unique<MaximumLikelihoodSolver>());
     list.push_back(std::make_unique<ArduPilotSolver>());
     list.push_back(std::make_unique<Px4Solver>());
+    list.push_back(std::make_unique<MotionCalSolver>());
     return list;
   }();
   return solvers;
