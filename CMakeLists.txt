@@ -21,12 +21,21 @@ find_package(Threads REQUIRED)
 # Warnings are errors in project code only (dependencies come in as SYSTEM includes).
 set(MAGBENCH_WARNINGS -Wall -Wextra -Wpedantic -Werror)
 
+# The World Magnetic Model's coefficients (data/wmm/), compiled into the library: the program, installed or
+# not, never reads a data file. Changing a .COF file reconfigures.
+file(READ data/wmm/WMM2015.COF MAGBENCH_WMM2015_COF)
+file(READ data/wmm/WMM2025.COF MAGBENCH_WMM2025_COF)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS data/wmm/WMM2015.COF data/wmm/WMM2025.COF)
+configure_file(models/wmm_data.cpp.in "${CMAKE_CURRENT_BINARY_DIR}/generated/wmm_data.cpp" @ONLY)
+
 add_library(magbench
   models/error_model.cpp
   models/calibration.cpp
   models/metrics.cpp
   models/cramer_rao.cpp
   models/units.cpp
+  models/wmm.cpp
+  ${CMAKE_CURRENT_BINARY_DIR}/generated/wmm_data.cpp
   simulate/random.cpp
   simulate/scenario.cpp
   simulate/simulator.cpp
@@ -62,7 +71,7 @@ target_include_directories(magbench PUBLIC
 target_link_libraries(magbench PUBLIC Eigen3::Eigen Ceres::ceres nlohmann_json::nlohmann_json fmt::fmt Threads::Threads)
 target_compile_options(magbench PRIVATE ${MAGBENCH_WARNINGS})
 
-add_executable(magbench_cli cli/main.cpp cli/commands.cpp cli/inspect_command.cpp cli/recommend_command.cpp cli/plot.cpp)
+add_executable(magbench_cli cli/main.cpp cli/commands.cpp cli/field_command.cpp cli/inspect_command.cpp cli/recommend_command.cpp cli/plot.cpp)
 set_target_properties(magbench_cli PROPERTIES OUTPUT_NAME magbench)
 target_link_libraries(magbench_cli PRIVATE magbench CLI11::CLI11)
 target_compile_options(magbench_cli PRIVATE ${MAGBENCH_WARNINGS})

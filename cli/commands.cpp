@@ -138,13 +138,15 @@ nlohmann::json gates_to_json(const GateReport& report) {
 // well, and one line of advice when the fit leaves more spread than a still sensor's noise explains.
 template <int Dim>
 void print_calibrate_summary(const SolverSummary<Dim>& summary, const Solver& solver, double residual_rms,
-                             const CalibrateArgs& args) {
+                             const CalibrateArgs& args, const ReferenceField& reference) {
   const double spread = residual_rms / summary.calibration.field_norm;
   std::string text = fmt::format(
       "magbench calibrate: {} ({} fit{}), {} samples, field {:.4g} ({}), residual spread {:.3g} % of the field (RMS), "
       "converged after {} iteration{}\n",
       solver.name(), fit_kind_name(summary.fit_kind), Dim == 2 ? ", planar" : "", summary.samples,
-      summary.calibration.field_norm, args.field ? "given with --field" : "fitted", 100.0 * spread, summary.iterations,
+      summary.calibration.field_norm,
+      reference.site ? "from " + reference.source() : args.field ? std::string("given with --field") : std::string("fitted"),
+      100.0 * spread, summary.iterations,
       summary.iterations == 1 ? "" : "s");
   if (spread > kNoisyRecordingShare) {
     const std::string inspect = fmt::format("magbench inspect {}{}", Dim == 2 ? "--planar " : "", args.recording.input_path);
@@ -160,7 +162,8 @@ void print_calibrate_summary(const SolverSummary<Dim>& summary, const Solver& so
 }
 
 template <int Dim>
-int calibrate_with(const Solver& solver, const SampleTable& table, const SolverOptions& options, const CalibrateArgs& args) {
+int calibrate_with(const Solver& solver, const SampleTable& table, const SolverOptions& options, const CalibrateArgs& args,
+                   const ReferenceField& reference) {
   const std::string path = display_name(args.recording.input_path);
   const Samples<Dim> samples = table.values;
   const SolverSummary<Dim> summary = solver.solve(samples, options);
@@ -181,7 +184,13 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
   nlohmann::json out = summary_to_json<Dim>(summary, samples, solver.name(), form);
   out["input"] = input_to_json(table, args.recording);
   if (!args.units.empty()) out["units"] = args.units;  // of offset, field and residual_rms; apply converts with it
-  if (!args.quiet) print_calibrate_summary<Dim>(summary, solver, out["residual_rms"].get<double>(), args);
+  // The model's field at --site (the inclination for an alignment's start); "field" is its magnitude in --units.
+  if (reference.site) {
+    out["site_field"] = site_field_to_json(*reference.site);
+    out["site_field"]["units"] = reference.units;
+    out["site_field"]["field_in_units"] = *reference.magnitude;
+  }
+  if (!args.quiet) print_calibrate_summary<Dim>(summary, solver, out["residual_rms"].get<double>(), args, reference);
   if (args.timing) out["wall_time_s"] = summary.wall_time_s;
   const Calibration<Dim> shipped = to_canonical(summary.calibration, form);
   OutputSet outputs;
@@ -241,8 +250,9 @@ int run_calibrate(const CalibrateArgs& args) {
     throw InputError(fmt::format("method '{}' is planar only: add --planar", solver.name()));
   }
 
+  const ReferenceField reference = reference_field(args.field, args.site, args.units, args.planar);
   SolverOptions options;
-  options.field_norm = args.field;
+  options.field_norm = reference.magnitude;
   if (args.fit) options.fit_kind = parse_fit_kind(*args.fit);
   options.method_options = args.options;
   options.data_units = args.units;
@@ -258,9 +268,9 @@ int run_calibrate(const CalibrateArgs& args) {
       std::cerr << fmt::format("magbench calibrate: warning: {}: {}; {}\n", args.recording.input_path, finding->problem,
                                finding->advice);
     }
-    return calibrate_with<2>(solver, table, options, args);
+    return calibrate_with<2>(solver, table, options, args, reference);
   }
-  return calibrate_with<3>(solver, table, options, args);
+  return calibrate_with<3>(solver, table, options, args, reference);
 }
 
 namespace {

@@ -7,7 +7,10 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "io/csv.hpp"
+#include "models/wmm.hpp"
 #include "quality/planarity.hpp"
 
 namespace magbench::cli {
@@ -26,6 +29,46 @@ struct SimulateArgs {
   std::string truth_path;              // --truth; not written when empty
 };
 
+// --site LAT,LON[,ALT_M] [--date YYYY-MM-DD] [--model NAME]: a place and date for the World Magnetic Model
+// (cli/field_command.cpp), as typed.
+struct SiteArgs {
+  std::string site;   // empty: no --site
+  std::string date;   // empty: today (UTC)
+  std::string model;  // empty: the shipped model covering the date
+};
+
+// The model's field at a resolved site and date.
+struct SiteField {
+  GeodeticSite site;
+  CalendarDate date;
+  double decimal_year = 0.0;
+  std::string model;  // "WMM2025"
+  GeomagneticField field;
+};
+
+// The reference field of a recording, from --field or from --site with --units: its magnitude in the
+// data's units (the horizontal intensity for a planar recording, which a level turn sees) and, from --site,
+// the model's field there (the inclination for the alignment's start and the heading metric).
+struct ReferenceField {
+  std::optional<double> magnitude;  // data units; nothing when neither --field nor --site is given
+  std::optional<SiteField> site;    // with --site
+  std::string units;                // with --site: the data's units the magnitude is in
+  std::string source() const;       // "--field", "WMM2025 at 45, 10, 0 m on 2026-01-01 (in uT)", "" without
+};
+
+// Resolves --site/--date/--model; nothing when no --site. Throws InputError naming the option.
+std::optional<SiteField> resolve_site(const SiteArgs& args);
+// --field or --site (which needs --units and excludes --field); throws InputError.
+ReferenceField reference_field(const std::optional<double>& field, const SiteArgs& site, const std::string& units, bool planar);
+// The JSON of a site's field: model, date, decimal_year, site, north_nT ... declination_deg, declination_zone.
+nlohmann::json site_field_to_json(const SiteField& site_field);
+
+struct FieldArgs {
+  SiteArgs site;
+  bool json = false;
+  std::string output_path;  // -o; stdout when empty
+};
+
 // A recording to read: the file and how to read it (shared by calibrate, inspect, recommend and apply).
 struct RecordingArgs {
   std::string input_path;
@@ -38,6 +81,7 @@ struct CalibrateArgs {
   RecordingArgs recording;
   std::string method;
   std::optional<double> field;
+  SiteArgs site;  // --site instead of --field (with --units)
   std::optional<std::string> fit;
   bool planar = false;
   std::vector<std::string> options;  // --opt key=value
@@ -88,6 +132,8 @@ struct InspectArgs {
   RecordingArgs recording;
   bool planar = false;
   std::optional<double> field;
+  SiteArgs site;             // --site instead of --field (with --units)
+  std::string units;         // --units: the data's units, for --site
   bool json = false;         // --json: the report as JSON instead of text
   std::string output_path;   // -o; stdout when empty
   std::string plot_prefix;   // --plot PREFIX: PREFIX.csv, PREFIX.png, PREFIX.svg
@@ -96,6 +142,8 @@ struct InspectArgs {
 struct RecommendArgs {
   RecordingArgs recording;
   std::optional<double> field;
+  SiteArgs site;      // --site instead of --field (with --units)
+  std::string units;  // --units: the data's units, for --site
   std::optional<double> budget_us;  // --budget-us: time per calibration a product can afford
   int trials = 20;                  // simulated recordings per solver
   bool planar = false;              // --planar: 2-D recording (columns x,y), the planar solvers
@@ -104,6 +152,7 @@ struct RecommendArgs {
 };
 
 int run_simulate(const SimulateArgs& args);
+int run_field(const FieldArgs& args);
 int run_recommend(const RecommendArgs& args);
 int run_inspect(const InspectArgs& args);
 int run_check(const CheckArgs& args);

@@ -7,12 +7,13 @@
 #include "cli/plot.hpp"
 #include "io/atomic_file.hpp"
 #include "io/json_io.hpp"
+#include "models/units.hpp"
 #include "quality/inspect.hpp"
 
 namespace magbench::cli {
 namespace {
 
-nlohmann::json report_to_json(const InspectReport& r, const SampleTable& table, bool planar) {
+nlohmann::json report_to_json(const InspectReport& r, const SampleTable& table, bool planar, const ReferenceField& reference) {
   nlohmann::json findings = nlohmann::json::array();
   for (const auto& f : r.findings) findings.push_back({{"problem", f.problem}, {"advice", f.advice}});
   nlohmann::json out = {
@@ -32,6 +33,13 @@ nlohmann::json report_to_json(const InspectReport& r, const SampleTable& table, 
       {"undetermined", r.undetermined},
       {"findings", findings},
   };
+  if (!r.preliminary_method.empty()) out["raw_radius"] = r.raw_radius;
+  if (reference.magnitude) {
+    nlohmann::json ref = {{"field", *reference.magnitude}, {"source", reference.source()}};
+    if (!r.preliminary_method.empty()) ref["radius_over_field"] = r.raw_radius / *reference.magnitude;
+    if (reference.site) ref["site_field"] = site_field_to_json(*reference.site);
+    out["reference_field"] = ref;
+  }
   // JSON has no infinity: an undetermined problem has a null condition number.
   out["condition_number"] = std::isfinite(r.condition_number) ? nlohmann::json(r.condition_number) : nlohmann::json(nullptr);
   if (!planar && !r.preliminary_method.empty()) {  // 3-D, with sample directions
@@ -47,7 +55,8 @@ nlohmann::json report_to_json(const InspectReport& r, const SampleTable& table, 
   return out;
 }
 
-std::string report_text(const InspectReport& r, const SampleTable& table, const std::string& path, bool planar) {
+std::string report_text(const InspectReport& r, const SampleTable& table, const std::string& path, bool planar,
+                        const ReferenceField& reference) {
   std::string t = fmt::format("recording: {} ({} rows, {} samples", path, table.data_rows, r.samples);
   t += r.repeated_rows > 0 ? fmt::format(" after collapsing {} repeated rows)\n", r.repeated_rows) : ")\n";
   t += fmt::format("motion: {}\n", motion_name(r.motion));
@@ -59,6 +68,10 @@ std::string report_text(const InspectReport& r, const SampleTable& table, const 
                               100.0 * r.coverage, r.largest_gap_deg, r.cap_half_angle_deg);
     t += fmt::format("preliminary fit: {}; noise about {:.3g} per axis (raw units; {:.2g} % of the field)\n",
                      r.preliminary_method, r.noise_sigma, 100.0 * r.noise_relative);
+    if (reference.magnitude) {
+      t += fmt::format("radius {:.4g} (raw units) over the reference field {:.4g} ({}): {:.3g}\n", r.raw_radius,
+                       *reference.magnitude, reference.source(), r.raw_radius / *reference.magnitude);
+    }
   }
   if (!planar) {
     t += std::isfinite(r.condition_number) ? fmt::format("condition number: {:.3g}", r.condition_number)
@@ -87,9 +100,12 @@ int run_inspect(const InspectArgs& args) {
   std::vector<std::string> outputs = args.plot_prefix.empty() ? std::vector<std::string>{} : plot_outputs(args.plot_prefix);
   outputs.push_back(args.output_path);
   check_output_paths(outputs, {args.recording.input_path});
+  if (!args.units.empty()) nanotesla_per_unit(args.units);
+  const ReferenceField reference = reference_field(args.field, args.site, args.units, args.planar);
   const SampleTable table = read_recording(args.recording, dim);
   InspectOptions options;
-  options.field_norm = args.field;
+  options.field_norm = reference.magnitude;
+  options.field_source = reference.source();
   options.repeated_rows = args.recording.keep_repeats ? 0 : table.repeated_rows;
   const std::string& path = args.recording.input_path;
   InspectReport report;
@@ -106,8 +122,8 @@ int run_inspect(const InspectArgs& args) {
     if (std::optional<Finding> finding = planarity_finding(args.recording)) report.findings.push_back(std::move(*finding));
   }
   OutputSet files;
-  files.add(args.output_path, args.json ? report_to_json(report, table, args.planar).dump(2) + "\n"
-                                        : report_text(report, table, path, args.planar));
+  files.add(args.output_path, args.json ? report_to_json(report, table, args.planar, reference).dump(2) + "\n"
+                                        : report_text(report, table, path, args.planar, reference));
   if (!args.plot_prefix.empty()) {
     if (report.preliminary_method.empty()) throw InputError(fmt::format("{}: --plot: no fit to plot (planar data: add --planar)", path));
     add_plot(files, args.plot_prefix, table.values,

@@ -106,6 +106,16 @@ std::string printable(std::string_view message) {
   return out;
 }
 
+// --site, --date and --model: the reference field from the World Magnetic Model (cli/field_command.cpp).
+void add_site_options(CLI::App* command, magbench::cli::SiteArgs& args, bool with_units) {
+  const std::string units = with_units ? "; needs --units, gives the total field in those units (the horizontal one with --planar)" : "";
+  command->add_option("--site", args.site,
+                      "LAT,LON[,ALT_M]: geodetic degrees and metres above the WGS84 ellipsoid, for the World Magnetic "
+                      "Model's field" + units + " (a negative latitude as --site=-33,151)");
+  command->add_option("--date", args.date, "YYYY-MM-DD of --site's field (default today, UTC)");
+  command->add_option("--model", args.model, "World Magnetic Model for --site: WMM2025 or WMM2015 (default: the one valid on the date)");
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -125,6 +135,13 @@ int main(int argc, char** argv) {
   simulate->add_option("-o,--output", sim.output_path, "Raw samples CSV (default: stdout)");
   simulate->add_option("--truth", sim.truth_path, "Write the truth (error model, true calibration) as JSON");
 
+  FieldArgs fld;
+  CLI::App* field = app.add_subcommand("field", "The World Magnetic Model's field at a place and date (WMM2025, WMM2015)");
+  add_site_options(field, fld.site, false);
+  field->get_option("--site")->required();
+  field->add_flag("--json", fld.json, "Print the field as JSON");
+  field->add_option("-o,--output", fld.output_path, "Write it here instead of stdout");
+
   CalibrateArgs cal;
   cal.method = "als";  // consistent under noise and partial coverage, one pass (README: Real recordings)
   CLI::App* calibrate = app.add_subcommand("calibrate", "Calibrate a recording; prints the calibration as JSON");
@@ -132,6 +149,7 @@ int main(int argc, char** argv) {
   calibrate->add_option("--method", cal.method, "Solver name (see `magbench methods`)")->capture_default_str();
   calibrate->add_option("--field", cal.field, "Reference field magnitude; without it W has unit determinant")
       ->check(kFieldMagnitude);
+  add_site_options(calibrate, cal.site, true);
   calibrate->add_option("--fit", cal.fit, "Fit kind: eye, diag or full (sym); default: the method's");
   calibrate->add_flag("--planar", cal.planar, "2-D calibration of rotation in a horizontal plane (columns x,y)");
   // One value per --opt (and per --set), so a positional file may follow.
@@ -204,6 +222,8 @@ int main(int argc, char** argv) {
   add_recording_options(inspect, insp.recording);
   inspect->add_flag("--planar", insp.planar, "2-D data (rotation in a horizontal plane, columns x,y)");
   inspect->add_option("--field", insp.field, "Reference field magnitude, when known")->check(kFieldMagnitude);
+  add_site_options(inspect, insp.site, true);
+  inspect->add_option("--units", insp.units, "Units of the data: nT, uT, mG or G (for --site)");
   inspect->add_flag("--json", insp.json, "Print the report as JSON");
   inspect->add_option("-o,--output", insp.output_path, "Write the report here instead of stdout");
   inspect->add_option("--plot", insp.plot_prefix,
@@ -214,6 +234,8 @@ int main(int argc, char** argv) {
                                                         "recordings like it) and recommend one");
   add_recording_options(recommend, recm.recording);
   recommend->add_option("--field", recm.field, "Reference field magnitude, when known")->check(kFieldMagnitude);
+  add_site_options(recommend, recm.site, true);
+  recommend->add_option("--units", recm.units, "Units of the data: nT, uT, mG or G (for --site)");
   recommend->add_option("--budget-us", recm.budget_us, "Time per calibration the product can afford, microseconds")
       ->check(kPositiveNumber);
   recommend->add_option("--trials", recm.trials, "Simulated recordings per solver")->check(kCount)->capture_default_str();
@@ -238,6 +260,7 @@ int main(int argc, char** argv) {
   }
   try {
     if (*simulate) return run_simulate(sim);
+    if (*field) return run_field(fld);
     if (*calibrate) return run_calibrate(cal);
     if (*evaluate) return run_evaluate(eval);
     if (*compare) return run_compare(cmp);

@@ -8,6 +8,7 @@
 
 #include "cli/commands.hpp"
 #include "io/atomic_file.hpp"
+#include "models/units.hpp"
 #include "quality/recommend.hpp"
 
 namespace magbench::cli {
@@ -23,6 +24,9 @@ std::string shell_word(const std::string& word) {
   return quoted + "'";
 }
 
+// The date of --site's field (today when --date is not given).
+CalendarDate site_date(const RecommendArgs& args) { return args.site.date.empty() ? today_utc() : parse_iso_date(args.site.date, "--date"); }
+
 // The calibrate command for the recommended solver, with the recording read the same way.
 std::string calibrate_command(const Recommendation& rec, const RecommendArgs& args) {
   std::string command = "magbench calibrate";
@@ -30,6 +34,11 @@ std::string calibrate_command(const Recommendation& rec, const RecommendArgs& ar
   command += " --method " + shell_word(rec.recommended);
   for (const auto& o : rec.recommended_options) command += " --opt " + shell_word(o);
   if (args.field) command += fmt::format(" --field {}", *args.field);
+  if (!args.site.site.empty()) {  // the resolved date, so that the command gives the same field tomorrow
+    command += " --site=" + shell_word(args.site.site) + " --date " + iso_date(site_date(args));
+    if (!args.site.model.empty()) command += " --model " + shell_word(args.site.model);
+    command += " --units " + shell_word(args.units);
+  }
   if (!args.recording.columns.empty()) command += " --columns " + shell_word(fmt::format("{}", fmt::join(args.recording.columns, ",")));
   if (args.recording.scale != 1.0) command += fmt::format(" --scale {}", args.recording.scale);
   if (args.recording.keep_repeats) command += " --keep-repeats";
@@ -120,13 +129,16 @@ std::string to_text(const Recommendation& rec, const RecommendArgs& args) {
 
 int run_recommend(const RecommendArgs& args) {
   check_output_paths({args.output_path}, {args.recording.input_path});
+  if (!args.units.empty()) nanotesla_per_unit(args.units);
+  const ReferenceField reference = reference_field(args.field, args.site, args.units, args.planar);
   const SampleTable table = read_recording(args.recording, args.planar ? 2 : 3);
   RecommendOptions options;
-  options.field_norm = args.field;
+  options.field_norm = reference.magnitude;
   options.budget_us = args.budget_us;
   options.trials = args.trials;
   InspectOptions inspect;
-  inspect.field_norm = args.field;
+  inspect.field_norm = reference.magnitude;
+  inspect.field_source = reference.source();
   inspect.repeated_rows = args.recording.keep_repeats ? 0 : table.repeated_rows;
   Recommendation rec;
   try {

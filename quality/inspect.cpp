@@ -96,6 +96,19 @@ Eigen::ArrayXd axis_residuals(const Calibration<Dim>& cal, const Samples<Dim>& r
   return e;
 }
 
+// The raw radius against the reference field: a units mistake, or iron nearby.
+void field_mismatch(const InspectOptions& options, InspectReport& r) {
+  if (!options.field_norm || r.raw_radius <= 0.0) return;
+  const double ratio = r.raw_radius / *options.field_norm;
+  if (std::abs(ratio - 1.0) <= kFieldMismatchShare) return;
+  r.findings.push_back(
+      {fmt::format("the recording's radius {:.4g} is {:.3g} times the reference field {:.4g} ({}), beyond the {:.0f} % a "
+                   "sensor's gain explains: a units mistake, or iron nearby",
+                   r.raw_radius, ratio, *options.field_norm, options.field_source, 100.0 * kFieldMismatchShare),
+       "check --units and --scale against the sensor's datasheet (nT, uT, mG, G differ by factors of 10 or more); if "
+       "they are right, record away from steel, cars, desks and electronics"});
+}
+
 template <int Dim>
 void noise_and_outliers(const Calibration<Dim>& cal, const Samples<Dim>& raw, InspectReport& r) {
   const Eigen::ArrayXd e = axis_residuals(cal, raw);
@@ -114,6 +127,7 @@ void noise_and_outliers(const Calibration<Dim>& cal, const Samples<Dim>& raw, In
   r.outliers = static_cast<Eigen::Index>(r.outlier_indices.size());
   // The field in raw units: the fitted field over the mean gain of W.
   const double raw_field = cal.field_norm / std::pow(std::abs(cal.compensation_matrix.determinant()), 1.0 / Dim);
+  r.raw_radius = raw_field;
   r.noise_relative = robust_sd / raw_field;
   if (r.noise_relative > kNoisyRecordingShare) {
     r.findings.push_back(
@@ -357,6 +371,7 @@ InspectReport inspect_recording(const Samples<3>& raw, const InspectOptions& opt
   classify_motion(coverage, turned_about_one_axis(directions, r), r);
   measure_conditioning(raw, r);
   noise_and_outliers(r.preliminary, raw, r);
+  field_mismatch(options, r);
   return r;
 }
 
@@ -402,6 +417,7 @@ InspectReport inspect_planar_recording(const Samples<2>& raw, const InspectOptio
                           "turn the sensor through the full circle, slowly and evenly"});
   }
   noise_and_outliers(fit.calibration, raw, r);
+  field_mismatch(options, r);
   return r;
 }
 
