@@ -111,7 +111,7 @@ void add_site_options(CLI::App* command, magbench::cli::SiteArgs& args, bool wit
   const std::string units = with_units ? "; needs --units, gives the total field in those units (the horizontal one with --planar)" : "";
   command->add_option("--site", args.site,
                       "LAT,LON[,ALT_M]: geodetic degrees and metres above the WGS84 ellipsoid, for the World Magnetic "
-                      "Model's field" + units + " (a negative latitude as --site=-33,151)");
+                      "Model's field" + units);
   command->add_option("--date", args.date, "YYYY-MM-DD of --site's field (default today, UTC)");
   command->add_option("--model", args.model, "World Magnetic Model for --site: WMM2025 or WMM2015 (default: the one valid on the date)");
 }
@@ -134,13 +134,6 @@ int main(int argc, char** argv) {
       ->allow_extra_args(false);
   simulate->add_option("-o,--output", sim.output_path, "Raw samples CSV (default: stdout)");
   simulate->add_option("--truth", sim.truth_path, "Write the truth (error model, true calibration) as JSON");
-
-  FieldArgs fld;
-  CLI::App* field = app.add_subcommand("field", "The World Magnetic Model's field at a place and date (WMM2025, WMM2015)");
-  add_site_options(field, fld.site, false);
-  field->get_option("--site")->required();
-  field->add_flag("--json", fld.json, "Print the field as JSON");
-  field->add_option("-o,--output", fld.output_path, "Write it here instead of stdout");
 
   CalibrateArgs cal;
   cal.method = "als";  // consistent under noise and partial coverage, one pass (README: Real recordings)
@@ -242,6 +235,13 @@ int main(int argc, char** argv) {
   recommend->add_flag("--planar", recm.planar, "2-D recording (rotation in a horizontal plane, columns x,y): planar solvers");
   recommend->add_flag("--json", recm.json, "Print the ranking as JSON");
   recommend->add_option("-o,--output", recm.output_path, "Write the ranking here instead of stdout");
+
+  FieldArgs fld;
+  CLI::App* field = app.add_subcommand("field", "The World Magnetic Model's field at a place and date (WMM2025, WMM2015)");
+  add_site_options(field, fld.site, false);
+  field->get_option("--site")->required();
+  field->add_flag("--json", fld.json, "Print the field as JSON");
+  field->add_option("-o,--output", fld.output_path, "Write it here instead of stdout");
 
   // CLI11 would only say that a subcommand is required; name the one that is not known.
   if (argc > 1 && argv[1][0] != '-') {
