@@ -88,8 +88,10 @@ WmmModel parse_wmm_coefficients(std::string_view text, std::string_view source) 
     bool numbers = words.size() == 6;
     for (std::size_t k = 0; numbers && k < 6; ++k) numbers = parse_number(words[k], values[k]);
     if (!numbers) throw fail("expected 'n m g h dg dh' (six numbers)");
-    const int n = static_cast<int>(values[0]), m = static_cast<int>(values[1]);
-    if (values[0] != n || values[1] != m || n < 1 || n > kMaxDegree || m < 0 || m > n) {
+    // Range first: casting a value beyond int's range would be undefined.
+    const bool in_range = values[0] >= 1 && values[0] <= kMaxDegree && values[1] >= 0 && values[1] <= values[0];
+    const int n = in_range ? static_cast<int>(values[0]) : 0, m = in_range ? static_cast<int>(values[1]) : 0;
+    if (!in_range || values[0] != n || values[1] != m) {
       throw fail(fmt::format("degree {} and order {} are not whole numbers with 1 <= n <= {} and 0 <= m <= n",
                              words[0], words[1], kMaxDegree));
     }

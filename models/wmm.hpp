@@ -54,8 +54,8 @@ struct GeomagneticField {
 };
 
 // The model's field at the site and date. Throws InputError for a date outside the model's validity or a
-// latitude outside -90 .. 90 or a non-finite value. At a geographic pole the result is in the frame whose
-// north is the direction of longitude + 180 degrees (north and east are undefined there).
+// latitude outside -90 .. 90 or a non-finite value. At a geographic pole, where north and east are
+// undefined, the result is the limit of the field along the site's meridian (longitude).
 GeomagneticField world_magnetic_field(const GeodeticSite& site, double decimal_year, const WmmModel& model);
 
 // A calendar date (proleptic Gregorian).

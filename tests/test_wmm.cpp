@@ -199,6 +199,8 @@ TEST(Wmm, CoefficientFilesAreCheckedWhenParsed) {
   refused(header + "  1  0   -29351.8       0.0       12.0       0.0\n" + end, "no coefficients for n 1 m 1");
   refused(header + "  1  0   -29351.8       0.0       12.0\n" + end, "t.COF:2: expected 'n m g h dg dh'");
   refused(header + "  1  2   -29351.8       0.0       12.0       0.0\n" + end, "t.COF:2: degree 1 and order 2");
+  refused(header + "  1e300  0   -29351.8       0.0       12.0       0.0\n" + end, "t.COF:2: degree 1e300 and order 0");
+  refused(header + "  1.5  0   -29351.8       0.0       12.0       0.0\n" + end, "t.COF:2: degree 1.5");
   refused(header + "  1  0   -29351.8       0.0       12.0       0.0\n", "no closing line of nines");
   refused("2025.0 WMM-2025\n" + end, "t.COF:1: expected the header");
 }
