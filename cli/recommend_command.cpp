@@ -25,6 +25,9 @@ std::string shell_word(const std::string& word) {
   return quoted + "'";
 }
 
+// The date of --site's field (today when --date is not given).
+CalendarDate site_date(const RecommendArgs& args) { return args.site.date.empty() ? today_utc() : parse_iso_date(args.site.date, "--date"); }
+
 // The calibrate command for the recommended solver, with the recording read the same way.
 std::string calibrate_command(const Recommendation& rec, const RecommendArgs& args) {
   std::string command = "magbench calibrate";
@@ -32,6 +35,10 @@ std::string calibrate_command(const Recommendation& rec, const RecommendArgs& ar
   command += " --method " + shell_word(rec.recommended);
   for (const auto& o : rec.recommended_options) command += " --opt " + shell_word(o);
   if (args.field) command += fmt::format(" --field {}", *args.field);
+  if (!args.site.site.empty()) {  // the resolved date, so that the command gives the same field tomorrow
+    command += " --site=" + shell_word(args.site.site) + " --date " + iso_date(site_date(args));
+    if (!args.site.model.empty()) command += " --model " + shell_word(args.site.model);
+  }
   if (!args.units.empty()) command += " --units " + shell_word(args.units);
   if (!args.recording.columns.empty()) command += " --columns " + shell_word(fmt::format("{}", fmt::join(args.recording.columns, ",")));
   if (args.recording.scale != 1.0) command += fmt::format(" --scale {}", args.recording.scale);
@@ -179,14 +186,16 @@ int run_recommend(const RecommendArgs& args) {
     if (args.units.empty()) throw InputError(fmt::format("--firmware {} needs the data's units (--units nT, uT, mG or G)", args.firmware));
     if (args.planar) throw InputError("--firmware compares 3-D calibrations: the firmware calibrators have no 2-D form");
   }
+  const ReferenceField reference = reference_field(args.field, args.site, args.units, args.planar);
   const SampleTable table = read_recording(args.recording, args.planar ? 2 : 3);
   RecommendOptions options;
-  options.field_norm = args.field;
+  options.field_norm = reference.magnitude;
   options.budget_us = args.budget_us;
   options.trials = args.trials;
   options.data_units = args.units;
   InspectOptions inspect;
-  inspect.field_norm = args.field;
+  inspect.field_norm = reference.magnitude;
+  inspect.field_source = reference.source();
   inspect.repeated_rows = args.recording.keep_repeats ? 0 : table.repeated_rows;
   Recommendation rec;
   try {
