@@ -125,6 +125,7 @@ json summary_to_json(const SolverSummary<Dim>& summary, const Samples<Dim>& samp
     for (const auto& [key, value] : f.values) {
       firmware[key] = value.size() == 1 ? json(value(0, 0)) : to_json_array(value);
     }
+    for (const auto& [key, count] : f.counts) firmware[key] = count;
     for (const auto& [key, word] : f.words) firmware[key] = word;
     out["firmware"] = firmware;
   }

@@ -115,11 +115,11 @@ SolverSummary<3> ArduPilotSolver::solve_spatial(const SolverInput<3>& input) con
                    {"diag", column(run.params.diag())},
                    {"offdiag", column(run.params.offdiag())},
                    {"radius", scalar(run.params.radius())},
-                   {"fitness", scalar(run.fitness_mG)},
-                   {"accepted_samples", scalar(run.samples_collected)},
-                   {"samples_read", scalar(static_cast<double>(run.samples_read))},
-                   {"samples_thinned", scalar(run.samples_thinned)},
-                   {"attempts", scalar(run.attempts)}};
+                   {"fitness", scalar(run.fitness_mG)}};
+  report.counts = {{"accepted_samples", run.samples_collected},
+                   {"samples_read", static_cast<long long>(run.samples_read)},
+                   {"samples_thinned", run.samples_thinned},
+                   {"attempts", run.attempts}};
   if (settings.expected_radius_mG) report.values.emplace_back("scale_factor", scalar(run.scale_factor));
   report.words = {{"status", ardupilot::status_name(run.status)}};
   if (!run.failures.empty()) report.words.emplace_back("failures", fmt::format("{}", fmt::join(run.failures, "; ")));

@@ -328,7 +328,7 @@ SolverSummary<3> MotionCalSolver::solve_spatial(const SolverInput<3>& input) con
 
   SolverSummary<3> summary;
   summary.iterations = stream.runs();
-  FirmwareReport report{"motioncal", "uT", {}, {}};
+  FirmwareReport report{"motioncal", "uT", {}, {}, {}};
   Eigen::Vector3d v;
   Eigen::Matrix3d inv_w;
   for (int i = 0; i < 3; i++) {
@@ -340,15 +340,15 @@ SolverSummary<3> MotionCalSolver::solve_spatial(const SolverInput<3>& input) con
                    {"invW", inv_w},
                    {"B", number(cal.B)},
                    {"fit_error", number(cal.FitError)},
-                   {"fit_error_age", number(cal.FitErrorAge)},
-                   {"samples_in_buffer", number(stream.filled())},
-                   {"samples_fitted", number(cal.ValidMagCal ? stream.accepted_count() : 0)},
-                   {"samples_read", number(static_cast<double>(input.samples.cols()))},
-                   {"calibration_runs", number(stream.runs())},
-                   {"accepted_solutions", number(stream.accepted())},
-                   {"replaced_worst_fit", number(stream.replacements_worst_fit())},
-                   {"replaced_closest_pair", number(stream.replacements_closest_pair())},
-                   {"wrapped_samples", number(wrapped)}};
+                   {"fit_error_age", number(cal.FitErrorAge)}};
+  report.counts = {{"samples_in_buffer", stream.filled()},
+                   {"samples_fitted", cal.ValidMagCal ? stream.accepted_count() : 0},
+                   {"samples_read", static_cast<long long>(input.samples.cols())},
+                   {"calibration_runs", stream.runs()},
+                   {"accepted_solutions", stream.accepted()},
+                   {"replaced_worst_fit", stream.replacements_worst_fit()},
+                   {"replaced_closest_pair", stream.replacements_closest_pair()},
+                   {"wrapped_samples", wrapped}};
   const int solver = cal.ValidMagCal;
   std::string fallback = "none";
   if (options.forced_solver == 0 && solver != 0 && solver < 10) {

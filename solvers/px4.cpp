@@ -348,7 +348,7 @@ SolverSummary<3> Px4Solver::solve_spatial(const SolverInput<3>& input) const {
   const bool ellipsoid_runs = sphere.ok && sides > 2;
   if (ellipsoid_runs) ellipsoid = px4::lm_mag_fit(x.data(), y.data(), z.data(), n, params, true);
 
-  FirmwareReport firmware{"px4", "G", {}, {}};
+  FirmwareReport firmware{"px4", "G", {}, {}, {}};
   firmware.words.emplace_back("sphere_fit", sphere.ok ? "ok" : "failed");
   firmware.words.emplace_back("ellipsoid_fit", !sphere.ok ? "not run" : !ellipsoid_runs ? "skipped (sides <= 2)"
                                                : ellipsoid.ok ? "ok" : "failed (its last accepted iterate is kept)");
@@ -357,8 +357,7 @@ SolverSummary<3> Px4Solver::solve_spatial(const SolverInput<3>& input) const {
   const auto add = [&](const char* key, Eigen::MatrixXd value) { firmware.values.emplace_back(key, std::move(value)); };
   add("sphere_fitness", Eigen::MatrixXd::Constant(1, 1, sphere.fitness));
   add("fitness", Eigen::MatrixXd::Constant(1, 1, fitness));
-  add("sphere_iterations", Eigen::MatrixXd::Constant(1, 1, sphere.iterations));
-  add("ellipsoid_iterations", Eigen::MatrixXd::Constant(1, 1, ellipsoid.iterations));
+  firmware.counts = {{"sphere_iterations", sphere.iterations}, {"ellipsoid_iterations", ellipsoid.iterations}};
 
   const auto fail = [&](const std::string& reason) {
     firmware.words.emplace_back("check", sphere.ok ? "failed" : "not run");

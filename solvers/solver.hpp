@@ -90,6 +90,7 @@ struct FirmwareReport {
   std::string units;     // of the numbers below that carry units
   // A 1x1 value is written as a number, a single column as a list, anything else as a list of rows.
   std::vector<std::pair<std::string, Eigen::MatrixXd>> values;
+  std::vector<std::pair<std::string, long long>> counts;  // samples, iterations, attempts: written as integers
   std::vector<std::pair<std::string, std::string>> words;  // e.g. the solver MotionCal chose, a failure reason
 };
 

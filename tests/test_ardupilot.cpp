@@ -210,8 +210,14 @@ TEST(ArduPilotSolver, CleanFullSphereStreamGivesTheTruthAndTheFirmwareParameters
   const Eigen::VectorXd corrected = (soft * (rec.raw.colwise() + value("ofs").col(0))).colwise().norm();
   EXPECT_NEAR(corrected.mean(), radius, 0.005 * radius);
   EXPECT_LT(value("fitness")(0, 0), 16.0);
-  EXPECT_EQ(value("accepted_samples")(0, 0), kNumSamples);
-  EXPECT_LE(value("samples_read")(0, 0), 4000);
+  const auto count = [&](const std::string& key) -> long long {
+    for (const auto& [k, c] : f.counts)
+      if (k == key) return c;
+    ADD_FAILURE() << "no " << key;
+    return -1;
+  };
+  EXPECT_EQ(count("accepted_samples"), kNumSamples);
+  EXPECT_LE(count("samples_read"), 4000);
   EXPECT_EQ(s.iterations, kStepOneFitSteps + kStepTwoFitSteps);
   // Same input, same result to the bit.
   const SolverSummary<3> again = solver.solve(rec.raw, mg_options());

@@ -61,6 +61,9 @@ double value(const SolverSummary<3>& summary, const std::string& key) {
   for (const auto& [k, v] : summary.firmware->values) {
     if (k == key) return v(0, 0);
   }
+  for (const auto& [k, c] : summary.firmware->counts) {
+    if (k == key) return static_cast<double>(c);
+  }
   return std::nan("");
 }
 
