@@ -32,6 +32,8 @@ add_library(magbench
   simulate/simulator.cpp
   solvers/options.cpp
   solvers/solver.cpp
+  solvers/buffer.cpp
+  solvers/working_memory.cpp
   solvers/registry.cpp
   solvers/sphere.cpp
   solvers/quadric.cpp

@@ -23,6 +23,7 @@
 #include "models/cramer_rao.hpp"
 #include "quality/inspect.hpp"
 #include "simulate/simulator.hpp"
+#include "solvers/buffer.hpp"
 #include "solvers/registry.hpp"
 
 namespace magbench::cli {
@@ -246,7 +247,8 @@ int run_calibrate(const CalibrateArgs& args) {
   if (args.fit) options.fit_kind = parse_fit_kind(*args.fit);
   options.method_options = args.options;
   options.data_units = args.units;
-  OptionValues::parse(solver.option_specs(), args.options, solver.name());  // refuse bad options before reading
+  // Refuse bad options (the embedded ones' combinations too) before reading.
+  embedded_settings(OptionValues::parse(solver.accepted_option_specs(), args.options, solver.name()), args.options);
   std::vector<std::string> outputs = args.plot_prefix.empty() ? std::vector<std::string>{} : plot_outputs(args.plot_prefix);
   outputs.push_back(args.output_path);
   check_output_paths(outputs, {args.recording.input_path});
@@ -568,6 +570,21 @@ int run_methods(bool verbose) {
     const auto specs = solver->option_specs();
     if (specs.empty()) text += fmt::format("{:<12}   options: none\n", "");
     for (const auto& spec : specs) {
+      text += fmt::format("{:<12}   --opt {}={} (default; {}): {}\n", "", spec.key, spec.default_value, spec.allowed(),
+                          spec.description);
+    }
+    text += fmt::format("{:<12}   precision=float: {}\n", "", solver->float_precision_scope());
+    if (const auto memory = solver->working_memory(kMcuBufferSamples, Precision::kFloat)) {
+      const auto in_double = solver->working_memory(kMcuBufferSamples, Precision::kDouble);
+      text += fmt::format("{:<12}   RAM at buffer {}: {} bytes (float), {} bytes (double); {}\n", "", kMcuBufferSamples,
+                          memory->total(), in_double ? in_double->total() : 0, memory->basis);
+    } else {
+      text += fmt::format("{:<12}   RAM at buffer {}: not computed for this method\n", "", kMcuBufferSamples);
+    }
+  }
+  if (verbose) {
+    text += "every method also accepts (embedded constraints, docs/embedded.md):\n";
+    for (const auto& spec : embedded_option_specs()) {
       text += fmt::format("{:<12}   --opt {}={} (default; {}): {}\n", "", spec.key, spec.default_value, spec.allowed(),
                           spec.description);
     }

@@ -91,6 +91,7 @@ struct InspectArgs {
   bool json = false;         // --json: the report as JSON instead of text
   std::string output_path;   // -o; stdout when empty
   std::string plot_prefix;   // --plot PREFIX: PREFIX.csv, PREFIX.png, PREFIX.svg
+  bool mcu = false;          // --mcu: also inspect the buffer a microcontroller keeps (solvers/buffer.hpp)
 };
 
 struct RecommendArgs {
@@ -99,6 +100,7 @@ struct RecommendArgs {
   std::optional<double> budget_us;  // --budget-us: time per calibration a product can afford
   int trials = 20;                  // simulated recordings per solver
   bool planar = false;              // --planar: 2-D recording (columns x,y), the planar solvers
+  bool mcu = false;                 // --mcu: rank under the MCU constraints (mcu_constraint_options)
   bool json = false;
   std::string output_path;
 };

@@ -8,6 +8,7 @@
 #include "io/atomic_file.hpp"
 #include "io/json_io.hpp"
 #include "quality/inspect.hpp"
+#include "solvers/buffer.hpp"
 
 namespace magbench::cli {
 namespace {
@@ -78,6 +79,66 @@ Eigen::MatrixXd corrected_by(const Samples<Dim>& raw, const Calibration<3>& cal)
   return cal.compensation_matrix.topLeftCorner<Dim, Dim>() * (raw.colwise() - cal.offset.head<Dim>());
 }
 
+// inspect --mcu: the same report on what a microcontroller keeps (the buffer, rounded to float).
+struct McuInspection {
+  Eigen::Index kept = 0;
+  std::optional<InspectReport> report;
+  std::string refusal;  // why the buffer cannot be inspected (e.g. it lies in a plane)
+};
+
+template <int Dim>
+McuInspection inspect_mcu_buffer(const Samples<Dim>& raw, const InspectOptions& options) {
+  EmbeddedSettings settings;
+  settings.precision = Precision::kFloat;
+  settings.buffer_samples = kMcuBufferSamples;
+  settings.buffer_policy = kMcuBufferPolicy;
+  McuInspection out;
+  const Samples<Dim> kept = buffered_samples<Dim>(raw, settings, "").template cast<float>().template cast<double>();
+  out.kept = kept.cols();
+  InspectOptions buffer_options = options;
+  buffer_options.repeated_rows = 0;
+  try {
+    if constexpr (Dim == 2) {
+      out.report = inspect_planar_recording(kept, buffer_options);
+    } else {
+      out.report = inspect_recording(kept, buffer_options);
+    }
+  } catch (const InputError& e) {
+    out.refusal = e.what();
+  }
+  return out;
+}
+
+nlohmann::json mcu_to_json(const McuInspection& mcu, Eigen::Index samples) {
+  nlohmann::json out = {{"description", mcu_constraint_description()}, {"options", mcu_constraint_options()},
+                        {"samples_kept", mcu.kept}, {"samples", samples}};
+  if (!mcu.report) {
+    out["refusal"] = mcu.refusal;
+    return out;
+  }
+  const InspectReport& r = *mcu.report;
+  nlohmann::json findings = nlohmann::json::array();
+  for (const auto& f : r.findings) findings.push_back({{"problem", f.problem}, {"advice", f.advice}});
+  out.update({{"coverage", r.coverage}, {"largest_gap_deg", r.largest_gap_deg}, {"noise_sigma", r.noise_sigma},
+              {"findings", findings}});
+  out["condition_number"] = std::isfinite(r.condition_number) ? nlohmann::json(r.condition_number) : nlohmann::json(nullptr);
+  return out;
+}
+
+std::string mcu_text(const McuInspection& mcu, Eigen::Index samples, bool planar) {
+  std::string t = fmt::format("mcu: {}\nmcu: the buffer keeps {} of {} samples", mcu_constraint_description(), mcu.kept, samples);
+  if (!mcu.report) return t + fmt::format("; they cannot be calibrated: {}\n", mcu.refusal);
+  const InspectReport& r = *mcu.report;
+  t += fmt::format("; coverage {:.0f} %, largest {} {:.0f} degrees", 100.0 * r.coverage, planar ? "gap" : "empty cap",
+                   r.largest_gap_deg);
+  t += planar ? std::string("\n")
+              : std::isfinite(r.condition_number) ? fmt::format(", condition number {:.3g}\n", r.condition_number)
+                                                  : std::string(", condition number infinite\n");
+  if (r.findings.empty()) return t + "mcu: no problems found in the buffer\n";
+  for (const auto& f : r.findings) t += fmt::format("mcu: - {}\n  -> {}\n", f.problem, f.advice);
+  return t;
+}
+
 }  // namespace
 
 int run_inspect(const InspectArgs& args) {
@@ -105,9 +166,16 @@ int run_inspect(const InspectArgs& args) {
   if (args.planar) {
     if (std::optional<Finding> finding = planarity_finding(args.recording)) report.findings.push_back(std::move(*finding));
   }
+  std::optional<McuInspection> mcu;
+  if (args.mcu) mcu = args.planar ? inspect_mcu_buffer<2>(table.values, options) : inspect_mcu_buffer<3>(table.values, options);
   OutputSet files;
-  files.add(args.output_path, args.json ? report_to_json(report, table, args.planar).dump(2) + "\n"
-                                        : report_text(report, table, path, args.planar));
+  if (args.json) {
+    nlohmann::json json = report_to_json(report, table, args.planar);
+    if (mcu) json["mcu"] = mcu_to_json(*mcu, report.samples);
+    files.add(args.output_path, json.dump(2) + "\n");
+  } else {
+    files.add(args.output_path, report_text(report, table, path, args.planar) + (mcu ? mcu_text(*mcu, report.samples, args.planar) : ""));
+  }
   if (!args.plot_prefix.empty()) {
     if (report.preliminary_method.empty()) throw InputError(fmt::format("{}: --plot: no fit to plot (planar data: add --planar)", path));
     add_plot(files, args.plot_prefix, table.values,

@@ -205,6 +205,8 @@ int main(int argc, char** argv) {
   inspect->add_flag("--planar", insp.planar, "2-D data (rotation in a horizontal plane, columns x,y)");
   inspect->add_option("--field", insp.field, "Reference field magnitude, when known")->check(kFieldMagnitude);
   inspect->add_flag("--json", insp.json, "Print the report as JSON");
+  inspect->add_flag("--mcu", insp.mcu, "Also inspect the samples a microcontroller keeps: float, a 650-sample buffer "
+                                       "(docs/embedded.md)");
   inspect->add_option("-o,--output", insp.output_path, "Write the report here instead of stdout");
   inspect->add_option("--plot", insp.plot_prefix,
                       "Write PREFIX.csv (raw and corrected samples) and PREFIX.png/.svg (projections, magnitude histogram)");
@@ -218,6 +220,8 @@ int main(int argc, char** argv) {
       ->check(kPositiveNumber);
   recommend->add_option("--trials", recm.trials, "Simulated recordings per solver")->check(kCount)->capture_default_str();
   recommend->add_flag("--planar", recm.planar, "2-D recording (rotation in a horizontal plane, columns x,y): planar solvers");
+  recommend->add_flag("--mcu", recm.mcu, "Rank under microcontroller constraints: precision=float, a 650-sample buffer "
+                                        "(docs/embedded.md)");
   recommend->add_flag("--json", recm.json, "Print the ranking as JSON");
   recommend->add_option("-o,--output", recm.output_path, "Write the ranking here instead of stdout");
 

@@ -9,6 +9,8 @@
 #include "cli/commands.hpp"
 #include "io/atomic_file.hpp"
 #include "quality/recommend.hpp"
+#include "solvers/buffer.hpp"
+#include "solvers/registry.hpp"
 
 namespace magbench::cli {
 namespace {
@@ -29,6 +31,9 @@ std::string calibrate_command(const Recommendation& rec, const RecommendArgs& ar
   if (args.planar) command += " --planar";
   command += " --method " + shell_word(rec.recommended);
   for (const auto& o : rec.recommended_options) command += " --opt " + shell_word(o);
+  if (args.mcu) {
+    for (const auto& o : mcu_constraint_options()) command += " --opt " + shell_word(o);
+  }
   if (args.field) command += fmt::format(" --field {}", *args.field);
   if (!args.recording.columns.empty()) command += " --columns " + shell_word(fmt::format("{}", fmt::join(args.recording.columns, ",")));
   if (args.recording.scale != 1.0) command += fmt::format(" --scale {}", args.recording.scale);
@@ -62,6 +67,10 @@ nlohmann::json to_json(const Recommendation& rec, const RecommendArgs& args) {
                     {"shape_rms", s.shape_rms},
                     {"heading_rms_deg", s.heading_rms_deg}}}});
     }
+    if (args.mcu) {
+      const auto memory = find_solver(s.method).working_memory(kMcuBufferSamples, Precision::kFloat);
+      row["ram_bytes"] = memory ? nlohmann::json(memory->total()) : nlohmann::json(nullptr);
+    }
     ranked.push_back(row);
   }
   nlohmann::json findings = nlohmann::json::array();
@@ -82,6 +91,13 @@ nlohmann::json to_json(const Recommendation& rec, const RecommendArgs& args) {
                         {"trials", args.trials},
                         {"ranked", ranked}};
   // JSON has no infinity (planar recordings have no 3-D conditioning).
+  if (args.mcu) {
+    out["mcu"] = {{"precision", "float"},
+                  {"buffer", kMcuBufferSamples},
+                  {"buffer_policy", kMcuBufferPolicy},
+                  {"options", mcu_constraint_options()},
+                  {"description", mcu_constraint_description()}};
+  }
   const double condition = rec.quality.condition_number;
   out["condition_number"] = std::isfinite(condition) ? nlohmann::json(condition) : nlohmann::json(nullptr);
   return out;
@@ -97,6 +113,9 @@ std::string to_text(const Recommendation& rec, const RecommendArgs& args) {
                    RecommendOptions{}.folds, rec.held_out_excludes_outliers ? " (held-out: the outliers left out)" : "");
   t += fmt::format("simulated columns (sim): {} recordings per solver with these directions, noise{}; truth = the robust fit\n",
                    args.trials, q.outliers > 0 ? " and outliers" : "");
+  if (args.mcu) {
+    t += fmt::format("constraints (--mcu): every solver, fold and simulated recording under {}\n", mcu_constraint_description());
+  }
   t += fmt::format("rule: {}\n\n", kRankingRule);
   t += fmt::format("{:<4} {:<18} {:>12} {:>12} {:>10} {:>14} {:>13} {:>12} {:>10}\n", "rank", "method", "fit spread %",
                    "held-out %", "time us", "sim offset rms", "sim shape rms", "sim heading", "sim fails");
@@ -111,6 +130,15 @@ std::string to_text(const Recommendation& rec, const RecommendArgs& args) {
                      s.within_budget ? " " : "!", s.offset_rms, s.shape_rms, s.heading_rms_deg, s.simulated_failures);
   }
   t += "(* held-out spread more than 5 % above the best: fits the recording worse)\n";
+  if (args.mcu) {
+    std::string ram;
+    for (const auto& s : rec.ranked) {
+      if (!s.options.empty()) continue;  // a variant's RAM is its method's
+      const auto memory = find_solver(s.method).working_memory(kMcuBufferSamples, Precision::kFloat);
+      ram += fmt::format("{}{} {}", ram.empty() ? "" : ", ", s.method, memory ? fmt::format("{} B", memory->total()) : "?");
+    }
+    t += fmt::format("RAM at buffer {} (float; `magbench methods --verbose`): {}\n", kMcuBufferSamples, ram);
+  }
   if (args.budget_us) t += fmt::format("(! over the budget of {} us)\n", *args.budget_us);
   if (rec.recommended.empty()) return t + fmt::format("\nno recommendation: {}\n", rec.reason);
   return t + fmt::format("\nrecommended: {}\nnext: {}\n", rec.reason, calibrate_command(rec, args));
@@ -125,6 +153,7 @@ int run_recommend(const RecommendArgs& args) {
   options.field_norm = args.field;
   options.budget_us = args.budget_us;
   options.trials = args.trials;
+  if (args.mcu) options.constraint_options = mcu_constraint_options();
   InspectOptions inspect;
   inspect.field_norm = args.field;
   inspect.repeated_rows = args.recording.keep_repeats ? 0 : table.repeated_rows;

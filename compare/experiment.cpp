@@ -82,7 +82,7 @@ std::vector<ExperimentSolver> parse_solvers(const json& list, const std::string&
         bad(source, fmt::format("solver '{}': unknown or malformed field \"{}\" (expected method, options, label)", s.method, key));
       }
     }
-    OptionValues::parse(solver.option_specs(), s.options, s.method);  // refuse bad options before any trial
+    OptionValues::parse(solver.accepted_option_specs(), s.options, s.method);  // refuse bad options before any trial
     if (s.label.empty()) s.label = s.options.empty() ? s.method : fmt::format("{} {}", s.method, fmt::join(s.options, " "));
     if (s.label.find_first_of(",\"\n") != std::string::npos) bad(source, fmt::format("label '{}': no commas or quotes", s.label));
     for (const auto& other : solvers) {

@@ -98,6 +98,8 @@ SolverScore score(const Candidate& c, const Samples<Dim>& raw, const Recommendat
   SolverOptions solver_options;  // solvers see the field they would see on the recording
   solver_options.field_norm = options.field_norm;
   solver_options.method_options = c.options;
+  solver_options.method_options.insert(solver_options.method_options.end(), options.constraint_options.begin(),
+                                       options.constraint_options.end());
   SolverScore s;
   s.method = solver.name();
   s.options = c.options;

@@ -31,6 +31,9 @@ struct RecommendOptions {
   int trials = 20;                    // simulated recordings per solver
   double inclination_deg = 60.0;      // of the simulated field, for the heading of a level compass
   std::uint64_t seed = 1;
+  // --opt assignments applied to every solver on the recording, its folds and the simulated recordings
+  // (recommend --mcu: mcu_constraint_options()); empty for the unconstrained ranking.
+  std::vector<std::string> constraint_options;
 };
 
 struct SolverScore {

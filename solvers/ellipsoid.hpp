@@ -27,6 +27,9 @@ class EllipsoidSolver final : public Solver {
     return kind == FitKind::kOffsetOnly || (kind == FitKind::kFull && values.text("variant") != "svd");
   }
 
+  // Counted in solvers/working_memory.cpp (docs/embedded.md).
+  std::optional<WorkingMemory> working_memory(int buffer_samples, Precision precision) const override;
+
  protected:
   SolverSummary<3> solve_spatial(const SolverInput<3>& input) const override;
   SolverSummary<2> solve_planar(const SolverInput<2>& input) const override;

@@ -32,6 +32,10 @@ class IterativeSolver final : public Solver {
   // rotation invariant function spaces. diag is tied to the sensor axes.
   bool rotation_invariant(const OptionValues&, FitKind kind) const override { return kind != FitKind::kDiagonal; }
 
+  // Counted in solvers/working_memory.cpp (docs/embedded.md).
+  std::optional<WorkingMemory> working_memory(int buffer_samples, Precision precision) const override;
+  std::string float_precision_scope() const override;
+
  protected:
   SolverSummary<3> solve_spatial(const SolverInput<3>& input) const override;
   SolverSummary<2> solve_planar(const SolverInput<2>& input) const override;

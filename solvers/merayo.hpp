@@ -18,6 +18,9 @@ class MerayoSolver final : public Solver {
   // A11 = 1 singles out the first sensor axis, except for eye, where A = a I.
   bool rotation_invariant(const OptionValues&, FitKind kind) const override { return kind == FitKind::kOffsetOnly; }
 
+  // Counted in solvers/working_memory.cpp (docs/embedded.md).
+  std::optional<WorkingMemory> working_memory(int buffer_samples, Precision precision) const override;
+
  protected:
   SolverSummary<3> solve_spatial(const SolverInput<3>& input) const override;
   SolverSummary<2> solve_planar(const SolverInput<2>& input) const override;

@@ -56,6 +56,8 @@ std::array<std::array<double, 5>, 5> hermite(double s2) {
 
 }  // namespace
 
+const char* precision_name(Precision precision) { return precision == Precision::kFloat ? "float" : "double"; }
+
 template <int Dim>
 void centre_and_scale(const Samples<Dim>& samples, Vector<Dim>& centre, double& scale) {
   centre = samples.rowwise().mean();
@@ -65,20 +67,23 @@ void centre_and_scale(const Samples<Dim>& samples, Vector<Dim>& centre, double& 
   if (!(scale > 0.0)) scale = 1.0;
 }
 
-template <>
-Moments<3> accumulate_moments<3>(const Samples<3>& samples, const Vector<3>& centre, double scale) {
+// The 3-D kernel in the accumulator type Scalar: double, or float as a microcontroller accumulates
+// (precision=float; the sums are then widened exactly to double).
+template <class Scalar>
+Moments<3> accumulate_moments_in(const Samples<3>& samples, const Vector<3>& centre, double scale) {
   Moments<3> m;
   m.centre = centre;
   m.scale = scale;
   m.count = static_cast<double>(samples.cols());
-  const double inv = 1.0 / scale;
-  const double cx = centre(0), cy = centre(1), cz = centre(2);
+  const Scalar inv = Scalar(1) / static_cast<Scalar>(scale);
+  const Scalar cx = static_cast<Scalar>(centre(0)), cy = static_cast<Scalar>(centre(1)), cz = static_cast<Scalar>(centre(2));
   // One accumulator per monomial, in registers; no allocation, no branches: the loop vectorises.
-  double s[35] = {};
+  Scalar s[35] = {};
   const double* p = samples.data();
   for (Eigen::Index i = 0; i < samples.cols(); ++i) {
-    const double x = (p[3 * i] - cx) * inv, y = (p[3 * i + 1] - cy) * inv, z = (p[3 * i + 2] - cz) * inv;
-    const double xx = x * x, yy = y * y, zz = z * z, xy = x * y, xz = x * z, yz = y * z;
+    const Scalar x = (static_cast<Scalar>(p[3 * i]) - cx) * inv, y = (static_cast<Scalar>(p[3 * i + 1]) - cy) * inv,
+                 z = (static_cast<Scalar>(p[3 * i + 2]) - cz) * inv;
+    const Scalar xx = x * x, yy = y * y, zz = z * z, xy = x * y, xz = x * z, yz = y * z;
     s[0] += x, s[1] += y, s[2] += z;
     s[3] += xx, s[4] += xy, s[5] += xz, s[6] += yy, s[7] += yz, s[8] += zz;
     s[9] += xx * x, s[10] += xx * y, s[11] += xx * z, s[12] += xy * y, s[13] += xy * z;
@@ -97,19 +102,20 @@ Moments<3> accumulate_moments<3>(const Samples<3>& samples, const Vector<3>& cen
   return m;
 }
 
-template <>
-Moments<2> accumulate_moments<2>(const Samples<2>& samples, const Vector<2>& centre, double scale) {
+template <class Scalar>
+Moments<2> accumulate_moments_2d_in(const Samples<2>& samples, const Vector<2>& centre, double scale) {
   Moments<2> m;
   m.centre = centre;
   m.scale = scale;
   m.count = static_cast<double>(samples.cols());
-  const double inv = 1.0 / scale;
-  double s[5][5] = {};
+  const Scalar inv = Scalar(1) / static_cast<Scalar>(scale);
+  const Scalar cx = static_cast<Scalar>(centre(0)), cy = static_cast<Scalar>(centre(1));
+  Scalar s[5][5] = {};
   for (Eigen::Index i = 0; i < samples.cols(); ++i) {
-    const double x = (samples(0, i) - centre(0)) * inv, y = (samples(1, i) - centre(1)) * inv;
-    double xa = 1.0;
+    const Scalar x = (static_cast<Scalar>(samples(0, i)) - cx) * inv, y = (static_cast<Scalar>(samples(1, i)) - cy) * inv;
+    Scalar xa = 1;
     for (int a = 0; a <= 4; ++a) {
-      double yb = 1.0;
+      Scalar yb = 1;
       for (int b = 0; a + b <= 4; ++b) {
         s[a][b] += xa * yb;
         yb *= y;
@@ -123,20 +129,43 @@ Moments<2> accumulate_moments<2>(const Samples<2>& samples, const Vector<2>& cen
   return m;
 }
 
+template <>
+Moments<3> accumulate_moments<3>(const Samples<3>& samples, const Vector<3>& centre, double scale) {
+  return accumulate_moments_in<double>(samples, centre, scale);
+}
+
+template <>
+Moments<2> accumulate_moments<2>(const Samples<2>& samples, const Vector<2>& centre, double scale) {
+  return accumulate_moments_2d_in<double>(samples, centre, scale);
+}
+
 template <int Dim>
-Moments<Dim> recentred(const Moments<Dim>& m, const Vector<Dim>& centre, double scale) {
-  // x' = alpha x + beta for the new coordinates, expanded per axis with the binomial theorem.
-  static constexpr double binomial[5][5] = {{1}, {1, 1}, {1, 2, 1}, {1, 3, 3, 1}, {1, 4, 6, 4, 1}};
-  const double alpha = m.scale / scale;
-  Vector3 beta = Vector3::Zero();
-  beta.head<Dim>() = (m.centre - centre) / scale;
-  // powers[j][e] = beta_j^e, alpha_powers[e] = alpha^e
-  double powers[3][5], alpha_powers[5];
-  for (int j = 0; j < 3; ++j) {
-    powers[j][0] = 1.0;
-    for (int e = 1; e < 5; ++e) powers[j][e] = powers[j][e - 1] * beta(j);
+Moments<Dim> accumulate_moments(const Samples<Dim>& samples, const Vector<Dim>& centre, double scale, Precision precision) {
+  if (precision == Precision::kDouble) return accumulate_moments<Dim>(samples, centre, scale);
+  if constexpr (Dim == 3) {
+    return accumulate_moments_in<float>(samples, centre, scale);
+  } else {
+    return accumulate_moments_2d_in<float>(samples, centre, scale);
   }
-  alpha_powers[0] = 1.0;
+}
+
+// recentred in the arithmetic type Scalar (float for precision=float, as the firmware would recentre).
+template <class Scalar, int Dim>
+Moments<Dim> recentred_in(const Moments<Dim>& m, const Vector<Dim>& centre, double scale) {
+  // x' = alpha x + beta for the new coordinates, expanded per axis with the binomial theorem.
+  static constexpr Scalar binomial[5][5] = {{1}, {1, 1}, {1, 2, 1}, {1, 3, 3, 1}, {1, 4, 6, 4, 1}};
+  const Scalar alpha = static_cast<Scalar>(m.scale) / static_cast<Scalar>(scale);
+  Scalar beta[3] = {0, 0, 0};
+  for (int j = 0; j < Dim; ++j) {
+    beta[j] = (static_cast<Scalar>(m.centre(j)) - static_cast<Scalar>(centre(j))) / static_cast<Scalar>(scale);
+  }
+  // powers[j][e] = beta_j^e, alpha_powers[e] = alpha^e
+  Scalar powers[3][5], alpha_powers[5];
+  for (int j = 0; j < 3; ++j) {
+    powers[j][0] = 1;
+    for (int e = 1; e < 5; ++e) powers[j][e] = powers[j][e - 1] * beta[j];
+  }
+  alpha_powers[0] = 1;
   for (int e = 1; e < 5; ++e) alpha_powers[e] = alpha_powers[e - 1] * alpha;
   Moments<Dim> out;
   out.centre = centre;
@@ -146,12 +175,12 @@ Moments<Dim> recentred(const Moments<Dim>& m, const Vector<Dim>& centre, double 
   for (int a = 0; a <= 4; ++a) {
     for (int b = 0; a + b <= 4; ++b) {
       for (int c = 0; a + b + c <= 4 && c <= c_max; ++c) {
-        double total = 0.0;
+        Scalar total = 0;
         for (int i = 0; i <= a; ++i) {
           for (int j = 0; j <= b; ++j) {
             for (int k = 0; k <= c; ++k) {
               total += binomial[a][i] * binomial[b][j] * binomial[c][k] * alpha_powers[i + j + k] * powers[0][a - i] *
-                       powers[1][b - j] * powers[2][c - k] * m(i, j, k);
+                       powers[1][b - j] * powers[2][c - k] * static_cast<Scalar>(m(i, j, k));
             }
           }
         }
@@ -163,16 +192,50 @@ Moments<Dim> recentred(const Moments<Dim>& m, const Vector<Dim>& centre, double 
 }
 
 template <int Dim>
+Moments<Dim> recentred(const Moments<Dim>& m, const Vector<Dim>& centre, double scale) {
+  return recentred_in<double, Dim>(m, centre, scale);
+}
+
+// precision=float after the float moment pass: the mean, the variance and the recentring in float too.
+template <int Dim>
+void normalise_in_float(const Samples<Dim>& samples, const Moments<Dim>& raw, const Vector<Dim>& shift,
+                        Moments<Dim>& moments) {
+  Vector<Dim> mean_offset;
+  float variance = 0.0f;
+  for (int j = 0; j < Dim; ++j) {
+    const int e[3] = {j == 0, j == 1, j == 2};
+    const float mean = static_cast<float>(raw(e[0], e[1], e[2])) / static_cast<float>(raw.count);
+    const float second = static_cast<float>(raw(2 * e[0], 2 * e[1], 2 * e[2])) / static_cast<float>(raw.count);
+    mean_offset(j) = mean;
+    variance += second - mean * mean;
+  }
+  const double scale = variance > 0.0f ? static_cast<double>(std::sqrt(variance)) : 1.0;
+  // The centre as a float holds it (the firmware's), so that offset = centre + scale b is what it computes.
+  const Vector<Dim> centre = (shift + mean_offset).template cast<float>().template cast<double>();
+  moments = recentred_in<float, Dim>(raw, centre, scale);
+  if (!(variance > 0.0f)) moments.scale = (samples.colwise() - shift).cwiseAbs().maxCoeff();  // as in double
+}
+
+template <int Dim>
 bool normalised_moments(const Samples<Dim>& samples, Moments<Dim>& moments) {
+  return normalised_moments<Dim>(samples, moments, Precision::kDouble);
+}
+
+template <int Dim>
+bool normalised_moments(const Samples<Dim>& samples, Moments<Dim>& moments, Precision precision) {
   const Vector<Dim> shift = samples.col(0);
-  const Moments<Dim> raw = accumulate_moments<Dim>(samples, shift, 1.0);
+  const Moments<Dim> raw = accumulate_moments<Dim>(samples, shift, 1.0, precision);
   if (!std::all_of(raw.sums.begin(), raw.sums.end(), [](double x) { return std::isfinite(x); })) {
     if (!samples.allFinite()) return false;
     // Finite samples whose fourth powers overflow: normalise first, in two more passes.
     Vector<Dim> centre;
     double scale = 1.0;
     centre_and_scale<Dim>(samples, centre, scale);
-    moments = accumulate_moments<Dim>(samples, centre, scale);
+    moments = accumulate_moments<Dim>(samples, centre, scale, precision);
+    return true;
+  }
+  if (precision == Precision::kFloat) {
+    normalise_in_float<Dim>(samples, raw, shift, moments);
     return true;
   }
   Vector<Dim> mean_offset, second;
@@ -326,6 +389,8 @@ std::string ellipsoid_from_quadric(const QuadricVector<Dim>& theta, const Moment
   template void centre_and_scale<D>(const Samples<D>&, Vector<D>&, double&);                             \
   template Moments<D> recentred<D>(const Moments<D>&, const Vector<D>&, double);                        \
   template bool normalised_moments<D>(const Samples<D>&, Moments<D>&);                                   \
+  template bool normalised_moments<D>(const Samples<D>&, Moments<D>&, Precision);                        \
+  template Moments<D> accumulate_moments<D>(const Samples<D>&, const Vector<D>&, double, Precision);     \
   template QuadricMatrix<D> quadric_scatter<D>(const Moments<D>&, double);                               \
   template QuadricMatrix<D> affine_quadric_map<D>(const Matrix<D>&, const Vector<D>&);                   \
   template void split_quadric<D>(const QuadricVector<D>&, Matrix<D>&, Vector<D>&, double&);              \

@@ -39,6 +39,11 @@ struct Moments {
   double operator()(int a, int b, int c = 0) const { return sums[static_cast<std::size_t>(25 * a + 5 * b + c)]; }
 };
 
+// The arithmetic of a solve: double (the default), or float as a microcontroller computes (the option
+// precision=float, solvers/embedded.hpp).
+enum class Precision { kDouble, kFloat };
+const char* precision_name(Precision precision);
+
 // Mean and RMS distance from it.
 template <int Dim>
 void centre_and_scale(const Samples<Dim>& samples, Vector<Dim>& centre, double& scale);
@@ -46,6 +51,10 @@ void centre_and_scale(const Samples<Dim>& samples, Vector<Dim>& centre, double& 
 // The one pass over the data (the reference kernel of the benchmarks in 3-D).
 template <int Dim>
 Moments<Dim> accumulate_moments(const Samples<Dim>& samples, const Vector<Dim>& centre, double scale);
+// The same pass with the accumulators (and the normalisation) in `precision`: kFloat sums in float, as an
+// MCU's firmware would, and widens the sums exactly into the double Moments.
+template <int Dim>
+Moments<Dim> accumulate_moments(const Samples<Dim>& samples, const Vector<Dim>& centre, double scale, Precision precision);
 // The same moments about another centre and scale (binomial expansion; no pass over the data).
 template <int Dim>
 Moments<Dim> recentred(const Moments<Dim>& moments, const Vector<Dim>& centre, double scale);
@@ -54,6 +63,10 @@ Moments<Dim> recentred(const Moments<Dim>& moments, const Vector<Dim>& centre, d
 // and zero spread.
 template <int Dim>
 bool normalised_moments(const Samples<Dim>& samples, Moments<Dim>& moments);
+// With kFloat the pass, the mean, the variance and the recentring run in float (the centre rounded to a
+// float); the sums are stored widened to double.
+template <int Dim>
+bool normalised_moments(const Samples<Dim>& samples, Moments<Dim>& moments, Precision precision);
 
 // sum phi(x) phi(x)^T. With noise_variance > 0 (per axis, normalised units), the adjusted matrix of ALS
 // (Markovsky et al. 2004, ALGORITHMS.md section 6): every monomial replaced by its unbiased Hermite form.

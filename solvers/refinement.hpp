@@ -129,6 +129,10 @@ class RefinementSolver : public Solver {
   bool supports_planar() const override { return true; }
   bool reads_samples_once() const override { return false; }
   bool rotation_invariant(const OptionValues&, FitKind kind) const override { return kind == FitKind::kFull; }
+  // Ceres runs in double: precision=float rounds the samples and the start's moments only.
+  std::string float_precision_scope() const override;
+  // Counted in solvers/working_memory.cpp (docs/embedded.md).
+  std::optional<WorkingMemory> working_memory(int buffer_samples, Precision precision) const override;
 };
 
 }  // namespace magbench

@@ -10,6 +10,7 @@
 #include <cmath>
 
 #include "models/units.hpp"
+#include "solvers/buffer.hpp"
 
 namespace magbench {
 
@@ -68,7 +69,8 @@ std::string SolverSummary<Dim>::BriefReport() const {
 }
 
 template <int Dim>
-std::string check_samples(const Samples<Dim>& samples, FitKind kind, double degeneracy_ratio, Moments<Dim>& moments) {
+std::string check_samples(const Samples<Dim>& samples, FitKind kind, double degeneracy_ratio, Moments<Dim>& moments,
+                          Precision precision) {
   static const char* const axis_names[] = {"x", "y", "z"};
   const auto non_finite = [&]() -> std::string {
     for (Eigen::Index i = 0; i < samples.cols(); ++i) {
@@ -88,7 +90,7 @@ std::string check_samples(const Samples<Dim>& samples, FitKind kind, double dege
                        samples.cols(), fit_kind_name(kind), needed, needed);
   }
   // The one pass over the data: the moments every solver works from, and the spread judged here.
-  if (!normalised_moments<Dim>(samples, moments)) return non_finite();
+  if (!normalised_moments<Dim>(samples, moments, precision)) return non_finite();
   // Outside this band the fourth powers of the moment pass, or W^T W and det W after it, run out of
   // exponent range (measured: fits fail from 1e-77 and 1e103); no magnetometer reports such numbers.
   constexpr double kSmallest = 1e-30, kLargest = 1e30;
@@ -118,6 +120,19 @@ std::string check_samples(const Samples<Dim>& samples, FitKind kind, double dege
   }
   return {};
 }
+
+std::vector<OptionSpec> Solver::accepted_option_specs() const {
+  std::vector<OptionSpec> specs = option_specs();
+  for (OptionSpec& spec : embedded_option_specs()) specs.push_back(std::move(spec));
+  return specs;
+}
+
+std::string Solver::float_precision_scope() const {
+  return "samples rounded to float, the moment pass (sums, mean, variance, recentring) in float; the small "
+         "algebra after it (at most 10x10) in double on the float moments";
+}
+
+std::optional<WorkingMemory> Solver::working_memory(int, Precision) const { return std::nullopt; }
 
 SolverSummary<3> Solver::solve(const Samples<3>& samples, const SolverOptions& options) const {
   return run<3>(samples, options);
@@ -205,26 +220,50 @@ SolverSummary<Dim> Solver::run_in_own_units(const Samples<Dim>& samples, const S
     return finish(summary);
   }
   OptionValues values;
+  EmbeddedSettings embedded;
+  // The embedded constraints (solvers/buffer.hpp): the buffer's samples, rounded to float for precision=float.
+  Samples<Dim> constrained;
+  const Samples<Dim>* fitted = &samples;
   try {
-    values = OptionValues::parse(option_specs(), options.method_options, name());
+    values = OptionValues::parse(accepted_option_specs(), options.method_options, name());
+    embedded = embedded_settings(values, options.method_options);
+    if (embedded.buffer_samples > 0) {
+      const char* units = working_units();
+      constrained = buffered_samples<Dim>(samples, embedded, units != nullptr ? units : options.data_units);
+      fitted = &constrained;
+    }
   } catch (const InputError& e) {
     summary.message = e.what();
     return finish(summary);
   }
+  if (embedded.precision == Precision::kFloat) {
+    constexpr double kLargestFloat = 3.4e38;
+    if (fitted->allFinite() && !(fitted->cwiseAbs().maxCoeff() < kLargestFloat)) {
+      summary.message = fmt::format("readings reach {:.3g}, beyond float's range: precision=float cannot hold them; "
+                                    "rescale them (calibrate --scale)", fitted->cwiseAbs().maxCoeff());
+      return finish(summary);
+    }
+    constrained = fitted->template cast<float>().template cast<double>();
+    fitted = &constrained;
+  }
   Moments<Dim> moments;
-  if (std::string problem = check_samples<Dim>(samples, kind, options.degeneracy_ratio, moments); !problem.empty()) {
-    summary.message = std::move(problem);
+  if (std::string problem = check_samples<Dim>(*fitted, kind, options.degeneracy_ratio, moments, embedded.precision);
+      !problem.empty()) {
+    summary.message = embedded.buffer_samples > 0 ? fmt::format("the buffer keeps {} of the {} samples: {}", fitted->cols(),
+                                                                samples.cols(), problem)
+                                                  : std::move(problem);
     return finish(summary);
   }
 
   SolverSummary<Dim> result;
   if constexpr (Dim == 3) {
-    result = solve_spatial(SolverInput<3>{samples, moments, options, values, kind});
+    result = solve_spatial(SolverInput<3>{*fitted, moments, options, values, kind});
   } else {
-    result = solve_planar(SolverInput<2>{samples, moments, options, values, kind});
+    result = solve_planar(SolverInput<2>{*fitted, moments, options, values, kind});
   }
   result.fit_kind = kind;
-  result.samples = summary.samples;
+  result.samples = summary.samples;  // the input's count; a buffer's is the diagnostic below
+  if (embedded.buffer_samples > 0) result.diagnostics.emplace_back("buffer_samples_fitted", static_cast<double>(fitted->cols()));
   if (result.status != SolverStatus::kConverged && result.status != SolverStatus::kNoConvergence) {
     return finish(result);
   }
@@ -254,7 +293,7 @@ SolverSummary<Dim> Solver::run_in_own_units(const Samples<Dim>& samples, const S
 
 template struct SolverSummary<2>;
 template struct SolverSummary<3>;
-template std::string check_samples<2>(const Samples<2>&, FitKind, double, Moments<2>&);
-template std::string check_samples<3>(const Samples<3>&, FitKind, double, Moments<3>&);
+template std::string check_samples<2>(const Samples<2>&, FitKind, double, Moments<2>&, Precision);
+template std::string check_samples<3>(const Samples<3>&, FitKind, double, Moments<3>&, Precision);
 
 }  // namespace magbench

@@ -115,8 +115,18 @@ struct SolverSummary {
 // Refuses what no solver can use: non-finite values, fewer samples than the fit has unknowns, and samples
 // on a point, a line or (in 3-D) a plane. On success fills the normalised moments of the samples (the one
 // pass over the data) and returns an empty string; otherwise the problem and what to do.
+// With Precision::kFloat the moments are accumulated in float (normalised_moments).
 template <int Dim>
-std::string check_samples(const Samples<Dim>& samples, FitKind kind, double degeneracy_ratio, Moments<Dim>& moments);
+std::string check_samples(const Samples<Dim>& samples, FitKind kind, double degeneracy_ratio, Moments<Dim>& moments,
+                          Precision precision = Precision::kDouble);
+
+// The RAM a solve needs on a microcontroller, counted from the code's own storage (docs/embedded.md).
+struct WorkingMemory {
+  std::size_t sample_bytes = 0;  // the buffer of samples it must keep; 0 for a solver that streams its moments
+  std::size_t solve_bytes = 0;   // accumulators and the matrices of the solve live at its peak
+  std::string basis;             // what is counted (and what is not)
+  std::size_t total() const { return sample_bytes + solve_bytes; }
+};
 
 // What a solver is given: checked samples, their normalised moments, and checked options.
 template <int Dim>
@@ -137,6 +147,18 @@ class Solver {
   // The fit kinds it implements; the first is its default.
   virtual std::vector<FitKind> fit_kinds() const = 0;
   virtual std::vector<OptionSpec> option_specs() const { return {}; }
+  // Its own options followed by the embedded ones every solver accepts (solvers/buffer.hpp: precision,
+  // buffer, buffer_policy): what solve() checks --opt against.
+  std::vector<OptionSpec> accepted_option_specs() const;
+  // What precision=float changes in this solver, and what stays double.
+  virtual std::string float_precision_scope() const;
+  // The RAM of one solve in `precision` with a buffer of `buffer_samples` 3-D samples, or nullopt when the
+  // solver does not compute it.
+  virtual std::optional<WorkingMemory> working_memory(int buffer_samples, Precision precision) const;
+  std::size_t working_memory_bytes(int buffer_samples, Precision precision) const {
+    const auto memory = working_memory(buffer_samples, precision);
+    return memory ? memory->total() : 0;
+  }
   virtual bool supports_spatial() const { return true; }
   virtual bool supports_planar() const { return false; }
   // Whether rotating the input samples rotates the result covariantly (offset -> R o, W^T W -> R W^T W R^T)

@@ -21,6 +21,9 @@ class TwoStepSolver final : public Solver {
   bool supports_planar() const override { return true; }
   bool rotation_invariant(const OptionValues&, FitKind) const override { return true; }
 
+  // Counted in solvers/working_memory.cpp (docs/embedded.md).
+  std::optional<WorkingMemory> working_memory(int buffer_samples, Precision precision) const override;
+
  protected:
   SolverSummary<3> solve_spatial(const SolverInput<3>& input) const override;
   SolverSummary<2> solve_planar(const SolverInput<2>& input) const override;

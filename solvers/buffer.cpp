@@ -1,0 +1,155 @@
+#include "solvers/buffer.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <numeric>
+
+namespace magbench {
+namespace {
+
+// The firmware selections, wired in by name. A null entry is declared but not available in this build:
+// the lead wires e.g. {"motioncal", motioncal_buffer} here (one line each) once those solvers exist.
+struct FirmwareBufferPolicy {
+  const char* name;
+  FirmwareBufferSelection select;
+};
+constexpr FirmwareBufferPolicy kFirmwareBufferPolicies[] = {
+    {"motioncal", nullptr},
+    {"ardupilot", nullptr},
+};
+
+const FirmwareBufferPolicy* firmware_policy(const std::string& policy) {
+  for (const auto& entry : kFirmwareBufferPolicies) {
+    if (policy == entry.name) return &entry;
+  }
+  return nullptr;
+}
+
+// SplitMix64 (Steele, Lea & Flood 2014): a tiny generator whose sequence is fixed by its seed on every
+// platform, unlike std::uniform_int_distribution's.
+class SplitMix64 {
+ public:
+  explicit SplitMix64(std::uint64_t seed) : state_(seed) {}
+  std::uint64_t next() {
+    std::uint64_t z = (state_ += 0x9E3779B97F4A7C15ULL);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+    return z ^ (z >> 31);
+  }
+  // Uniform in [0, bound) without modulo bias: draws below 2^64 mod bound are rejected.
+  std::uint64_t below(std::uint64_t bound) {
+    const std::uint64_t reject_below = (0 - bound) % bound;
+    for (;;) {
+      const std::uint64_t x = next();
+      if (x >= reject_below) return x % bound;
+    }
+  }
+
+ private:
+  std::uint64_t state_;
+};
+
+}  // namespace
+
+std::vector<OptionSpec> embedded_option_specs() {
+  return {
+      {"precision", OptionSpec::Kind::kChoice, "double",
+       "embedded: float rounds the samples to float and accumulates the moments in float (what stays double: "
+       "`methods --verbose`)",
+       {"double", "float"}, 0, 0, ""},
+      {"buffer", OptionSpec::Kind::kInteger, "all",
+       "embedded: fit only the samples a buffer of this many keeps (all when it holds every sample)", {}, 1, 1e9, "all"},
+      {"buffer_policy", OptionSpec::Kind::kChoice, "first",
+       "embedded: which samples the buffer keeps: the first K, a seeded uniform reservoir, or a firmware's own rule",
+       {"first", "reservoir", "motioncal", "ardupilot"}, 0, 0, ""},
+  };
+}
+
+std::vector<std::string> mcu_constraint_options() {
+  return {"precision=float", fmt::format("buffer={}", kMcuBufferSamples), fmt::format("buffer_policy={}", kMcuBufferPolicy)};
+}
+
+std::string mcu_constraint_description() {
+  return fmt::format("precision=float, buffer={} samples, buffer_policy={} ({}; MotionCal's own buffer selection {})",
+                     kMcuBufferSamples, kMcuBufferPolicy,
+                     std::string(kMcuBufferPolicy) == "reservoir"
+                         ? fmt::format("a uniform sample of the recording, fixed seed {:#x}", kReservoirSeed)
+                         : std::string(kMcuBufferPolicy) == "first" ? "the first samples of the recording"
+                                                                    : "the firmware's own selection",
+                     firmware_buffer_available("motioncal") ? "is available as buffer_policy=motioncal"
+                                                            : "is not available in this build");
+}
+
+bool firmware_buffer_available(const std::string& policy) {
+  const FirmwareBufferPolicy* entry = firmware_policy(policy);
+  return entry != nullptr && entry->select != nullptr;
+}
+
+EmbeddedSettings embedded_settings(const OptionValues& values, const std::vector<std::string>& assignments) {
+  EmbeddedSettings settings;
+  settings.precision = values.text("precision") == "float" ? Precision::kFloat : Precision::kDouble;
+  settings.buffer_policy = values.text("buffer_policy");
+  const bool policy_given = std::any_of(assignments.begin(), assignments.end(),
+                                        [](const std::string& a) { return a.rfind("buffer_policy=", 0) == 0; });
+  if (values.text("buffer") == "all") {
+    if (policy_given) {
+      throw InputError(fmt::format("--opt buffer_policy={}: a policy selects samples only for a buffer; give "
+                                   "--opt buffer=K too", settings.buffer_policy));
+    }
+    return settings;
+  }
+  settings.buffer_samples = values.integer("buffer");
+  if (firmware_policy(settings.buffer_policy) != nullptr && !firmware_buffer_available(settings.buffer_policy)) {
+    throw InputError(fmt::format("--opt buffer_policy={}: the {} buffer selection is not available in this build; "
+                                 "use first or reservoir", settings.buffer_policy, settings.buffer_policy));
+  }
+  return settings;
+}
+
+std::vector<Eigen::Index> first_buffer(Eigen::Index count, int capacity) {
+  std::vector<Eigen::Index> kept(static_cast<std::size_t>(std::min<Eigen::Index>(count, capacity)));
+  std::iota(kept.begin(), kept.end(), Eigen::Index{0});
+  return kept;
+}
+
+std::vector<Eigen::Index> reservoir_buffer(Eigen::Index count, int capacity, std::uint64_t seed) {
+  std::vector<Eigen::Index> kept = first_buffer(count, capacity);
+  // Algorithm R (Vitter 1985): sample i (0-based, i >= K) replaces slot j, drawn uniformly from [0, i], when
+  // j < K; every sample is then kept with probability K / N.
+  SplitMix64 generator(seed);
+  for (Eigen::Index i = capacity; i < count; ++i) {
+    const auto j = static_cast<Eigen::Index>(generator.below(static_cast<std::uint64_t>(i) + 1));
+    if (j < capacity) kept[static_cast<std::size_t>(j)] = i;
+  }
+  std::sort(kept.begin(), kept.end());  // in file order: the fit reads them as a recording
+  return kept;
+}
+
+template <int Dim>
+Samples<Dim> buffered_samples(const Samples<Dim>& samples, const EmbeddedSettings& settings, const std::string& data_units) {
+  const int capacity = settings.buffer_samples;
+  if (const FirmwareBufferPolicy* entry = firmware_policy(settings.buffer_policy); entry != nullptr) {
+    if (entry->select == nullptr) {
+      throw InputError(fmt::format("--opt buffer_policy={}: the {} buffer selection is not available in this build",
+                                   entry->name, entry->name));
+    }
+    if constexpr (Dim == 3) {
+      return entry->select(samples, capacity, data_units);
+    } else {
+      throw InputError(fmt::format("--opt buffer_policy={}: the firmware's buffer takes 3-D samples, not planar ones",
+                                   entry->name));
+    }
+  }
+  if (capacity <= 0 || samples.cols() <= capacity) return samples;
+  const std::vector<Eigen::Index> kept = settings.buffer_policy == "reservoir" ? reservoir_buffer(samples.cols(), capacity)
+                                                                               : first_buffer(samples.cols(), capacity);
+  Samples<Dim> out(Dim, static_cast<Eigen::Index>(kept.size()));
+  for (std::size_t k = 0; k < kept.size(); ++k) out.col(static_cast<Eigen::Index>(k)) = samples.col(kept[k]);
+  return out;
+}
+
+template Samples<2> buffered_samples<2>(const Samples<2>&, const EmbeddedSettings&, const std::string&);
+template Samples<3> buffered_samples<3>(const Samples<3>&, const EmbeddedSettings&, const std::string&);
+
+}  // namespace magbench
