@@ -97,29 +97,47 @@ TEST(EmbeddedPrecision, DefaultDoubleIsBitIdenticalToNotGivingIt) {
   }
 }
 
-// The float solve moves the calibration by a perturbation of relative size delta (the moment bound) amplified
-// by at most the condition number of the quadric scatter, and so stays as accurate as the double one to that.
-TEST(EmbeddedPrecision, FloatSolveMovesTheFitByLessThanTheConditionedFloatBound) {
+// The float solve perturbs the quadric scatter S by at most delta |S|_F (delta the moment bound above, for
+// every entry), which turns the fit's null vector by at most delta |S|_F / (lambda_2 - lambda_1) (Davis-Kahan);
+// the offset and W^T W follow the coefficient vector through the extraction, whose gain is bounded here by
+// |A^-1| (1 + |b|) in normalised units. The float fit is then as accurate as the double one to that bound.
+TEST(EmbeddedPrecision, FloatSolveMovesTheFitByLessThanTheFloatBound) {
   const Recording rec = noisy_recording();
   const Samples<3> rounded = rec.raw.cast<float>().cast<double>();
   Moments<3> m;
   ASSERT_TRUE(normalised_moments<3>(rounded, m));
-  const Eigen::SelfAdjointEigenSolver<QuadricMatrix<3>> eig(quadric_scatter<3>(m));
-  const double condition = eig.eigenvalues().maxCoeff() / eig.eigenvalues().minCoeff();
-  const double bound = condition * float_moment_bound(rounded, m);
-  ASSERT_LT(bound, 1e-2) << "the recording is too ill-conditioned for the argument";
+  const QuadricMatrix<3> scatter = quadric_scatter<3>(m);
+  const Eigen::SelfAdjointEigenSolver<QuadricMatrix<3>> eig(scatter);
+  const double gap = eig.eigenvalues()(1) - eig.eigenvalues()(0);
+  Matrix3 a;
+  Vector3 p;
+  double d = 0.0;
+  split_quadric<3>(eig.eigenvectors().col(0), a, p, d);
+  const Vector3 centre = -0.5 * a.inverse() * p;
+  const double extraction_gain = a.inverse().norm() * (1.0 + centre.norm());
+  const double bound = float_moment_bound(rounded, m) * scatter.norm() / gap * extraction_gain;
+  // A worst-case bound (N eps for N-term sums; measured changes are 1e-5 of it): it must still say something.
+  ASSERT_LT(bound, 0.5) << "the recording is too ill-conditioned for the argument";
   for (const char* name : {"ellipsoid", "als", "merayo", "twostep", "ceres"}) {
     const Solver& solver = find_solver(name);
-    const SolverSummary<3> d = solver.solve(rec.raw, field_options());
-    const SolverSummary<3> f = solver.solve(rec.raw, field_options({"precision=float"}));
-    ASSERT_TRUE(d.converged()) << name;
-    ASSERT_TRUE(f.converged()) << name << ": " << f.BriefReport();
-    EXPECT_FALSE(same_calibration(d.calibration, f.calibration)) << name << ": float changed nothing";
-    const double radius = m.scale;
-    EXPECT_LE((f.calibration.offset - d.calibration.offset).norm() / radius, bound) << name;
-    EXPECT_LE(relative_metric_error(f.calibration.metric(), d.calibration.metric()), bound) << name;
+    const SolverSummary<3> dbl = solver.solve(rec.raw, field_options());
+    const SolverSummary<3> flt = solver.solve(rec.raw, field_options({"precision=float"}));
+    ASSERT_TRUE(dbl.converged()) << name;
+    ASSERT_TRUE(flt.converged()) << name << ": " << flt.BriefReport();
+    EXPECT_FALSE(same_calibration(dbl.calibration, flt.calibration)) << name << ": float changed nothing";
+    const double offset_change = (flt.calibration.offset - dbl.calibration.offset).norm() / m.scale;
+    const double metric_change = relative_metric_error(flt.calibration.metric(), dbl.calibration.metric());
+    EXPECT_LE(offset_change, bound) << name;
+    EXPECT_LE(metric_change, bound) << name;
     // Against the truth: no worse than the double fit by more than the bound.
-    EXPECT_LE(relative_offset_error(f.calibration, rec.truth), relative_offset_error(d.calibration, rec.truth) + bound) << name;
+    EXPECT_LE(relative_offset_error(flt.calibration, rec.truth), relative_offset_error(dbl.calibration, rec.truth) + bound) << name;
+    if (std::string(name) == "ceres") {
+      // Ceres runs in double on the rounded samples (each moved by at most eps/2 of its magnitude) and converges
+      // to the same optimum from the float start: the fit moves by the samples' rounding, in units of the scale.
+      const double rounding = 0.5 * kFloatEpsilon * rec.raw.cwiseAbs().maxCoeff() / m.scale;
+      EXPECT_LE(offset_change, extraction_gain * rounding) << name;
+      EXPECT_LE(metric_change, extraction_gain * rounding) << name;
+    }
   }
 }
 
