@@ -10,6 +10,7 @@
 #include "io/atomic_file.hpp"
 #include "models/units.hpp"
 #include "quality/recommend.hpp"
+#include "solvers/buffer.hpp"
 #include "solvers/registry.hpp"
 
 namespace magbench::cli {
@@ -34,6 +35,9 @@ std::string calibrate_command(const Recommendation& rec, const RecommendArgs& ar
   if (args.planar) command += " --planar";
   command += " --method " + shell_word(rec.recommended);
   for (const auto& o : rec.recommended_options) command += " --opt " + shell_word(o);
+  if (args.mcu) {
+    for (const auto& o : mcu_constraint_options()) command += " --opt " + shell_word(o);
+  }
   if (args.field) command += fmt::format(" --field {}", *args.field);
   if (!args.site.site.empty()) {  // the resolved date, so that the command gives the same field tomorrow
     command += " --site=" + shell_word(args.site.site) + " --date " + iso_date(site_date(args));
@@ -116,6 +120,10 @@ nlohmann::json to_json(const Recommendation& rec, const RecommendArgs& args) {
                     {"shape_rms", s.shape_rms},
                     {"heading_rms_deg", s.heading_rms_deg}}}});
     }
+    if (args.mcu) {
+      const auto memory = find_solver(s.method).working_memory(kMcuBufferSamples, Precision::kFloat);
+      row["ram_bytes"] = memory ? nlohmann::json(memory->total()) : nlohmann::json(nullptr);
+    }
     ranked.push_back(row);
   }
   nlohmann::json findings = nlohmann::json::array();
@@ -138,6 +146,13 @@ nlohmann::json to_json(const Recommendation& rec, const RecommendArgs& args) {
   // JSON has no infinity (planar recordings have no 3-D conditioning).
   if (!args.firmware.empty()) out["firmware"] = firmware_json(rec, args);
   if (!args.units.empty()) out["units"] = args.units;
+  if (args.mcu) {
+    out["mcu"] = {{"precision", "float"},
+                  {"buffer", kMcuBufferSamples},
+                  {"buffer_policy", kMcuBufferPolicy},
+                  {"options", mcu_constraint_options()},
+                  {"description", mcu_constraint_description()}};
+  }
   const double condition = rec.quality.condition_number;
   out["condition_number"] = std::isfinite(condition) ? nlohmann::json(condition) : nlohmann::json(nullptr);
   return out;
@@ -153,6 +168,9 @@ std::string to_text(const Recommendation& rec, const RecommendArgs& args) {
                    RecommendOptions{}.folds, rec.held_out_excludes_outliers ? " (held-out: the outliers left out)" : "");
   t += fmt::format("simulated columns (sim): {} recordings per solver with these directions, noise{}; truth = the robust fit\n",
                    args.trials, q.outliers > 0 ? " and outliers" : "");
+  if (args.mcu) {
+    t += fmt::format("constraints (--mcu): every solver, fold and simulated recording under {}\n", mcu_constraint_description());
+  }
   t += fmt::format("rule: {}\n\n", kRankingRule);
   t += fmt::format("{:<4} {:<18} {:>12} {:>12} {:>10} {:>14} {:>13} {:>12} {:>10}\n", "rank", "method", "fit spread %",
                    "held-out %", "time us", "sim offset rms", "sim shape rms", "sim heading", "sim fails");
@@ -167,6 +185,15 @@ std::string to_text(const Recommendation& rec, const RecommendArgs& args) {
                      s.within_budget ? " " : "!", s.offset_rms, s.shape_rms, s.heading_rms_deg, s.simulated_failures);
   }
   t += "(* held-out spread more than 5 % above the best: fits the recording worse)\n";
+  if (args.mcu) {
+    std::string ram;
+    for (const auto& s : rec.ranked) {
+      if (!s.options.empty()) continue;  // a variant's RAM is its method's
+      const auto memory = find_solver(s.method).working_memory(kMcuBufferSamples, Precision::kFloat);
+      ram += fmt::format("{}{} {}", ram.empty() ? "" : ", ", s.method, memory ? fmt::format("{} B", memory->total()) : "?");
+    }
+    t += fmt::format("RAM at buffer {} (float; `magbench methods --verbose`): {}\n", kMcuBufferSamples, ram);
+  }
   if (args.budget_us) t += fmt::format("(! over the budget of {} us)\n", *args.budget_us);
   if (rec.recommended.empty()) return t + fmt::format("\nno recommendation: {}\n", rec.reason);
   t += fmt::format("\nrecommended: {}\nnext: {}\n", rec.reason, calibrate_command(rec, args));
@@ -193,6 +220,7 @@ int run_recommend(const RecommendArgs& args) {
   options.budget_us = args.budget_us;
   options.trials = args.trials;
   options.data_units = args.units;
+  if (args.mcu) options.constraint_options = mcu_constraint_options();
   InspectOptions inspect;
   inspect.field_norm = reference.magnitude;
   inspect.field_source = reference.source();

@@ -25,6 +25,7 @@ add_executable(magbench_tests
   test_motioncal.cpp
   test_wmm.cpp
   test_field.cpp
+  test_embedded.cpp
 )
 target_link_libraries(magbench_tests PRIVATE magbench GTest::gtest GTest::gtest_main)
 target_compile_options(magbench_tests PRIVATE ${MAGBENCH_WARNINGS})
