@@ -49,6 +49,9 @@ class ArduPilotSolver final : public Solver {
   std::vector<OptionSpec> option_specs() const override;
   bool reads_samples_once() const override { return false; }
   const char* working_units() const override { return "mG"; }
+  // Counted from the firmware's own declarations in solvers/working_memory.cpp (docs/embedded.md).
+  std::optional<WorkingMemory> working_memory(int buffer_samples, Precision precision) const override;
+  std::string float_precision_scope() const override;
 
  protected:
   SolverSummary<3> solve_spatial(const SolverInput<3>& input) const override;

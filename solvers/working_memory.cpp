@@ -5,9 +5,12 @@
 #include <fmt/format.h>
 
 #include "solvers/als.hpp"
+#include "solvers/ardupilot.hpp"
 #include "solvers/ellipsoid.hpp"
 #include "solvers/iterative.hpp"
 #include "solvers/merayo.hpp"
+#include "solvers/motioncal.hpp"
+#include "solvers/px4.hpp"
 #include "solvers/refinement.hpp"
 #include "solvers/sphere.hpp"
 #include "solvers/twostep.hpp"
@@ -108,6 +111,63 @@ std::optional<WorkingMemory> RefinementSolver::working_memory(int buffer_samples
                              "workspace for the 10 x 9 problem is not counted (ml's schur formulation also "
                              "stores 2N + 9 unknowns and per-sample Jacobians)",
                              buffer_samples, precision_name(precision), ceres_doubles);
+  return memory;
+}
+
+// The firmware emulations: what the firmware itself declares, in its own types (its arithmetic is float
+// whatever the precision option, which only rounds the input first); the emulation's bookkeeping (which
+// input sample sits in which slot) is not firmware state and is not counted.
+namespace {
+constexpr std::size_t kFloatBytes = sizeof(float);
+constexpr std::size_t kInt16Bytes = 2;
+}  // namespace
+
+std::string ArduPilotSolver::float_precision_scope() const {
+  return "the firmware's arithmetic is float already (samples stored as int16 x 8); precision=float only rounds the "
+         "input to float first";
+}
+
+std::optional<WorkingMemory> ArduPilotSolver::working_memory(int, Precision) const {
+  // CompassCalibrator.h @32c5e6b: COMPASS_CAL_NUM_SAMPLES CompassSamples of three int16 (whatever --opt buffer);
+  // run_ellipsoid_fit's JTJ, JTJ2 (9 x 9), JTFI (9) and the fit1/fit2/_params sets (10 floats each), and
+  // matrix_alg.cpp's inverse9x9 workspace (P, L, U, L^-1, U^-1, P A and one product: 7 x 81 floats).
+  WorkingMemory memory;
+  memory.sample_bytes = 300 * 3 * kInt16Bytes;
+  memory.solve_bytes = (2 * 81 + 9 + 3 * 10 + 7 * 81) * kFloatBytes;
+  memory.basis = "the firmware's 300-sample int16 buffer (its size whatever the buffer option), the ellipsoid step's "
+                 "9x9 normal equations, parameter sets and the 9x9 inverse's workspace, in float";
+  return memory;
+}
+
+std::string Px4Solver::float_precision_scope() const {
+  return "the firmware's arithmetic is float already; precision=float only rounds the input to float first";
+}
+
+std::optional<WorkingMemory> Px4Solver::working_memory(int buffer_samples, Precision) const {
+  // mag_calibration.cpp: the collected points as float x[], y[], z[]; lm_fit.cpp's ellipsoid iteration: JTJ and
+  // its two damped copies (9 x 9), the inverse's L, U and P (9 x 9 each), JTFI (9) and the 9 parameters twice.
+  WorkingMemory memory;
+  memory.sample_bytes = static_cast<std::size_t>(buffer_samples) * 3 * kFloatBytes;
+  memory.solve_bytes = (3 * 81 + 3 * 81 + 9 + 2 * 9) * kFloatBytes;
+  memory.basis = "the collected points as three float arrays, the ellipsoid step's 9x9 matrices and the inverse's "
+                 "workspace, in float";
+  return memory;
+}
+
+std::string MotionCalSolver::float_precision_scope() const {
+  return "the firmware's arithmetic is float already (samples stored as int16 counts of 0.1 uT); precision=float "
+         "only rounds the input to float first";
+}
+
+std::optional<WorkingMemory> MotionCalSolver::working_memory(int buffer_samples, Precision) const {
+  // imuread.h @c24740c, MagCalibration_t: BpFast[3][MAGBUFFSIZE] int16 and valid[MAGBUFFSIZE] int8 per slot;
+  // 262 floats (V, invW, B, 4B^2, the fit errors, the trial solution, A, invA, matA and matB 10 x 10, vecA,
+  // vecB), ValidMagCal (int8) and MagBufferCount (int16).
+  WorkingMemory memory;
+  memory.sample_bytes = static_cast<std::size_t>(buffer_samples) * (3 * kInt16Bytes + 1);
+  memory.solve_bytes = 262 * kFloatBytes + 1 + kInt16Bytes;
+  memory.basis = "MagCalibration_t: the int16 buffer and its valid flags per slot, the 10x10 scratch matrices and "
+                 "the current and trial solutions in float";
   return memory;
 }
 

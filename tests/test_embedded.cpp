@@ -267,6 +267,20 @@ TEST(EmbeddedMemory, EveryPortableSolverReportsItsRam) {
   }
 }
 
+// The firmware emulations count what the firmware declares: MotionCal an int16 triple and a valid flag per
+// slot of its buffer, ArduPilot its fixed 300 int16 triples whatever the buffer, PX4 three float arrays.
+TEST(EmbeddedMemory, FirmwareEmulationsCountTheirFirmwaresBuffers) {
+  const auto bytes = [](const char* name, int buffer) {
+    const auto memory = find_solver(name).working_memory(buffer, Precision::kFloat);
+    EXPECT_TRUE(memory.has_value()) << name;
+    return memory ? memory->sample_bytes : 0u;
+  };
+  EXPECT_EQ(bytes("motioncal", 650), 650u * (3 * sizeof(std::int16_t) + sizeof(std::int8_t)));
+  EXPECT_EQ(bytes("ardupilot", 650), bytes("ardupilot", 100));
+  EXPECT_EQ(bytes("ardupilot", 650), 300u * 3 * sizeof(std::int16_t));
+  EXPECT_EQ(bytes("px4", 240), 240u * 3 * sizeof(float));
+}
+
 // The CLI: calibrate with a buffer, methods --verbose, recommend --mcu and inspect --mcu.
 class EmbeddedCli : public ::testing::Test {
  protected:
