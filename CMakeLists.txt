@@ -30,6 +30,7 @@ add_library(magbench
   simulate/random.cpp
   simulate/scenario.cpp
   simulate/simulator.cpp
+  alignment/estimator.cpp
   solvers/options.cpp
   solvers/solver.cpp
   solvers/registry.cpp
@@ -73,7 +74,7 @@ install(FILES scripts/report.py DESTINATION share/magbench)
 
 install(TARGETS magbench magbench_cli EXPORT MagBenchTargets
   ARCHIVE DESTINATION lib LIBRARY DESTINATION lib RUNTIME DESTINATION bin)
-install(DIRECTORY models simulate solvers io compare firmware quality DESTINATION include/magbench
+install(DIRECTORY alignment models simulate solvers io compare firmware quality DESTINATION include/magbench
   FILES_MATCHING PATTERN "*.hpp")
 install(EXPORT MagBenchTargets NAMESPACE MagBench:: DESTINATION lib/cmake/MagBench)
 # find_package(MagBench) for other CMake projects, after `cmake --install`.

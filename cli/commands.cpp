@@ -49,7 +49,14 @@ int run_simulate(const SimulateArgs& args) {
   }
 
   std::string csv;
-  if (recording.time_s.empty()) {
+  if (scenario.imu.enabled) {
+    Eigen::MatrixXd rows(10, recording.raw.cols());
+    rows.row(0) = Eigen::Map<const Eigen::RowVectorXd>(recording.time_s.data(), recording.raw.cols());
+    rows.middleRows(1, 3) = recording.raw;
+    rows.middleRows(4, 3) = recording.accel;
+    rows.middleRows(7, 3) = recording.gyro;
+    csv = format_csv({"t", "mx", "my", "mz", "ax", "ay", "az", "gx", "gy", "gz"}, rows);
+  } else if (recording.time_s.empty()) {
     csv = format_csv({"x", "y", "z"}, recording.raw);
   } else {
     Eigen::MatrixXd rows(4, recording.raw.cols());

@@ -165,7 +165,7 @@ AnyCalibration calibration_from_json(const json& doc, const std::string& source)
 json truth_to_json(const Scenario& scenario, const Recording& recording) {
   const Truth& truth = recording.truth;
   const Calibration<3> cal = truth.calibration();
-  return {
+  json document = {
       {"scenario", scenario_to_json(scenario)},
       {"distortion_matrix", to_json_array(truth.distortion_matrix)},
       {"field_vector", to_json_array(truth.field_vector)},
@@ -175,6 +175,13 @@ json truth_to_json(const Scenario& scenario, const Recording& recording) {
       {"samples", recording.raw.cols()},
       {"outlier_indices", recording.outlier_indices},
   };
+  // With an IMU: the magnetometer's axes in the body frame and the body-frame W (docs/alignment.md); "matrix"
+  // stays the magnetometer-frame C^{-1}, so the file is still the calibration of a magnitude-only fit.
+  if (truth.alignment) {
+    document["alignment"] = to_json_array(*truth.alignment);
+    document["body_matrix"] = to_json_array(truth.body_calibration().compensation_matrix);
+  }
+  return document;
 }
 
 Truth truth_from_json(const json& doc, const std::string& source) {
@@ -188,6 +195,13 @@ Truth truth_from_json(const json& doc, const std::string& source) {
   truth.field_vector = field;
   truth.distortion_matrix = read_matrix(doc, "distortion_matrix", source, 3);
   if (!(std::abs(truth.distortion_matrix.determinant()) > 0.0)) bad(source, "distortion_matrix", "is singular");
+  if (doc.contains("alignment")) {
+    const Matrix3 m = read_matrix(doc, "alignment", source, 3);
+    if (!((m.transpose() * m - Matrix3::Identity()).norm() < 1e-9 && m.determinant() > 0.0)) {
+      bad(source, "alignment", "is not a rotation matrix");
+    }
+    truth.alignment = m;
+  }
   return truth;
 }
 

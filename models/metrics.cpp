@@ -87,6 +87,12 @@ Calibration<3> Truth::calibration() const {
   return calibration_from_distortion(distortion_matrix, offset, field_norm());
 }
 
+Calibration<3> Truth::body_calibration() const {
+  Calibration<3> cal = calibration();
+  if (alignment) cal.compensation_matrix = *alignment * cal.compensation_matrix;
+  return cal;
+}
+
 Calibration<2> Truth::planar_calibration() const {
   const Matrix<2> c2 = distortion_matrix.topLeftCorner<2, 2>();
   const Eigen::PartialPivLU<Matrix<2>> lu(c2);

@@ -2,6 +2,8 @@
 // unobservable rotation W -> R W, so any solver's output can be scored as it comes.
 #pragma once
 
+#include <optional>
+
 #include "models/calibration.hpp"
 
 namespace magbench {
@@ -11,6 +13,9 @@ struct Truth {
   Matrix3 distortion_matrix = Matrix3::Identity();  // C
   Vector3 offset = Vector3::Zero();                 // b, raw units
   Vector3 field_vector = Vector3::UnitX();          // world frame (north, east, down), field units
+  // With an IMU: M, the magnetometer's axes in the body (accelerometer) frame, v_b = M v_m; the body-frame
+  // calibration is then W_b = M C^{-1} (body_calibration).
+  std::optional<Matrix3> alignment;
 
   double field_norm() const { return field_vector.norm(); }
   double horizontal_field() const { return field_vector.head<2>().norm(); }
@@ -19,6 +24,8 @@ struct Truth {
   // The exact 2-D model of the horizontal channels for rotation about the vertical (ALGORITHMS.md
   // section 10): y_xy = C2 h + b2, C2 = C[0:2,0:2], b2 = b[0:2] + C[0:2,2] B_v, |h| = B_h.
   Calibration<2> planar_calibration() const;
+  // W_b = M C^{-1}, o = b; calibration() when there is no alignment.
+  Calibration<3> body_calibration() const;
 };
 
 struct ErrorMetrics {

@@ -6,6 +6,7 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include <Eigen/Geometry>
 #include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
@@ -143,7 +144,7 @@ const std::map<std::string, ObjectPreset>& object_presets() {
   return presets;
 }
 
-const std::vector<std::string> kPatternNames = {"uniform", "cap", "planar", "tumble"};
+const std::vector<std::string> kPatternNames = {"uniform", "cap", "planar", "tumble", "yaw_tilt"};
 
 }  // namespace
 
@@ -162,6 +163,13 @@ Matrix3 Disturbance::soft_iron() const {
   const Vector3 r = direction.normalized();
   // The field of a dipole induced along the local field, seen from direction r: k (3 r r^T - I).
   return falloff() * induced_at_contact * (3.0 * r * r.transpose() - Matrix3::Identity());
+}
+
+Matrix3 ImuModel::misalignment() const {
+  return (Eigen::AngleAxisd(deg_to_rad(misalignment_deg(2)), Vector3::UnitZ()) *
+          Eigen::AngleAxisd(deg_to_rad(misalignment_deg(1)), Vector3::UnitY()) *
+          Eigen::AngleAxisd(deg_to_rad(misalignment_deg(0)), Vector3::UnitX()))
+      .toRotationMatrix();
 }
 
 SensorErrorModel Scenario::effective_sensor() const {
@@ -266,6 +274,25 @@ Scenario read_scenario(const json& document, const std::string& source, const Js
     if (!(s.drift_direction.norm() > 0.0)) f.fail("direction", "must be a non-zero vector");
     f.finish();
   }
+
+  if (top.has("imu")) {
+    FieldReader f(top.section("imu"), "imu", source, locations);
+    ImuModel& imu = s.imu;
+    imu.enabled = true;
+    imu.gravity = f.number("gravity", imu.gravity, 1e-6);
+    imu.accel_noise = f.number("accel_noise", 0.0, 0.0);
+    imu.accel_scale = f.vector3("accel_scale", Vector3::Ones());
+    if (imu.accel_scale.minCoeff() <= 0.0) f.fail("accel_scale", "must be positive");
+    imu.accel_bias = f.vector3("accel_bias", Vector3::Zero());
+    imu.gyro_bias = f.vector3("gyro_bias", Vector3::Zero());
+    imu.gyro_noise = f.number("gyro_noise", 0.0, 0.0);
+    imu.misalignment_deg = f.vector3("misalignment_deg", Vector3::Zero());
+    if (imu.misalignment_deg.cwiseAbs().maxCoeff() > 360.0) f.fail("misalignment_deg", "each angle must be within +-360 degrees");
+    f.finish();
+    if (s.pattern != SamplingPattern::kTumble && s.pattern != SamplingPattern::kYawTilt) {
+      top.fail("imu", fmt::format("an IMU needs a time series: sampling.pattern tumble or yaw_tilt, not {}", pattern_name(s.pattern)));
+    }
+  }
   top.finish();
 
   const Matrix3 c = s.effective_sensor().distortion_matrix();
@@ -291,7 +318,7 @@ json scenario_to_json(const Scenario& s) {
   json soft = json::array();
   for (int r = 0; r < 3; ++r) soft.push_back(vec(s.sensor.soft_iron.row(r).transpose()));
   const auto& in = s.sensor.instrument;
-  return {
+  json document = {
       {"description", s.description},
       {"units", s.units},
       {"seed", s.seed},
@@ -326,6 +353,15 @@ json scenario_to_json(const Scenario& s) {
         {"direction", vec(s.disturbance.direction)}}},
       {"drift", {{"offset", s.drift_offset}, {"direction", vec(s.drift_direction)}}},
   };
+  // Only a scenario with an IMU records one: the truth of every other scenario keeps its bytes.
+  if (s.imu.enabled) {
+    const ImuModel& imu = s.imu;
+    document["imu"] = {{"gravity", imu.gravity},         {"accel_noise", imu.accel_noise},
+                       {"accel_scale", vec(imu.accel_scale)}, {"accel_bias", vec(imu.accel_bias)},
+                       {"gyro_bias", vec(imu.gyro_bias)},   {"gyro_noise", imu.gyro_noise},
+                       {"misalignment_deg", vec(imu.misalignment_deg)}};
+  }
+  return document;
 }
 
 void apply_override(json& document, const std::string& assignment) {

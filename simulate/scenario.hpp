@@ -16,6 +16,24 @@ enum class SamplingPattern {
   kCap,      // field directions within a spherical cap (partial coverage, the paper's Fig. 4)
   kPlanar,   // rotation about the vertical with optional tilt wobble (the paper's Tables 1-2)
   kTumble,   // a smooth hand-made tumble: a time series, consecutive samples close together
+  kYawTilt,  // a vehicle that mostly yaws: constant yaw rate with slow roll and pitch swings (a time series)
+};
+
+// An inertial measurement unit beside the magnetometer (docs/alignment.md): the head is turned about its
+// centre, so the accelerometer measures gravity only (the specific force, pointing up: -g in north-east-down
+// when level) and the gyroscope the body angular rate. The magnetometer's axes are rotated from the body
+// (accelerometer) axes by `misalignment_deg`.
+struct ImuModel {
+  bool enabled = false;                      // the scenario has an "imu" section
+  double gravity = 9.80665;                  // m/s^2
+  double accel_noise = 0.0;                  // m/s^2 per axis
+  Vector3 accel_scale = Vector3::Ones();     // per-axis gain of the accelerometer
+  Vector3 accel_bias = Vector3::Zero();      // m/s^2
+  Vector3 gyro_bias = Vector3::Zero();       // rad/s
+  double gyro_noise = 0.0;                   // rad/s per axis
+  Vector3 misalignment_deg = Vector3::Zero(); // roll, pitch, yaw of the magnetometer axes in the body frame
+  // M = Rz(yaw) Ry(pitch) Rx(roll): a vector's body coordinates from its magnetometer coordinates, v_b = M v_m.
+  Matrix3 misalignment() const;
 };
 
 // A ferromagnetic object that moves with the sensor (part of the platform, or the bench the sensor
@@ -55,15 +73,16 @@ struct Scenario {
   int samples = 1000;
   double cap_half_angle_deg = 60.0;
   Vector3 cap_axis = Vector3::UnitZ();  // sensor frame
-  double tilt_wobble_deg = 0.0;         // planar: roll and pitch uniform in +-this
-  double sample_rate_hz = 50.0;         // tumble
-  double angular_rate_dps = 90.0;       // tumble: RMS angular rate
+  double tilt_wobble_deg = 0.0;         // planar: roll and pitch uniform in +-this; yaw_tilt: their amplitude
+  double sample_rate_hz = 50.0;         // tumble, yaw_tilt
+  double angular_rate_dps = 90.0;       // tumble: RMS angular rate; yaw_tilt: the yaw rate
   Disturbance disturbance;
   // A slowly drifting offset (temperature, a part becoming magnetised): the offset moves linearly by
   // drift_offset (raw units) in drift_direction over the recording, from -1/2 to +1/2 of it, so that the
   // truth's offset is its mean.
   double drift_offset = 0.0;
   Vector3 drift_direction = Vector3::UnitX();
+  ImuModel imu;
   std::uint64_t seed = 1;
 
   // The sensor model with the disturbance folded in: what the raw samples obey.

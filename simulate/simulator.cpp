@@ -15,7 +15,9 @@ Matrix3 rotation_from_z(const Vector3& axis) {
   return Eigen::Quaterniond::FromTwoVectors(Vector3::UnitZ(), axis).toRotationMatrix();
 }
 
-Samples<3> body_fields(const Scenario& s, Random& rng, std::vector<double>& time_s) {
+// The attitudes (body to world) of a time-series pattern are kept in `attitudes` for the IMU.
+Samples<3> body_fields(const Scenario& s, Random& rng, std::vector<double>& time_s,
+                       std::vector<Eigen::Quaterniond>& attitudes) {
   const Vector3& world = s.field_vector;
   const double field = s.field_norm();
   Samples<3> body(3, s.samples);
@@ -62,6 +64,7 @@ Samples<3> body_fields(const Scenario& s, Random& rng, std::vector<double>& time
       time_s.resize(static_cast<std::size_t>(s.samples));
       for (int i = 0; i < s.samples; ++i) {
         time_s[static_cast<std::size_t>(i)] = i * dt;
+        attitudes.push_back(attitude);
         body.col(i) = attitude.conjugate() * world;
         const double angle = omega.norm() * dt;
         if (angle > 0.0) attitude = (attitude * Eigen::Quaterniond(Eigen::AngleAxisd(angle, omega.normalized()))).normalized();
@@ -69,8 +72,54 @@ Samples<3> body_fields(const Scenario& s, Random& rng, std::vector<double>& time
       }
       break;
     }
+    case SamplingPattern::kYawTilt: {
+      // Yaw at a constant rate; roll and pitch swing by +-tilt_wobble_deg with incommensurate periods (7.3 s
+      // and 11.1 s), as a vehicle turning on uneven ground. No random numbers: the stream stays untouched.
+      const double dt = 1.0 / s.sample_rate_hz;
+      const double rate = deg_to_rad(s.angular_rate_dps);
+      const double tilt = deg_to_rad(s.tilt_wobble_deg);
+      time_s.resize(static_cast<std::size_t>(s.samples));
+      for (int i = 0; i < s.samples; ++i) {
+        const double t = i * dt;
+        time_s[static_cast<std::size_t>(i)] = t;
+        const double roll = tilt * std::sin(2.0 * kPi * t / 7.3);
+        const double pitch = tilt * std::sin(2.0 * kPi * t / 11.1 + 1.0);
+        const Eigen::Quaterniond attitude = Eigen::AngleAxisd(rate * t, Vector3::UnitZ()) *
+                                            Eigen::AngleAxisd(pitch, Vector3::UnitY()) *
+                                            Eigen::AngleAxisd(roll, Vector3::UnitX());
+        attitudes.push_back(attitude);
+        body.col(i) = attitude.conjugate() * world;
+      }
+      break;
+    }
   }
   return body;
+}
+
+// Accelerometer and gyroscope readings along the attitudes, from their own random stream (seeded from the
+// scenario's seed), so the magnetometer's readings are those of the same scenario without an IMU, rotated.
+void simulate_imu(const Scenario& s, const std::vector<Eigen::Quaterniond>& attitudes, Recording& rec) {
+  const ImuModel& imu = s.imu;
+  Random rng(s.seed ^ 0x5DEECE66DULL);
+  const Eigen::Index n = static_cast<Eigen::Index>(attitudes.size());
+  const double dt = 1.0 / s.sample_rate_hz;
+  const Vector3 specific_force_world(0.0, 0.0, -imu.gravity);  // at rest: up, north-east-down frame
+  rec.accel.resize(3, n);
+  rec.gyro.resize(3, n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const Eigen::Quaterniond& q = attitudes[static_cast<std::size_t>(i)];
+    const Vector3 f = q.conjugate() * specific_force_world;
+    rec.accel.col(i) = imu.accel_scale.cwiseProduct(f) + imu.accel_bias;
+    // The body rate over the step to the next sample (the last repeats the one before it).
+    const Eigen::Index from = i + 1 < n ? i : std::max<Eigen::Index>(i - 1, 0);
+    const Eigen::Index to = std::min<Eigen::Index>(from + 1, n - 1);
+    const Eigen::AngleAxisd step(attitudes[static_cast<std::size_t>(from)].conjugate() * attitudes[static_cast<std::size_t>(to)]);
+    rec.gyro.col(i) = step.axis() * step.angle() / dt + imu.gyro_bias;
+  }
+  for (Eigen::Index i = 0; i < n; ++i) {
+    for (int j = 0; j < 3; ++j) rec.accel(j, i) += imu.accel_noise * rng.normal();
+    for (int j = 0; j < 3; ++j) rec.gyro(j, i) += imu.gyro_noise * rng.normal();
+  }
 }
 
 }  // namespace
@@ -78,7 +127,14 @@ Samples<3> body_fields(const Scenario& s, Random& rng, std::vector<double>& time
 Recording simulate(const Scenario& s) {
   Random rng(s.seed);
   Recording rec;
-  rec.body_field = body_fields(s, rng, rec.time_s);
+  std::vector<Eigen::Quaterniond> attitudes;
+  rec.body_field = body_fields(s, rng, rec.time_s, attitudes);
+  if (s.imu.enabled) {
+    simulate_imu(s, attitudes, rec);
+    // The magnetometer's axes: v_m = M^T v_b.
+    rec.body_field = s.imu.misalignment().transpose() * rec.body_field;
+    rec.truth.alignment = s.imu.misalignment();
+  }
 
   const SensorErrorModel sensor = s.effective_sensor();
   rec.truth.distortion_matrix = sensor.distortion_matrix();

@@ -14,6 +14,10 @@ struct Recording {
   Samples<3> body_field;          // the true field in the sensor frame, per sample, before distortion
   std::vector<int> outlier_indices;
   Truth truth;
+  // With an IMU (Scenario::imu): accelerometer (m/s^2) and gyroscope (rad/s) readings in the body frame, one
+  // per column beside `raw`; body_field is then in the magnetometer's own axes (raw = C body_field + b).
+  Samples<3> accel;
+  Samples<3> gyro;
 };
 
 // Simulates `scenario.samples` readings with the random stream of `scenario.seed`.
