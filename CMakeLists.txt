@@ -63,7 +63,7 @@ target_include_directories(magbench PUBLIC
 target_link_libraries(magbench PUBLIC Eigen3::Eigen Ceres::ceres nlohmann_json::nlohmann_json fmt::fmt Threads::Threads)
 target_compile_options(magbench PRIVATE ${MAGBENCH_WARNINGS})
 
-add_executable(magbench_cli cli/main.cpp cli/commands.cpp cli/inspect_command.cpp cli/recommend_command.cpp cli/plot.cpp)
+add_executable(magbench_cli cli/main.cpp cli/commands.cpp cli/imu_columns.cpp cli/inspect_command.cpp cli/recommend_command.cpp cli/plot.cpp)
 set_target_properties(magbench_cli PROPERTIES OUTPUT_NAME magbench)
 target_link_libraries(magbench_cli PRIVATE magbench CLI11::CLI11)
 target_compile_options(magbench_cli PRIVATE ${MAGBENCH_WARNINGS})

@@ -21,12 +21,6 @@ Matrix3 polar_rotation(const Matrix3& a) {
   return svd.matrixU() * fix * svd.matrixV().transpose();
 }
 
-Matrix3 skew(const Vector3& v) {
-  Matrix3 s;
-  s << 0.0, -v(2), v(1), v(2), 0.0, -v(0), -v(1), v(0), 0.0;
-  return s;
-}
-
 double median(std::vector<double> values) {
   const auto middle = values.begin() + static_cast<std::ptrdiff_t>(values.size() / 2);
   std::nth_element(values.begin(), middle, values.end());
@@ -167,6 +161,7 @@ AlignmentSummary align_to_accelerometer(const Calibration<3>& calibration, const
   AlignmentSummary out;
   const Eigen::Index n = magnetometer.cols();
   if (accelerometer.cols() != n || (gyroscope && gyroscope->cols() != n)) {
+    out.degenerate = true;
     out.message = "the accelerometer (and gyroscope) must have one reading per magnetometer sample";
     return out;
   }
@@ -175,6 +170,7 @@ AlignmentSummary align_to_accelerometer(const Calibration<3>& calibration, const
   for (Eigen::Index k = 0; k < n; ++k) norms[static_cast<std::size_t>(k)] = accelerometer.col(k).norm();
   const double typical = n > 0 ? median(norms) : 0.0;
   if (!(typical > 0.0)) {
+    out.degenerate = true;
     out.message = "the accelerometer reads zero: it cannot give the vertical";
     return out;
   }
@@ -190,6 +186,7 @@ AlignmentSummary align_to_accelerometer(const Calibration<3>& calibration, const
   out.samples_used = static_cast<int>(out.used_indices.size());
   constexpr int kFewestSamples = 20;
   if (out.samples_used < kFewestSamples) {
+    out.degenerate = true;
     out.message = fmt::format("only {} samples are static (|a| within {:g} % of its median{}): at least {} are needed",
                               out.samples_used, 100.0 * options.accel_tolerance,
                               gyroscope ? fmt::format(", rate below {:g} rad/s", options.max_rate_rad_s) : "", kFewestSamples);
@@ -210,6 +207,7 @@ AlignmentSummary align_to_accelerometer(const Calibration<3>& calibration, const
   directions.colwise().normalize();
   const ClosedForm start = closed_form(directions, up);
   if (!(start.conditioning > 1e-8)) {
+    out.degenerate = true;
     out.message = fmt::format("the attitudes do not determine the rotation (conditioning {:.2g}): the gravity "
                               "directions must span at least two axes; tilt the sensor as well as turning it",
                               start.conditioning);
@@ -273,6 +271,7 @@ AlignmentSummary align_to_accelerometer(const Calibration<3>& calibration, const
     ceres::Covariance covariance(covariance_options);
     const std::vector<std::pair<const double*, const double*>> blocks = {{w.data(), w.data()}, {&dip, &dip}};
     if (!covariance.Compute(blocks, &*problem)) {
+      out.degenerate = true;
       out.message = "the attitudes do not determine the rotation (singular covariance): tilt the sensor as well as turning it";
       return out;
     }

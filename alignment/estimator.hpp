@@ -28,6 +28,7 @@ struct AlignmentOptions {
 struct AlignmentSummary {
   bool ok = false;
   std::string message;                 // why not, when !ok
+  bool degenerate = false;             // !ok because of the data (too few static samples, attitudes), not the solver
   Calibration<3> calibration;          // W_b = R W in the accelerometer frame, its offset and field
   Matrix3 alignment = Matrix3::Identity();  // R: calibrated magnetometer frame -> accelerometer frame
   Vector3 roll_pitch_yaw_deg = Vector3::Zero();  // R = Rz(yaw) Ry(pitch) Rx(roll)

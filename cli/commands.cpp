@@ -1,5 +1,6 @@
 #include "cli/commands.hpp"
 #include "cli/plot.hpp"
+#include "cli/imu_columns.hpp"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -167,7 +168,8 @@ void print_calibrate_summary(const SolverSummary<Dim>& summary, const Solver& so
 }
 
 template <int Dim>
-int calibrate_with(const Solver& solver, const SampleTable& table, const SolverOptions& options, const CalibrateArgs& args) {
+int calibrate_with(const Solver& solver, const SampleTable& table, const SolverOptions& options, const CalibrateArgs& args,
+                   const ImuData* imu = nullptr) {
   const std::string path = display_name(args.recording.input_path);
   const Samples<Dim> samples = table.values;
   const SolverSummary<Dim> summary = solver.solve(samples, options);
@@ -190,7 +192,33 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
   if (!args.units.empty()) out["units"] = args.units;  // of offset, field and residual_rms; apply converts with it
   if (!args.quiet) print_calibrate_summary<Dim>(summary, solver, out["residual_rms"].get<double>(), args);
   if (args.timing) out["wall_time_s"] = summary.wall_time_s;
-  const Calibration<Dim> shipped = to_canonical(summary.calibration, form);
+  Calibration<Dim> shipped = to_canonical(summary.calibration, form);
+  std::string frame;  // the axes of the corrected vectors, for the exports' headers
+  if constexpr (Dim == 3) {
+    if (imu) {
+      // The magnitude-only fit aligned to the accelerometer (docs/alignment.md): W in its frame, no rotation
+      // left free, so no canonical form applies.
+      const AlignmentOptions alignment_options;
+      const AlignmentSummary aligned =
+          align_to_accelerometer(summary.calibration, samples, imu->accel, imu->gyro ? &*imu->gyro : nullptr, alignment_options);
+      if (!aligned.ok) {
+        std::cerr << fmt::format("magbench calibrate: {}: {}\n", path, aligned.BriefReport());
+        return aligned.degenerate ? kExitBadInput : kExitSolverFailed;
+      }
+      shipped = aligned.calibration;
+      out["offset"] = {shipped.offset(0), shipped.offset(1), shipped.offset(2)};
+      nlohmann::json rows = nlohmann::json::array();
+      for (int r = 0; r < 3; ++r) rows.push_back({shipped.compensation_matrix(r, 0), shipped.compensation_matrix(r, 1), shipped.compensation_matrix(r, 2)});
+      out["matrix"] = rows;
+      out["canonical"] = "aligned";
+      out["residual_rms"] = shipped.residual_rms(samples);
+      add_alignment_json(out, aligned, *imu, alignment_options);
+      // Mount orientation: the nearest ArduPilot COMPASS_ORIENT / PX4 CAL_MAG0_ROT of aligned.alignment, its
+      // residual angle and the warning beyond 3 degrees go here (firmware/orientation.hpp, wired at merge).
+      frame = "the accelerometer's axes (aligned by magbench calibrate --accel)";
+      if (!args.quiet) std::cerr << "magbench calibrate: " << aligned.BriefReport() << "\n";
+    }
+  }
   OutputSet outputs;
   if constexpr (Dim == 3) {
     if (args.gates) {
@@ -204,7 +232,11 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
   if (format != ExportFormat::kJson) {
     const std::string provenance = fmt::format("method {}, {} samples of {}", solver.name(), summary.samples,
                                                std::filesystem::path(path).filename().string());
-    outputs.add(args.output_path, export_calibration(shipped, format, provenance, args.units, args.recording.scale));
+    if constexpr (Dim == 3) {
+      outputs.add(args.output_path, export_calibration(shipped, format, provenance, args.units, args.recording.scale, frame));
+    } else {
+      outputs.add(args.output_path, export_calibration(shipped, format, provenance, args.units, args.recording.scale));
+    }
   } else {
     outputs.add(args.output_path, out.dump(2) + "\n");
   }
@@ -259,7 +291,16 @@ int run_calibrate(const CalibrateArgs& args) {
   check_output_paths(outputs, {args.recording.input_path});
   if (!args.plot_prefix.empty()) find_plot_script();
 
-  const SampleTable table = read_recording(args.recording, dim);
+  std::optional<ImuData> imu;
+  const SampleTable table = read_calibration_recording(args, imu);
+  if (imu && (format == ExportFormat::kArduPilot || format == ExportFormat::kPx4 || format == ExportFormat::kMotionCal)) {
+    // The place for the mount orientation (firmware/orientation.hpp): these formats store a symmetric matrix,
+    // so an aligned W needs the orientation parameter beside it, which is not written yet.
+    throw InputError(fmt::format("--emit {} with accelerometer columns{}: the format stores a symmetric matrix and the "
+                                 "alignment needs its orientation parameter, not written yet: use --emit json, c, matlab "
+                                 "or magneto, or --no-accel for the sensor-frame calibration",
+                                 args.emit, imu->accel_detected ? " (found in the header)" : ""));
+  }
   if (dim == 2) {
     if (const std::optional<Finding> finding = planarity_finding(args.recording)) {
       std::cerr << fmt::format("magbench calibrate: warning: {}: {}; {}\n", args.recording.input_path, finding->problem,
@@ -267,7 +308,7 @@ int run_calibrate(const CalibrateArgs& args) {
     }
     return calibrate_with<2>(solver, table, options, args);
   }
-  return calibrate_with<3>(solver, table, options, args);
+  return calibrate_with<3>(solver, table, options, args, imu ? &*imu : nullptr);
 }
 
 namespace {

@@ -49,6 +49,13 @@ struct CalibrateArgs {
   std::string units;          // --units nT|uT|mG|G: the data's units (recorded; the gates' limits, firmware exports)
   bool quiet = false;         // --quiet: no human summary on stderr
   std::string plot_prefix;    // --plot PREFIX: PREFIX.csv, PREFIX.png, PREFIX.svg of the calibration written
+  // The IMU (docs/alignment.md): with accelerometer columns (given, or ax,ay,az / acc_x,acc_y,acc_z found in
+  // the header) W is aligned to the accelerometer frame.
+  std::vector<std::string> accel_columns;  // --accel: 3 names or 1-based numbers
+  std::vector<std::string> gyro_columns;   // --gyro
+  std::string time_column;                 // --time
+  std::string gyro_units = "rad/s";        // --gyro-units rad/s|deg/s
+  bool no_accel = false;                   // --no-accel: do not auto-detect accelerometer columns
 };
 
 struct ApplyArgs {

@@ -150,6 +150,17 @@ int main(int argc, char** argv) {
   calibrate->add_option("--units", cal.units,
                         "Units of the data: nT, uT, mG or G (recorded as \"units\"; for the gates' absolute limits and the "
                         "ardupilot/px4/motioncal exports, which need them)");
+  calibrate->add_option("--accel", cal.accel_columns,
+                        "Accelerometer columns (names or numbers from 1), any unit: W in the accelerometer frame "
+                        "(default: ax,ay,az or acc_x,acc_y,acc_z when the header has them)")
+      ->delimiter(',');
+  calibrate->add_option("--gyro", cal.gyro_columns, "Gyroscope columns (names or numbers): samples turning fast are dropped")
+      ->delimiter(',');
+  calibrate->add_option("--gyro-units", cal.gyro_units, "Units of the gyroscope columns")
+      ->check(CLI::IsMember({"rad/s", "deg/s"}))
+      ->capture_default_str();
+  calibrate->add_option("--time", cal.time_column, "Time column (seconds; name or number): must increase");
+  calibrate->add_flag("--no-accel", cal.no_accel, "Do not align to accelerometer columns found in the header");
   calibrate->add_option("--plot", cal.plot_prefix,
                         "Write PREFIX.csv (raw and corrected samples) and PREFIX.png/.svg (projections before and after, "
                         "magnitude histograms, coverage map)");

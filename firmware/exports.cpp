@@ -130,8 +130,9 @@ const char* firmware_units(ExportFormat format) {
 }
 
 std::string export_calibration(const Calibration<3>& calibration, ExportFormat format, const std::string& provenance,
-                               const std::string& data_units, double input_scale) {
+                               const std::string& data_units, double input_scale, const std::string& frame) {
   check_exportable(calibration);
+  const std::string axes = frame.empty() ? "the recording's axes" : frame;
   const std::string firmware = firmware_units(format);
   if (!firmware.empty() && data_units.empty()) {
     throw InputError(fmt::format("--emit {}: {} stores the offset in {}: give the units of the data with --units nT|uT|mG|G",
@@ -152,7 +153,7 @@ std::string export_calibration(const Calibration<3>& calibration, ExportFormat f
       return fmt::format(
           "/* MagBench calibration ({}).\n"
           " * corrected = magbench_compensation_matrix * (raw - magbench_hard_iron_offset), in the units of the data;\n"
-          " * |corrected| = magbench_field_norm for a perfect sample. Frame: the recording's axes; the matrix is\n"
+          " * |corrected| = magbench_field_norm for a perfect sample. Frame: {}; the matrix is\n"
           " * dimensionless.\n"
           " * {} */\n"
           "#ifndef MAGBENCH_CALIBRATION_H\n#define MAGBENCH_CALIBRATION_H\n\n"
@@ -160,7 +161,7 @@ std::string export_calibration(const Calibration<3>& calibration, ExportFormat f
           "static const double magbench_compensation_matrix[3][3] = {{\n"
           "    {{{}}},\n    {{{}}},\n    {{{}}}}};\n"
           "static const double magbench_field_norm = {};\n\n#endif\n",
-          provenance, units, o(0), o(1), o(2), row(w, 0, ", "), row(w, 1, ", "), row(w, 2, ", "), cal.field_norm);
+          provenance, axes, units, o(0), o(1), o(2), row(w, 0, ", "), row(w, 1, ", "), row(w, 2, ", "), cal.field_norm);
     case ExportFormat::kArduPilot:
       return fmt::format(
           "# MagBench calibration for ArduPilot ({}); field {} mG\n"
@@ -188,18 +189,18 @@ std::string export_calibration(const Calibration<3>& calibration, ExportFormat f
       const Matrix3 a = w.transpose();
       return fmt::format(
           "% MagBench calibration ({}), in magcal's convention for row vectors: C = (D - b) * A\n"
-          "% {} (b and expmfs in the data's units, A dimensionless). Frame: the recording's axes.\n"
+          "% {} (b and expmfs in the data's units, A dimensionless). Frame: {}.\n"
           "A = [{}; {}; {}];\nb = [{} {} {}];\nexpmfs = {};\n",
-          provenance, units, row(a, 0, " "), row(a, 1, " "), row(a, 2, " "), o(0), o(1), o(2), cal.field_norm);
+          provenance, units, axes, row(a, 0, " "), row(a, 1, " "), row(a, 2, " "), o(0), o(1), o(2), cal.field_norm);
     }
     case ExportFormat::kMagneto:
       return fmt::format(
           "MagBench calibration ({}) in Magneto's form: h_calibrated = A^-1 * (h - b)\n"
-          "{} (b and the norm in the data's units, A^-1 dimensionless). Frame: the recording's axes.\n"
+          "{} (b and the norm in the data's units, A^-1 dimensionless). Frame: {}.\n"
           "Norm of the magnetic field: {}\n"
           "Combined bias (b):\n{}  {}  {}\n"
           "Correction for combined scale factors, misalignments and soft iron (A^-1):\n{}\n{}\n{}\n",
-          provenance, units, cal.field_norm, o(0), o(1), o(2), row(w, 0, "  "), row(w, 1, "  "), row(w, 2, "  "));
+          provenance, units, axes, cal.field_norm, o(0), o(1), o(2), row(w, 0, "  "), row(w, 1, "  "), row(w, 2, "  "));
     case ExportFormat::kMotionCal:
       return fmt::format(
           "MagBench calibration ({}) in MotionCal's form: corrected = mapping * (raw - offset)\n"

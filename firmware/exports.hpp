@@ -56,9 +56,10 @@ const char* firmware_units(ExportFormat format);
 // `provenance` goes into a comment (method, samples). `data_units` are the data's ("" unknown: refused by
 // the firmware formats), `input_scale` the --scale the data were read with. Throws InputError for a
 // calibration that fails calibration_problem, a non-symmetric W where the format needs a symmetric one, and
-// a planar calibration in a format without a 2-D form.
+// a planar calibration in a format without a 2-D form. `frame`: the axes the corrected vectors are in, stated
+// in the header ("" for the recording's own axes; "the accelerometer's axes" for calibrate --accel).
 std::string export_calibration(const Calibration<3>& calibration, ExportFormat format, const std::string& provenance,
-                               const std::string& data_units, double input_scale = 1.0);
+                               const std::string& data_units, double input_scale = 1.0, const std::string& frame = "");
 std::string export_calibration(const Calibration<2>& calibration, ExportFormat format, const std::string& provenance,
                                const std::string& data_units, double input_scale = 1.0);
 
