@@ -26,6 +26,7 @@ add_library(magbench
   models/calibration.cpp
   models/metrics.cpp
   models/cramer_rao.cpp
+  models/body_frame.cpp
   models/units.cpp
   simulate/random.cpp
   simulate/scenario.cpp

@@ -18,9 +18,9 @@ struct AlignmentOptions {
   // Samples whose accelerometer magnitude differs from the median magnitude by more than this share of it
   // are dropped as moving (linear acceleration): 0.05 g of it tilts the measured vertical by up to 2.9 deg.
   double accel_tolerance = 0.05;
-  // With a gyroscope: samples turning faster than this are dropped (rad/s; 1.5 rad/s = 86 deg/s), where a
+  // With a gyroscope: samples turning faster than this are dropped (rad/s; 3 rad/s = 172 deg/s), where a
   // head off its centre of rotation feels centripetal acceleration and timing skew between sensors shows.
-  double max_rate_rad_s = 1.5;
+  double max_rate_rad_s = 3.0;
   bool refine = true;        // false: the closed-form start only
   int max_iterations = 100;  // of each Ceres pass
 };

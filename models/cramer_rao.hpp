@@ -22,4 +22,20 @@ Eigen::Matrix<double, 9, 9> fisher_information(const Calibration<3>& truth, cons
 
 CramerRaoBound cramer_rao_bound(const Calibration<3>& truth, const Samples<3>& noise_free, double sigma);
 
+// The bound for the magnetometer aligned to an accelerometer (docs/alignment.md section 6): parameters the
+// body-frame W_b (9, row-major), the offset (3) and the dip (1), the field magnitude known; each sample's
+// attitude (3) a nuisance eliminated by its Schur complement. Measurements: the raw magnetometer (noise
+// sigma_mag per axis, raw units) and the accelerometer (sigma_accel per axis, in units of its magnitude).
+struct AlignmentBound {
+  Eigen::Matrix<double, 13, 13> covariance = Eigen::Matrix<double, 13, 13>::Zero();
+  Matrix3 rotation_covariance = Matrix3::Zero();  // of phi, W_b -> exp([phi]x) W_b, rad^2
+  double rotation_rms_deg = 0.0;  // sqrt(E |phi|^2): the RMS angle of polar(W_est W_b^-1)
+  double dip_sigma_deg = 0.0;
+  bool valid = false;
+};
+// `truth`: the body-frame calibration W_b, o, |B|; `body_field`: the noise-free field in the body frame and
+// `up`: the noise-free unit specific force (up) in the body frame, per sample; `inclination_deg` the dip.
+AlignmentBound alignment_cramer_rao_bound(const Calibration<3>& truth, const Samples<3>& body_field, const Samples<3>& up,
+                                          double inclination_deg, double sigma_mag, double sigma_accel);
+
 }  // namespace magbench

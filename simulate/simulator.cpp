@@ -106,9 +106,11 @@ void simulate_imu(const Scenario& s, const std::vector<Eigen::Quaterniond>& atti
   const Vector3 specific_force_world(0.0, 0.0, -imu.gravity);  // at rest: up, north-east-down frame
   rec.accel.resize(3, n);
   rec.gyro.resize(3, n);
+  rec.up.resize(3, n);
   for (Eigen::Index i = 0; i < n; ++i) {
     const Eigen::Quaterniond& q = attitudes[static_cast<std::size_t>(i)];
     const Vector3 f = q.conjugate() * specific_force_world;
+    rec.up.col(i) = f.normalized();
     rec.accel.col(i) = imu.accel_scale.cwiseProduct(f) + imu.accel_bias;
     // The body rate over the step to the next sample (the last repeats the one before it).
     const Eigen::Index from = i + 1 < n ? i : std::max<Eigen::Index>(i - 1, 0);

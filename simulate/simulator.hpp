@@ -18,6 +18,7 @@ struct Recording {
   // per column beside `raw`; body_field is then in the magnetometer's own axes (raw = C body_field + b).
   Samples<3> accel;
   Samples<3> gyro;
+  Samples<3> up;  // the noise-free direction of the specific force (up), body frame, per sample
 };
 
 // Simulates `scenario.samples` readings with the random stream of `scenario.seed`.

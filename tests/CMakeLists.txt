@@ -19,6 +19,7 @@ add_executable(magbench_tests
   test_exports_apply.cpp
   test_refusals.cpp
   test_memory.cpp
+  test_alignment.cpp
 )
 target_link_libraries(magbench_tests PRIVATE magbench GTest::gtest GTest::gtest_main)
 target_compile_options(magbench_tests PRIVATE ${MAGBENCH_WARNINGS})

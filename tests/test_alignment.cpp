@@ -1,0 +1,172 @@
+// The magnetometer aligned to the accelerometer (docs/alignment.md): against the simulator's body-frame truth
+// and its Cramer-Rao bound, on the real accmag recording (held-out dip spread), and calibrate's --accel.
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <cmath>
+#include <nlohmann/json.hpp>
+
+#include "alignment/estimator.hpp"
+#include "io/csv.hpp"
+#include "models/body_frame.hpp"
+#include "models/cramer_rao.hpp"
+#include "simulate/simulator.hpp"
+#include "solvers/registry.hpp"
+#include "test_support.hpp"
+
+namespace magbench {
+namespace {
+
+const std::string kAccMag = std::string(MAGBENCH_SOURCE_DIR) + "/tests/data/accmag-tumble/acc_mag_log.csv";
+
+// The issue's target scenario: a 3000-sample tumble, magnetometer noise 0.1 % of the field, accelerometer
+// noise 0.02 m/s^2, a misalignment of 5-20 degrees.
+Scenario target_scenario(std::uint64_t seed, const Vector3& misalignment_deg) {
+  Scenario s = scenario_from_json(nlohmann::json::parse(R"({
+    "field": {"magnitude": 50.0, "inclination_deg": 60.0},
+    "sensor": {"scale_factors": [1.08, 0.95, 1.03], "nonorthogonality_deg": [1.5, -1.0, 2.0], "hard_iron": [12.0, -8.0, 20.0]},
+    "noise": {"sigma": 0.05},
+    "sampling": {"pattern": "tumble", "samples": 3000, "sample_rate_hz": 50.0, "angular_rate_dps": 90.0},
+    "imu": {"accel_noise": 0.02, "gyro_noise": 0.002}})"),
+                                  "target");
+  s.seed = seed;
+  s.imu.misalignment_deg = misalignment_deg;
+  return s;
+}
+
+Calibration<3> magnitude_fit(const Samples<3>& raw, std::optional<double> field) {
+  SolverOptions options;
+  options.field_norm = field;
+  const SolverSummary<3> summary = find_solver("ml").solve(raw, options);
+  EXPECT_TRUE(summary.converged()) << summary.BriefReport();
+  return summary.calibration;
+}
+
+TEST(Alignment, SimulatedTumblesReachTheTargetAndTheCramerRaoBound) {
+  constexpr int kTrials = 8;
+  double error_sq = 0.0, bound_sq = 0.0, heading_sq = 0.0;
+  for (int trial = 0; trial < kTrials; ++trial) {
+    // Misalignments of 5 to 20 degrees about changing axes.
+    const double size = 5.0 + 15.0 * trial / (kTrials - 1);
+    const Vector3 axis = Vector3(std::sin(1.3 * trial + 0.2), std::cos(2.1 * trial), 0.5 - 0.1 * trial).normalized();
+    const Scenario s = target_scenario(100 + trial, size * axis);
+    const Recording rec = simulate(s);
+    const AlignmentSummary aligned =
+        align_to_accelerometer(magnitude_fit(rec.raw, s.field_norm()), rec.raw, rec.accel, nullptr, AlignmentOptions{});
+    ASSERT_TRUE(aligned.ok) << aligned.message;
+    EXPECT_EQ(aligned.samples_used, 3000);
+    const BodyFrameMetrics metrics = evaluate_body_frame(aligned.calibration, rec.truth);
+    const AlignmentBound bound = alignment_cramer_rao_bound(rec.truth.body_calibration(), *rec.truth.alignment * rec.body_field,
+                                                            rec.up, 60.0, s.noise_sigma, s.imu.accel_noise / s.imu.gravity);
+    ASSERT_TRUE(bound.valid);
+    error_sq += metrics.rotation_error_deg * metrics.rotation_error_deg;
+    bound_sq += bound.rotation_rms_deg * bound.rotation_rms_deg;
+    heading_sq += metrics.heading_rms_error_deg * metrics.heading_rms_error_deg;
+    EXPECT_NEAR(aligned.inclination_deg, 60.0, 5.0 * bound.dip_sigma_deg + 1e-3);
+    // The reported per-axis uncertainty matches the bound's (the estimator's own covariance is honest).
+    for (int j = 0; j < 3; ++j) {
+      EXPECT_NEAR(aligned.rotation_sigma_deg(j), rad_to_deg(std::sqrt(bound.rotation_covariance(j, j))),
+                  0.3 * rad_to_deg(std::sqrt(bound.rotation_covariance(j, j))));
+    }
+  }
+  const double rms_error = std::sqrt(error_sq / kTrials), rms_bound = std::sqrt(bound_sq / kTrials);
+  RecordProperty("rotation_rms_deg", std::to_string(rms_error));
+  RecordProperty("bound_rms_deg", std::to_string(rms_bound));
+  std::cout << "rotation error RMS " << rms_error << " deg, bound " << rms_bound << " deg, ratio " << rms_error / rms_bound
+            << ", level heading RMS " << std::sqrt(heading_sq / kTrials) << " deg\n";
+  EXPECT_LE(rms_error, 0.02);
+  EXPECT_LE(rms_error, 1.2 * rms_bound);
+  EXPECT_LE(std::sqrt(heading_sq / kTrials), 0.05);
+}
+
+TEST(Alignment, ReportsTheSimulatedMisalignmentAsRollPitchYaw) {
+  const Scenario s = target_scenario(7, Vector3(4.0, -12.0, 17.0));
+  const Recording rec = simulate(s);
+  const AlignmentSummary aligned =
+      align_to_accelerometer(magnitude_fit(rec.raw, s.field_norm()), rec.raw, rec.accel, nullptr, AlignmentOptions{});
+  ASSERT_TRUE(aligned.ok) << aligned.message;
+  // R maps the calibrated magnetometer frame into the body frame; the magnitude fit's W is only known up to a
+  // rotation, so compare R W with the truth's body W rather than R with M.
+  EXPECT_LT(evaluate_body_frame(aligned.calibration, rec.truth).rotation_error_deg, 0.03);
+  // Without alignment the magnitude fit's symmetric W is off by the whole misalignment.
+  const Calibration<3> unaligned = to_canonical(magnitude_fit(rec.raw, s.field_norm()), CanonicalForm::kSymmetric);
+  const double misalignment = rad_to_deg(Eigen::AngleAxisd(*rec.truth.alignment).angle());
+  EXPECT_NEAR(evaluate_body_frame(unaligned, rec.truth).rotation_error_deg, misalignment, 3.0);
+  EXPECT_GT(evaluate_body_frame(unaligned, rec.truth).heading_rms_error_deg, 3.0);
+}
+
+TEST(Alignment, DropsSamplesWithLinearAccelerationAndFastRotation) {
+  Scenario s = target_scenario(21, Vector3(10.0, 0.0, -5.0));
+  s.angular_rate_dps = 45.0;  // well below the rate threshold, so only the marked samples turn fast
+  Recording rec = simulate(s);
+  // Every tenth sample given a 2 m/s^2 push along its own reading: |a| 20 % above the median.
+  int pushed = 0;
+  for (Eigen::Index k = 0; k < rec.accel.cols(); k += 10, ++pushed) rec.accel.col(k) *= 1.2;
+  // Every 15th sample (not pushed) turning at 5 rad/s on the gyroscope.
+  Samples<3> gyro = rec.gyro;
+  int turning = 0;
+  for (Eigen::Index k = 3; k < gyro.cols(); k += 15) {
+    if (k % 10 != 0) {
+      gyro.col(k) = Vector3(5.0, 0.0, 0.0);
+      ++turning;
+    }
+  }
+  const AlignmentSummary aligned =
+      align_to_accelerometer(magnitude_fit(rec.raw, s.field_norm()), rec.raw, rec.accel, &gyro, AlignmentOptions{});
+  ASSERT_TRUE(aligned.ok) << aligned.message;
+  EXPECT_EQ(aligned.dropped_accel, pushed);
+  EXPECT_EQ(aligned.dropped_gyro, turning);
+  EXPECT_EQ(aligned.samples_used, 3000 - pushed - turning);
+  EXPECT_LT(evaluate_body_frame(aligned.calibration, rec.truth).rotation_error_deg, 0.03);
+}
+
+TEST(Alignment, RefusesAttitudesThatDoNotDetermineTheRotation) {
+  // A level vehicle that only yaws: gravity is the same body vector throughout.
+  Scenario s = target_scenario(5, Vector3(5.0, 5.0, 5.0));
+  s.pattern = SamplingPattern::kYawTilt;
+  s.tilt_wobble_deg = 0.0;
+  s.imu.accel_noise = 0.0;
+  const Recording rec = simulate(s);
+  Calibration<3> truth = rec.truth.calibration();
+  const AlignmentSummary aligned = align_to_accelerometer(truth, rec.raw, rec.accel, nullptr, AlignmentOptions{});
+  EXPECT_FALSE(aligned.ok);
+  EXPECT_TRUE(aligned.degenerate);
+  EXPECT_NE(aligned.message.find("attitudes"), std::string::npos) << aligned.message;
+}
+
+// Held-out dip spread on the real recording: fit on the even samples, score the angle between gravity and
+// the field on the odd ones, and the reverse.
+TEST(Alignment, ReducesTheHeldOutDipSpreadOfTheAccmagRecording) {
+  ReadOptions options;
+  options.columns = {"mx", "my", "mz", "ax", "ay", "az"};
+  const SampleTable table = read_samples(kAccMag, options);
+  const Eigen::Index n = table.values.cols();
+  std::vector<Eigen::Index> halves[2];
+  for (Eigen::Index k = 0; k < n; ++k) halves[k % 2].push_back(k);
+  double before_sq = 0.0, after_sq = 0.0;
+  for (int fit = 0; fit < 2; ++fit) {
+    const Samples<3> mag = table.values(Eigen::seqN(0, 3), halves[fit]);
+    const Samples<3> acc = table.values(Eigen::seqN(3, 3), halves[fit]);
+    const Samples<3> mag_test = table.values(Eigen::seqN(0, 3), halves[1 - fit]);
+    const Samples<3> acc_test = table.values(Eigen::seqN(3, 3), halves[1 - fit]);
+    const Calibration<3> magnitude_only = to_canonical(magnitude_fit(mag, std::nullopt), CanonicalForm::kSymmetric);
+    const AlignmentSummary aligned = align_to_accelerometer(magnitude_only, mag, acc, nullptr, AlignmentOptions{});
+    ASSERT_TRUE(aligned.ok) << aligned.message;
+    const double before = standard_deviation(gravity_field_angles_deg(magnitude_only, mag_test, acc_test));
+    const double after = standard_deviation(gravity_field_angles_deg(aligned.calibration, mag_test, acc_test));
+    std::cout << "accmag held-out dip spread (fit on " << (fit == 0 ? "even" : "odd") << "): " << before << " deg -> " << after
+              << " deg; used " << aligned.samples_used << " of " << mag.cols() << "\n";
+    before_sq += before * before;
+    after_sq += after * after;
+  }
+  // Measured: 2.92 deg -> 2.86 deg (RMS of the two halves). This board's magnetometer is nearly aligned with its
+  // accelerometer already (the fit finds 2.2 deg of mount rotation, which the magnitude fit's symmetric form
+  // mostly hides), so alignment can only take off a little; what remains is dynamics and timing between the
+  // sensors. The issue's 27.8 -> 1.7 deg is not this recording's figure (docs/alignment.md section 7).
+  const double before = std::sqrt(before_sq / 2.0), after = std::sqrt(after_sq / 2.0);
+  EXPECT_LT(after, before - 0.04);
+  EXPECT_LT(after, 2.9);
+}
+
+}  // namespace
+}  // namespace magbench
