@@ -1,6 +1,7 @@
 #include "cli/commands.hpp"
 #include "cli/plot.hpp"
 #include "cli/imu_columns.hpp"
+#include "alignment/estimator.hpp"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -21,6 +22,7 @@
 #include "io/atomic_file.hpp"
 #include "io/csv.hpp"
 #include "io/json_io.hpp"
+#include "models/body_frame.hpp"
 #include "models/cramer_rao.hpp"
 #include "quality/inspect.hpp"
 #include "simulate/simulator.hpp"
@@ -491,6 +493,36 @@ int run_evaluate(const EvaluateArgs& args) {
     out["over_bound"] = {{"offset", metrics.offset_error / bound.offset_rms},
                          {"shape", metrics.shape_error / bound.shape_rms},
                          {"magnitude", metrics.magnitude_rms_error / bound.magnitude_rms}};
+  }
+  // Against an IMU truth: scored in the body frame with no rotation fitted (an unaligned calibration shows
+  // what its mount error costs a compass).
+  const nlohmann::json calibration_document = read_json_file(args.calibration_path);
+  const bool aligned = calibration_document.is_object() && calibration_document.value("frame", "") == "accelerometer";
+  if (truth.alignment && std::holds_alternative<Calibration<3>>(calibration)) {
+    const Calibration<3>& cal = std::get<Calibration<3>>(calibration);
+    const BodyFrameMetrics body = evaluate_body_frame(cal, truth);
+    out["body_frame"] = {{"rotation_error_deg", body.rotation_error_deg},
+                         {"heading_rms_error_deg", body.heading_rms_error_deg},
+                         {"heading_max_error_deg", body.heading_max_error_deg},
+                         {"aligned", aligned}};
+    const Scenario scenario = scenario_from_json(truth_document["scenario"], args.truth_path + ": scenario");
+    const Recording recording = simulate(scenario);
+    // The dip spread: the angle between gravity and the corrected field over the recording's samples.
+    out["body_frame"]["dip_spread_deg"] = standard_deviation(gravity_field_angles_deg(cal, recording.raw, recording.accel));
+    if (args.noise_sigma) {
+      const double inclination = rad_to_deg(std::atan2(truth.field_vector(2), truth.horizontal_field()));
+      const AlignmentBound bound = alignment_cramer_rao_bound(
+          recording.truth.body_calibration(), *recording.truth.alignment * recording.body_field, recording.up, inclination,
+          *args.noise_sigma, std::max(scenario.imu.accel_noise, 1e-12) / scenario.imu.gravity);
+      if (bound.valid) {
+        out["cramer_rao"]["rotation_rms_deg"] = bound.rotation_rms_deg;
+        out["over_bound"]["rotation"] = body.rotation_error_deg / bound.rotation_rms_deg;
+      }
+    }
+  } else if (aligned) {
+    throw InputError(fmt::format("{}: an aligned calibration (frame accelerometer), and {} has no body frame: score it "
+                                 "against the truth of a scenario with an imu section",
+                                 args.calibration_path, args.truth_path));
   }
   emit(args.output_path, out.dump(2) + "\n");
   return 0;

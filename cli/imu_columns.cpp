@@ -101,7 +101,9 @@ SampleTable read_calibration_recording(const CalibrateArgs& args, std::optional<
                                    requested[i].second, requested[i].first));
     }
     for (std::size_t j = 0; j < i; ++j) {
-      if (requested[j].first == requested[i].first) {
+      // The default magnetometer columns are x,y,z or mx,my,mz: neither may be read twice.
+      const bool default_alternative = rec.columns.empty() && j < 3 && requested[i].first == prefixed[j];
+      if (requested[j].first == requested[i].first || default_alternative) {
         throw InputError(fmt::format("{} {}: column '{}' is already read by {}: name each column once", requested[i].second,
                                      requested[i].first, requested[i].first, requested[j].second));
       }

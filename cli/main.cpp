@@ -153,9 +153,11 @@ int main(int argc, char** argv) {
   calibrate->add_option("--accel", cal.accel_columns,
                         "Accelerometer columns (names or numbers from 1), any unit: W in the accelerometer frame "
                         "(default: ax,ay,az or acc_x,acc_y,acc_z when the header has them)")
-      ->delimiter(',');
+      ->delimiter(',')
+      ->allow_extra_args(false);
   calibrate->add_option("--gyro", cal.gyro_columns, "Gyroscope columns (names or numbers): samples turning fast are dropped")
-      ->delimiter(',');
+      ->delimiter(',')
+      ->allow_extra_args(false);
   calibrate->add_option("--gyro-units", cal.gyro_units, "Units of the gyroscope columns")
       ->check(CLI::IsMember({"rad/s", "deg/s"}))
       ->capture_default_str();

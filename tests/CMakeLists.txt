@@ -20,6 +20,7 @@ add_executable(magbench_tests
   test_refusals.cpp
   test_memory.cpp
   test_alignment.cpp
+  test_imu_sim.cpp
 )
 target_link_libraries(magbench_tests PRIVATE magbench GTest::gtest GTest::gtest_main)
 target_compile_options(magbench_tests PRIVATE ${MAGBENCH_WARNINGS})

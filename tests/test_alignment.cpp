@@ -17,6 +17,8 @@
 namespace magbench {
 namespace {
 
+using namespace magbench::testing;
+
 const std::string kAccMag = std::string(MAGBENCH_SOURCE_DIR) + "/tests/data/accmag-tumble/acc_mag_log.csv";
 
 // The target scenario: a 3000-sample tumble, magnetometer noise 0.1 % of the field, accelerometer
@@ -166,6 +168,84 @@ TEST(Alignment, ReducesTheHeldOutDipSpreadOfTheAccmagRecording) {
   const double before = std::sqrt(before_sq / 2.0), after = std::sqrt(after_sq / 2.0);
   EXPECT_LT(after, before - 0.04);
   EXPECT_LT(after, 2.9);
+}
+
+// The command line: a simulated IMU recording through calibrate (auto-detected columns) and evaluate.
+class AlignmentCli : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    nlohmann::json scenario = {{"seed", 4},
+                               {"field", {{"magnitude", 50.0}, {"inclination_deg", 60.0}}},
+                               {"sensor", {{"scale_factors", {1.05, 0.96, 1.02}}, {"hard_iron", {10.0, -5.0, 8.0}}}},
+                               {"noise", {{"sigma", 0.05}}},
+                               {"sampling", {{"pattern", "tumble"}, {"samples", 1500}}},
+                               {"imu", {{"accel_noise", 0.02}, {"misalignment_deg", {8.0, -3.0, 15.0}}}}};
+    write_text(dir / "s.json", scenario.dump());
+    const RunResult sim = run_magbench(dir, "simulate " + shell_quoted(dir / "s.json") + " -o " + shell_quoted(dir / "imu.csv") +
+                                                " --truth " + shell_quoted(dir / "truth.json"));
+    ASSERT_EQ(sim.exit_code, 0) << sim.err;
+  }
+  // calibrate must refuse: exit 2, one message naming `expected`, nothing on stdout, no output file.
+  void expect_refused(const std::string& args, const std::string& expected) {
+    const RunResult run = run_magbench(dir, "calibrate --method ml -q " + args + " -o " + shell_quoted(dir / "refused.json"));
+    EXPECT_EQ(run.exit_code, 2) << args;
+    EXPECT_TRUE(run.out.empty()) << args;
+    EXPECT_NE(run.err.find(expected), std::string::npos) << args << ": " << run.err;
+    EXPECT_FALSE(std::filesystem::exists(dir / "refused.json")) << args;
+  }
+  ScratchDir dir;
+};
+
+TEST_F(AlignmentCli, CalibrateAlignsToAutoDetectedAccelerometerColumnsAndEvaluateScoresTheBodyFrame) {
+  const RunResult cal = run_magbench(dir, "calibrate --method ml --field 50 -q " + shell_quoted(dir / "imu.csv") + " -o " +
+                                              shell_quoted(dir / "cal.json"));
+  ASSERT_EQ(cal.exit_code, 0) << cal.err;
+  const nlohmann::json out = nlohmann::json::parse(read_text(dir / "cal.json"));
+  EXPECT_EQ(out["frame"], "accelerometer");
+  EXPECT_EQ(out["alignment"]["accel_columns_detected"], true);
+  EXPECT_NEAR(out["inclination_deg"].get<double>(), 60.0, 0.05);
+  EXPECT_EQ(out["alignment_samples"]["used"], 1500);
+  for (const char* key : {"roll_deg", "pitch_deg", "yaw_deg"}) EXPECT_GT(out["alignment"]["sigma_deg"].size(), 0u) << key;
+  const RunResult eval = run_magbench(dir, "evaluate " + shell_quoted(dir / "cal.json") + " " + shell_quoted(dir / "truth.json") +
+                                               " --noise 0.05");
+  ASSERT_EQ(eval.exit_code, 0) << eval.err;
+  const nlohmann::json scores = nlohmann::json::parse(eval.out);
+  EXPECT_LT(scores["body_frame"]["rotation_error_deg"].get<double>(), 0.05);
+  EXPECT_LT(scores["body_frame"]["heading_rms_error_deg"].get<double>(), 0.05);
+  EXPECT_GT(scores["cramer_rao"]["rotation_rms_deg"].get<double>(), 0.0);
+  // Without alignment the same recording's compass is off by degrees.
+  const RunResult plain = run_magbench(dir, "calibrate --method ml --field 50 -q --no-accel " + shell_quoted(dir / "imu.csv") +
+                                                " -o " + shell_quoted(dir / "plain.json"));
+  ASSERT_EQ(plain.exit_code, 0) << plain.err;
+  const nlohmann::json plain_scores = nlohmann::json::parse(
+      run_magbench(dir, "evaluate " + shell_quoted(dir / "plain.json") + " " + shell_quoted(dir / "truth.json")).out);
+  EXPECT_GT(plain_scores["body_frame"]["heading_rms_error_deg"].get<double>(), 3.0);
+  // The exports state the frame.
+  const RunResult c = run_magbench(dir, "calibrate --method ml --field 50 -q --emit c " + shell_quoted(dir / "imu.csv"));
+  ASSERT_EQ(c.exit_code, 0) << c.err;
+  EXPECT_NE(c.out.find("Frame: the accelerometer's axes"), std::string::npos) << c.out;
+}
+
+TEST_F(AlignmentCli, RefusesBadAccelerometerColumns) {
+  const std::string file = shell_quoted(dir / "imu.csv");
+  expect_refused("--accel ax,ay " + file, "--accel ax,ay: expected 3 columns");
+  expect_refused("--accel ax,ay,mx " + file, "column 'mx' is already read by --columns");
+  expect_refused("--accel ax,ay,nope " + file, "nope");
+  expect_refused("--accel 5,6,7 " + file, "by name, or every one by number");
+  expect_refused("--gyro gx,gy,gz --no-accel " + file, "--gyro and --time are used with the accelerometer");
+  // A field that is not a number: file:line:column.
+  std::string text = read_text(dir / "imu.csv");
+  const std::size_t second = text.find('\n', text.find('\n') + 1) + 1;  // the second data row
+  const std::size_t fifth_comma = [&] {
+    std::size_t at = second;
+    for (int i = 0; i < 5; ++i) at = text.find(',', at) + 1;
+    return at;
+  }();
+  text.replace(fifth_comma, text.find(',', fifth_comma) - fifth_comma, "oops");
+  write_text(dir / "bad.csv", text);
+  expect_refused(shell_quoted(dir / "bad.csv"), "bad.csv:3:");
+  // ardupilot/px4/motioncal store a symmetric matrix: refused until the orientation parameter is written.
+  expect_refused("--emit ardupilot --units uT " + file, "orientation parameter");
 }
 
 }  // namespace
