@@ -294,14 +294,23 @@ int run_calibrate(const CalibrateArgs& args) {
   if (!args.plot_prefix.empty()) find_plot_script();
 
   std::optional<ImuData> imu;
-  const SampleTable table = read_calibration_recording(args, imu);
+  SampleTable table = read_calibration_recording(args, imu);
   if (imu && (format == ExportFormat::kArduPilot || format == ExportFormat::kPx4 || format == ExportFormat::kMotionCal)) {
     // The place for the mount orientation (firmware/orientation.hpp): these formats store a symmetric matrix,
-    // so an aligned W needs the orientation parameter beside it, which is not written yet.
-    throw InputError(fmt::format("--emit {} with accelerometer columns{}: the format stores a symmetric matrix and the "
-                                 "alignment needs its orientation parameter, not written yet: use --emit json, c, matlab "
-                                 "or magneto, or --no-accel for the sensor-frame calibration",
-                                 args.emit, imu->accel_detected ? " (found in the header)" : ""));
+    // so an aligned W needs the orientation parameter beside it, which is not written yet. Columns found in the
+    // header give the sensor-frame calibration these formats always had; --accel given is refused.
+    if (!imu->accel_detected) {
+      throw InputError(fmt::format("--emit {} with --accel: the format stores a symmetric matrix and the alignment needs "
+                                   "its orientation parameter, not written yet: use --emit json, c, matlab or magneto",
+                                   args.emit));
+    }
+    if (!args.quiet) {
+      std::cerr << fmt::format("magbench calibrate: note: accelerometer columns {} found, not used: --emit {} stores a "
+                               "symmetric matrix in the sensor frame (give --no-accel to silence this)\n",
+                               fmt::join(imu->accel_columns, ","), args.emit);
+    }
+    imu.reset();
+    table = read_recording(args.recording, 3);  // the magnetometer's columns alone, repeats judged on them as before
   }
   if (dim == 2) {
     if (const std::optional<Finding> finding = planarity_finding(args.recording)) {

@@ -245,7 +245,7 @@ TEST_F(AlignmentCli, RefusesBadAccelerometerColumns) {
   write_text(dir / "bad.csv", text);
   expect_refused(shell_quoted(dir / "bad.csv"), "bad.csv:3:");
   // ardupilot/px4/motioncal store a symmetric matrix: refused until the orientation parameter is written.
-  expect_refused("--emit ardupilot --units uT " + file, "orientation parameter");
+  expect_refused("--accel ax,ay,az --emit ardupilot --units uT " + file, "orientation parameter");
 }
 
 }  // namespace

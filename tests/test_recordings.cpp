@@ -179,7 +179,10 @@ TEST(CliRecordings, RecommendRanksEverySolverAndPrefersAccurateOnes) {
 TEST(CliRecordings, GatesAndEveryExportApplyToTheSameCorrectedSamples) {
   ScratchDir dir;
   const std::string cal = shell_quoted(dir / "cal.json");
-  const RunResult gated = run_magbench(dir, "calibrate --method ellipsoid --gates --units G " + shell_quoted(kAccMag) + " -o " + cal);
+  // --no-accel: the sensor-frame calibration every format can store (the recording has accelerometer columns,
+  // which would align W to them, and ardupilot/px4/motioncal store a symmetric matrix).
+  const RunResult gated =
+      run_magbench(dir, "calibrate --method ellipsoid --no-accel --gates --units G " + shell_quoted(kAccMag) + " -o " + cal);
   ASSERT_EQ(gated.exit_code, 0) << gated.err;
   const json out = json::parse(read_text(dir / "cal.json"));
   for (const char* firmware : {"ardupilot", "px4", "motioncal"}) EXPECT_EQ(out["gates"][firmware]["verdict"], "pass") << firmware;
@@ -189,7 +192,7 @@ TEST(CliRecordings, GatesAndEveryExportApplyToTheSameCorrectedSamples) {
   const SampleTable expected = parse_samples(reference.out, {{"x", "y", "z"}}, "reference");
   for (const char* format : {"c", "ardupilot", "px4", "matlab", "magneto", "motioncal"}) {
     const auto file = dir / (std::string("cal.") + format);
-    ASSERT_EQ(run_magbench(dir, fmt::format("calibrate --method ellipsoid --units G --emit {} {} -o {}", format, shell_quoted(kAccMag), shell_quoted(file)))
+    ASSERT_EQ(run_magbench(dir, fmt::format("calibrate --method ellipsoid --no-accel --units G --emit {} {} -o {}", format, shell_quoted(kAccMag), shell_quoted(file)))
                   .exit_code,
               0)
         << format;
