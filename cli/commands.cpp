@@ -420,6 +420,14 @@ int run_apply(const ApplyArgs& args) {
     scale_note = fmt::format("input scale {} ({}; the calibration records none)", recording.scale,
                              args.scale_given ? "given by --scale" : "the default");
   }
+  // A calibration aligned by calibrate --accel gives body-frame vectors: said in the header.
+  std::string frame_note;
+  if (format == ExportFormat::kJson) {
+    const nlohmann::json document = parse_json_text(text, source);
+    if (document.is_object() && document.value("frame", "") == "accelerometer") frame_note = "; frame: the accelerometer's axes";
+  } else if (text.find("Frame: the accelerometer's axes") != std::string::npos) {
+    frame_note = "; frame: the accelerometer's axes";
+  }
   std::visit(
       [&](const auto& cal) {
         if (const std::string problem = calibration_problem(cal); !problem.empty()) {
@@ -428,8 +436,8 @@ int run_apply(const ApplyArgs& args) {
         constexpr int dim = std::decay_t<decltype(cal)>::kDim;
         const SampleTable table = read_recording(recording, dim, true);
         const Samples<dim> raw = table.values;
-        emit(args.output_path, fmt::format("# magbench apply: {} ({}); {}; {}\n", source, export_format_name(format),
-                                           units_note, scale_note) +
+        emit(args.output_path, fmt::format("# magbench apply: {} ({}); {}; {}{}\n", source, export_format_name(format),
+                                           units_note, scale_note, frame_note) +
                                    corrected_table<dim>(table, cal.apply(raw), display_name(args.recording.input_path)));
       },
       imported.calibration);

@@ -220,6 +220,10 @@ TEST_F(AlignmentCli, CalibrateAlignsToAutoDetectedAccelerometerColumnsAndEvaluat
   const nlohmann::json plain_scores = nlohmann::json::parse(
       run_magbench(dir, "evaluate " + shell_quoted(dir / "plain.json") + " " + shell_quoted(dir / "truth.json")).out);
   EXPECT_GT(plain_scores["body_frame"]["heading_rms_error_deg"].get<double>(), 3.0);
+  // apply writes body-frame vectors and says so.
+  const RunResult applied = run_magbench(dir, "apply " + shell_quoted(dir / "cal.json") + " " + shell_quoted(dir / "imu.csv"));
+  ASSERT_EQ(applied.exit_code, 0) << applied.err;
+  EXPECT_NE(applied.out.substr(0, applied.out.find('\n')).find("frame: the accelerometer's axes"), std::string::npos);
   // The exports state the frame.
   const RunResult c = run_magbench(dir, "calibrate --method ml --field 50 -q --emit c " + shell_quoted(dir / "imu.csv"));
   ASSERT_EQ(c.exit_code, 0) << c.err;
