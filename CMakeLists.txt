@@ -33,12 +33,14 @@ add_library(magbench
   models/calibration.cpp
   models/metrics.cpp
   models/cramer_rao.cpp
+  models/body_frame.cpp
   models/units.cpp
   models/wmm.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/generated/wmm_data.cpp
   simulate/random.cpp
   simulate/scenario.cpp
   simulate/simulator.cpp
+  alignment/estimator.cpp
   solvers/options.cpp
   solvers/solver.cpp
   solvers/buffer.cpp
@@ -86,7 +88,8 @@ target_compile_options(magbench PRIVATE ${MAGBENCH_WARNINGS})
 set_source_files_properties(solvers/ardupilot_fit.cpp solvers/ardupilot_inverse.cpp PROPERTIES COMPILE_OPTIONS
                             "-ffp-contract=off")
 
-add_executable(magbench_cli cli/main.cpp cli/commands.cpp cli/field_command.cpp cli/inspect_command.cpp cli/recommend_command.cpp cli/plot.cpp)
+add_executable(magbench_cli cli/main.cpp cli/commands.cpp cli/field_command.cpp cli/imu_columns.cpp cli/inspect_command.cpp
+               cli/recommend_command.cpp cli/plot.cpp)
 set_target_properties(magbench_cli PROPERTIES OUTPUT_NAME magbench)
 target_link_libraries(magbench_cli PRIVATE magbench CLI11::CLI11)
 target_compile_options(magbench_cli PRIVATE ${MAGBENCH_WARNINGS})
@@ -97,7 +100,7 @@ install(FILES scripts/report.py DESTINATION share/magbench)
 
 install(TARGETS magbench magbench_cli EXPORT MagBenchTargets
   ARCHIVE DESTINATION lib LIBRARY DESTINATION lib RUNTIME DESTINATION bin)
-install(DIRECTORY models simulate solvers io compare firmware quality DESTINATION include/magbench
+install(DIRECTORY alignment models simulate solvers io compare firmware quality DESTINATION include/magbench
   FILES_MATCHING PATTERN "*.hpp")
 install(EXPORT MagBenchTargets NAMESPACE MagBench:: DESTINATION lib/cmake/MagBench)
 # find_package(MagBench) for other CMake projects, after `cmake --install`.

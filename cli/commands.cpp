@@ -1,5 +1,7 @@
 #include "cli/commands.hpp"
 #include "cli/plot.hpp"
+#include "cli/imu_columns.hpp"
+#include "alignment/estimator.hpp"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -20,6 +22,7 @@
 #include "io/atomic_file.hpp"
 #include "io/csv.hpp"
 #include "io/json_io.hpp"
+#include "models/body_frame.hpp"
 #include "models/cramer_rao.hpp"
 #include "quality/inspect.hpp"
 #include "simulate/simulator.hpp"
@@ -50,7 +53,14 @@ int run_simulate(const SimulateArgs& args) {
   }
 
   std::string csv;
-  if (recording.time_s.empty()) {
+  if (scenario.imu.enabled) {
+    Eigen::MatrixXd rows(10, recording.raw.cols());
+    rows.row(0) = Eigen::Map<const Eigen::RowVectorXd>(recording.time_s.data(), recording.raw.cols());
+    rows.middleRows(1, 3) = recording.raw;
+    rows.middleRows(4, 3) = recording.accel;
+    rows.middleRows(7, 3) = recording.gyro;
+    csv = format_csv({"t", "mx", "my", "mz", "ax", "ay", "az", "gx", "gy", "gz"}, rows);
+  } else if (recording.time_s.empty()) {
     csv = format_csv({"x", "y", "z"}, recording.raw);
   } else {
     Eigen::MatrixXd rows(4, recording.raw.cols());
@@ -164,7 +174,7 @@ void print_calibrate_summary(const SolverSummary<Dim>& summary, const Solver& so
 
 template <int Dim>
 int calibrate_with(const Solver& solver, const SampleTable& table, const SolverOptions& options, const CalibrateArgs& args,
-                   const ReferenceField& reference) {
+                   const ReferenceField& reference, const ImuData* imu = nullptr) {
   const std::string path = display_name(args.recording.input_path);
   const Samples<Dim> samples = table.values;
   const SolverSummary<Dim> summary = solver.solve(samples, options);
@@ -193,7 +203,33 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
   }
   if (!args.quiet) print_calibrate_summary<Dim>(summary, solver, out["residual_rms"].get<double>(), args, reference);
   if (args.timing) out["wall_time_s"] = summary.wall_time_s;
-  const Calibration<Dim> shipped = to_canonical(summary.calibration, form);
+  Calibration<Dim> shipped = to_canonical(summary.calibration, form);
+  std::string frame;  // the axes of the corrected vectors, for the exports' headers
+  if constexpr (Dim == 3) {
+    if (imu) {
+      // The magnitude-only fit aligned to the accelerometer (docs/alignment.md): W in its frame, no rotation
+      // left free, so no canonical form applies.
+      const AlignmentOptions alignment_options;
+      const AlignmentSummary aligned =
+          align_to_accelerometer(summary.calibration, samples, imu->accel, imu->gyro ? &*imu->gyro : nullptr, alignment_options);
+      if (!aligned.ok) {
+        std::cerr << fmt::format("magbench calibrate: {}: {}\n", path, aligned.BriefReport());
+        return aligned.degenerate ? kExitBadInput : kExitSolverFailed;
+      }
+      shipped = aligned.calibration;
+      out["offset"] = {shipped.offset(0), shipped.offset(1), shipped.offset(2)};
+      nlohmann::json rows = nlohmann::json::array();
+      for (int r = 0; r < 3; ++r) rows.push_back({shipped.compensation_matrix(r, 0), shipped.compensation_matrix(r, 1), shipped.compensation_matrix(r, 2)});
+      out["matrix"] = rows;
+      out["canonical"] = "aligned";
+      out["residual_rms"] = shipped.residual_rms(samples);
+      add_alignment_json(out, aligned, *imu, alignment_options);
+      // Mount orientation: the nearest ArduPilot COMPASS_ORIENT / PX4 CAL_MAG0_ROT of aligned.alignment, its
+      // residual angle and the warning beyond 3 degrees go here (firmware/orientation.hpp, wired at merge).
+      frame = "the accelerometer's axes (aligned by magbench calibrate --accel)";
+      if (!args.quiet) std::cerr << "magbench calibrate: " << aligned.BriefReport() << "\n";
+    }
+  }
   OutputSet outputs;
   if constexpr (Dim == 3) {
     if (args.gates) {
@@ -207,7 +243,11 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
   if (format != ExportFormat::kJson) {
     const std::string provenance = fmt::format("method {}, {} samples of {}", solver.name(), summary.samples,
                                                std::filesystem::path(path).filename().string());
-    outputs.add(args.output_path, export_calibration(shipped, format, provenance, args.units, args.recording.scale));
+    if constexpr (Dim == 3) {
+      outputs.add(args.output_path, export_calibration(shipped, format, provenance, args.units, args.recording.scale, frame));
+    } else {
+      outputs.add(args.output_path, export_calibration(shipped, format, provenance, args.units, args.recording.scale));
+    }
   } else {
     outputs.add(args.output_path, out.dump(2) + "\n");
   }
@@ -264,7 +304,25 @@ int run_calibrate(const CalibrateArgs& args) {
   check_output_paths(outputs, {args.recording.input_path});
   if (!args.plot_prefix.empty()) find_plot_script();
 
-  const SampleTable table = read_recording(args.recording, dim);
+  std::optional<ImuData> imu;
+  SampleTable table = read_calibration_recording(args, imu);
+  if (imu && (format == ExportFormat::kArduPilot || format == ExportFormat::kPx4 || format == ExportFormat::kMotionCal)) {
+    // The place for the mount orientation (firmware/orientation.hpp): these formats store a symmetric matrix,
+    // so an aligned W needs the orientation parameter beside it, which is not written yet. Columns found in the
+    // header give the sensor-frame calibration these formats always had; --accel given is refused.
+    if (!imu->accel_detected) {
+      throw InputError(fmt::format("--emit {} with --accel: the format stores a symmetric matrix and the alignment needs "
+                                   "its orientation parameter, not written yet: use --emit json, c, matlab or magneto",
+                                   args.emit));
+    }
+    if (!args.quiet) {
+      std::cerr << fmt::format("magbench calibrate: note: accelerometer columns {} found, not used: --emit {} stores a "
+                               "symmetric matrix in the sensor frame (give --no-accel to silence this)\n",
+                               fmt::join(imu->accel_columns, ","), args.emit);
+    }
+    imu.reset();
+    table = read_recording(args.recording, 3);  // the magnetometer's columns alone, repeats judged on them as before
+  }
   if (dim == 2) {
     if (const std::optional<Finding> finding = planarity_finding(args.recording)) {
       std::cerr << fmt::format("magbench calibrate: warning: {}: {}; {}\n", args.recording.input_path, finding->problem,
@@ -272,7 +330,7 @@ int run_calibrate(const CalibrateArgs& args) {
     }
     return calibrate_with<2>(solver, table, options, args, reference);
   }
-  return calibrate_with<3>(solver, table, options, args, reference);
+  return calibrate_with<3>(solver, table, options, args, reference, imu ? &*imu : nullptr);
 }
 
 namespace {
@@ -373,6 +431,14 @@ int run_apply(const ApplyArgs& args) {
     scale_note = fmt::format("input scale {} ({}; the calibration records none)", recording.scale,
                              args.scale_given ? "given by --scale" : "the default");
   }
+  // A calibration aligned by calibrate --accel gives body-frame vectors: said in the header.
+  std::string frame_note;
+  if (format == ExportFormat::kJson) {
+    const nlohmann::json document = parse_json_text(text, source);
+    if (document.is_object() && document.value("frame", "") == "accelerometer") frame_note = "; frame: the accelerometer's axes";
+  } else if (text.find("Frame: the accelerometer's axes") != std::string::npos) {
+    frame_note = "; frame: the accelerometer's axes";
+  }
   std::visit(
       [&](const auto& cal) {
         if (const std::string problem = calibration_problem(cal); !problem.empty()) {
@@ -381,8 +447,8 @@ int run_apply(const ApplyArgs& args) {
         constexpr int dim = std::decay_t<decltype(cal)>::kDim;
         const SampleTable table = read_recording(recording, dim, true);
         const Samples<dim> raw = table.values;
-        emit(args.output_path, fmt::format("# magbench apply: {} ({}); {}; {}\n", source, export_format_name(format),
-                                           units_note, scale_note) +
+        emit(args.output_path, fmt::format("# magbench apply: {} ({}); {}; {}{}\n", source, export_format_name(format),
+                                           units_note, scale_note, frame_note) +
                                    corrected_table<dim>(table, cal.apply(raw), display_name(args.recording.input_path)));
       },
       imported.calibration);
@@ -455,6 +521,36 @@ int run_evaluate(const EvaluateArgs& args) {
     out["over_bound"] = {{"offset", metrics.offset_error / bound.offset_rms},
                          {"shape", metrics.shape_error / bound.shape_rms},
                          {"magnitude", metrics.magnitude_rms_error / bound.magnitude_rms}};
+  }
+  // Against an IMU truth: scored in the body frame with no rotation fitted (an unaligned calibration shows
+  // what its mount error costs a compass).
+  const nlohmann::json calibration_document = read_json_file(args.calibration_path);
+  const bool aligned = calibration_document.is_object() && calibration_document.value("frame", "") == "accelerometer";
+  if (truth.alignment && std::holds_alternative<Calibration<3>>(calibration)) {
+    const Calibration<3>& cal = std::get<Calibration<3>>(calibration);
+    const BodyFrameMetrics body = evaluate_body_frame(cal, truth);
+    out["body_frame"] = {{"rotation_error_deg", body.rotation_error_deg},
+                         {"heading_rms_error_deg", body.heading_rms_error_deg},
+                         {"heading_max_error_deg", body.heading_max_error_deg},
+                         {"aligned", aligned}};
+    const Scenario scenario = scenario_from_json(truth_document["scenario"], args.truth_path + ": scenario");
+    const Recording recording = simulate(scenario);
+    // The dip spread: the angle between gravity and the corrected field over the recording's samples.
+    out["body_frame"]["dip_spread_deg"] = standard_deviation(gravity_field_angles_deg(cal, recording.raw, recording.accel));
+    if (args.noise_sigma) {
+      const double inclination = rad_to_deg(std::atan2(truth.field_vector(2), truth.horizontal_field()));
+      const AlignmentBound bound = alignment_cramer_rao_bound(
+          recording.truth.body_calibration(), *recording.truth.alignment * recording.body_field, recording.up, inclination,
+          *args.noise_sigma, std::max(scenario.imu.accel_noise, 1e-12) / scenario.imu.gravity);
+      if (bound.valid) {
+        out["cramer_rao"]["rotation_rms_deg"] = bound.rotation_rms_deg;
+        out["over_bound"]["rotation"] = body.rotation_error_deg / bound.rotation_rms_deg;
+      }
+    }
+  } else if (aligned) {
+    throw InputError(fmt::format("{}: an aligned calibration (frame accelerometer), and {} has no body frame: score it "
+                                 "against the truth of a scenario with an imu section",
+                                 args.calibration_path, args.truth_path));
   }
   emit(args.output_path, out.dump(2) + "\n");
   return 0;
