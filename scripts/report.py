@@ -210,7 +210,7 @@ def bound_series(rows, axis, figure, reference="ml"):
     """The RMS bound per cell, recovered from the reference solver's ratio (error / bound)."""
     xs, ys = [], []
     for r in rows:
-        ratio = r[figure.replace("_rms", "_over_bound")]
+        ratio = r.get(figure.replace("_rms", "_over_bound"), 0)  # the heading error has no bound
         if r["solver"] == reference and ratio > 0:
             xs.append(axis(r["cell"]))
             ys.append(r[figure] / ratio)
@@ -585,7 +585,7 @@ if rows:
         for f in FIRMWARE:
             r = at(f, "uniform", n)
             parts.append(f"`{f}` fails" if not ok(r) else
-                         f"`{f}` {r['heading_rms_deg'] / top['heading_rms_deg']:.2g}x")
+                         f"`{f}` {r['heading_rms_deg'] / top['heading_rms_deg']:.3g}x")
         findings.append(f"at N = {n:g} (uniform attitudes, noise 0.1 %) against `{top['solver']}` "
                         f"({top['heading_rms_deg']:.3g} deg RMS heading error): " + ", ".join(parts))
     failing = []
@@ -598,7 +598,7 @@ if rows:
         failing.append(f"`{f}`: " + ("fails every trial on " + "; ".join(cells) if cells else "never fails every trial")
                        + ("; fails some trials on " + "; ".join(some) if some else ""))
     embedded = []
-    for label, n in (("als float", 1000), ("als buffer 650", 100000)):
+    for label, n in (("als float", 1000), ("als float", 100000), ("als buffer 650", 1000), ("als buffer 650", 100000)):
         r, base = at(label, "uniform", n), at("als", "uniform", n)
         if ok(r) and ok(base):
             embedded.append(f"`{label}` at N = {n:g}: {r['heading_rms_deg'] / base['heading_rms_deg']:.3g}x the heading "
