@@ -268,12 +268,16 @@ SolverSummary<Dim> Solver::run_in_own_units(const Samples<Dim>& samples, const S
     return finish(result);
   }
 
-  // Scale: corrected magnitude = the reference field, or W of unit determinant (eq. conventions of models/).
+  // Scale: corrected magnitude = the reference field, or W of unit determinant (eq. conventions of models/);
+  // a firmware emulation's W without a reference field is the firmware's own, whose scale is what the device
+  // will output (its radius), not arbitrary.
   Calibration<Dim>& cal = result.calibration;
   const double det = cal.compensation_matrix.determinant();
   if (cal.compensation_matrix.allFinite() && cal.offset.allFinite() && std::isfinite(cal.field_norm) &&
       cal.field_norm > 0.0 && std::isfinite(det) && det != 0.0) {
-    const double factor = options.field_norm ? *options.field_norm / cal.field_norm : std::pow(std::abs(det), -1.0 / Dim);
+    const double factor = options.field_norm      ? *options.field_norm / cal.field_norm
+                          : working_units() != nullptr ? 1.0
+                                                       : std::pow(std::abs(det), -1.0 / Dim);
     cal.compensation_matrix *= factor;
     cal.field_norm *= factor;
     // C = W^{-1} scales by 1 / factor, and with it the scale factors; the residuals are in field units.

@@ -31,7 +31,8 @@ inline constexpr double kSmallestField = 1e-30, kLargestField = 1e30;
 
 struct SolverOptions {
   // Reference field magnitude. Without it W is scaled to unit determinant and the summary's field is the
-  // fitted radius; with it W is scaled so that the corrected magnitude is this value.
+  // fitted radius (a firmware emulation keeps the firmware's W and radius); with it W is scaled so that the
+  // corrected magnitude is this value.
   std::optional<double> field_norm;
   std::optional<FitKind> fit_kind;  // the solver's default (its first fit kind) when unset
   int max_iterations = 200;

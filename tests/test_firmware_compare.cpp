@@ -58,6 +58,47 @@ TEST(FirmwareCompare, RecommendWithUnitsRanksTheFirmwareAndComparesTheNamedOne) 
   EXPECT_TRUE(contains(text.out, "firmware: px4 gets a held-out spread of")) << text.out;
 }
 
+// Without --field an emulation's calibration is the firmware's own (W's scale is what the device outputs):
+// the JSON's offset, matrix and field are its firmware object's numbers, converted from its units to the
+// data's (gauss here: 1000 mG and 100 uT to the gauss).
+TEST(FirmwareCompare, WithoutAFieldEachEmulationReportsTheFirmwaresOwnCalibration) {
+  ScratchDir dir;
+  const auto symmetric = [](const json& diag, const json& offdiag) {
+    return json::array({json::array({diag[0], offdiag[0], offdiag[1]}), json::array({offdiag[0], diag[1], offdiag[2]}),
+                        json::array({offdiag[1], offdiag[2], diag[2]})});
+  };
+  for (const char* method : {"ardupilot", "px4", "motioncal"}) {
+    const RunResult r = run_magbench(dir, std::string("calibrate --quiet --no-accel --units G --method ") + method + " " +
+                                              shell_quoted(kAccMagGauss));
+    ASSERT_EQ(r.exit_code, 0) << method << "\n" << r.err;
+    const json out = json::parse(r.out), f = json::parse(r.out)["firmware"];
+    json offset, matrix;
+    double field = 0.0, per_gauss = 1.0;
+    if (std::string(method) == "ardupilot") {
+      per_gauss = 1000.0;
+      for (const json& o : f["ofs"]) offset.push_back(-o.get<double>());
+      matrix = symmetric(f["diag"], f["offdiag"]);
+      field = f["radius"].get<double>();
+    } else if (std::string(method) == "px4") {
+      offset = f["offsets"];
+      matrix = symmetric(f["scales"], f["offdiagonals"]);
+      field = f["radius"].get<double>();
+    } else {
+      per_gauss = 100.0;
+      offset = f["V"];
+      matrix = f["invW"];
+      field = f["B"].get<double>();
+    }
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_NEAR(out["offset"][i].get<double>(), offset[i].get<double>() / per_gauss, 1e-12) << method;
+      for (int j = 0; j < 3; ++j) {
+        EXPECT_NEAR(out["matrix"][i][j].get<double>(), matrix[i][j].get<double>(), 1e-12) << method << " W" << i << j;
+      }
+    }
+    EXPECT_NEAR(out["field"].get<double>(), field / per_gauss, 1e-12) << method;
+  }
+}
+
 TEST(FirmwareCompare, WithoutUnitsTheFirmwareIsNotRankedAndCannotBeNamed) {
   ScratchDir dir;
   const RunResult plain = run_magbench(dir, "recommend --json --trials 2 " + shell_quoted(kAccMagGauss));
