@@ -103,7 +103,8 @@ TEST(FirmwareCompare, WithoutUnitsTheFirmwareIsNotRankedAndCannotBeNamed) {
   ScratchDir dir;
   const RunResult plain = run_magbench(dir, "recommend --json --trials 2 " + shell_quoted(kAccMagGauss));
   ASSERT_EQ(plain.exit_code, 0) << plain.err;
-  for (const json& row : json::parse(plain.out)["ranked"]) {
+  const json ranking = json::parse(plain.out);  // named: a range-for over a temporary's member would dangle
+  for (const json& row : ranking["ranked"]) {
     EXPECT_NE(row["method"], "ardupilot");
     EXPECT_NE(row["method"], "motioncal");
   }
