@@ -16,5 +16,10 @@ double nanotesla_per_unit(const std::string& units);
 template <int Dim>
 Calibration<Dim> convert_units(const Calibration<Dim>& calibration, const std::string& from, const std::string& to);
 double convert_units(double value, const std::string& from, const std::string& to);
+// Readings from `from` units to `to` units: multiplied by the ratio (one rounding of the ratio, one per value).
+template <int Dim>
+Samples<Dim> samples_in_units(const Samples<Dim>& samples, const std::string& from, const std::string& to) {
+  return from == to ? samples : Samples<Dim>(samples * convert_units(1.0, from, to));
+}
 
 }  // namespace magbench

@@ -13,9 +13,10 @@ namespace magbench {
 namespace {
 
 // The samples of `indices`, in file order (the fit reads them as a recording).
-Samples<3> columns_in_file_order(const Samples<3>& samples, std::vector<Eigen::Index> indices) {
+template <int Dim>
+Samples<Dim> columns_in_file_order(const Samples<Dim>& samples, std::vector<Eigen::Index> indices) {
   std::sort(indices.begin(), indices.end());
-  Samples<3> out(3, static_cast<Eigen::Index>(indices.size()));
+  Samples<Dim> out(Dim, static_cast<Eigen::Index>(indices.size()));
   for (std::size_t k = 0; k < indices.size(); ++k) out.col(static_cast<Eigen::Index>(k)) = samples.col(indices[k]);
   return out;
 }
@@ -26,7 +27,7 @@ Samples<3> in_units(const Samples<3>& samples, const std::string& data_units, co
     throw InputError(fmt::format("--opt buffer_policy={}: the firmware's buffer works in {}: give the data's units "
                                  "(--units nT, uT, mG or G)", policy, units));
   }
-  return data_units == units ? samples : Samples<3>(samples * convert_units(1.0, data_units, units));
+  return samples_in_units(samples, data_units, units);
 }
 
 Samples<3> motioncal_selection(const Samples<3>& samples, int capacity, const std::string& data_units) {
@@ -105,13 +106,10 @@ std::vector<std::string> mcu_constraint_options() {
 }
 
 std::string mcu_constraint_description() {
-  return fmt::format("precision=float, buffer={} samples, buffer_policy={} ({}; MotionCal's own selection, which needs "
-                     "the data's units, is buffer_policy=motioncal)",
-                     kMcuBufferSamples, kMcuBufferPolicy,
-                     std::string(kMcuBufferPolicy) == "reservoir"
-                         ? fmt::format("a uniform sample of the recording, fixed seed {:#x}", kReservoirSeed)
-                         : std::string(kMcuBufferPolicy) == "first" ? "the first samples of the recording"
-                                                                    : "the firmware's own selection");
+  // kMcuBufferPolicy is "reservoir" (buffer.hpp says why).
+  return fmt::format("precision=float, buffer={} samples, buffer_policy={} (a uniform sample of the recording, fixed "
+                     "seed {:#x}; MotionCal's own selection, which needs the data's units, is buffer_policy=motioncal)",
+                     kMcuBufferSamples, kMcuBufferPolicy, kReservoirSeed);
 }
 
 EmbeddedSettings embedded_settings(const OptionValues& values, const std::vector<std::string>& assignments) {
@@ -162,11 +160,8 @@ Samples<Dim> buffered_samples(const Samples<Dim>& samples, const EmbeddedSetting
     }
   }
   if (capacity <= 0 || samples.cols() <= capacity) return samples;
-  const std::vector<Eigen::Index> kept = settings.buffer_policy == "reservoir" ? reservoir_buffer(samples.cols(), capacity)
-                                                                               : first_buffer(samples.cols(), capacity);
-  Samples<Dim> out(Dim, static_cast<Eigen::Index>(kept.size()));
-  for (std::size_t k = 0; k < kept.size(); ++k) out.col(static_cast<Eigen::Index>(k)) = samples.col(kept[k]);
-  return out;
+  return columns_in_file_order(samples, settings.buffer_policy == "reservoir" ? reservoir_buffer(samples.cols(), capacity)
+                                                                              : first_buffer(samples.cols(), capacity));
 }
 
 template Samples<2> buffered_samples<2>(const Samples<2>&, const EmbeddedSettings&, const std::string&);

@@ -176,8 +176,7 @@ SolverSummary<Dim> Solver::run(const Samples<Dim>& samples, const SolverOptions&
     SolverOptions converted = options;
     converted.data_units.clear();
     if (options.field_norm) converted.field_norm = convert_units(*options.field_norm, options.data_units, units);
-    const Samples<Dim> in_units = options.data_units == units ? samples : Samples<Dim>(samples * factor);
-    SolverSummary<Dim> result = run_in_own_units<Dim>(in_units, converted);
+    SolverSummary<Dim> result = run_in_own_units<Dim>(samples_in_units(samples, options.data_units, units), converted);
     if (result.status == SolverStatus::kConverged || result.status == SolverStatus::kNoConvergence) {
       result.calibration = convert_units(result.calibration, units, options.data_units);
       if (result.uncertainty) {
