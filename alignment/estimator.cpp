@@ -38,7 +38,7 @@ double rms(const std::vector<double>& values) {
 // right singular vector of the stacked rows (kron(n_k, u_k)^T, -1); then A = k R, R = polar(A) with det +1.
 struct ClosedForm {
   Matrix3 rotation = Matrix3::Identity();
-  double dot = 0.0;  // s = -sin(dip)
+  double dot = 0.0;           // s = -sin(dip)
   double conditioning = 0.0;  // second smallest over largest eigenvalue of H^T H
 };
 
@@ -204,11 +204,11 @@ std::vector<double> gravity_field_angles_deg(const Calibration<3>& calibration, 
 
 std::string AlignmentSummary::BriefReport() const {
   if (!ok) return "alignment failed: " + message;
-  return fmt::format("alignment: roll {:.3f} pitch {:.3f} yaw {:.3f} deg (sigma {:.2g} {:.2g} {:.2g}), inclination "
-                     "{:.3f} deg, {} samples used ({} dropped: {} accelerating, {} turning), dip spread {:.3g} deg",
-                     roll_pitch_yaw_deg(0), roll_pitch_yaw_deg(1), roll_pitch_yaw_deg(2), sigma_deg(0), sigma_deg(1),
-                     sigma_deg(2), inclination_deg, samples_used, dropped_accel + dropped_gyro, dropped_accel,
-                     dropped_gyro, dip_spread_deg);
+  return fmt::format(
+      "alignment: roll {:.3f} pitch {:.3f} yaw {:.3f} deg (sigma {:.2g} {:.2g} {:.2g}), inclination "
+      "{:.3f} deg, {} samples used ({} dropped: {} accelerating, {} turning), dip spread {:.3g} deg",
+      roll_pitch_yaw_deg(0), roll_pitch_yaw_deg(1), roll_pitch_yaw_deg(2), sigma_deg(0), sigma_deg(1), sigma_deg(2),
+      inclination_deg, samples_used, dropped_accel + dropped_gyro, dropped_accel, dropped_gyro, dip_spread_deg);
 }
 
 AlignmentSummary align_to_accelerometer(const Calibration<3>& calibration, const Samples<3>& magnetometer,
@@ -243,9 +243,10 @@ AlignmentSummary align_to_accelerometer(const Calibration<3>& calibration, const
   constexpr int kFewestSamples = 20;
   if (out.samples_used < kFewestSamples) {
     out.degenerate = true;
-    out.message = fmt::format("only {} samples are static (|a| within {:g} % of its median{}): at least {} are needed",
-                              out.samples_used, 100.0 * options.accel_tolerance,
-                              gyroscope ? fmt::format(", rate below {:g} rad/s", options.max_rate_rad_s) : "", kFewestSamples);
+    out.message =
+        fmt::format("only {} samples are static (|a| within {:g} % of its median{}): at least {} are needed",
+                    out.samples_used, 100.0 * options.accel_tolerance,
+                    gyroscope ? fmt::format(", rate below {:g} rad/s", options.max_rate_rad_s) : "", kFewestSamples);
     return out;
   }
 
@@ -264,9 +265,10 @@ AlignmentSummary align_to_accelerometer(const Calibration<3>& calibration, const
   const ClosedForm start = closed_form(directions, up);
   if (!(start.conditioning > 1e-8)) {
     out.degenerate = true;
-    out.message = fmt::format("the attitudes do not determine the rotation (conditioning {:.2g}): the gravity "
-                              "directions must span at least two axes; tilt the sensor as well as turning it",
-                              start.conditioning);
+    out.message = fmt::format(
+        "the attitudes do not determine the rotation (conditioning {:.2g}): the gravity "
+        "directions must span at least two axes; tilt the sensor as well as turning it",
+        start.conditioning);
     return out;
   }
   out.start_alignment = start.rotation;
@@ -304,9 +306,10 @@ AlignmentSummary align_to_accelerometer(const Calibration<3>& calibration, const
                                 nullptr, w.data(), o.data(), &dip);
     }
     for (const GyroPair& pair : pairs) {
-      problem->AddResidualBlock(new ceres::AutoDiffCostFunction<ConstantFieldResidual, 3, 9, 3, 3>(new ConstantFieldResidual{
-                                    y.col(pair.first), y.col(pair.first + 1), pair.rate, dt, 1.0 / sigma_gyro}),
-                                nullptr, w.data(), o.data(), bias.data());
+      problem->AddResidualBlock(
+          new ceres::AutoDiffCostFunction<ConstantFieldResidual, 3, 9, 3, 3>(
+              new ConstantFieldResidual{y.col(pair.first), y.col(pair.first + 1), pair.rate, dt, 1.0 / sigma_gyro}),
+          nullptr, w.data(), o.data(), bias.data());
     }
     ceres::Solver::Options solver_options;
     solver_options.linear_solver_type = ceres::DENSE_QR;
@@ -348,7 +351,8 @@ AlignmentSummary align_to_accelerometer(const Calibration<3>& calibration, const
     const std::vector<std::pair<const double*, const double*>> blocks = {{w.data(), w.data()}, {&dip, &dip}};
     if (!covariance.Compute(blocks, &*problem)) {
       out.degenerate = true;
-      out.message = "the attitudes do not determine the rotation (singular covariance): tilt the sensor as well as turning it";
+      out.message =
+          "the attitudes do not determine the rotation (singular covariance): tilt the sensor as well as turning it";
       return out;
     }
     Eigen::Matrix<double, 9, 9, Eigen::RowMajor> cov_w;

@@ -32,28 +32,28 @@ struct AlignmentOptions {
 
 struct AlignmentSummary {
   bool ok = false;
-  std::string message;                 // why not, when !ok
-  bool degenerate = false;             // !ok because of the data (too few static samples, attitudes), not the solver
-  Calibration<3> calibration;          // W_b = R W in the accelerometer frame, its offset and field
-  Matrix3 alignment = Matrix3::Identity();  // R: calibrated magnetometer frame -> accelerometer frame
+  std::string message;         // why not, when !ok
+  bool degenerate = false;     // !ok because of the data (too few static samples, attitudes), not the solver
+  Calibration<3> calibration;  // W_b = R W in the accelerometer frame, its offset and field
+  Matrix3 alignment = Matrix3::Identity();       // R: calibrated magnetometer frame -> accelerometer frame
   Vector3 roll_pitch_yaw_deg = Vector3::Zero();  // R = Rz(yaw) Ry(pitch) Rx(roll)
   Vector3 sigma_deg = Vector3::Zero();           // standard deviations of roll, pitch and yaw
   Vector3 rotation_sigma_deg = Vector3::Zero();  // of the small rotation vector about x, y, z (body frame)
-  double inclination_deg = 0.0;        // dip of the field below the horizontal (positive down)
+  double inclination_deg = 0.0;                  // dip of the field below the horizontal (positive down)
   double inclination_sigma_deg = 0.0;
   double start_inclination_deg = 0.0;  // closed form
   Matrix3 start_alignment = Matrix3::Identity();
   int samples_used = 0;
-  int dropped_accel = 0;               // |a| far from the median
-  int dropped_gyro = 0;                // turning too fast
-  double magnitude_sigma = 0.0;        // estimated noise of |W(y-o)| - F, field units
-  double dot_sigma = 0.0;              // estimated noise of u . n, dimensionless
-  double dip_spread_deg = 0.0;         // std of the gravity-field angle over the used samples, after alignment
-  int gyro_pairs = 0;                  // consecutive static pairs under the constant-field constraint (0: off)
-  Vector3 gyro_bias = Vector3::Zero(); // estimated with the constraint, rad/s
-  double gyro_sigma = 0.0;             // estimated noise of the constraint's residual, field units per axis
-  std::string ceres_report;            // ceres::Solver::Summary::BriefReport() of the last pass
-  std::vector<int> used_indices;       // the samples kept, increasing
+  int dropped_accel = 0;                // |a| far from the median
+  int dropped_gyro = 0;                 // turning too fast
+  double magnitude_sigma = 0.0;         // estimated noise of |W(y-o)| - F, field units
+  double dot_sigma = 0.0;               // estimated noise of u . n, dimensionless
+  double dip_spread_deg = 0.0;          // std of the gravity-field angle over the used samples, after alignment
+  int gyro_pairs = 0;                   // consecutive static pairs under the constant-field constraint (0: off)
+  Vector3 gyro_bias = Vector3::Zero();  // estimated with the constraint, rad/s
+  double gyro_sigma = 0.0;              // estimated noise of the constraint's residual, field units per axis
+  std::string ceres_report;             // ceres::Solver::Summary::BriefReport() of the last pass
+  std::vector<int> used_indices;        // the samples kept, increasing
 
   std::string BriefReport() const;
 };

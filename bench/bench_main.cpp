@@ -114,8 +114,9 @@ void register_all() {
 
 // A recording of `rows` rows as a sensor log would hold it, written once to a temporary file.
 struct RecordingFile {
-  explicit RecordingFile(int rows) : path((std::filesystem::temp_directory_path() /
-                                          fmt::format("magbench_bench_{}_{}.csv", ::getpid(), rows)).string()) {
+  explicit RecordingFile(int rows)
+      : path((std::filesystem::temp_directory_path() / fmt::format("magbench_bench_{}_{}.csv", ::getpid(), rows))
+                 .string()) {
     const Samples<3>& y = samples_of_size(100000);
     std::string text = "t,x,y,z\n";
     for (int i = 0; i < rows; ++i) {

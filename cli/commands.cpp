@@ -162,18 +162,22 @@ void print_calibrate_summary(const SolverSummary<Dim>& summary, const Solver& so
       "converged after {} iteration{}\n",
       solver.name(), fit_kind_name(summary.fit_kind), Dim == 2 ? ", planar" : "", summary.samples,
       summary.calibration.field_norm,
-      reference.site ? "from " + reference.source() : args.field ? std::string("given with --field") : std::string("fitted"),
-      100.0 * spread, summary.iterations,
-      summary.iterations == 1 ? "" : "s");
+      reference.site ? "from " + reference.source()
+      : args.field   ? std::string("given with --field")
+                     : std::string("fitted"),
+      100.0 * spread, summary.iterations, summary.iterations == 1 ? "" : "s");
   if (spread > kNoisyRecordingShare) {
-    const std::string inspect = fmt::format("magbench inspect {}{}", Dim == 2 ? "--planar " : "", args.recording.input_path);
+    const std::string inspect =
+        fmt::format("magbench inspect {}{}", Dim == 2 ? "--planar " : "", args.recording.input_path);
     text += summary.fit_kind == FitKind::kFull
-                ? fmt::format("magbench calibrate: advice: {:.3g} % is more than a sensor held still shows (up to {:.0f} "
-                              "%): look for outliers, poor coverage or nearby iron with `{}`\n",
-                              100.0 * spread, 100.0 * kNoisyRecordingShare, inspect)
-                : fmt::format("magbench calibrate: advice: the {} fit leaves {:.3g} % (more than {:.0f} %): fit the soft "
-                              "iron too (--method als, or `magbench recommend`), and check the recording with `{}`\n",
-                              fit_kind_name(summary.fit_kind), 100.0 * spread, 100.0 * kNoisyRecordingShare, inspect);
+                ? fmt::format(
+                      "magbench calibrate: advice: {:.3g} % is more than a sensor held still shows (up to {:.0f} "
+                      "%): look for outliers, poor coverage or nearby iron with `{}`\n",
+                      100.0 * spread, 100.0 * kNoisyRecordingShare, inspect)
+                : fmt::format(
+                      "magbench calibrate: advice: the {} fit leaves {:.3g} % (more than {:.0f} %): fit the soft "
+                      "iron too (--method als, or `magbench recommend`), and check the recording with `{}`\n",
+                      fit_kind_name(summary.fit_kind), 100.0 * spread, 100.0 * kNoisyRecordingShare, inspect);
   }
   std::cerr << text;
 }
@@ -192,17 +196,18 @@ double uniform_period_s(const ImuData& imu, const std::string& path) {
   const double median_step = sorted[sorted.size() / 2];
   for (std::size_t k = 0; k < steps.size(); ++k) {
     if (std::abs(steps[k] - median_step) > 0.05 * median_step) {
-      throw InputError(fmt::format("{}: --gyro-constraint needs a uniform sample rate: the step from row {} to {} is {:g} "
-                                   "s, the median step {:g} s",
-                                   path, k + 1, k + 2, steps[k], median_step));
+      throw InputError(
+          fmt::format("{}: --gyro-constraint needs a uniform sample rate: the step from row {} to {} is {:g} "
+                      "s, the median step {:g} s",
+                      path, k + 1, k + 2, steps[k], median_step));
     }
   }
   return median_step;
 }
 
 template <int Dim>
-int calibrate_with(const Solver& solver, const SampleTable& table, const SolverOptions& options, const CalibrateArgs& args,
-                   const ReferenceField& reference, const ImuData* imu = nullptr) {
+int calibrate_with(const Solver& solver, const SampleTable& table, const SolverOptions& options,
+                   const CalibrateArgs& args, const ReferenceField& reference, const ImuData* imu = nullptr) {
   const std::string path = display_name(args.recording.input_path);
   const Samples<Dim> samples = table.values;
   const SolverSummary<Dim> summary = solver.solve(samples, options);
@@ -211,7 +216,8 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
     return kExitBadInput;
   }
   if (!summary.converged()) {
-    std::cerr << fmt::format("magbench calibrate: {}: method '{}' failed: {}\n", path, solver.name(), summary.BriefReport());
+    std::cerr << fmt::format("magbench calibrate: {}: method '{}' failed: {}\n", path, solver.name(),
+                             summary.BriefReport());
     return kExitSolverFailed;
   }
   if (const std::string problem = calibration_problem(summary.calibration); !problem.empty()) {
@@ -236,7 +242,7 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
     out["timing"] = runs_external_process(solver) ? "external_process" : "in_process";
   }
   Calibration<Dim> shipped = to_canonical(summary.calibration, form);
-  std::string frame;  // the axes of the corrected vectors, for the exports' headers
+  std::string frame;                  // the axes of the corrected vectors, for the exports' headers
   std::optional<PolarFactors> mount;  // an aligned calibration's W_b = rotation * symmetric
   if constexpr (Dim == 3) {
     if (imu) {
@@ -244,8 +250,8 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
       // left free, so no canonical form applies.
       AlignmentOptions alignment_options;
       if (args.gyro_constraint) alignment_options.gyro_constraint_period_s = uniform_period_s(*imu, path);
-      const AlignmentSummary aligned =
-          align_to_accelerometer(summary.calibration, samples, imu->accel, imu->gyro ? &*imu->gyro : nullptr, alignment_options);
+      const AlignmentSummary aligned = align_to_accelerometer(summary.calibration, samples, imu->accel,
+                                                              imu->gyro ? &*imu->gyro : nullptr, alignment_options);
       if (!aligned.ok) {
         std::cerr << fmt::format("magbench calibrate: {}: {}\n", path, aligned.BriefReport());
         return aligned.degenerate ? kExitBadInput : kExitSolverFailed;
@@ -253,7 +259,9 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
       shipped = aligned.calibration;
       out["offset"] = {shipped.offset(0), shipped.offset(1), shipped.offset(2)};
       nlohmann::json rows = nlohmann::json::array();
-      for (int r = 0; r < 3; ++r) rows.push_back({shipped.compensation_matrix(r, 0), shipped.compensation_matrix(r, 1), shipped.compensation_matrix(r, 2)});
+      for (int r = 0; r < 3; ++r)
+        rows.push_back(
+            {shipped.compensation_matrix(r, 0), shipped.compensation_matrix(r, 1), shipped.compensation_matrix(r, 2)});
       out["matrix"] = rows;
       out["canonical"] = "aligned";
       out["residual_rms"] = shipped.residual_rms(samples);
@@ -270,10 +278,12 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
       mount = polar_decomposition(shipped.compensation_matrix);
       out["mount_orientation"] = mount_orientation_json(mount->rotation);
       nlohmann::json mount_rows = nlohmann::json::array();
-      for (int r = 0; r < 3; ++r) mount_rows.push_back({mount->rotation(r, 0), mount->rotation(r, 1), mount->rotation(r, 2)});
+      for (int r = 0; r < 3; ++r)
+        mount_rows.push_back({mount->rotation(r, 0), mount->rotation(r, 1), mount->rotation(r, 2)});
       out["mount_orientation"]["sensor_to_body"] = mount_rows;
       // A mount the requested firmware format cannot write: refused here, before any warning (one message).
-      if (const std::optional<std::string> why = unrepresentable_mount(parse_export_format(args.emit), mount->rotation)) {
+      if (const std::optional<std::string> why =
+              unrepresentable_mount(parse_export_format(args.emit), mount->rotation)) {
         std::cerr << "magbench calibrate: " << *why << "\n";
         return kExitGateFailed;
       }
@@ -308,10 +318,11 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
         // it cannot write was refused above.
         Calibration<3> sensor_frame = shipped;
         sensor_frame.compensation_matrix = mount->symmetric;
-        outputs.add(args.output_path, export_calibration(sensor_frame, format, provenance, args.units, args.recording.scale,
-                                                         ExportAlignment{mount->rotation}));
+        outputs.add(args.output_path, export_calibration(sensor_frame, format, provenance, args.units,
+                                                         args.recording.scale, ExportAlignment{mount->rotation}));
       } else {
-        outputs.add(args.output_path, export_calibration(shipped, format, provenance, args.units, args.recording.scale, frame));
+        outputs.add(args.output_path,
+                    export_calibration(shipped, format, provenance, args.units, args.recording.scale, frame));
       }
     } else {
       outputs.add(args.output_path, export_calibration(shipped, format, provenance, args.units, args.recording.scale));
@@ -340,17 +351,20 @@ int run_calibrate(const CalibrateArgs& args) {
   const ExportFormat format = parse_export_format(args.emit);
   if (!args.units.empty()) nanotesla_per_unit(args.units);
   if (args.planar && args.gates) {
-    throw InputError("--gates judges a 3-D calibration: ArduPilot's, PX4's and MotionCal's acceptance checks have no 2-D "
-                     "form (drop --gates, or calibrate in 3-D)");
+    throw InputError(
+        "--gates judges a 3-D calibration: ArduPilot's, PX4's and MotionCal's acceptance checks have no 2-D "
+        "form (drop --gates, or calibrate in 3-D)");
   }
   if (args.planar && format != ExportFormat::kJson && format != ExportFormat::kC && format != ExportFormat::kMatlab) {
-    throw InputError(fmt::format("--emit {} with --planar: the format has no 2-D form (its calibrations are 3-D); a planar "
-                                 "calibration exports as json, c or matlab",
-                                 args.emit));
+    throw InputError(
+        fmt::format("--emit {} with --planar: the format has no 2-D form (its calibrations are 3-D); a planar "
+                    "calibration exports as json, c or matlab",
+                    args.emit));
   }
   if (*firmware_units(format) != '\0' && args.units.empty()) {
-    throw InputError(fmt::format("--emit {} writes the offset in {}: give the units of the data with --units nT|uT|mG|G",
-                                 args.emit, firmware_units(format)));
+    throw InputError(
+        fmt::format("--emit {} writes the offset in {}: give the units of the data with --units nT|uT|mG|G", args.emit,
+                    firmware_units(format)));
   }
   if (args.planar && !solver.supports_planar()) {
     throw InputError(fmt::format("method '{}' has no planar (2-D) version", solver.name()));
@@ -367,14 +381,16 @@ int run_calibrate(const CalibrateArgs& args) {
   options.data_units = args.units;
   // Refuse bad options (the embedded ones' combinations too) before reading.
   embedded_settings(OptionValues::parse(solver.accepted_option_specs(), args.options, solver.name()), args.options);
-  std::vector<std::string> outputs = args.plot_prefix.empty() ? std::vector<std::string>{} : plot_outputs(args.plot_prefix);
+  std::vector<std::string> outputs =
+      args.plot_prefix.empty() ? std::vector<std::string>{} : plot_outputs(args.plot_prefix);
   outputs.push_back(args.output_path);
   check_output_paths(outputs, {args.recording.input_path});
   if (!args.plot_prefix.empty()) find_plot_script();
 
   if (args.gyro_constraint && (args.gyro_columns.empty() || args.time_column.empty() || args.no_accel)) {
-    throw InputError("--gyro-constraint is a constraint of the alignment: give --gyro and --time (and accelerometer "
-                     "columns, not --no-accel)");
+    throw InputError(
+        "--gyro-constraint is a constraint of the alignment: give --gyro and --time (and accelerometer "
+        "columns, not --no-accel)");
   }
   std::optional<ImuData> imu;
   SampleTable table = read_calibration_recording(args, imu);
@@ -386,14 +402,16 @@ int run_calibrate(const CalibrateArgs& args) {
     // the symmetric factor: calibrate_with). Columns found in the header give the sensor-frame calibration it
     // always had; --accel given is refused.
     if (!imu->accel_detected) {
-      throw InputError(fmt::format("--emit {} with --accel: MotionCal stores a symmetric matrix and has no orientation "
-                                   "parameter for the alignment: use --emit ardupilot, px4, json, c, matlab or magneto",
-                                   args.emit));
+      throw InputError(
+          fmt::format("--emit {} with --accel: MotionCal stores a symmetric matrix and has no orientation "
+                      "parameter for the alignment: use --emit ardupilot, px4, json, c, matlab or magneto",
+                      args.emit));
     }
     if (!args.quiet) {
-      std::cerr << fmt::format("magbench calibrate: note: accelerometer columns {} found, not used: --emit {} stores a "
-                               "symmetric matrix in the sensor frame (give --no-accel to silence this)\n",
-                               fmt::join(imu->accel_columns, ","), args.emit);
+      std::cerr << fmt::format(
+          "magbench calibrate: note: accelerometer columns {} found, not used: --emit {} stores a "
+          "symmetric matrix in the sensor frame (give --no-accel to silence this)\n",
+          fmt::join(imu->accel_columns, ","), args.emit);
     }
     imu.reset();
     table = read_recording(args.recording, 3);  // the magnetometer's columns alone, repeats judged on them as before
@@ -428,7 +446,8 @@ std::string corrected_table(const SampleTable& table, const Samples<Dim>& correc
   const std::vector<std::string> plain = {"x", "y", "z"};
   bool clash = false;
   for (std::size_t f = 0; f < fields; ++f) {
-    const bool requested = std::find(table.requested_fields.begin(), table.requested_fields.end(), f) != table.requested_fields.end();
+    const bool requested =
+        std::find(table.requested_fields.begin(), table.requested_fields.end(), f) != table.requested_fields.end();
     clash = clash || (!requested && std::find(plain.begin(), plain.begin() + Dim, names[f]) != plain.begin() + Dim);
   }
   std::vector<int> axis_of(fields, -1);
@@ -479,13 +498,15 @@ int run_apply(const ApplyArgs& args) {
   std::string units_note;
   if (!imported.units.empty()) {
     if (units.empty()) {
-      throw InputError(fmt::format("{}: the calibration's offset is in {} and the units of the recording are not recorded "
-                                   "with it: give them with --units nT|uT|mG|G",
-                                   source, imported.units));
+      throw InputError(
+          fmt::format("{}: the calibration's offset is in {} and the units of the recording are not recorded "
+                      "with it: give them with --units nT|uT|mG|G",
+                      source, imported.units));
     }
     std::visit([&](auto& cal) { cal = convert_units(cal, imported.units, units); }, imported.calibration);
-    units_note = imported.units == units ? fmt::format("units {}", units)
-                                         : fmt::format("units {} (converted from the calibration's {})", units, imported.units);
+    units_note = imported.units == units
+                     ? fmt::format("units {}", units)
+                     : fmt::format("units {} (converted from the calibration's {})", units, imported.units);
   } else {
     units_note = units.empty() ? "units not recorded (the calibration's taken as the recording's)"
                                : fmt::format("units {} (the calibration records none: taken as the same)", units);
@@ -495,9 +516,10 @@ int run_apply(const ApplyArgs& args) {
   std::string scale_note;
   if (imported.input_scale) {
     if (args.scale_given && recording.scale != *imported.input_scale) {
-      throw InputError(fmt::format("--scale {}: {} was made from readings times {} (its recorded input scale): give "
-                                   "that --scale or none",
-                                   recording.scale, source, *imported.input_scale));
+      throw InputError(
+          fmt::format("--scale {}: {} was made from readings times {} (its recorded input scale): give "
+                      "that --scale or none",
+                      recording.scale, source, *imported.input_scale));
     }
     recording.scale = *imported.input_scale;
     scale_note = fmt::format("input scale {} ({})", recording.scale,
@@ -510,7 +532,8 @@ int run_apply(const ApplyArgs& args) {
   std::string frame_note;
   if (format == ExportFormat::kJson) {
     const nlohmann::json document = parse_json_text(text, source);
-    if (document.is_object() && document.value("frame", "") == "accelerometer") frame_note = "; frame: the accelerometer's axes";
+    if (document.is_object() && document.value("frame", "") == "accelerometer")
+      frame_note = "; frame: the accelerometer's axes";
   } else if (text.find("Frame: the accelerometer's axes") != std::string::npos ||
              text.find("(aligned with the accelerometer)") != std::string::npos) {
     frame_note = "; frame: the accelerometer's axes";
@@ -523,9 +546,10 @@ int run_apply(const ApplyArgs& args) {
         constexpr int dim = std::decay_t<decltype(cal)>::kDim;
         const SampleTable table = read_recording(recording, dim, true);
         const Samples<dim> raw = table.values;
-        emit(args.output_path, fmt::format("# magbench apply: {} ({}); {}; {}{}\n", source, export_format_name(format),
-                                           units_note, scale_note, frame_note) +
-                                   corrected_table<dim>(table, cal.apply(raw), display_name(args.recording.input_path)));
+        emit(args.output_path,
+             fmt::format("# magbench apply: {} ({}); {}; {}{}\n", source, export_format_name(format), units_note,
+                         scale_note, frame_note) +
+                 corrected_table<dim>(table, cal.apply(raw), display_name(args.recording.input_path)));
       },
       imported.calibration);
   return 0;
@@ -536,18 +560,20 @@ namespace {
 // The bound for the truth's own sample directions, regenerated from the scenario the truth file records.
 CramerRaoBound bound_for(const nlohmann::json& truth_document, const std::string& truth_path, double sigma) {
   if (!truth_document.contains("scenario")) {
-    throw InputError(fmt::format("{}: --noise needs the truth file written by `magbench simulate --truth` (its "
-                                 "\"scenario\" gives the sample directions the bound depends on)",
-                                 truth_path));
+    throw InputError(
+        fmt::format("{}: --noise needs the truth file written by `magbench simulate --truth` (its "
+                    "\"scenario\" gives the sample directions the bound depends on)",
+                    truth_path));
   }
   const Recording recording = simulate(scenario_from_json(truth_document["scenario"], truth_path + ": scenario"));
   const Samples<3> noise_free =
       (recording.truth.distortion_matrix * recording.body_field).colwise() + recording.truth.offset;
   const CramerRaoBound bound = cramer_rao_bound(recording.truth.calibration(), noise_free, sigma);
   if (!bound.valid) {
-    throw InputError(fmt::format("{}: the samples do not determine every parameter (planar or degenerate "
-                                 "directions): the bound is infinite",
-                                 truth_path));
+    throw InputError(
+        fmt::format("{}: the samples do not determine every parameter (planar or degenerate "
+                    "directions): the bound is infinite",
+                    truth_path));
   }
   return bound;
 }
@@ -601,21 +627,23 @@ int run_evaluate(const EvaluateArgs& args) {
     const Scenario scenario = scenario_from_json(truth_document["scenario"], args.truth_path + ": scenario");
     const Recording recording = simulate(scenario);
     // The dip spread: the angle between gravity and the corrected field over the recording's samples.
-    out["body_frame"]["dip_spread_deg"] = standard_deviation(gravity_field_angles_deg(cal, recording.raw, recording.accel));
+    out["body_frame"]["dip_spread_deg"] =
+        standard_deviation(gravity_field_angles_deg(cal, recording.raw, recording.accel));
     if (args.noise_sigma) {
       const double inclination = rad_to_deg(std::atan2(truth.field_vector(2), truth.horizontal_field()));
       const AlignmentBound bound = alignment_cramer_rao_bound(
-          recording.truth.body_calibration(), *recording.truth.alignment * recording.body_field, recording.up, inclination,
-          *args.noise_sigma, std::max(scenario.imu.accel_noise, 1e-12) / scenario.imu.gravity);
+          recording.truth.body_calibration(), *recording.truth.alignment * recording.body_field, recording.up,
+          inclination, *args.noise_sigma, std::max(scenario.imu.accel_noise, 1e-12) / scenario.imu.gravity);
       if (bound.valid) {
         out["cramer_rao"]["rotation_rms_deg"] = bound.rotation_rms_deg;
         out["over_bound"]["rotation"] = body.rotation_error_deg / bound.rotation_rms_deg;
       }
     }
   } else if (aligned) {
-    throw InputError(fmt::format("{}: an aligned calibration (frame accelerometer), and {} has no body frame: score it "
-                                 "against the truth of a scenario with an imu section",
-                                 args.calibration_path, args.truth_path));
+    throw InputError(
+        fmt::format("{}: an aligned calibration (frame accelerometer), and {} has no body frame: score it "
+                    "against the truth of a scenario with an imu section",
+                    args.calibration_path, args.truth_path));
   }
   emit(args.output_path, out.dump(2) + "\n");
   return 0;
@@ -666,8 +694,10 @@ int run_compare(const CompareArgs& args) {
   const nlohmann::json document = read_json_file(args.experiment_path);
   if (is_online_experiment(document)) {
     // Streaming estimators under drift (compare/online.hpp): its own outputs, cheap enough not to shard.
-    if (!args.shard.empty()) throw InputError(fmt::format("{}: an online experiment (\"track\") does not shard", args.experiment_path));
-    const OnlineOutputs online = run_online_experiment(document, args.experiment_path, directory_of(args.experiment_path), args.trials);
+    if (!args.shard.empty())
+      throw InputError(fmt::format("{}: an online experiment (\"track\") does not shard", args.experiment_path));
+    const OnlineOutputs online =
+        run_online_experiment(document, args.experiment_path, directory_of(args.experiment_path), args.trials);
     if (args.output_dir.empty()) {
       emit("", online.summary_md);
       return 0;
@@ -684,8 +714,9 @@ int run_compare(const CompareArgs& args) {
     return 0;
   }
   const bool over_recordings = is_recordings_experiment(document);  // compare/recordings.hpp
-  const Experiment experiment = over_recordings ? Experiment{}
-                                                : experiment_from_json(document, args.experiment_path, directory_of(args.experiment_path));
+  const Experiment experiment =
+      over_recordings ? Experiment{}
+                      : experiment_from_json(document, args.experiment_path, directory_of(args.experiment_path));
   ComparisonOptions options{args.trials, args.threads, 1, 1};
   if (!args.shard.empty()) {
     int i = 0, n = 0;
@@ -722,7 +753,8 @@ int run_merge(const MergeArgs& args) {
   check_comparison_outputs(args.output_dir, false, sources);
   std::vector<nlohmann::json> documents;
   for (const auto& source : sources) documents.push_back(read_json_file(source));
-  if (!documents.empty() && is_recording_trials(documents.front())) return run_merge_recordings(args, documents, sources);
+  if (!documents.empty() && is_recording_trials(documents.front()))
+    return run_merge_recordings(args, documents, sources);
   for (std::size_t k = 0; k < sources.size(); ++k) shards.push_back(trials_from_json(documents[k], sources[k]));
   write_comparison(args.output_dir, merge_trials(shards, sources));
   return 0;
@@ -747,9 +779,10 @@ int run_check(const CheckArgs& args) {
   for (const auto& line : report.slowdowns) text += fmt::format("slower: {}\n", line);
   for (const auto& line : report.notes) text += fmt::format("checked: {}\n", line);
   text += report.passed() ? "check passed\n"
-                          : fmt::format("check FAILED: {} accuracy changes, {} slowdowns (if intended, refresh with "
-                                        "`magbench check --update {}` and commit it)\n",
-                                        report.accuracy_changes.size(), report.slowdowns.size(), args.baseline_path);
+                          : fmt::format(
+                                "check FAILED: {} accuracy changes, {} slowdowns (if intended, refresh with "
+                                "`magbench check --update {}` and commit it)\n",
+                                report.accuracy_changes.size(), report.slowdowns.size(), args.baseline_path);
   emit("", text);
   return report.passed() ? 0 : kExitGateFailed;
 }
@@ -761,8 +794,9 @@ int run_methods(bool verbose) {
     for (const FitKind k : solver->fit_kinds()) kinds.emplace_back(fit_kind_name(k));
     text += fmt::format("{:<12} {}\n", solver->name(), solver->description());
     if (!verbose) continue;
-    text += fmt::format("{:<12}   fits: {} (default {}); 3-D: {}; planar: {}\n", "", fmt::join(kinds, ", "), kinds.front(),
-                        solver->supports_spatial() ? "yes" : "no", solver->supports_planar() ? "yes" : "no");
+    text +=
+        fmt::format("{:<12}   fits: {} (default {}); 3-D: {}; planar: {}\n", "", fmt::join(kinds, ", "), kinds.front(),
+                    solver->supports_spatial() ? "yes" : "no", solver->supports_planar() ? "yes" : "no");
     if (const char* units = solver->working_units(); units != nullptr) {
       text += fmt::format("{:<12}   works in {}, as the firmware does: needs the data's units (--units)\n", "", units);
     }

@@ -59,7 +59,8 @@ struct ReferenceField {
 // Resolves --site/--date/--model; nothing when no --site. Throws InputError naming the option.
 std::optional<SiteField> resolve_site(const SiteArgs& args);
 // --field or --site (which needs --units and excludes --field); throws InputError.
-ReferenceField reference_field(const std::optional<double>& field, const SiteArgs& site, const std::string& units, bool planar);
+ReferenceField reference_field(const std::optional<double>& field, const SiteArgs& site, const std::string& units,
+                               bool planar);
 // The JSON of a site's field: model, date, decimal_year, site, north_nT ... declination_deg, declination_zone.
 nlohmann::json site_field_to_json(const SiteField& site_field);
 
@@ -106,9 +107,9 @@ struct CalibrateArgs {
 struct ApplyArgs {
   std::string calibration_path;  // any --emit format, detected from its content; "-" standard input
   RecordingArgs recording;
-  std::string output_path;  // -o; stdout when empty
-  std::string units;        // --units: the recording's units, when the calibration does not record them
-  bool scale_given = false; // --scale was given (else the calibration's recorded input scale applies)
+  std::string output_path;   // -o; stdout when empty
+  std::string units;         // --units: the recording's units, when the calibration does not record them
+  bool scale_given = false;  // --scale was given (else the calibration's recorded input scale applies)
 };
 
 struct EvaluateArgs {
@@ -120,8 +121,8 @@ struct EvaluateArgs {
 
 struct CompareArgs {
   std::string experiment_path;
-  int trials = 0;   // 0: the experiment's
-  int threads = 0;  // 0: every core
+  int trials = 0;          // 0: the experiment's
+  int threads = 0;         // 0: every core
   std::string output_dir;  // -o; the Markdown summary on stdout when empty
   std::string shard;       // "i/n": run that slice of the trials and write trials.json only
 };
@@ -140,27 +141,27 @@ struct InspectArgs {
   RecordingArgs recording;
   bool planar = false;
   std::optional<double> field;
-  SiteArgs site;             // --site instead of --field (with --units)
-  std::string units;         // --units: the data's units, for --site
-  bool json = false;         // --json: the report as JSON instead of text
-  std::string output_path;   // -o; stdout when empty
-  std::string plot_prefix;   // --plot PREFIX: PREFIX.csv, PREFIX.png, PREFIX.svg
-  bool mcu = false;          // --mcu: also inspect the buffer a microcontroller keeps (solvers/buffer.hpp)
+  SiteArgs site;            // --site instead of --field (with --units)
+  std::string units;        // --units: the data's units, for --site
+  bool json = false;        // --json: the report as JSON instead of text
+  std::string output_path;  // -o; stdout when empty
+  std::string plot_prefix;  // --plot PREFIX: PREFIX.csv, PREFIX.png, PREFIX.svg
+  bool mcu = false;         // --mcu: also inspect the buffer a microcontroller keeps (solvers/buffer.hpp)
 };
 
 struct RecommendArgs {
   RecordingArgs recording;
   std::optional<double> field;
-  SiteArgs site;      // --site instead of --field (with --units)
+  SiteArgs site;                    // --site instead of --field (with --units)
   std::optional<double> budget_us;  // --budget-us: time per calibration a product can afford
   int trials = 20;                  // simulated recordings per solver
   bool planar = false;              // --planar: 2-D recording (columns x,y), the planar solvers
   bool mcu = false;                 // --mcu: rank under the MCU constraints (mcu_constraint_options)
   bool json = false;
   std::string output_path;
-  std::string units;                // --units: the data's, for --site; ranks the firmware emulations too
-  std::string firmware;             // --firmware: the emulation to compare with the recommendation
-  std::vector<std::string> also;    // --also: methods ranked besides the registered ones (external:PATH)
+  std::string units;              // --units: the data's, for --site; ranks the firmware emulations too
+  std::string firmware;           // --firmware: the emulation to compare with the recommendation
+  std::vector<std::string> also;  // --also: methods ranked besides the registered ones (external:PATH)
 };
 
 // magbench track (cli/track_command.cpp, docs/online.md): the calibration after every `every` samples.

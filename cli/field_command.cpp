@@ -40,9 +40,11 @@ GeodeticSite parse_site(const std::string& text) {
     if (comma == text.size()) break;
     start = comma + 1;
   }
-  if (values.size() < 2 || values.size() > 3) throw InputError(fmt::format("{} ({} value{})", expected, values.size(), values.size() == 1 ? "" : "s"));
+  if (values.size() < 2 || values.size() > 3)
+    throw InputError(fmt::format("{} ({} value{})", expected, values.size(), values.size() == 1 ? "" : "s"));
   const GeodeticSite site{values[0], values[1], values.size() == 3 ? values[2] : 0.0};
-  if (std::abs(site.latitude_deg) > 90.0) throw InputError(fmt::format("{} (latitude {:g})", expected, site.latitude_deg));
+  if (std::abs(site.latitude_deg) > 90.0)
+    throw InputError(fmt::format("{} (latitude {:g})", expected, site.latitude_deg));
   if (site.longitude_deg < -180.0 || site.longitude_deg >= 360.0) {
     throw InputError(fmt::format("{} (longitude {:g})", expected, site.longitude_deg));
   }
@@ -53,7 +55,9 @@ GeodeticSite parse_site(const std::string& text) {
 }
 
 const char* declination_zone(const GeomagneticField& f) {
-  return f.horizontal_nT < kBlackoutHorizontalNt ? "blackout" : f.horizontal_nT < kCautionHorizontalNt ? "caution" : "normal";
+  return f.horizontal_nT < kBlackoutHorizontalNt  ? "blackout"
+         : f.horizontal_nT < kCautionHorizontalNt ? "caution"
+                                                  : "normal";
 }
 
 std::string site_text(const GeodeticSite& s) {
@@ -62,7 +66,8 @@ std::string site_text(const GeodeticSite& s) {
 
 std::string field_text(const SiteField& s) {
   const GeomagneticField& f = s.field;
-  std::string t = fmt::format("World Magnetic Model {} on {} (decimal year {:.4f})\n", s.model, iso_date(s.date), s.decimal_year);
+  std::string t =
+      fmt::format("World Magnetic Model {} on {} (decimal year {:.4f})\n", s.model, iso_date(s.date), s.decimal_year);
   t += fmt::format("site: latitude {:g}, longitude {:g} degrees (geodetic), {:g} m above the WGS84 ellipsoid\n",
                    s.site.latitude_deg, s.site.longitude_deg, s.site.height_m);
   t += fmt::format("{:<18} {:>10.1f} nT\n", "north X", f.north_nT);
@@ -74,10 +79,11 @@ std::string field_text(const SiteField& s) {
   t += fmt::format("{:<18} {:>10.2f} degrees (positive east)\n", "declination D", f.declination_deg);
   const std::string zone = declination_zone(f);
   if (zone != "normal") {
-    t += fmt::format("note: the horizontal field is below {:g} nT (the model's {} zone near a magnetic pole): a compass's "
-                     "heading, and the declination, are {} here\n",
-                     zone == "blackout" ? kBlackoutHorizontalNt : kCautionHorizontalNt, zone,
-                     zone == "blackout" ? "unreliable" : "degraded");
+    t += fmt::format(
+        "note: the horizontal field is below {:g} nT (the model's {} zone near a magnetic pole): a compass's "
+        "heading, and the declination, are {} here\n",
+        zone == "blackout" ? kBlackoutHorizontalNt : kCautionHorizontalNt, zone,
+        zone == "blackout" ? "unreliable" : "degraded");
   }
   return t;
 }
@@ -99,11 +105,11 @@ std::optional<SiteField> resolve_site(const SiteArgs& args) {
     if (!model && shipped.covers(out.decimal_year)) model = &shipped;
   }
   if (!model || !model->covers(out.decimal_year)) {
-    throw InputError(fmt::format("--date {} (decimal year {:.4f}) is outside {}: the shipped models are {} (each range's end "
-                                 "excluded)",
-                                 iso_date(out.date), out.decimal_year,
-                                 model ? model->name + "'s validity" : std::string("every shipped World Magnetic Model"),
-                                 shipped_wmm_ranges()));
+    throw InputError(fmt::format(
+        "--date {} (decimal year {:.4f}) is outside {}: the shipped models are {} (each range's end "
+        "excluded)",
+        iso_date(out.date), out.decimal_year,
+        model ? model->name + "'s validity" : std::string("every shipped World Magnetic Model"), shipped_wmm_ranges()));
   }
   out.model = model->name;
   out.field = world_magnetic_field(out.site, out.decimal_year, *model);
@@ -111,7 +117,8 @@ std::optional<SiteField> resolve_site(const SiteArgs& args) {
 }
 
 std::string ReferenceField::source() const {
-  if (site) return fmt::format("{} at {} on {}, in {}", site->model, site_text(site->site), iso_date(site->date), units);
+  if (site)
+    return fmt::format("{} at {} on {}, in {}", site->model, site_text(site->site), iso_date(site->date), units);
   return magnitude ? "--field" : "";
 }
 
@@ -136,18 +143,20 @@ ReferenceField reference_field(const std::optional<double>& field, const SiteArg
 
 nlohmann::json site_field_to_json(const SiteField& s) {
   const GeomagneticField& f = s.field;
-  return {{"model", s.model},
-          {"date", iso_date(s.date)},
-          {"decimal_year", s.decimal_year},
-          {"site", {{"latitude_deg", s.site.latitude_deg}, {"longitude_deg", s.site.longitude_deg}, {"height_m", s.site.height_m}}},
-          {"north_nT", f.north_nT},
-          {"east_nT", f.east_nT},
-          {"down_nT", f.down_nT},
-          {"horizontal_nT", f.horizontal_nT},
-          {"total_nT", f.total_nT},
-          {"inclination_deg", f.inclination_deg},
-          {"declination_deg", f.declination_deg},
-          {"declination_zone", declination_zone(f)}};
+  return {
+      {"model", s.model},
+      {"date", iso_date(s.date)},
+      {"decimal_year", s.decimal_year},
+      {"site",
+       {{"latitude_deg", s.site.latitude_deg}, {"longitude_deg", s.site.longitude_deg}, {"height_m", s.site.height_m}}},
+      {"north_nT", f.north_nT},
+      {"east_nT", f.east_nT},
+      {"down_nT", f.down_nT},
+      {"horizontal_nT", f.horizontal_nT},
+      {"total_nT", f.total_nT},
+      {"inclination_deg", f.inclination_deg},
+      {"declination_deg", f.declination_deg},
+      {"declination_zone", declination_zone(f)}};
 }
 
 int run_field(const FieldArgs& args) {

@@ -96,16 +96,17 @@ SampleTable read_calibration_recording(const CalibrateArgs& args, std::optional<
   if (!data.time_column.empty()) requested.emplace_back(data.time_column, "--time");
   for (std::size_t i = 0; i < requested.size(); ++i) {
     if (is_number(requested[i].first) == named) {
-      throw InputError(fmt::format("{} {}: give every column (magnetometer, accelerometer, gyroscope, time) by name, or "
-                                   "every one by number from 1",
-                                   requested[i].second, requested[i].first));
+      throw InputError(
+          fmt::format("{} {}: give every column (magnetometer, accelerometer, gyroscope, time) by name, or "
+                      "every one by number from 1",
+                      requested[i].second, requested[i].first));
     }
     for (std::size_t j = 0; j < i; ++j) {
       // The default magnetometer columns are x,y,z or mx,my,mz: neither may be read twice.
       const bool default_alternative = rec.columns.empty() && j < 3 && requested[i].first == prefixed[j];
       if (requested[j].first == requested[i].first || default_alternative) {
-        throw InputError(fmt::format("{} {}: column '{}' is already read by {}: name each column once", requested[i].second,
-                                     requested[i].first, requested[i].first, requested[j].second));
+        throw InputError(fmt::format("{} {}: column '{}' is already read by {}: name each column once",
+                                     requested[i].second, requested[i].first, requested[i].first, requested[j].second));
       }
     }
   }
@@ -145,7 +146,8 @@ SampleTable read_calibration_recording(const CalibrateArgs& args, std::optional<
   return mag;
 }
 
-void add_alignment_json(nlohmann::json& out, const AlignmentSummary& s, const ImuData& imu, const AlignmentOptions& options) {
+void add_alignment_json(nlohmann::json& out, const AlignmentSummary& s, const ImuData& imu,
+                        const AlignmentOptions& options) {
   const auto matrix = [](const Matrix3& m) {
     nlohmann::json rows = nlohmann::json::array();
     for (int r = 0; r < 3; ++r) rows.push_back({m(r, 0), m(r, 1), m(r, 2)});
@@ -160,8 +162,11 @@ void add_alignment_json(nlohmann::json& out, const AlignmentSummary& s, const Im
       {"yaw_deg", s.roll_pitch_yaw_deg(2)},
       {"sigma_deg", {{"roll", s.sigma_deg(0)}, {"pitch", s.sigma_deg(1)}, {"yaw", s.sigma_deg(2)}}},
       {"rotation_sigma_deg", {s.rotation_sigma_deg(0), s.rotation_sigma_deg(1), s.rotation_sigma_deg(2)}},
-      {"closed_form", {{"roll_deg", start(0)}, {"pitch_deg", start(1)}, {"yaw_deg", start(2)},
-                       {"inclination_deg", s.start_inclination_deg}}},
+      {"closed_form",
+       {{"roll_deg", start(0)},
+        {"pitch_deg", start(1)},
+        {"yaw_deg", start(2)},
+        {"inclination_deg", s.start_inclination_deg}}},
       {"magnitude_sigma", s.magnitude_sigma},
       {"dot_sigma", s.dot_sigma},
       {"dip_spread_deg", s.dip_spread_deg},

@@ -16,9 +16,9 @@ struct ImuData {
   std::vector<std::string> accel_columns;  // as found in the header (or numbers)
   std::vector<std::string> gyro_columns;
   std::string time_column;
-  bool accel_detected = false;             // found in the header, not given
+  bool accel_detected = false;  // found in the header, not given
   Samples<3> accel;
-  std::optional<Samples<3>> gyro;          // rad/s
+  std::optional<Samples<3>> gyro;  // rad/s
   std::optional<std::vector<double>> time_s;
 };
 

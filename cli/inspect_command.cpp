@@ -2,7 +2,6 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
-
 #include "cli/commands.hpp"
 #include "cli/plot.hpp"
 #include "io/atomic_file.hpp"
@@ -14,7 +13,8 @@
 namespace magbench::cli {
 namespace {
 
-nlohmann::json report_to_json(const InspectReport& r, const SampleTable& table, bool planar, const ReferenceField& reference) {
+nlohmann::json report_to_json(const InspectReport& r, const SampleTable& table, bool planar,
+                              const ReferenceField& reference) {
   nlohmann::json findings = nlohmann::json::array();
   for (const auto& f : r.findings) findings.push_back({{"problem", f.problem}, {"advice", f.advice}});
   nlohmann::json out = {
@@ -42,7 +42,8 @@ nlohmann::json report_to_json(const InspectReport& r, const SampleTable& table, 
     out["reference_field"] = ref;
   }
   // JSON has no infinity: an undetermined problem has a null condition number.
-  out["condition_number"] = std::isfinite(r.condition_number) ? nlohmann::json(r.condition_number) : nlohmann::json(nullptr);
+  out["condition_number"] =
+      std::isfinite(r.condition_number) ? nlohmann::json(r.condition_number) : nlohmann::json(nullptr);
   if (!planar && !r.preliminary_method.empty()) {  // 3-D, with sample directions
     out["cap_half_angle_deg"] = r.cap_half_angle_deg;
     const auto& lo = r.elevation_min_deg;
@@ -50,8 +51,9 @@ nlohmann::json report_to_json(const InspectReport& r, const SampleTable& table, 
     out["elevation_deg"] = {{"min", {lo(0), lo(1), lo(2)}}, {"max", {hi(0), hi(1), hi(2)}}};
     // Turned about one axis only: that axis (sensor frame) and the range of the field's angle to its plane.
     const Vector3& axis = r.rotation_axis;
-    out["one_axis"] = axis.isZero() ? nlohmann::json(nullptr)
-                                    : nlohmann::json{{"axis", {axis(0), axis(1), axis(2)}}, {"tilt_range_deg", r.tilt_range_deg}};
+    out["one_axis"] = axis.isZero()
+                          ? nlohmann::json(nullptr)
+                          : nlohmann::json{{"axis", {axis(0), axis(1), axis(2)}}, {"tilt_range_deg", r.tilt_range_deg}};
   }
   return out;
 }
@@ -62,11 +64,13 @@ std::string report_text(const InspectReport& r, const SampleTable& table, const 
   t += r.repeated_rows > 0 ? fmt::format(" after collapsing {} repeated rows)\n", r.repeated_rows) : ")\n";
   t += fmt::format("motion: {}\n", motion_name(r.motion));
   if (!r.preliminary_method.empty()) {
-    t += planar ? fmt::format("coverage: {:.0f} % of 36 ten-degree sectors; largest gap between headings {:.0f} degrees\n",
-                              100.0 * r.coverage, r.largest_gap_deg)
-                : fmt::format("coverage: {:.0f} % of 100 equal-area regions; largest empty cap {:.0f} degrees (half-angle); "
-                              "every direction within {:.0f} degrees of the mean\n",
-                              100.0 * r.coverage, r.largest_gap_deg, r.cap_half_angle_deg);
+    t += planar
+             ? fmt::format("coverage: {:.0f} % of 36 ten-degree sectors; largest gap between headings {:.0f} degrees\n",
+                           100.0 * r.coverage, r.largest_gap_deg)
+             : fmt::format(
+                   "coverage: {:.0f} % of 100 equal-area regions; largest empty cap {:.0f} degrees (half-angle); "
+                   "every direction within {:.0f} degrees of the mean\n",
+                   100.0 * r.coverage, r.largest_gap_deg, r.cap_half_angle_deg);
     t += fmt::format("preliminary fit: {}; noise about {:.3g} per axis (raw units; {:.2g} % of the field)\n",
                      r.preliminary_method, r.noise_sigma, 100.0 * r.noise_relative);
     if (reference.magnitude) {
@@ -79,7 +83,8 @@ std::string report_text(const InspectReport& r, const SampleTable& table, const 
                                            : std::string("condition number: infinite");
     t += r.undetermined.empty() ? "\n" : fmt::format(" (undetermined: {})\n", fmt::join(r.undetermined, ", "));
   }
-  t += fmt::format("outliers: {}; saturated axes: {}\n", r.outliers, r.saturated.empty() ? "none" : fmt::format("{}", fmt::join(r.saturated, "; ")));
+  t += fmt::format("outliers: {}; saturated axes: {}\n", r.outliers,
+                   r.saturated.empty() ? "none" : fmt::format("{}", fmt::join(r.saturated, "; ")));
   if (r.findings.empty()) return t + "no problems found\n";
   t += fmt::format("{} problem{}:\n", r.findings.size(), r.findings.size() == 1 ? "" : "s");
   for (const auto& f : r.findings) t += fmt::format("- {}\n  -> {}\n", f.problem, f.advice);
@@ -123,8 +128,10 @@ McuInspection inspect_mcu_buffer(const Samples<Dim>& raw, const InspectOptions& 
 }
 
 nlohmann::json mcu_to_json(const McuInspection& mcu, Eigen::Index samples) {
-  nlohmann::json out = {{"description", mcu_constraint_description()}, {"options", mcu_constraint_options()},
-                        {"samples_kept", mcu.kept}, {"samples", samples}};
+  nlohmann::json out = {{"description", mcu_constraint_description()},
+                        {"options", mcu_constraint_options()},
+                        {"samples_kept", mcu.kept},
+                        {"samples", samples}};
   if (!mcu.report) {
     out["refusal"] = mcu.refusal;
     return out;
@@ -132,21 +139,25 @@ nlohmann::json mcu_to_json(const McuInspection& mcu, Eigen::Index samples) {
   const InspectReport& r = *mcu.report;
   nlohmann::json findings = nlohmann::json::array();
   for (const auto& f : r.findings) findings.push_back({{"problem", f.problem}, {"advice", f.advice}});
-  out.update({{"coverage", r.coverage}, {"largest_gap_deg", r.largest_gap_deg}, {"noise_sigma", r.noise_sigma},
+  out.update({{"coverage", r.coverage},
+              {"largest_gap_deg", r.largest_gap_deg},
+              {"noise_sigma", r.noise_sigma},
               {"findings", findings}});
-  out["condition_number"] = std::isfinite(r.condition_number) ? nlohmann::json(r.condition_number) : nlohmann::json(nullptr);
+  out["condition_number"] =
+      std::isfinite(r.condition_number) ? nlohmann::json(r.condition_number) : nlohmann::json(nullptr);
   return out;
 }
 
 std::string mcu_text(const McuInspection& mcu, Eigen::Index samples, bool planar) {
-  std::string t = fmt::format("mcu: {}\nmcu: the buffer keeps {} of {} samples", mcu_constraint_description(), mcu.kept, samples);
+  std::string t =
+      fmt::format("mcu: {}\nmcu: the buffer keeps {} of {} samples", mcu_constraint_description(), mcu.kept, samples);
   if (!mcu.report) return t + fmt::format("; they cannot be calibrated: {}\n", mcu.refusal);
   const InspectReport& r = *mcu.report;
   t += fmt::format("; coverage {:.0f} %, largest {} {:.0f} degrees", 100.0 * r.coverage, planar ? "gap" : "empty cap",
                    r.largest_gap_deg);
-  t += planar ? std::string("\n")
-              : std::isfinite(r.condition_number) ? fmt::format(", condition number {:.3g}\n", r.condition_number)
-                                                  : std::string(", condition number infinite\n");
+  t += planar                              ? std::string("\n")
+       : std::isfinite(r.condition_number) ? fmt::format(", condition number {:.3g}\n", r.condition_number)
+                                           : std::string(", condition number infinite\n");
   if (r.findings.empty()) return t + "mcu: no problems found in the buffer\n";
   for (const auto& f : r.findings) t += fmt::format("mcu: - {}\n  -> {}\n", f.problem, f.advice);
   return t;
@@ -158,7 +169,8 @@ int run_inspect(const InspectArgs& args) {
   const int dim = args.planar ? 2 : 3;
   // Every output is checked, and the plotting script found, before any work.
   const std::string script = args.plot_prefix.empty() ? std::string() : find_plot_script();
-  std::vector<std::string> outputs = args.plot_prefix.empty() ? std::vector<std::string>{} : plot_outputs(args.plot_prefix);
+  std::vector<std::string> outputs =
+      args.plot_prefix.empty() ? std::vector<std::string>{} : plot_outputs(args.plot_prefix);
   outputs.push_back(args.output_path);
   check_output_paths(outputs, {args.recording.input_path});
   if (!args.units.empty()) nanotesla_per_unit(args.units);
@@ -180,23 +192,27 @@ int run_inspect(const InspectArgs& args) {
     throw InputError(fmt::format("{}: {}", path, e.what()));
   }
   if (args.planar) {
-    if (std::optional<Finding> finding = planarity_finding(args.recording)) report.findings.push_back(std::move(*finding));
+    if (std::optional<Finding> finding = planarity_finding(args.recording))
+      report.findings.push_back(std::move(*finding));
   }
   std::optional<McuInspection> mcu;
-  if (args.mcu) mcu = args.planar ? inspect_mcu_buffer<2>(table.values, options) : inspect_mcu_buffer<3>(table.values, options);
+  if (args.mcu)
+    mcu = args.planar ? inspect_mcu_buffer<2>(table.values, options) : inspect_mcu_buffer<3>(table.values, options);
   OutputSet files;
   if (args.json) {
     nlohmann::json json = report_to_json(report, table, args.planar, reference);
     if (mcu) json["mcu"] = mcu_to_json(*mcu, report.samples);
     files.add(args.output_path, json.dump(2) + "\n");
   } else {
-    files.add(args.output_path,
-              report_text(report, table, path, args.planar, reference) + (mcu ? mcu_text(*mcu, report.samples, args.planar) : ""));
+    files.add(args.output_path, report_text(report, table, path, args.planar, reference) +
+                                    (mcu ? mcu_text(*mcu, report.samples, args.planar) : ""));
   }
   if (!args.plot_prefix.empty()) {
-    if (report.preliminary_method.empty()) throw InputError(fmt::format("{}: --plot: no fit to plot (planar data: add --planar)", path));
+    if (report.preliminary_method.empty())
+      throw InputError(fmt::format("{}: --plot: no fit to plot (planar data: add --planar)", path));
     add_plot(files, args.plot_prefix, table.values,
-             args.planar ? corrected_by<2>(table.values, report.preliminary) : corrected_by<3>(table.values, report.preliminary));
+             args.planar ? corrected_by<2>(table.values, report.preliminary)
+                         : corrected_by<3>(table.values, report.preliminary));
     files.prepare();
     draw_plot(files, script, "inspect", args.plot_prefix, {fmt::format("{}", report.preliminary.field_norm)});
   }

@@ -31,7 +31,8 @@ struct Finished {
 // /dev/null; its stdout and stderr are captured, so that nothing of it reaches magbench's stdout.
 Finished run_program(const std::vector<std::string>& args) {
   int pipe_ends[2];
-  if (::pipe2(pipe_ends, O_CLOEXEC) != 0) throw ToolError(fmt::format("--plot: cannot make a pipe: {}", std::strerror(errno)));
+  if (::pipe2(pipe_ends, O_CLOEXEC) != 0)
+    throw ToolError(fmt::format("--plot: cannot make a pipe: {}", std::strerror(errno)));
   posix_spawn_file_actions_t actions;
   posix_spawn_file_actions_init(&actions);
   posix_spawn_file_actions_addopen(&actions, 0, "/dev/null", O_RDONLY, 0);
@@ -73,7 +74,9 @@ std::string last_line(std::string text) {
 
 }  // namespace
 
-std::vector<std::string> plot_outputs(const std::string& prefix) { return {prefix + ".csv", prefix + ".png", prefix + ".svg"}; }
+std::vector<std::string> plot_outputs(const std::string& prefix) {
+  return {prefix + ".csv", prefix + ".png", prefix + ".svg"};
+}
 
 std::string find_plot_script() {
   std::vector<fs::path> places;
@@ -92,12 +95,14 @@ std::string find_plot_script() {
     if (fs::is_regular_file(place, error)) return place.string();
     tried.push_back(place.string());
   }
-  throw ToolError(fmt::format("--plot: the plotting script is not installed: no {} (install magbench with `cmake --install`, "
-                              "or set MAGBENCH_SCRIPTS to the folder holding report.py)",
-                              fmt::join(tried, " nor ")));
+  throw ToolError(
+      fmt::format("--plot: the plotting script is not installed: no {} (install magbench with `cmake --install`, "
+                  "or set MAGBENCH_SCRIPTS to the folder holding report.py)",
+                  fmt::join(tried, " nor ")));
 }
 
-void add_plot(OutputSet& outputs, const std::string& prefix, const Eigen::MatrixXd& raw, const Eigen::MatrixXd& corrected) {
+void add_plot(OutputSet& outputs, const std::string& prefix, const Eigen::MatrixXd& raw,
+              const Eigen::MatrixXd& corrected) {
   const std::vector<std::string> names = {"x", "y", "z"};
   std::vector<std::string> header(names.begin(), names.begin() + raw.rows());
   for (Eigen::Index i = 0; i < raw.rows(); ++i) header.push_back("c" + names[static_cast<std::size_t>(i)]);

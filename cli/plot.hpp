@@ -28,7 +28,8 @@ std::string find_plot_script();
 
 // Adds the plot's files to `outputs` (the CSV: raw columns, then the corrected ones prefixed with c), to be
 // drawn by draw_plot once `outputs` is prepared.
-void add_plot(OutputSet& outputs, const std::string& prefix, const Eigen::MatrixXd& raw, const Eigen::MatrixXd& corrected);
+void add_plot(OutputSet& outputs, const std::string& prefix, const Eigen::MatrixXd& raw,
+              const Eigen::MatrixXd& corrected);
 
 // Runs `python report.py MODE SAMPLES.csv OUT.png OUT.svg ARGS...` on the prepared temporaries of the plot's
 // files (python: $MAGBENCH_PYTHON, default /usr/bin/python3) and waits for it; throws ToolError with the

@@ -19,8 +19,9 @@ namespace {
 
 // One word for a POSIX shell: as it is when it holds only safe characters, else in single quotes.
 std::string shell_word(const std::string& word) {
-  const bool safe = !word.empty() && word.find_first_not_of("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz"
-                                                            "0123456789_./=,:+-@%") == std::string::npos;
+  const bool safe = !word.empty() && word.find_first_not_of(
+                                         "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz"
+                                         "0123456789_./=,:+-@%") == std::string::npos;
   if (safe) return word;
   std::string quoted = "'";
   for (const char c : word) quoted += c == '\'' ? std::string("'\\''") : std::string(1, c);
@@ -28,7 +29,9 @@ std::string shell_word(const std::string& word) {
 }
 
 // The date of --site's field (today when --date is not given).
-CalendarDate site_date(const RecommendArgs& args) { return args.site.date.empty() ? today_utc() : parse_iso_date(args.site.date, "--date"); }
+CalendarDate site_date(const RecommendArgs& args) {
+  return args.site.date.empty() ? today_utc() : parse_iso_date(args.site.date, "--date");
+}
 
 // The calibrate command for the recommended solver, with the recording read the same way.
 std::string calibrate_command(const Recommendation& rec, const RecommendArgs& args) {
@@ -45,7 +48,8 @@ std::string calibrate_command(const Recommendation& rec, const RecommendArgs& ar
     if (!args.site.model.empty()) command += " --model " + shell_word(args.site.model);
   }
   if (!args.units.empty()) command += " --units " + shell_word(args.units);
-  if (!args.recording.columns.empty()) command += " --columns " + shell_word(fmt::format("{}", fmt::join(args.recording.columns, ",")));
+  if (!args.recording.columns.empty())
+    command += " --columns " + shell_word(fmt::format("{}", fmt::join(args.recording.columns, ",")));
   if (args.recording.scale != 1.0) command += fmt::format(" --scale {}", args.recording.scale);
   if (args.recording.keep_repeats) command += " --keep-repeats";
   const std::string& path = args.recording.input_path;
@@ -72,8 +76,10 @@ nlohmann::json firmware_json(const Recommendation& rec, const RecommendArgs& arg
     out["failure"] = fw == nullptr ? std::string("not ranked") : fw->failure;
     return out;
   }
-  out.update({{"held_out_spread", fw->held_out_spread}, {"heading_rms_deg", fw->heading_rms_deg},
-              {"offset_rms", fw->offset_rms}, {"simulated_failures", fw->simulated_failures}});
+  out.update({{"held_out_spread", fw->held_out_spread},
+              {"heading_rms_deg", fw->heading_rms_deg},
+              {"offset_rms", fw->offset_rms},
+              {"simulated_failures", fw->simulated_failures}});
   if (best != nullptr && best->converged) {
     out["held_out_ratio"] = best->held_out_spread > 0.0 ? nlohmann::json(fw->held_out_spread / best->held_out_spread)
                                                         : nlohmann::json(nullptr);
@@ -88,8 +94,9 @@ std::string firmware_text(const Recommendation& rec, const RecommendArgs& args) 
   if (!f["converged"].get<bool>()) {
     return fmt::format("firmware: {} fails on this recording: {}\n", args.firmware, f["failure"].get<std::string>());
   }
-  std::string t = fmt::format("firmware: {} gets a held-out spread of {:.4f} % and a simulated heading error of {:.3f}° RMS",
-                              args.firmware, 100.0 * f["held_out_spread"].get<double>(), f["heading_rms_deg"].get<double>());
+  std::string t =
+      fmt::format("firmware: {} gets a held-out spread of {:.4f} % and a simulated heading error of {:.3f}° RMS",
+                  args.firmware, 100.0 * f["held_out_spread"].get<double>(), f["heading_rms_deg"].get<double>());
   if (f.contains("heading_ratio") && !f["heading_ratio"].is_null() && !f["held_out_ratio"].is_null()) {
     t += fmt::format(": {:.3g}x the held-out spread and {:.3g}x the heading error of the recommended {}",
                      f["held_out_ratio"].get<double>(), f["heading_ratio"].get<double>(), rec.recommended);
@@ -100,7 +107,8 @@ std::string firmware_text(const Recommendation& rec, const RecommendArgs& args) 
 nlohmann::json to_json(const Recommendation& rec, const RecommendArgs& args) {
   nlohmann::json ranked = nlohmann::json::array();
   for (const auto& s : rec.ranked) {
-    nlohmann::json row = {{"method", s.method}, {"options", s.options}, {"label", s.label()}, {"converged", s.converged}};
+    nlohmann::json row = {
+        {"method", s.method}, {"options", s.options}, {"label", s.label()}, {"converged", s.converged}};
     // An external program's time_us is its process's wall time, start-up included (docs/external.md).
     row["timing"] = runs_external_process(find_solver(s.method)) ? "external_process" : "in_process";
     if (!s.converged) {
@@ -163,16 +171,20 @@ nlohmann::json to_json(const Recommendation& rec, const RecommendArgs& args) {
 
 std::string to_text(const Recommendation& rec, const RecommendArgs& args) {
   const InspectReport& q = rec.quality;
-  std::string t = fmt::format("recording: {} ({} samples, {}{}; noise about {:.3g} per axis, {:.2g} % of the field", args.recording.input_path,
-                              q.samples, rec.planar ? "2-D, " : "", motion_name(q.motion), q.noise_sigma, 100.0 * q.noise_relative);
+  std::string t = fmt::format("recording: {} ({} samples, {}{}; noise about {:.3g} per axis, {:.2g} % of the field",
+                              args.recording.input_path, q.samples, rec.planar ? "2-D, " : "", motion_name(q.motion),
+                              q.noise_sigma, 100.0 * q.noise_relative);
   t += rec.planar ? ")\n" : fmt::format("; condition number {:.3g})\n", q.condition_number);
   for (const auto& f : q.findings) t += fmt::format("data: {} -> {}\n", f.problem, f.advice);
-  t += fmt::format("recording columns: {}-fold cross-validated spread of |corrected| over the field{}; time per calibration\n",
-                   RecommendOptions{}.folds, rec.held_out_excludes_outliers ? " (held-out: the outliers left out)" : "");
-  t += fmt::format("simulated columns (sim): {} recordings per solver with these directions, noise{}; truth = the robust fit\n",
-                   args.trials, q.outliers > 0 ? " and outliers" : "");
+  t += fmt::format(
+      "recording columns: {}-fold cross-validated spread of |corrected| over the field{}; time per calibration\n",
+      RecommendOptions{}.folds, rec.held_out_excludes_outliers ? " (held-out: the outliers left out)" : "");
+  t += fmt::format(
+      "simulated columns (sim): {} recordings per solver with these directions, noise{}; truth = the robust fit\n",
+      args.trials, q.outliers > 0 ? " and outliers" : "");
   if (args.mcu) {
-    t += fmt::format("constraints (--mcu): every solver, fold and simulated recording under {}\n", mcu_constraint_description());
+    t += fmt::format("constraints (--mcu): every solver, fold and simulated recording under {}\n",
+                     mcu_constraint_description());
   }
   t += fmt::format("rule: {}\n\n", kRankingRule);
   t += fmt::format("{:<4} {:<18} {:>12} {:>12} {:>10} {:>14} {:>13} {:>12} {:>10}\n", "rank", "method", "fit spread %",
@@ -183,15 +195,18 @@ std::string to_text(const Recommendation& rec, const RecommendArgs& args) {
       t += fmt::format("{:<4} {:<18} did not converge: {}\n", "-", s.label(), s.failure);
       continue;
     }
-    t += fmt::format("{:<4} {:<18} {:>12.4f} {:>11.4f}{} {:>10.0f}{} {:>14.4g} {:>13.3g} {:>11.3f}° {:>10}\n", ++rank, s.label(),
-                     100.0 * s.fit_spread, 100.0 * s.held_out_spread, s.fits_recording ? " " : "*", s.time_us,
-                     s.within_budget ? " " : "!", s.offset_rms, s.shape_rms, s.heading_rms_deg, s.simulated_failures);
+    t +=
+        fmt::format("{:<4} {:<18} {:>12.4f} {:>11.4f}{} {:>10.0f}{} {:>14.4g} {:>13.3g} {:>11.3f}° {:>10}\n", ++rank,
+                    s.label(), 100.0 * s.fit_spread, 100.0 * s.held_out_spread, s.fits_recording ? " " : "*", s.time_us,
+                    s.within_budget ? " " : "!", s.offset_rms, s.shape_rms, s.heading_rms_deg, s.simulated_failures);
   }
   t += "(* held-out spread more than 5 % above the best: fits the recording worse)\n";
   for (const auto& s : rec.ranked) {
     if (s.options.empty() && runs_external_process(find_solver(s.method))) {
-      t += fmt::format("({}: its time is the wall time of an external process, start-up included; not comparable with "
-                       "the in-process solvers' times)\n", s.method);
+      t += fmt::format(
+          "({}: its time is the wall time of an external process, start-up included; not comparable with "
+          "the in-process solvers' times)\n",
+          s.method);
     }
   }
   if (args.mcu) {
@@ -199,7 +214,8 @@ std::string to_text(const Recommendation& rec, const RecommendArgs& args) {
     for (const auto& s : rec.ranked) {
       if (!s.options.empty()) continue;  // a variant's RAM is its method's
       const auto memory = find_solver(s.method).working_memory(kMcuBufferSamples, Precision::kFloat);
-      ram += fmt::format("{}{} {}", ram.empty() ? "" : ", ", s.method, memory ? fmt::format("{} B", memory->total()) : "?");
+      ram += fmt::format("{}{} {}", ram.empty() ? "" : ", ", s.method,
+                         memory ? fmt::format("{} B", memory->total()) : "?");
     }
     t += fmt::format("RAM at buffer {} (float; `magbench methods --verbose`): {}\n", kMcuBufferSamples, ram);
   }
@@ -217,11 +233,15 @@ int run_recommend(const RecommendArgs& args) {
   for (const std::string& method : args.also) find_solver(method);  // before reading the recording
   if (!args.firmware.empty()) {
     if (find_solver(args.firmware).working_units() == nullptr) {
-      throw InputError(fmt::format("--firmware '{}': expected a firmware emulation (a method that works in a firmware's "
-                                   "units, `magbench methods --verbose`)", args.firmware));
+      throw InputError(
+          fmt::format("--firmware '{}': expected a firmware emulation (a method that works in a firmware's "
+                      "units, `magbench methods --verbose`)",
+                      args.firmware));
     }
-    if (args.units.empty()) throw InputError(fmt::format("--firmware {} needs the data's units (--units nT, uT, mG or G)", args.firmware));
-    if (args.planar) throw InputError("--firmware compares 3-D calibrations: the firmware calibrators have no 2-D form");
+    if (args.units.empty())
+      throw InputError(fmt::format("--firmware {} needs the data's units (--units nT, uT, mG or G)", args.firmware));
+    if (args.planar)
+      throw InputError("--firmware compares 3-D calibrations: the firmware calibrators have no 2-D form");
   }
   const ReferenceField reference = reference_field(args.field, args.site, args.units, args.planar);
   const SampleTable table = read_recording(args.recording, args.planar ? 2 : 3);
@@ -234,7 +254,8 @@ int run_recommend(const RecommendArgs& args) {
   for (const std::string& method : args.also) {
     const Solver& solver = find_solver(method);  // refused here (exit 2) when it names nothing runnable
     if (args.planar ? !solver.supports_planar() : !solver.supports_spatial()) {
-      throw InputError(fmt::format("--also {}: the method has no {} version", method, args.planar ? "planar (2-D)" : "3-D"));
+      throw InputError(
+          fmt::format("--also {}: the method has no {} version", method, args.planar ? "planar (2-D)" : "3-D"));
     }
     options.also_methods.push_back(method);
   }
@@ -244,7 +265,8 @@ int run_recommend(const RecommendArgs& args) {
   inspect.repeated_rows = args.recording.keep_repeats ? 0 : table.repeated_rows;
   Recommendation rec;
   try {
-    rec = args.planar ? recommend_planar_solver(table.values, options, inspect) : recommend_solver(table.values, options, inspect);
+    rec = args.planar ? recommend_planar_solver(table.values, options, inspect)
+                      : recommend_solver(table.values, options, inspect);
   } catch (const InputError& e) {
     throw InputError(fmt::format("{}: {}", args.recording.input_path, e.what()));
   }

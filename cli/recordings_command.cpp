@@ -35,7 +35,8 @@ int run_compare_recordings(const CompareArgs& args, const nlohmann::json& docume
   if (!args.shard.empty()) {
     OutputSet outputs;
     outputs.add_directory(args.output_dir);
-    outputs.add((std::filesystem::path(args.output_dir) / "trials.json").string(), recording_trials_to_json(trials).dump() + "\n");
+    outputs.add((std::filesystem::path(args.output_dir) / "trials.json").string(),
+                recording_trials_to_json(trials).dump() + "\n");
     outputs.commit();
     return 0;
   }
@@ -47,9 +48,11 @@ int run_compare_recordings(const CompareArgs& args, const nlohmann::json& docume
   return 0;
 }
 
-int run_merge_recordings(const MergeArgs& args, const std::vector<nlohmann::json>& documents, const std::vector<std::string>& sources) {
+int run_merge_recordings(const MergeArgs& args, const std::vector<nlohmann::json>& documents,
+                         const std::vector<std::string>& sources) {
   std::vector<RecordingTrials> shards;
-  for (std::size_t k = 0; k < documents.size(); ++k) shards.push_back(recording_trials_from_json(documents[k], sources[k]));
+  for (std::size_t k = 0; k < documents.size(); ++k)
+    shards.push_back(recording_trials_from_json(documents[k], sources[k]));
   write_outputs(args.output_dir, merge_recording_trials(shards, sources));
   return 0;
 }

@@ -118,10 +118,12 @@ int run_track(const TrackArgs& args) {
   // iterative's window=stream runs on the stream's own windows, which forget all but the newest q samples.
   const bool windows = solver.name() == "iterative" && IterativeWindowStream<3>::applies(options);
   if (windows && args.half_life) {
-    throw InputError("--half-life does not apply to iterative window=stream: each iteration fits only the newest "
-                     "window of window_size samples, which already forgets every older one");
+    throw InputError(
+        "--half-life does not apply to iterative window=stream: each iteration fits only the newest "
+        "window of window_size samples, which already forgets every older one");
   }
-  if (std::string reason = windows ? std::string() : StreamingCalibrator<3>::refusal(solver, options); !reason.empty()) {
+  if (std::string reason = windows ? std::string() : StreamingCalibrator<3>::refusal(solver, options);
+      !reason.empty()) {
     throw InputError(fmt::format("method '{}' cannot track: {}", solver.name(), reason));
   }
   const std::vector<FitKind> kinds = solver.fit_kinds();
@@ -134,11 +136,13 @@ int run_track(const TrackArgs& args) {
   for (Eigen::Index i = 0; i < table.values.cols(); ++i) {
     if (!table.values.col(i).allFinite()) {
       throw InputError(fmt::format("{}: sample {} is not finite: remove it or fix the recording",
-                                   args.recording.input_path == "-" ? kStandardInputName : args.recording.input_path, i + 1));
+                                   args.recording.input_path == "-" ? kStandardInputName : args.recording.input_path,
+                                   i + 1));
     }
   }
   if (table.values.cols() == 0) {
-    throw InputError(fmt::format("{}: no samples", args.recording.input_path == "-" ? kStandardInputName : args.recording.input_path));
+    throw InputError(fmt::format("{}: no samples",
+                                 args.recording.input_path == "-" ? kStandardInputName : args.recording.input_path));
   }
   if (windows) {
     // Constructed before any output: a bad option is refused (exit 2) with nothing written.

@@ -83,15 +83,20 @@ BodyFrameFigures reduce_body_frame(const std::vector<BodyFrameRecord>& converged
 
 const std::vector<std::string>& body_frame_figure_names() {
   static const std::vector<std::string> names = {
-      "alignment_failures",        "body_rotation_rms_deg",       "body_rotation_p95_deg",
-      "body_heading_rms_deg",      "body_heading_p95_deg",        "unaligned_heading_rms_deg",
-      "unaligned_heading_p95_deg", "body_dip_spread_rms_deg"};
+      "alignment_failures",   "body_rotation_rms_deg",     "body_rotation_p95_deg",     "body_heading_rms_deg",
+      "body_heading_p95_deg", "unaligned_heading_rms_deg", "unaligned_heading_p95_deg", "body_dip_spread_rms_deg"};
   return names;
 }
 
 std::vector<double> body_frame_figure_values(const BodyFrameFigures& f) {
-  return {static_cast<double>(f.alignment_failures), f.rotation_rms_deg, f.rotation_p95_deg, f.heading_rms_deg,
-          f.heading_p95_deg, f.unaligned_heading_rms_deg, f.unaligned_heading_p95_deg, f.dip_spread_rms_deg};
+  return {static_cast<double>(f.alignment_failures),
+          f.rotation_rms_deg,
+          f.rotation_p95_deg,
+          f.heading_rms_deg,
+          f.heading_p95_deg,
+          f.unaligned_heading_rms_deg,
+          f.unaligned_heading_p95_deg,
+          f.dip_spread_rms_deg};
 }
 
 }  // namespace magbench

@@ -17,11 +17,11 @@
 namespace magbench {
 
 struct BodyFrameRecord {
-  bool aligned = false;                  // align_to_accelerometer succeeded
-  double rotation_error_deg = 0.0;       // angle of polar(W_b,est W_b^-1), aligned
-  double heading_rms_deg = 0.0;          // level compass, aligned, no rotation fitted
+  bool aligned = false;                    // align_to_accelerometer succeeded
+  double rotation_error_deg = 0.0;         // angle of polar(W_b,est W_b^-1), aligned
+  double heading_rms_deg = 0.0;            // level compass, aligned, no rotation fitted
   double unaligned_heading_rms_deg = 0.0;  // the same for the symmetric magnitude-only fit
-  double dip_spread_deg = 0.0;           // std of the gravity-field angle over the samples, aligned
+  double dip_spread_deg = 0.0;             // std of the gravity-field angle over the samples, aligned
 };
 
 // Aligns `fit` (a converged magnitude-only calibration of rec.raw) to rec.accel and scores both forms.

@@ -40,7 +40,8 @@ struct Settings {
 
 Settings settings_of(const json& baseline, const std::string& source) {
   if (!baseline.is_object() || !baseline.contains("experiment") || !baseline["experiment"].is_string()) {
-    throw InputError(fmt::format("{}: expected a baseline object with \"experiment\" (a path), see README: regression gate", source));
+    throw InputError(fmt::format(
+        "{}: expected a baseline object with \"experiment\" (a path), see README: regression gate", source));
   }
   Settings s;
   s.experiment_path = baseline["experiment"].get<std::string>();
@@ -49,10 +50,12 @@ Settings settings_of(const json& baseline, const std::string& source) {
   s.time_repetitions = baseline.value("time_repetitions", s.time_repetitions);
   s.tolerance = baseline.value("tolerance", s.tolerance);
   s.max_slowdown = baseline.value("max_slowdown", s.max_slowdown);
-  if (s.trials < 1 || s.time_samples < 100 || s.time_repetitions < 1 || !(s.tolerance >= 0.0) || !(s.max_slowdown > 1.0)) {
-    throw InputError(fmt::format("{}: trials >= 1, time_samples >= 100, time_repetitions >= 1, tolerance >= 0 and "
-                                 "max_slowdown > 1 are required",
-                                 source));
+  if (s.trials < 1 || s.time_samples < 100 || s.time_repetitions < 1 || !(s.tolerance >= 0.0) ||
+      !(s.max_slowdown > 1.0)) {
+    throw InputError(
+        fmt::format("{}: trials >= 1, time_samples >= 100, time_repetitions >= 1, tolerance >= 0 and "
+                    "max_slowdown > 1 are required",
+                    source));
   }
   return s;
 }
@@ -98,33 +101,38 @@ double seconds_of(const std::function<void()>& run) {
 void validate_baseline(const JsonDocument& doc, bool complete) {
   const json& b = doc.value;
   if (!b.is_object()) refuse(doc, "", "expected a baseline object (README: regression gate)");
-  static const std::set<std::string> known = {"experiment",   "trials",       "tolerance", "max_slowdown",
-                                              "time_samples", "time_repetitions", "figures", "time_ratios"};
+  static const std::set<std::string> known = {"experiment",   "trials",           "tolerance", "max_slowdown",
+                                              "time_samples", "time_repetitions", "figures",   "time_ratios"};
   for (const auto& [key, value] : b.items()) {
     if (!known.count(key)) refuse(doc, "/" + key, fmt::format("unknown key; the keys are {}", fmt::join(known, ", ")));
   }
-  if (!b.contains("experiment") || !b["experiment"].is_string()) refuse(doc, "/experiment", "expected the experiment's path, a string");
+  if (!b.contains("experiment") || !b["experiment"].is_string())
+    refuse(doc, "/experiment", "expected the experiment's path, a string");
   require_whole(doc, "trials", 1, std::numeric_limits<int>::max());
   require_whole(doc, "time_samples", 100, 100000000);
   require_whole(doc, "time_repetitions", 1, 100000);
   if (b.contains("tolerance")) require_number(doc, "/tolerance", b["tolerance"], 0.0, false);
   if (b.contains("max_slowdown")) require_number(doc, "/max_slowdown", b["max_slowdown"], 1.0, true);
   if (!complete && !b.contains("figures") && !b.contains("time_ratios")) return;
-  if (!b.contains("figures") || !b["figures"].is_array()) refuse(doc, "/figures", "expected an array of rows (write it with `magbench check --update`)");
+  if (!b.contains("figures") || !b["figures"].is_array())
+    refuse(doc, "/figures", "expected an array of rows (write it with `magbench check --update`)");
   for (std::size_t i = 0; i < b["figures"].size(); ++i) {
     const json& row = b["figures"][i];
     const std::string at = fmt::format("/figures/{}", i);
-    if (!row.is_object() || !row.contains("cell") || !row["cell"].is_object() || !row.contains("solver") || !row["solver"].is_string()) {
+    if (!row.is_object() || !row.contains("cell") || !row["cell"].is_object() || !row.contains("solver") ||
+        !row["solver"].is_string()) {
       refuse(doc, at, "expected a row object with \"cell\" (an object), \"solver\" (a string) and its figures");
     }
     for (const auto& [key, value] : row.items()) {
-      if (key != "cell" && key != "solver" && !value.is_number()) refuse(doc, at + "/" + key, fmt::format("expected a number, found {}", value.dump()));
+      if (key != "cell" && key != "solver" && !value.is_number())
+        refuse(doc, at + "/" + key, fmt::format("expected a number, found {}", value.dump()));
     }
   }
   if (!b.contains("time_ratios") || !b["time_ratios"].is_object()) {
     refuse(doc, "/time_ratios", "expected an object of solver: time ratio (write it with `magbench check --update`)");
   }
-  for (const auto& [solver, value] : b["time_ratios"].items()) require_number(doc, "/time_ratios/" + solver, value, 0.0, true);
+  for (const auto& [solver, value] : b["time_ratios"].items())
+    require_number(doc, "/time_ratios/" + solver, value, 0.0, true);
 }
 
 json measure_time_ratios(int samples, int repetitions) {
@@ -140,11 +148,12 @@ json measure_time_ratios(int samples, int repetitions) {
   for (int r = 0; r < repetitions; ++r) {
     // Each repetition times the kernel, then every solver, so drifts of the machine's speed hit all alike.
     kernel.push_back(seconds_of([&] {
-      for (int k = 0; k < 10; ++k) {
-        const Moments<3> m = accumulate_moments<3>(y, centre, scale);
-        if (!(m.count > 0.0)) throw std::logic_error("empty moments");
-      }
-    }) / 10.0);
+                       for (int k = 0; k < 10; ++k) {
+                         const Moments<3> m = accumulate_moments<3>(y, centre, scale);
+                         if (!(m.count > 0.0)) throw std::logic_error("empty moments");
+                       }
+                     }) /
+                     10.0);
     for (std::size_t s = 0; s < registered_solvers().size(); ++s) {
       if (registered_solvers()[s]->working_units() != nullptr) continue;  // a firmware emulation: no units here
       solver_times[s].push_back(seconds_of([&] { registered_solvers()[s]->solve(y, SolverOptions{}); }));
@@ -168,12 +177,14 @@ CheckReport compare_with_baseline(const json& baseline, const std::string& sourc
   const Settings s = settings_of(baseline, source);
   CheckReport report;
   if (!baseline.contains("figures") || !baseline["figures"].is_array() || !baseline.contains("time_ratios")) {
-    throw InputError(fmt::format("{}: no \"figures\" or \"time_ratios\": write it with `magbench check --update`", source));
+    throw InputError(
+        fmt::format("{}: no \"figures\" or \"time_ratios\": write it with `magbench check --update`", source));
   }
   const json& then = baseline["figures"];
   std::size_t figures_checked = 0;
   if (now.size() != then.size()) {
-    report.accuracy_changes.push_back(fmt::format("the experiment has {} rows, the baseline {}", now.size(), then.size()));
+    report.accuracy_changes.push_back(
+        fmt::format("the experiment has {} rows, the baseline {}", now.size(), then.size()));
   }
   for (std::size_t i = 0; i < std::min(now.size(), then.size()); ++i) {
     const std::string where = fmt::format("{} {}", now[i]["cell"].dump(), now[i]["solver"].get<std::string>());
@@ -215,19 +226,22 @@ CheckReport compare_with_baseline(const json& baseline, const std::string& sourc
     }
     const double then_ratio = value.get<double>(), now_ratio = (*ratios)[solver].get<double>();
     if (now_ratio > s.max_slowdown * then_ratio) {
-      report.slowdowns.push_back(fmt::format("{}: {:.3g} kernel passes at N = {}, baseline {:.3g} (limit {:.3g})", solver,
-                                             now_ratio, s.time_samples, then_ratio, s.max_slowdown * then_ratio));
+      report.slowdowns.push_back(fmt::format("{}: {:.3g} kernel passes at N = {}, baseline {:.3g} (limit {:.3g})",
+                                             solver, now_ratio, s.time_samples, then_ratio,
+                                             s.max_slowdown * then_ratio));
     }
   }
-  report.notes.push_back(fmt::format("{} time ratios at N = {} within {:g}x of the baseline", baseline["time_ratios"].size(),
-                                     s.time_samples, s.max_slowdown));
+  report.notes.push_back(fmt::format("{} time ratios at N = {} within {:g}x of the baseline",
+                                     baseline["time_ratios"].size(), s.time_samples, s.max_slowdown));
   return report;
 }
 
-CheckReport check_baseline(const json& baseline, const std::string& source, const std::string& base_dir, bool check_times) {
+CheckReport check_baseline(const json& baseline, const std::string& source, const std::string& base_dir,
+                           bool check_times) {
   const Settings s = settings_of(baseline, source);
   if (!baseline.contains("figures") || !baseline["figures"].is_array() || !baseline.contains("time_ratios")) {
-    throw InputError(fmt::format("{}: no \"figures\" or \"time_ratios\": write it with `magbench check --update`", source));
+    throw InputError(
+        fmt::format("{}: no \"figures\" or \"time_ratios\": write it with `magbench check --update`", source));
   }
   const json now = figures_now(s, base_dir);
   const json ratios = check_times ? measure_time_ratios(s.time_samples, s.time_repetitions) : json();
@@ -236,9 +250,9 @@ CheckReport check_baseline(const json& baseline, const std::string& source, cons
 
 json make_baseline(const json& previous, const std::string& source, const std::string& base_dir) {
   const Settings s = settings_of(previous, source);
-  json out = {{"experiment", s.experiment_path},     {"trials", s.trials},
-              {"tolerance", s.tolerance},            {"max_slowdown", s.max_slowdown},
-              {"time_samples", s.time_samples},      {"time_repetitions", s.time_repetitions}};
+  json out = {{"experiment", s.experiment_path}, {"trials", s.trials},
+              {"tolerance", s.tolerance},        {"max_slowdown", s.max_slowdown},
+              {"time_samples", s.time_samples},  {"time_repetitions", s.time_repetitions}};
   out["figures"] = figures_now(s, base_dir);
   out["time_ratios"] = measure_time_ratios(s.time_samples, s.time_repetitions);
   return out;

@@ -46,11 +46,13 @@ void check_seeds(unsigned long long first_seed, int trials, const std::string& s
 void check_result_memory(std::size_t cells, int trials, std::size_t solvers, const std::string& name) {
   const double items = static_cast<double>(cells) * trials;
   const double bytes = items * (400.0 + 200.0 * static_cast<double>(solvers));
-  const double physical = static_cast<double>(::sysconf(_SC_PHYS_PAGES)) * static_cast<double>(::sysconf(_SC_PAGE_SIZE));
+  const double physical =
+      static_cast<double>(::sysconf(_SC_PHYS_PAGES)) * static_cast<double>(::sysconf(_SC_PAGE_SIZE));
   if (bytes > physical || items > static_cast<double>(std::numeric_limits<std::ptrdiff_t>::max() / 64)) {
-    throw InputError(fmt::format("{}: {} cells x {} trials x {} solvers need about {:.3g} GB for their results, more than "
-                                 "this machine's {:.3g} GB: use fewer trials, or --shard i/n over several runs",
-                                 name, cells, trials, solvers, bytes / 1e9, physical / 1e9));
+    throw InputError(
+        fmt::format("{}: {} cells x {} trials x {} solvers need about {:.3g} GB for their results, more than "
+                    "this machine's {:.3g} GB: use fewer trials, or --shard i/n over several runs",
+                    name, cells, trials, solvers, bytes / 1e9, physical / 1e9));
   }
 }
 
@@ -63,7 +65,8 @@ std::vector<ExperimentSolver> parse_solvers(const json& list, const std::string&
     }
     return solvers;
   }
-  if (!list.is_array() || list.empty()) bad(source, "\"solvers\": expected \"all\" or a non-empty array of {\"method\", \"options\", \"label\"}");
+  if (!list.is_array() || list.empty())
+    bad(source, "\"solvers\": expected \"all\" or a non-empty array of {\"method\", \"options\", \"label\"}");
   for (const json& entry : list) {
     if (!entry.is_object() || !entry.contains("method") || !entry["method"].is_string()) {
       bad(source, fmt::format("\"solvers\": each entry needs a \"method\" string, not {}", entry.dump()));
@@ -88,16 +91,20 @@ std::vector<ExperimentSolver> parse_solvers(const json& list, const std::string&
       } else if (key == "label" && value.is_string()) {
         s.label = value.get<std::string>();
       } else {
-        bad(source, fmt::format("solver '{}': unknown or malformed field \"{}\" (expected method, options, label)", s.method, key));
+        bad(source, fmt::format("solver '{}': unknown or malformed field \"{}\" (expected method, options, label)",
+                                s.method, key));
       }
     }
     OptionValues::parse(solver.accepted_option_specs(), s.options, s.method);  // refuse bad options before any trial
-    if (s.label.empty()) s.label = s.options.empty() ? written : fmt::format("{} {}", written, fmt::join(s.options, " "));
-    if (s.label.find_first_of(",\"\n") != std::string::npos) bad(source, fmt::format("label '{}': no commas or quotes", s.label));
+    if (s.label.empty())
+      s.label = s.options.empty() ? written : fmt::format("{} {}", written, fmt::join(s.options, " "));
+    if (s.label.find_first_of(",\"\n") != std::string::npos)
+      bad(source, fmt::format("label '{}': no commas or quotes", s.label));
     for (const auto& other : solvers) {
       if (other.label == s.label) {
         bad(source, fmt::format("\"solvers\": the label '{}' is given twice: the result columns would be ambiguous "
-                                "(give each entry its own \"label\")", s.label));
+                                "(give each entry its own \"label\")",
+                                s.label));
       }
     }
     solvers.push_back(std::move(s));
@@ -106,7 +113,8 @@ std::vector<ExperimentSolver> parse_solvers(const json& list, const std::string&
 }
 
 // The scenario of one cell, with the trial's seed.
-json cell_scenario(const Experiment& e, const std::vector<std::pair<std::string, json>>& cell, unsigned long long seed) {
+json cell_scenario(const Experiment& e, const std::vector<std::pair<std::string, json>>& cell,
+                   unsigned long long seed) {
   json doc = e.base_scenario;
   for (const auto& [path, value] : cell) apply_override(doc, fmt::format("{}={}", path, value.dump()));
   apply_override(doc, fmt::format("seed={}", seed));
@@ -118,7 +126,7 @@ struct TrialRecord {
   int iterations = 0;
   ErrorMetrics metrics;
   double time_s = 0.0;
-  double residual_rms = 0.0;  // RMS of |corrected| - field over the samples the solver was given
+  double residual_rms = 0.0;            // RMS of |corrected| - field over the samples the solver was given
   std::optional<BodyFrameRecord> body;  // IMU scenarios only (aligned stays false when the fit did not converge)
 };
 
@@ -184,7 +192,7 @@ std::string number(double value) { return fmt::format("{:.6g}", value); }
 }  // namespace
 
 std::vector<ExperimentSolver> experiment_solvers_from_json(const json& list, const std::string& source,
-                                                          const std::string& base_dir) {
+                                                           const std::string& base_dir) {
   return parse_solvers(list, source, base_dir);
 }
 
@@ -204,7 +212,8 @@ Experiment experiment_from_json(const json& doc, const std::string& source, cons
       for (const json& axis : value) {
         if (!axis.is_object() || !axis.contains("path") || !axis["path"].is_string() || !axis.contains("values") ||
             !axis["values"].is_array() || axis["values"].empty() || axis.size() != 2) {
-          bad(source, fmt::format("\"grid\": each axis is {{\"path\": \"noise.sigma\", \"values\": [...]}}, not {}", axis.dump()));
+          bad(source, fmt::format("\"grid\": each axis is {{\"path\": \"noise.sigma\", \"values\": [...]}}, not {}",
+                                  axis.dump()));
         }
         e.grid.emplace_back(axis["path"].get<std::string>(), axis["values"].get<std::vector<json>>());
       }
@@ -225,9 +234,10 @@ Experiment experiment_from_json(const json& doc, const std::string& source, cons
     } else if (key == "planar" && value.is_boolean()) {
       e.planar = value.get<bool>();
     } else {
-      bad(source, fmt::format("unknown or malformed field \"{}\" (expected description, scenario, grid, solvers, trials, "
-                              "seed, field, planar; see bench/experiments/README.md)",
-                              key));
+      bad(source,
+          fmt::format("unknown or malformed field \"{}\" (expected description, scenario, grid, solvers, trials, "
+                      "seed, field, planar; see bench/experiments/README.md)",
+                      key));
     }
   }
   if (!e.base_scenario.is_object()) bad(source, "\"scenario\": a scenario file name or object is required");
@@ -250,9 +260,10 @@ std::string experiment_digest(const Experiment& e, int trials) {
   json grid = json::array(), solvers = json::array();
   for (const auto& [path, values] : e.grid) grid.push_back({path, values});
   for (const auto& s : e.solvers) solvers.push_back({s.label, s.method, s.options});
-  const std::string canonical = json{{"scenario", e.base_scenario}, {"grid", grid},       {"solvers", solvers},
-                                     {"field", e.give_field},       {"planar", e.planar}, {"trials", trials},
-                                     {"seed", e.first_seed}}.dump();
+  const std::string canonical =
+      json{{"scenario", e.base_scenario}, {"grid", grid},     {"solvers", solvers},  {"field", e.give_field},
+           {"planar", e.planar},          {"trials", trials}, {"seed", e.first_seed}}
+          .dump();
   std::uint64_t hash = 14695981039346656037ULL;  // FNV-1a 64: offset basis and prime
   for (const char c : canonical) {
     hash ^= static_cast<unsigned char>(c);
@@ -264,8 +275,14 @@ std::string experiment_digest(const Experiment& e, int trials) {
 namespace {
 
 json record_to_json(const TrialRecord& r) {
-  json out = {r.converged, r.iterations, r.metrics.offset_error, r.metrics.shape_error, r.metrics.magnitude_rms_error,
-              r.metrics.heading_rms_error_deg, r.time_s, r.residual_rms};
+  json out = {r.converged,
+              r.iterations,
+              r.metrics.offset_error,
+              r.metrics.shape_error,
+              r.metrics.magnitude_rms_error,
+              r.metrics.heading_rms_error_deg,
+              r.time_s,
+              r.residual_rms};
   if (r.body) out.push_back(body_frame_record_to_json(*r.body));  // IMU scenarios only: other records keep 8 values
   return out;
 }
@@ -323,18 +340,21 @@ TrialResults run_trials(const Experiment& e, const ComparisonOptions& options) {
   out.items.assign(n_items, json());
   std::vector<std::size_t> mine;  // this shard's items
   for (std::size_t item = 0; item < n_items; ++item) {
-    if (static_cast<int>(item % static_cast<std::size_t>(trials)) % options.shard_count == options.shard - 1) mine.push_back(item);
+    if (static_cast<int>(item % static_cast<std::size_t>(trials)) % options.shard_count == options.shard - 1)
+      mine.push_back(item);
   }
   const auto run_item = [&](std::size_t item) {
     const auto& cell = cells[item / static_cast<std::size_t>(trials)];
     const int trial = static_cast<int>(item % static_cast<std::size_t>(trials));
-    const Scenario scenario = scenario_from_json(cell_scenario(e, cell, e.first_seed + static_cast<unsigned long long>(trial)), e.name);
+    const Scenario scenario =
+        scenario_from_json(cell_scenario(e, cell, e.first_seed + static_cast<unsigned long long>(trial)), e.name);
     const Recording rec = simulate(scenario);
     TrialBound bound;
     if (!e.planar && scenario.noise_sigma > 0.0) {
       const Samples<3> noise_free = (rec.truth.distortion_matrix * rec.body_field).colwise() + rec.truth.offset;
       const CramerRaoBound b = cramer_rao_bound(rec.truth.calibration(), noise_free, scenario.noise_sigma);
-      if (b.valid) bound = {true, b.offset_rms * b.offset_rms, b.shape_rms * b.shape_rms, b.magnitude_rms * b.magnitude_rms};
+      if (b.valid)
+        bound = {true, b.offset_rms * b.offset_rms, b.shape_rms * b.shape_rms, b.magnitude_rms * b.magnitude_rms};
     }
     json records = json::array();
     for (std::size_t s = 0; s < n_solvers; ++s) {
@@ -342,12 +362,12 @@ TrialResults run_trials(const Experiment& e, const ComparisonOptions& options) {
       if (e.planar) {
         if (solvers[s]->supports_planar()) {
           const Samples<2> horizontal = rec.raw.topRows<2>();
-          r = run_solver<2>(*solvers[s], e.solvers[s], horizontal, rec.truth, e.give_field ? rec.truth.horizontal_field() : 0.0,
-                              scenario.units);
+          r = run_solver<2>(*solvers[s], e.solvers[s], horizontal, rec.truth,
+                            e.give_field ? rec.truth.horizontal_field() : 0.0, scenario.units);
         }
       } else if (solvers[s]->supports_spatial()) {
-        r = run_solver<3>(*solvers[s], e.solvers[s], rec.raw, rec.truth, e.give_field ? rec.truth.field_norm() : 0.0, scenario.units,
-                          scenario.imu.enabled ? &rec : nullptr);
+        r = run_solver<3>(*solvers[s], e.solvers[s], rec.raw, rec.truth, e.give_field ? rec.truth.field_norm() : 0.0,
+                          scenario.units, scenario.imu.enabled ? &rec : nullptr);
       }
       records.push_back(record_to_json(r));
     }
@@ -356,7 +376,8 @@ TrialResults run_trials(const Experiment& e, const ComparisonOptions& options) {
   };
 
   // A pool over this shard's items; every result lands in its own slot.
-  const int threads = std::max(1, options.threads > 0 ? options.threads : static_cast<int>(std::thread::hardware_concurrency()));
+  const int threads =
+      std::max(1, options.threads > 0 ? options.threads : static_cast<int>(std::thread::hardware_concurrency()));
   std::atomic<std::size_t> next{0}, done{0};
   std::mutex mutex;
   std::exception_ptr failure;
@@ -411,10 +432,11 @@ json trials_to_json(const TrialResults& r) {
     for (const auto& [path, value] : cell) c.push_back({path, value});
     cells.push_back(c);
   }
-  return {{"experiment", r.experiment}, {"description", r.description}, {"trials", r.trials},
-          {"first_seed", r.first_seed}, {"solvers", r.solvers},         {"cells", cells},
-          {"digest", r.digest},         {"shard", {r.shard, r.shard_count}}, {"items", r.items},
-          {"external_process", r.external_process}};
+  return {{"experiment", r.experiment}, {"description", r.description},
+          {"trials", r.trials},         {"first_seed", r.first_seed},
+          {"solvers", r.solvers},       {"cells", cells},
+          {"digest", r.digest},         {"shard", {r.shard, r.shard_count}},
+          {"items", r.items},           {"external_process", r.external_process}};
 }
 
 TrialResults trials_from_json(const json& doc, const std::string& source) {
@@ -436,9 +458,11 @@ TrialResults trials_from_json(const json& doc, const std::string& source) {
     r.shard_count = doc.at("shard").at(1).get<int>();
     r.external_process = doc.contains("external_process") ? doc.at("external_process").get<std::vector<bool>>()
                                                           : std::vector<bool>(r.solvers.size(), false);
-    if (r.external_process.size() != r.solvers.size()) throw std::invalid_argument("one external_process flag per solver");
+    if (r.external_process.size() != r.solvers.size())
+      throw std::invalid_argument("one external_process flag per solver");
     if (r.shard_count < 1 || r.shard < 1 || r.shard > r.shard_count) throw std::invalid_argument("shard out of range");
-    if (r.items.size() != r.cells.size() * static_cast<std::size_t>(r.trials)) throw std::invalid_argument("item count");
+    if (r.items.size() != r.cells.size() * static_cast<std::size_t>(r.trials))
+      throw std::invalid_argument("item count");
     // Every item as reduce_trials reads it, here, so that a malformed one is refused as the file's fault.
     for (std::size_t i = 0; i < r.items.size(); ++i) {
       const json& item = r.items[i];
@@ -468,12 +492,15 @@ TrialResults merge_trials(const std::vector<TrialResults>& shards, const std::ve
   for (std::size_t k = 0; k < shards.size(); ++k) {
     const TrialResults& s = shards[k];
     if (s.digest != merged.digest || s.shard_count != merged.shard_count) {
-      throw InputError(fmt::format("{}: a shard of another run (experiment digest {}, shard {}/{}) than {} (digest {}, "
-                                   "{} shards): merge the shards of one `compare --shard` run",
-                                   sources[k], s.digest, s.shard, s.shard_count, sources[0], merged.digest, merged.shard_count));
+      throw InputError(
+          fmt::format("{}: a shard of another run (experiment digest {}, shard {}/{}) than {} (digest {}, "
+                      "{} shards): merge the shards of one `compare --shard` run",
+                      sources[k], s.digest, s.shard, s.shard_count, sources[0], merged.digest, merged.shard_count));
     }
     const auto [it, inserted] = source_of_shard.emplace(s.shard, sources[k]);
-    if (!inserted) throw InputError(fmt::format("{}: shard {}/{} is given twice (also {})", sources[k], s.shard, s.shard_count, it->second));
+    if (!inserted)
+      throw InputError(
+          fmt::format("{}: shard {}/{} is given twice (also {})", sources[k], s.shard, s.shard_count, it->second));
   }
   if (static_cast<int>(source_of_shard.size()) != merged.shard_count) {
     std::vector<std::string> missing;
@@ -495,14 +522,16 @@ TrialResults merge_trials(const std::vector<TrialResults>& shards, const std::ve
     }
     for (std::size_t i = 0; i < s.items.size(); ++i) {
       if (s.items[i].is_null()) continue;
-      if (!merged.items[i].is_null()) throw InputError(fmt::format("{}: trial item {} is also in another shard", sources[k], i));
+      if (!merged.items[i].is_null())
+        throw InputError(fmt::format("{}: trial item {} is also in another shard", sources[k], i));
       merged.items[i] = s.items[i];
     }
   }
   for (std::size_t i = 0; i < merged.items.size(); ++i) {
     if (merged.items[i].is_null()) {
       throw InputError(fmt::format("merge: trial {} of cell {} is in no shard: a shard is missing",
-                                   i % static_cast<std::size_t>(merged.trials), i / static_cast<std::size_t>(merged.trials) + 1));
+                                   i % static_cast<std::size_t>(merged.trials),
+                                   i / static_cast<std::size_t>(merged.trials) + 1));
     }
   }
   return merged;
@@ -526,7 +555,8 @@ std::vector<ComparisonRow> reduce_trials(const TrialResults& results) {
       bool bounded = true;
       for (std::size_t t = 0; t < trials; ++t) {
         const json& item = results.items[c * trials + t];
-        if (item.is_null()) throw InputError(fmt::format("{}: trial {} of cell {} has not run", results.experiment, t, c + 1));
+        if (item.is_null())
+          throw InputError(fmt::format("{}: trial {} of cell {} has not run", results.experiment, t, c + 1));
         const TrialRecord r = record_from_json(item.at("solvers").at(s));
         times.push_back(r.time_s);
         imu = imu || r.body.has_value();
@@ -579,14 +609,27 @@ std::vector<ComparisonRow> run_comparison(const Experiment& e, const ComparisonO
 
 namespace {
 
-const char* const kFigures[] = {"trials", "failures", "median_iterations", "offset_rms", "offset_p95", "shape_rms",
-                                "shape_p95", "magnitude_rms", "magnitude_p95", "heading_rms_deg", "heading_p95_deg",
-                                "offset_over_bound", "shape_over_bound", "magnitude_over_bound", "residual_rms"};
+const char* const kFigures[] = {
+    "trials",          "failures",          "median_iterations", "offset_rms",           "offset_p95",
+    "shape_rms",       "shape_p95",         "magnitude_rms",     "magnitude_p95",        "heading_rms_deg",
+    "heading_p95_deg", "offset_over_bound", "shape_over_bound",  "magnitude_over_bound", "residual_rms"};
 
 std::vector<double> figures(const ComparisonRow& r) {
-  return {static_cast<double>(r.trials), static_cast<double>(r.failures), r.median_iterations, r.offset_rms, r.offset_p95,
-          r.shape_rms, r.shape_p95, r.magnitude_rms, r.magnitude_p95, r.heading_rms_deg, r.heading_p95_deg,
-          r.offset_over_bound, r.shape_over_bound, r.magnitude_over_bound, r.residual_rms};
+  return {static_cast<double>(r.trials),
+          static_cast<double>(r.failures),
+          r.median_iterations,
+          r.offset_rms,
+          r.offset_p95,
+          r.shape_rms,
+          r.shape_p95,
+          r.magnitude_rms,
+          r.magnitude_p95,
+          r.heading_rms_deg,
+          r.heading_p95_deg,
+          r.offset_over_bound,
+          r.shape_over_bound,
+          r.magnitude_over_bound,
+          r.residual_rms};
 }
 
 // Body-frame columns: present when any row has them (an IMU scenario), zeros for a row without.
@@ -647,7 +690,8 @@ std::string comparison_time_csv(const std::vector<ComparisonRow>& rows) {
   std::string out = fmt::format("{},median_time_s,timing\n", header_of(rows));
   for (const auto& r : rows) {
     for (const auto& [path, value] : r.cell) out += fmt::format("{},", csv_field(cell_value(value)));
-    out += fmt::format("{},{},{}\n", r.solver, number(r.median_time_s), r.external_process ? "external_process" : "in_process");
+    out += fmt::format("{},{},{}\n", r.solver, number(r.median_time_s),
+                       r.external_process ? "external_process" : "in_process");
   }
   return out;
 }
@@ -671,10 +715,12 @@ json comparison_json(const std::string& name, const std::string& description, co
   return {{"experiment", name}, {"description", description}, {"rows", list}};
 }
 
-std::string comparison_markdown(const std::string& name, const std::string& description, const std::vector<ComparisonRow>& rows) {
+std::string comparison_markdown(const std::string& name, const std::string& description,
+                                const std::vector<ComparisonRow>& rows) {
   std::string out = fmt::format("# {}\n\n{}\n\n", name, description);
-  out += "Errors against the simulation's truth over the trials that converged: RMS (95th percentile); "
-         "`/ bound` is the RMS error over the RMS Cramer-Rao bound of the same trials (`-` without one).\n\n";
+  out +=
+      "Errors against the simulation's truth over the trials that converged: RMS (95th percentile); "
+      "`/ bound` is the RMS error over the RMS Cramer-Rao bound of the same trials (`-` without one).\n\n";
   std::string head = "|", rule = "|";
   if (!rows.empty()) {
     for (const auto& [path, value] : rows.front().cell) {
@@ -682,9 +728,10 @@ std::string comparison_markdown(const std::string& name, const std::string& desc
       rule += "---|";
     }
   }
-  out += fmt::format("{} solver | failures | offset | shape | magnitude | heading (deg) | offset / bound | shape / bound | "
-                     "magnitude / bound |\n{}---|---|---|---|---|---|---|---|---|\n",
-                     head, rule);
+  out += fmt::format(
+      "{} solver | failures | offset | shape | magnitude | heading (deg) | offset / bound | shape / bound | "
+      "magnitude / bound |\n{}---|---|---|---|---|---|---|---|---|\n",
+      head, rule);
   const auto ratio = [](double v) { return v > 0.0 ? fmt::format("{:.3f}", v) : std::string("-"); };
   for (const auto& r : rows) {
     out += '|';
@@ -693,25 +740,29 @@ std::string comparison_markdown(const std::string& name, const std::string& desc
       out += fmt::format(" {} | {} of {} | - | - | - | - | - | - | - |\n", r.solver, r.failures, r.trials);
       continue;
     }
-    out += fmt::format(" {} | {} of {} | {:.3g} ({:.3g}) | {:.3g} ({:.3g}) | {:.3g} ({:.3g}) | {:.3g} ({:.3g}) | {} | {} | {} |\n",
-                       r.solver, r.failures, r.trials, r.offset_rms, r.offset_p95, r.shape_rms, r.shape_p95,
-                       r.magnitude_rms, r.magnitude_p95, r.heading_rms_deg, r.heading_p95_deg,
-                       ratio(r.offset_over_bound), ratio(r.shape_over_bound), ratio(r.magnitude_over_bound));
+    out += fmt::format(
+        " {} | {} of {} | {:.3g} ({:.3g}) | {:.3g} ({:.3g}) | {:.3g} ({:.3g}) | {:.3g} ({:.3g}) | {} | {} | {} |\n",
+        r.solver, r.failures, r.trials, r.offset_rms, r.offset_p95, r.shape_rms, r.shape_p95, r.magnitude_rms,
+        r.magnitude_p95, r.heading_rms_deg, r.heading_p95_deg, ratio(r.offset_over_bound), ratio(r.shape_over_bound),
+        ratio(r.magnitude_over_bound));
   }
   if (any_body_frame(rows)) {
-    out += "\nIn the body frame (each converged fit aligned to the accelerometer; no rotation fitted): RMS (95th "
-           "percentile) of the rotation error and of a level compass's heading error, aligned and without alignment "
-           "(the symmetric fit), and the RMS dip spread.\n\n";
-    out += fmt::format("{} solver | alignment failures | rotation (deg) | heading aligned (deg) | heading unaligned (deg) | "
-                       "dip spread (deg) |\n{}---|---|---|---|---|---|\n",
-                       head, rule);
+    out +=
+        "\nIn the body frame (each converged fit aligned to the accelerometer; no rotation fitted): RMS (95th "
+        "percentile) of the rotation error and of a level compass's heading error, aligned and without alignment "
+        "(the symmetric fit), and the RMS dip spread.\n\n";
+    out += fmt::format(
+        "{} solver | alignment failures | rotation (deg) | heading aligned (deg) | heading unaligned (deg) | "
+        "dip spread (deg) |\n{}---|---|---|---|---|---|\n",
+        head, rule);
     for (const auto& r : rows) {
       out += '|';
       for (const auto& [path, value] : r.cell) out += fmt::format(" {} |", cell_value(value));
       const BodyFrameFigures f = r.body_frame.value_or(BodyFrameFigures{});
       out += fmt::format(" {} | {} | {:.3g} ({:.3g}) | {:.3g} ({:.3g}) | {:.3g} ({:.3g}) | {:.3g} |\n", r.solver,
-                         f.alignment_failures, f.rotation_rms_deg, f.rotation_p95_deg, f.heading_rms_deg, f.heading_p95_deg,
-                         f.unaligned_heading_rms_deg, f.unaligned_heading_p95_deg, f.dip_spread_rms_deg);
+                         f.alignment_failures, f.rotation_rms_deg, f.rotation_p95_deg, f.heading_rms_deg,
+                         f.heading_p95_deg, f.unaligned_heading_rms_deg, f.unaligned_heading_p95_deg,
+                         f.dip_spread_rms_deg);
     }
   }
   return out;

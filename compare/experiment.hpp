@@ -16,8 +16,8 @@
 namespace magbench {
 
 struct ExperimentSolver {
-  std::string label;    // the column name in the results: the method, or what the experiment calls it
-  std::string method;   // a registered solver, or external:PATH (PATH resolved against the experiment's folder)
+  std::string label;   // the column name in the results: the method, or what the experiment calls it
+  std::string method;  // a registered solver, or external:PATH (PATH resolved against the experiment's folder)
   std::vector<std::string> options;  // --opt key=value
 };
 
@@ -42,14 +42,14 @@ Experiment experiment_from_json(const nlohmann::json& document, const std::strin
 // "label"}, each method registered (an external:PATH relative to `base_dir`) and its options valid, labels
 // unique. Throws InputError naming `source`.
 std::vector<ExperimentSolver> experiment_solvers_from_json(const nlohmann::json& list, const std::string& source,
-                                                          const std::string& base_dir);
+                                                           const std::string& base_dir);
 
 // One (cell, solver) row of the results.
 struct ComparisonRow {
   std::vector<std::pair<std::string, nlohmann::json>> cell;  // the grid values of the cell
   std::string solver;
   int trials = 0;
-  int failures = 0;                // refused, failed or not converged
+  int failures = 0;  // refused, failed or not converged
   double median_iterations = 0.0;
   // Over the trials that converged: RMS and 95th percentile of each error.
   double offset_rms = 0.0, offset_p95 = 0.0;        // raw units
@@ -65,8 +65,8 @@ struct ComparisonRow {
   // Scenarios with an `imu` section only: each converged fit aligned to the accelerometer and scored in the body
   // frame (compare/body_frame_trials.hpp); its columns follow the others.
   std::optional<BodyFrameFigures> body_frame;
-  // The solver runs another program (runs_external_process, solvers/external.hpp): its time is that process's wall time,
-  // start-up included; time.csv says so in its "timing" column.
+  // The solver runs another program (runs_external_process, solvers/external.hpp): its time is that
+  // process's wall time, start-up included; time.csv says so in its "timing" column.
   bool external_process = false;
 };
 
@@ -107,8 +107,10 @@ TrialResults trials_from_json(const nlohmann::json& document, const std::string&
 
 // The deterministic outputs (no timings) and the timing table, as text.
 std::string comparison_csv(const std::vector<ComparisonRow>& rows);
-nlohmann::json comparison_json(const std::string& name, const std::string& description, const std::vector<ComparisonRow>& rows);
-std::string comparison_markdown(const std::string& name, const std::string& description, const std::vector<ComparisonRow>& rows);
+nlohmann::json comparison_json(const std::string& name, const std::string& description,
+                               const std::vector<ComparisonRow>& rows);
+std::string comparison_markdown(const std::string& name, const std::string& description,
+                                const std::vector<ComparisonRow>& rows);
 std::string comparison_time_csv(const std::vector<ComparisonRow>& rows);
 
 }  // namespace magbench

@@ -44,10 +44,13 @@ struct OnlineExperiment {
   std::vector<Estimator> estimators;  // streaming first, then batch
 };
 
-[[noreturn]] void bad(const std::string& source, const std::string& what) { throw InputError(fmt::format("{}: {}", source, what)); }
+[[noreturn]] void bad(const std::string& source, const std::string& what) {
+  throw InputError(fmt::format("{}: {}", source, what));
+}
 
 Vector3 vector_of(const json& value, const std::string& source, const std::string& what) {
-  if (!value.is_array() || value.size() != 3 || !std::all_of(value.begin(), value.end(), [](const json& v) { return v.is_number(); })) {
+  if (!value.is_array() || value.size() != 3 ||
+      !std::all_of(value.begin(), value.end(), [](const json& v) { return v.is_number(); })) {
     bad(source, what + ": expected 3 numbers");
   }
   const Vector3 v(value[0].get<double>(), value[1].get<double>(), value[2].get<double>());
@@ -75,8 +78,8 @@ OnlineExperiment parse(const json& doc, const std::string& source, const std::st
       e.description = value.get<std::string>();
     } else if (key == "scenario" && value.is_string()) {
       e.scenario = read_json_file((std::filesystem::path(base_dir) / value.get<std::string>()).string());
-    } else if ((key == "samples" || key == "every" || key == "trials") && value.is_number_integer() && value.get<long long>() >= 1 &&
-               value.get<long long>() <= 10000000) {
+    } else if ((key == "samples" || key == "every" || key == "trials") && value.is_number_integer() &&
+               value.get<long long>() >= 1 && value.get<long long>() <= 10000000) {
       (key == "samples" ? e.samples : key == "every" ? e.every : e.trials) = value.get<int>();
     } else if (key == "seed" && value.is_number_unsigned()) {
       e.seed = value.get<unsigned long long>();
@@ -86,17 +89,21 @@ OnlineExperiment parse(const json& doc, const std::string& source, const std::st
         if (!d.is_object() || !d.contains("name") || !d["name"].is_string()) bad(source, "each drift needs a \"name\"");
         c.name = d["name"].get<std::string>();
         c.kind = d.value("kind", std::string("none"));
-        if (c.kind != "none" && c.kind != "ramp" && c.kind != "step") bad(source, fmt::format("drift \"{}\": kind must be none, ramp or step", c.name));
+        if (c.kind != "none" && c.kind != "ramp" && c.kind != "step")
+          bad(source, fmt::format("drift \"{}\": kind must be none, ramp or step", c.name));
         c.size = d.value("size", 0.0);
         c.at = d.value("at", 0.5);
-        if (!(c.size >= 0.0 && c.size < 10.0) || !(c.at > 0.0 && c.at < 1.0)) bad(source, fmt::format("drift \"{}\": size in 0 .. 10, at in (0, 1)", c.name));
+        if (!(c.size >= 0.0 && c.size < 10.0) || !(c.at > 0.0 && c.at < 1.0))
+          bad(source, fmt::format("drift \"{}\": size in 0 .. 10, at in (0, 1)", c.name));
         c.direction = c.kind == "step" ? Vector3(1.0, 1.0, 0.0).normalized() : Vector3::UnitX();
-        if (d.contains("direction")) c.direction = vector_of(d["direction"], source, fmt::format("drift \"{}\" direction", c.name));
+        if (d.contains("direction"))
+          c.direction = vector_of(d["direction"], source, fmt::format("drift \"{}\" direction", c.name));
         e.drifts.push_back(c);
       }
     } else if ((key == "track" || key == "solvers") && value.is_array()) {
       for (const json& s : value) {
-        if (!s.is_object() || !s.contains("method") || !s["method"].is_string()) bad(source, fmt::format("each of \"{}\" needs a \"method\"", key));
+        if (!s.is_object() || !s.contains("method") || !s["method"].is_string())
+          bad(source, fmt::format("each of \"{}\" needs a \"method\"", key));
         Estimator est;
         est.method = s["method"].get<std::string>();
         est.options = options_of(s, source);
@@ -104,9 +111,11 @@ OnlineExperiment parse(const json& doc, const std::string& source, const std::st
         if (est.streaming) {
           est.half_life = s.value("half_life", 0.0);
           const std::string drift = s.value("drift", std::string("none"));
-          if (drift != "none" && drift != "ramp") bad(source, fmt::format("track \"{}\": drift must be none or ramp", est.method));
+          if (drift != "none" && drift != "ramp")
+            bad(source, fmt::format("track \"{}\": drift must be none or ramp", est.method));
           est.ramp_filter = drift == "ramp";
-          if (est.ramp_filter && !(est.half_life >= 1.0)) bad(source, "a track with \"drift\": \"ramp\" needs \"half_life\" >= 1");
+          if (est.ramp_filter && !(est.half_life >= 1.0))
+            bad(source, "a track with \"drift\": \"ramp\" needs \"half_life\" >= 1");
         }
         est.label = s.value("label", est.method);
         const Solver& solver = find_solver(est.method);  // InputError for an unknown name
@@ -120,8 +129,10 @@ OnlineExperiment parse(const json& doc, const std::string& source, const std::st
         e.estimators.push_back(est);
       }
     } else {
-      bad(source, fmt::format("unknown or malformed field \"{}\" (expected description, scenario, samples, every, drifts, "
-                              "track, solvers, trials, seed)", key));
+      bad(source,
+          fmt::format("unknown or malformed field \"{}\" (expected description, scenario, samples, every, drifts, "
+                      "track, solvers, trials, seed)",
+                      key));
     }
   }
   if (!e.scenario.is_object()) bad(source, "needs a \"scenario\" (a file name)");
@@ -192,7 +203,8 @@ std::vector<double> track_errors(const Estimator& est, const DriftedRecording& r
     if (summary.converged()) offset = summary.calibration.offset;
     if (est.ramp_filter) {
       if (summary.converged()) filter.set_shape(summary.calibration, calibrator.moments().samples());
-      offset = filter.started() && summary.converged() ? std::optional<Vector3>(filter.calibration().offset) : std::nullopt;
+      offset =
+          filter.started() && summary.converged() ? std::optional<Vector3>(filter.calibration().offset) : std::nullopt;
     }
     errors.push_back(offset ? (*offset - rec.offset.col(i)).norm() / rec.field : std::nan(""));
   }
@@ -220,18 +232,19 @@ std::string csv_number(double x) { return std::isfinite(x) ? fmt::format("{:.6g}
 
 bool is_online_experiment(const nlohmann::json& document) { return document.is_object() && document.contains("track"); }
 
-OnlineOutputs run_online_experiment(const nlohmann::json& document, const std::string& source, const std::string& base_dir,
-                                    int trials_override) {
+OnlineOutputs run_online_experiment(const nlohmann::json& document, const std::string& source,
+                                    const std::string& base_dir, int trials_override) {
   const OnlineExperiment e = parse(document, source, base_dir);
   const int trials = trials_override > 0 ? trials_override : e.trials;
   std::vector<Timing> timings(e.estimators.size());
   json rows = json::array(), timeline = json::array();
   std::string results_csv = "drift,estimator,kind,trials,failures,final_offset_rms,final_offset_p95,tail_offset_rms\n";
   std::string timeline_csv = "drift,estimator,sample,offset_rms\n";
-  std::string summary = fmt::format("# {}\n\n{}\n\nOffset error at the last sample, % of the field (RMS over {} trials; "
-                                    "tail: RMS over the second half of the rows):\n\n| drift | estimator | final RMS | "
-                                    "final p95 | tail RMS | failures |\n|---|---|---|---|---|---|\n",
-                                    e.name, e.description, trials);
+  std::string summary = fmt::format(
+      "# {}\n\n{}\n\nOffset error at the last sample, % of the field (RMS over {} trials; "
+      "tail: RMS over the second half of the rows):\n\n| drift | estimator | final RMS | "
+      "final p95 | tail RMS | failures |\n|---|---|---|---|---|---|\n",
+      e.name, e.description, trials);
   for (const DriftCase& d : e.drifts) {
     std::vector<DriftedRecording> recordings;
     for (int t = 0; t < trials; ++t) recordings.push_back(drifted(e, d, e.seed + static_cast<unsigned long long>(t)));
@@ -249,7 +262,8 @@ OnlineOutputs run_online_experiment(const nlohmann::json& document, const std::s
           if (per_row.empty()) {
             per_row.resize(errors.size());
             for (std::size_t r = 0; r < errors.size(); ++r) {
-              row_samples.push_back(std::min<long long>(static_cast<long long>((r + 1) * static_cast<std::size_t>(e.every)), n));
+              row_samples.push_back(
+                  std::min<long long>(static_cast<long long>((r + 1) * static_cast<std::size_t>(e.every)), n));
             }
           }
           for (std::size_t r = 0; r < errors.size(); ++r) {
@@ -278,17 +292,26 @@ OnlineOutputs run_online_experiment(const nlohmann::json& document, const std::s
       }
       const double final_rms = rms_of(finals), final_p95 = p95_of(finals), tail_rms = rms_of(tails);
       const char* kind = est.streaming ? "track" : "batch";
-      results_csv += fmt::format("{},{},{},{},{},{},{},{}\n", d.name, est.label, kind, trials, failures, csv_number(final_rms),
-                                 csv_number(final_p95), csv_number(tail_rms));
-      rows.push_back({{"drift", d.name}, {"drift_kind", d.kind}, {"drift_size", d.size}, {"estimator", est.label},
-                      {"method", est.method}, {"kind", kind}, {"half_life", est.half_life},
-                      {"ramp_filter", est.ramp_filter}, {"trials", trials}, {"failures", failures},
-                      {"final_offset_rms", number(final_rms)}, {"final_offset_p95", number(final_p95)},
+      results_csv += fmt::format("{},{},{},{},{},{},{},{}\n", d.name, est.label, kind, trials, failures,
+                                 csv_number(final_rms), csv_number(final_p95), csv_number(tail_rms));
+      rows.push_back({{"drift", d.name},
+                      {"drift_kind", d.kind},
+                      {"drift_size", d.size},
+                      {"estimator", est.label},
+                      {"method", est.method},
+                      {"kind", kind},
+                      {"half_life", est.half_life},
+                      {"ramp_filter", est.ramp_filter},
+                      {"trials", trials},
+                      {"failures", failures},
+                      {"final_offset_rms", number(final_rms)},
+                      {"final_offset_p95", number(final_p95)},
                       {"tail_offset_rms", number(tail_rms)}});
       summary += fmt::format("| {} | {} | {} | {} | {} | {} |\n", d.name, est.label, csv_number(100.0 * final_rms),
                              csv_number(100.0 * final_p95), csv_number(100.0 * tail_rms), failures);
       if (est.streaming) {
-        json series = {{"drift", d.name}, {"estimator", est.label}, {"sample", json::array()}, {"offset_rms", json::array()}};
+        json series = {
+            {"drift", d.name}, {"estimator", est.label}, {"sample", json::array()}, {"offset_rms", json::array()}};
         for (std::size_t r = 0; r < per_row.size(); ++r) {
           const double v = rms_of(per_row[r]);
           series["sample"].push_back(row_samples[r]);
@@ -303,8 +326,12 @@ OnlineOutputs run_online_experiment(const nlohmann::json& document, const std::s
   out.results_csv = results_csv;
   out.timeline_csv = timeline_csv;
   out.summary_md = summary;
-  out.results_json = json({{"experiment", e.name}, {"description", e.description}, {"samples", e.samples},
-                           {"every", e.every}, {"rows", rows}, {"timeline", timeline}})
+  out.results_json = json({{"experiment", e.name},
+                           {"description", e.description},
+                           {"samples", e.samples},
+                           {"every", e.every},
+                           {"rows", rows},
+                           {"timeline", timeline}})
                          .dump(2) +
                      "\n";
   out.time_csv = "estimator,kind,ns_per_sample_update,us_per_solve\n";

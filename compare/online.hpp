@@ -28,11 +28,11 @@ struct OnlineOutputs {
   std::string results_json;  // the same rows and the error against time
   std::string timeline_csv;  // drift, estimator, sample, offset_rms (share of the field, RMS over the trials)
   std::string summary_md;
-  std::string time_csv;      // measured: ns per sample update, us per solve
+  std::string time_csv;  // measured: ns per sample update, us per solve
 };
 
 // Throws InputError naming `source` and the problem. trials_override 0: the experiment's own.
-OnlineOutputs run_online_experiment(const nlohmann::json& document, const std::string& source, const std::string& base_dir,
-                                    int trials_override);
+OnlineOutputs run_online_experiment(const nlohmann::json& document, const std::string& source,
+                                    const std::string& base_dir, int trials_override);
 
 }  // namespace magbench

@@ -68,7 +68,8 @@ bool read_common_key(RecordingSpec& spec, const std::string& key, const json& va
     if (!value.is_boolean()) bad(where, fmt::format("\"planar\": expected true or false, found {}", value.dump()));
     spec.planar = value.get<bool>();
   } else if (key == "units") {
-    if (!value.is_string()) bad(where, fmt::format("\"units\": expected \"nT\", \"uT\", \"mG\" or \"G\", found {}", value.dump()));
+    if (!value.is_string())
+      bad(where, fmt::format("\"units\": expected \"nT\", \"uT\", \"mG\" or \"G\", found {}", value.dump()));
     try {
       nanotesla_per_unit(value.get<std::string>());
     } catch (const std::exception& e) {
@@ -77,8 +78,9 @@ bool read_common_key(RecordingSpec& spec, const std::string& key, const json& va
     spec.units = value.get<std::string>();
   } else if (key == "field") {
     if (!value.is_number() || !(value.get<double>() > 0.0) || !std::isfinite(value.get<double>())) {
-      bad(where, fmt::format("\"field\": expected a positive number (the field magnitude in the data's units), found {}",
-                             value.dump()));
+      bad(where,
+          fmt::format("\"field\": expected a positive number (the field magnitude in the data's units), found {}",
+                      value.dump()));
     }
     spec.field = value.get<double>();
   } else if (key == "accel") {
@@ -95,8 +97,10 @@ bool read_common_key(RecordingSpec& spec, const std::string& key, const json& va
 
 // Columns of a 2-D recording are two; the accelerometer needs 3-D.
 void finish_spec(RecordingSpec& spec, const json& entry, const std::string& where) {
-  if (entry.contains("columns")) spec.columns = column_list(entry["columns"], where + " \"columns\"", spec.planar ? 2 : 3);
-  if (spec.planar && !spec.accel_columns.empty()) bad(where, "\"accel\": a planar recording has no dip (drop \"accel\" or \"planar\")");
+  if (entry.contains("columns"))
+    spec.columns = column_list(entry["columns"], where + " \"columns\"", spec.planar ? 2 : 3);
+  if (spec.planar && !spec.accel_columns.empty())
+    bad(where, "\"accel\": a planar recording has no dip (drop \"accel\" or \"planar\")");
   if (spec.planar) spec.detect_accel = false;
 }
 
@@ -122,7 +126,8 @@ std::vector<RecordingSpec> parse_folder(const json& entry, const std::string& so
   std::vector<std::string> names;
   for (const auto& file : std::filesystem::directory_iterator(dir)) {
     const std::string name = file.path().filename().string();
-    if (file.is_regular_file() && name.size() > 4 && name.compare(name.size() - 4, 4, ".csv") == 0) names.push_back(name);
+    if (file.is_regular_file() && name.size() > 4 && name.compare(name.size() - 4, 4, ".csv") == 0)
+      names.push_back(name);
   }
   std::sort(names.begin(), names.end());
   if (names.empty()) bad(where, fmt::format("\"folder\": {}: no *.csv recordings in it", dir.string()));
@@ -155,14 +160,16 @@ RecordingSpec parse_file(const json& entry, const std::string& where, const std:
   finish_spec(spec, entry, where);
   spec.path = (std::filesystem::path(base_dir) / file).string();
   std::error_code ec;
-  if (!std::filesystem::is_regular_file(spec.path, ec)) bad(where, fmt::format("\"file\": {}: no such file", spec.path));
+  if (!std::filesystem::is_regular_file(spec.path, ec))
+    bad(where, fmt::format("\"file\": {}: no such file", spec.path));
   if (spec.name.empty()) spec.name = std::filesystem::path(file).stem().string();
   return spec;
 }
 
 std::vector<ExperimentSolver> parse_recording_solvers(const json& list, const std::vector<RecordingSpec>& recordings,
                                                       const std::string& source, const std::string& base_dir) {
-  const bool every_unit = std::all_of(recordings.begin(), recordings.end(), [](const auto& r) { return !r.units.empty(); });
+  const bool every_unit =
+      std::all_of(recordings.begin(), recordings.end(), [](const auto& r) { return !r.units.empty(); });
   if (list.is_string() && list.get<std::string>() == "all") {
     // "all": the firmware emulations too when every recording gives its units (they work in their own).
     std::vector<ExperimentSolver> solvers;
@@ -234,13 +241,18 @@ json run_fold(const Solver& solver, const ExperimentSolver& spec, const Recordin
               const LoadedRecording& data, int folds, int fold) {
   const Eigen::Index n = data.magnetometer.cols();
   const auto train = fold_indices(n, folds, fold, false), held = fold_indices(n, folds, fold, true);
-  const Samples<Dim> train_mag = columns_of<Dim>(data.magnetometer, train), held_mag = columns_of<Dim>(data.magnetometer, held);
+  const Samples<Dim> train_mag = columns_of<Dim>(data.magnetometer, train),
+                     held_mag = columns_of<Dim>(data.magnetometer, held);
   SolverOptions options;
   options.field_norm = recording.field;
   options.data_units = recording.units;
   options.method_options = spec.options;
   const SolverSummary<Dim> s = solver.solve(train_mag, options);
-  json record = {{"converged", false}, {"iterations", s.iterations}, {"time_s", s.wall_time_s}, {"spread", nullptr}, {"dip", nullptr}};
+  json record = {{"converged", false},
+                 {"iterations", s.iterations},
+                 {"time_s", s.wall_time_s},
+                 {"spread", nullptr},
+                 {"dip", nullptr}};
   if (!s.converged() || !calibration_problem(s.calibration).empty()) return record;
   const double spread = heldout_magnitude_spread<Dim>(s.calibration, held_mag);
   if (!std::isfinite(spread)) return record;
@@ -253,10 +265,11 @@ json run_fold(const Solver& solver, const ExperimentSolver& spec, const Recordin
       // alignment's own fit, the same whatever the solver.
       AlignmentOptions alignment;
       alignment.refine = false;
-      const AlignmentSummary aligned =
-          align_to_accelerometer(s.calibration, train_mag, columns_of<3>(data.accelerometer, train), nullptr, alignment);
+      const AlignmentSummary aligned = align_to_accelerometer(
+          s.calibration, train_mag, columns_of<3>(data.accelerometer, train), nullptr, alignment);
       if (aligned.ok) {
-        const double dip = heldout_dip_spread_deg(aligned.calibration, held_mag, columns_of<3>(data.accelerometer, held));
+        const double dip =
+            heldout_dip_spread_deg(aligned.calibration, held_mag, columns_of<3>(data.accelerometer, held));
         if (std::isfinite(dip)) record["dip"] = dip;
       }
     }
@@ -268,7 +281,8 @@ json run_fold(const Solver& solver, const ExperimentSolver& spec, const Recordin
 
 bool is_recordings_experiment(const json& document) { return document.is_object() && document.contains("recordings"); }
 
-RecordingsExperiment recordings_experiment_from_json(const json& doc, const std::string& source, const std::string& base_dir) {
+RecordingsExperiment recordings_experiment_from_json(const json& doc, const std::string& source,
+                                                     const std::string& base_dir) {
   if (!doc.is_object()) bad(source, "expected an experiment object (docs/recordings.md)");
   RecordingsExperiment e;
   e.source = source;
@@ -291,16 +305,18 @@ RecordingsExperiment recordings_experiment_from_json(const json& doc, const std:
       }
       e.folds = value.get<int>();
     } else {
-      bad(source, fmt::format("unknown or malformed field \"{}\" (a recordings experiment takes description, recordings "
-                              "(a non-empty list or a folder), solvers, folds; see docs/recordings.md)",
-                              key));
+      bad(source,
+          fmt::format("unknown or malformed field \"{}\" (a recordings experiment takes description, recordings "
+                      "(a non-empty list or a folder), solvers, folds; see docs/recordings.md)",
+                      key));
     }
   }
   if (e.recordings.empty()) bad(source, "\"recordings\" is required");
   if (solvers == nullptr) bad(source, "\"solvers\" is required");
   for (std::size_t a = 0; a < e.recordings.size(); ++a) {
     const std::string& name = e.recordings[a].name;
-    if (name.find_first_of(",\"\n|") != std::string::npos) bad(source, fmt::format("recording name '{}': no commas, quotes or bars", name));
+    if (name.find_first_of(",\"\n|") != std::string::npos)
+      bad(source, fmt::format("recording name '{}': no commas, quotes or bars", name));
     for (std::size_t b = 0; b < a; ++b) {
       if (e.recordings[b].name == name) {
         bad(source, fmt::format("two recordings are named '{}' ({} and {}): give each a \"name\"", name,
@@ -353,7 +369,8 @@ double heldout_magnitude_spread(const Calibration<Dim>& calibration, const Sampl
 template double heldout_magnitude_spread<2>(const Calibration<2>&, const Samples<2>&);
 template double heldout_magnitude_spread<3>(const Calibration<3>&, const Samples<3>&);
 
-double heldout_dip_spread_deg(const Calibration<3>& calibration, const Samples<3>& magnetometer, const Samples<3>& accelerometer) {
+double heldout_dip_spread_deg(const Calibration<3>& calibration, const Samples<3>& magnetometer,
+                              const Samples<3>& accelerometer) {
   // As the alignment, only samples at rest: |a| within its tolerance (5 %) of the median |a| of the fold.
   std::vector<double> norms;
   for (Eigen::Index k = 0; k < accelerometer.cols(); ++k) norms.push_back(accelerometer.col(k).norm());
@@ -362,10 +379,12 @@ double heldout_dip_spread_deg(const Calibration<3>& calibration, const Samples<3
   const double median = sorted[sorted.size() / 2];
   std::vector<Eigen::Index> still;
   for (Eigen::Index k = 0; k < accelerometer.cols(); ++k) {
-    if (std::abs(norms[static_cast<std::size_t>(k)] - median) <= AlignmentOptions{}.accel_tolerance * median) still.push_back(k);
+    if (std::abs(norms[static_cast<std::size_t>(k)] - median) <= AlignmentOptions{}.accel_tolerance * median)
+      still.push_back(k);
   }
   if (still.size() < 2) return std::numeric_limits<double>::quiet_NaN();
-  return standard_deviation(gravity_field_angles_deg(calibration, columns_of<3>(magnetometer, still), columns_of<3>(accelerometer, still)));
+  return standard_deviation(
+      gravity_field_angles_deg(calibration, columns_of<3>(magnetometer, still), columns_of<3>(accelerometer, still)));
 }
 
 std::vector<Eigen::Index> fold_indices(Eigen::Index samples, int folds, int fold, bool held_out) {
@@ -396,12 +415,13 @@ RecordingTrials run_recording_trials(const RecordingsExperiment& e, const Compar
     }
     const LoadedRecording& d = data.back();
     if (d.magnetometer.cols() < 2 * static_cast<Eigen::Index>(e.folds)) {
-      throw InputError(fmt::format("{}: recording '{}': {}: {} distinct rows, fewer than 2 per fold (\"folds\": {})", e.source,
-                                   r.name, r.path, d.magnetometer.cols(), e.folds));
+      throw InputError(fmt::format("{}: recording '{}': {}: {} distinct rows, fewer than 2 per fold (\"folds\": {})",
+                                   e.source, r.name, r.path, d.magnetometer.cols(), e.folds));
     }
     out.recordings.push_back(r.name);
     out.has_accel.push_back(d.accelerometer.rows() == 3);
-    settings.push_back({r.name, r.columns, r.scale, r.planar, r.units, r.field ? json(*r.field) : json(), d.accel_columns});
+    settings.push_back(
+        {r.name, r.columns, r.scale, r.planar, r.units, r.field ? json(*r.field) : json(), d.accel_columns});
     hash = fnv1a(d.magnetometer.data(), sizeof(double) * static_cast<std::size_t>(d.magnetometer.size()), hash);
     hash = fnv1a(d.accelerometer.data(), sizeof(double) * static_cast<std::size_t>(d.accelerometer.size()), hash);
   }
@@ -436,7 +456,8 @@ RecordingTrials run_recording_trials(const RecordingsExperiment& e, const Compar
     out.items[item] = {{"solvers", records}};
   };
   // A pool over this shard's items; every result lands in its own slot, so the thread count changes nothing.
-  const int threads = std::max(1, options.threads > 0 ? options.threads : static_cast<int>(std::thread::hardware_concurrency()));
+  const int threads =
+      std::max(1, options.threads > 0 ? options.threads : static_cast<int>(std::thread::hardware_concurrency()));
   std::atomic<std::size_t> next{0};
   std::mutex mutex;
   std::exception_ptr failure;

@@ -78,8 +78,8 @@ struct RecordingTrials {
   std::vector<bool> has_accel;          // per recording
   std::vector<std::string> solvers;     // labels
   int folds = 0;
-  std::vector<nlohmann::json> items;    // per (recording, fold), recording slowest; null: another shard's
-  std::string digest;                   // of the experiment and the data read
+  std::vector<nlohmann::json> items;  // per (recording, fold), recording slowest; null: another shard's
+  std::string digest;                 // of the experiment and the data read
   int shard = 1, shard_count = 1;
 };
 
@@ -87,19 +87,20 @@ RecordingTrials run_recording_trials(const RecordingsExperiment& experiment, con
 nlohmann::json recording_trials_to_json(const RecordingTrials& trials);
 RecordingTrials recording_trials_from_json(const nlohmann::json& document, const std::string& source);
 bool is_recording_trials(const nlohmann::json& document);
-RecordingTrials merge_recording_trials(const std::vector<RecordingTrials>& shards, const std::vector<std::string>& sources);
+RecordingTrials merge_recording_trials(const std::vector<RecordingTrials>& shards,
+                                       const std::vector<std::string>& sources);
 
 // One (recording, solver) row of the results.
 struct RecordingRow {
   std::string recording, solver;
   int folds = 0;
-  int failures = 0;                       // folds where the solver refused, failed or did not converge
-  double heldout_spread = 0.0;            // mean over the folds that converged
-  std::optional<double> dip_spread_deg;   // mean over the folds aligned; none without an accelerometer
+  int failures = 0;                      // folds where the solver refused, failed or did not converge
+  double heldout_spread = 0.0;           // mean over the folds that converged
+  std::optional<double> dip_spread_deg;  // mean over the folds aligned; none without an accelerometer
   double median_iterations = 0.0;
-  double rank = 0.0;                      // on this recording, 1 = best; ties share the mean rank
-  double ratio_to_best = 0.0;             // heldout_spread over the best on this recording; 0 when failing
-  double median_time_s = 0.0;             // measured: time.csv only
+  double rank = 0.0;           // on this recording, 1 = best; ties share the mean rank
+  double ratio_to_best = 0.0;  // heldout_spread over the best on this recording; 0 when failing
+  double median_time_s = 0.0;  // measured: time.csv only
 };
 
 std::vector<RecordingRow> reduce_recording_trials(const RecordingTrials& trials);

@@ -52,9 +52,9 @@ void rank_recording(std::vector<RecordingRow*>& rows) {
 struct SolverStanding {
   std::string solver;
   double median_rank = 0.0;
-  double worst_ratio = 0.0;           // infinity when it failed on a fold of some recording
+  double worst_ratio = 0.0;  // infinity when it failed on a fold of some recording
   std::string worst_recording;
-  int recordings = 0, failures = 0;   // recordings it ran on; folds it failed, summed
+  int recordings = 0, failures = 0;  // recordings it ran on; folds it failed, summed
 };
 
 std::vector<SolverStanding> standings(const RecordingTrials& trials, const std::vector<RecordingRow>& rows) {
@@ -102,7 +102,8 @@ std::vector<RecordingRow> reduce_recording_trials(const RecordingTrials& trials)
       bool applicable = true;
       for (std::size_t f = 0; f < folds; ++f) {
         const json& item = trials.items[r * folds + f];
-        if (item.is_null()) throw InputError(fmt::format("{}: fold {} of '{}' has not run", trials.experiment, f, row.recording));
+        if (item.is_null())
+          throw InputError(fmt::format("{}: fold {} of '{}' has not run", trials.experiment, f, row.recording));
         const json& record = item.at("solvers").at(s);
         if (record.is_null()) {
           applicable = false;
@@ -139,7 +140,8 @@ std::vector<RecordingRow> reduce_recording_trials(const RecordingTrials& trials)
 }
 
 std::string recordings_csv(const std::vector<RecordingRow>& rows) {
-  std::string out = "recording,solver,folds,failures,heldout_spread,dip_spread_deg,median_iterations,rank,ratio_to_best\n";
+  std::string out =
+      "recording,solver,folds,failures,heldout_spread,dip_spread_deg,median_iterations,rank,ratio_to_best\n";
   for (const auto& r : rows) {
     // A solver that failed every fold has no spread: an empty field, not a perfect 0.
     const std::string spread = r.failures == r.folds ? std::string() : number(r.heldout_spread);
@@ -159,18 +161,31 @@ std::string recordings_time_csv(const std::vector<RecordingRow>& rows) {
 json recordings_json(const RecordingTrials& trials, const std::vector<RecordingRow>& rows) {
   json list = json::array();
   for (const auto& r : rows) {
-    list.push_back({{"recording", r.recording}, {"solver", r.solver}, {"folds", r.folds}, {"failures", r.failures},
-                    {"heldout_spread", r.failures == r.folds ? json() : json(r.heldout_spread)}, {"dip_spread_deg", r.dip_spread_deg ? json(*r.dip_spread_deg) : json()},
-                    {"median_iterations", r.median_iterations}, {"rank", r.rank}, {"ratio_to_best", r.ratio_to_best}});
+    list.push_back({{"recording", r.recording},
+                    {"solver", r.solver},
+                    {"folds", r.folds},
+                    {"failures", r.failures},
+                    {"heldout_spread", r.failures == r.folds ? json() : json(r.heldout_spread)},
+                    {"dip_spread_deg", r.dip_spread_deg ? json(*r.dip_spread_deg) : json()},
+                    {"median_iterations", r.median_iterations},
+                    {"rank", r.rank},
+                    {"ratio_to_best", r.ratio_to_best}});
   }
   json ranking = json::array();
   for (const auto& s : standings(trials, rows)) {
-    ranking.push_back({{"solver", s.solver}, {"median_rank", s.median_rank},
+    ranking.push_back({{"solver", s.solver},
+                       {"median_rank", s.median_rank},
                        {"worst_ratio", std::isinf(s.worst_ratio) ? json() : json(s.worst_ratio)},
-                       {"worst_recording", s.worst_recording}, {"recordings", s.recordings}, {"failures", s.failures}});
+                       {"worst_recording", s.worst_recording},
+                       {"recordings", s.recordings},
+                       {"failures", s.failures}});
   }
-  return {{"experiment", trials.experiment}, {"description", trials.description}, {"folds", trials.folds},
-          {"recordings", trials.recordings}, {"rows", list}, {"ranking", ranking}};
+  return {{"experiment", trials.experiment},
+          {"description", trials.description},
+          {"folds", trials.folds},
+          {"recordings", trials.recordings},
+          {"rows", list},
+          {"ranking", ranking}};
 }
 
 std::string recordings_markdown(const RecordingTrials& trials, const std::vector<RecordingRow>& rows) {
@@ -181,29 +196,32 @@ std::string recordings_markdown(const RecordingTrials& trials, const std::vector
       "corrected magnitude on the held-out fold, averaged over the folds. A solver that fails on any fold ranks "
       "below every one that does not; ties share their mean rank.\n\n",
       trials.recordings.size(), trials.folds);
-  out += "## Ranking across the recordings\n\n| solver | median rank | worst ratio to the best | on | failed folds |\n"
-         "|---|---|---|---|---|\n";
+  out +=
+      "## Ranking across the recordings\n\n| solver | median rank | worst ratio to the best | on | failed folds |\n"
+      "|---|---|---|---|---|\n";
   for (const auto& s : standings(trials, rows)) {
     out += fmt::format("| {} | {:g} | {} | {} | {} of {} |\n", s.solver, s.median_rank, ratio_text(s.worst_ratio),
                        s.worst_recording, s.failures, s.recordings * trials.folds);
   }
   const auto per_recording = [&](const std::string& title, bool dip) {
-    std::string text = fmt::format("\n## {}\n\n| recording | solver | failures | {} | rank | ratio to the best |\n"
-                                   "|---|---|---|---|---|---|\n",
-                                   title, dip ? "held-out dip spread (deg)" : "held-out spread (%)");
+    std::string text = fmt::format(
+        "\n## {}\n\n| recording | solver | failures | {} | rank | ratio to the best |\n"
+        "|---|---|---|---|---|---|\n",
+        title, dip ? "held-out dip spread (deg)" : "held-out spread (%)");
     for (const auto& r : rows) {
       if (dip && !r.dip_spread_deg) continue;
       const std::string value = r.failures == r.folds ? std::string("-")
                                 : dip                 ? fmt::format("{:.4g}", *r.dip_spread_deg)
                                                       : fmt::format("{:.4g}", 100.0 * r.heldout_spread);
-      text += fmt::format("| {} | {} | {} of {} | {} | {:g} | {} |\n", r.recording, r.solver, r.failures, r.folds, value,
-                          r.rank, r.failures > 0 ? std::string("fails") : ratio_text(r.ratio_to_best));
+      text += fmt::format("| {} | {} | {} of {} | {} | {:g} | {} |\n", r.recording, r.solver, r.failures, r.folds,
+                          value, r.rank, r.failures > 0 ? std::string("fails") : ratio_text(r.ratio_to_best));
     }
     return text;
   };
   out += per_recording("Held-out spread of the corrected magnitude", false);
   if (std::any_of(rows.begin(), rows.end(), [](const auto& r) { return r.dip_spread_deg.has_value(); })) {
-    out += per_recording("Held-out spread of the dip (recordings with an accelerometer; rank and ratio by magnitude)", true);
+    out += per_recording("Held-out spread of the dip (recordings with an accelerometer; rank and ratio by magnitude)",
+                         true);
   }
   return out;
 }

@@ -19,22 +19,24 @@ const std::vector<std::string> kNames = {"json", "c", "ardupilot", "px4", "matla
 constexpr const char* kSeparators = " \t\r\n,;:=[]{}()";
 
 std::size_t line_of(std::string_view text, std::size_t offset) {
-  return 1 + static_cast<std::size_t>(std::count(text.begin(), text.begin() + static_cast<std::ptrdiff_t>(offset), '\n'));
+  return 1 +
+         static_cast<std::size_t>(std::count(text.begin(), text.begin() + static_cast<std::ptrdiff_t>(offset), '\n'));
 }
 
 // The label's one occurrence in the text; a second one is refused (which of the two would the user mean?).
 std::size_t find_once(std::string_view text, std::string_view label, const std::string& source, ExportFormat format) {
   const std::size_t at = text.find(label);
   if (at == std::string_view::npos) {
-    throw InputError(fmt::format("{}: no '{}' found: expected a MagBench {} export", source, label, export_format_name(format)));
+    throw InputError(
+        fmt::format("{}: no '{}' found: expected a MagBench {} export", source, label, export_format_name(format)));
   }
   if (const std::size_t again = text.find(label, at + 1); again != std::string_view::npos) {
     std::string_view name = label;
     while (!name.empty() && std::strchr(kSeparators, name.front()) != nullptr) name.remove_prefix(1);
     while (!name.empty() && std::strchr(kSeparators, name.back()) != nullptr) name.remove_suffix(1);
     const std::size_t name_at = label.find(name);
-    throw InputError(fmt::format("{}: '{}' appears again (first on line {})", text_location(text, again + name_at, source),
-                                 name, line_of(text, at + name_at)));
+    throw InputError(fmt::format("{}: '{}' appears again (first on line {})",
+                                 text_location(text, again + name_at, source), name, line_of(text, at + name_at)));
   }
   return at;
 }
@@ -53,10 +55,10 @@ std::vector<double> numbers_after(std::string_view text, std::string_view label,
     const char* begin = text.data() + pos;
     const auto [ptr, ec] = std::from_chars(begin, text.data() + end, x);
     if (pos >= text.size() || ec != std::errc() || ptr != text.data() + end || !std::isfinite(x)) {
-      throw InputError(fmt::format("{}: expected {} after '{}', found {}", text_location(text, pos, source),
-                                   n == 1 ? std::string("a finite number") : fmt::format("{} finite numbers", n), label,
-                                   pos >= text.size() ? std::string("the end of the file")
-                                                      : fmt::format("'{}'", text.substr(pos, end - pos))));
+      throw InputError(fmt::format(
+          "{}: expected {} after '{}', found {}", text_location(text, pos, source),
+          n == 1 ? std::string("a finite number") : fmt::format("{} finite numbers", n), label,
+          pos >= text.size() ? std::string("the end of the file") : fmt::format("'{}'", text.substr(pos, end - pos))));
     }
     values.push_back(x);
     pos = end;
@@ -76,8 +78,9 @@ std::string row(const M& m, int r, const char* separator) {
 Calibration<3> require_symmetric(Calibration<3> cal, ExportFormat format) {
   Matrix3& w = cal.compensation_matrix;
   if ((w - w.transpose()).norm() > 1e-12 * w.norm()) {
-    throw InputError(fmt::format("--emit {} stores a symmetric matrix: calibrate with --canonical symmetric (the default)",
-                                 export_format_name(format)));
+    throw InputError(
+        fmt::format("--emit {} stores a symmetric matrix: calibrate with --canonical symmetric (the default)",
+                    export_format_name(format)));
   }
   w = (0.5 * (w + w.transpose())).eval();
   return cal;
@@ -97,10 +100,14 @@ void check_exportable(const Calibration<Dim>& calibration) {
 
 const char* firmware_long_name(ExportFormat format) {
   switch (format) {
-    case ExportFormat::kArduPilot: return "ArduPilot";
-    case ExportFormat::kPx4: return "PX4";
-    case ExportFormat::kMotionCal: return "MotionCal";
-    default: return "";
+    case ExportFormat::kArduPilot:
+      return "ArduPilot";
+    case ExportFormat::kPx4:
+      return "PX4";
+    case ExportFormat::kMotionCal:
+      return "MotionCal";
+    default:
+      return "";
   }
 }
 
@@ -112,9 +119,9 @@ const char* unit_long_name(const std::string& units) {
 std::string residual_text(const MountOrientation& o) {
   const Matrix3 skew = o.residual - o.residual.transpose();
   Vector3 axis(skew(2, 1), skew(0, 2), skew(1, 0));
-  const std::string about =
-      axis.norm() > 0.0 ? fmt::format(" about the body axis ({:.4f}, {:.4f}, {:.4f})", (axis = axis.normalized())(0), axis(1), axis(2))
-                        : std::string();
+  const std::string about = axis.norm() > 0.0 ? fmt::format(" about the body axis ({:.4f}, {:.4f}, {:.4f})",
+                                                            (axis = axis.normalized())(0), axis(1), axis(2))
+                                              : std::string();
   return fmt::format("{:.4f} deg{}", o.residual_deg, about);
 }
 
@@ -122,8 +129,9 @@ std::string residual_text(const MountOrientation& o) {
 void check_data_units(ExportFormat format, const std::string& data_units) {
   const std::string firmware = firmware_units(format);
   if (!firmware.empty() && data_units.empty()) {
-    throw InputError(fmt::format("--emit {}: {} stores the offset in {}: give the units of the data with --units nT|uT|mG|G",
-                                 export_format_name(format), firmware_long_name(format), unit_long_name(firmware)));
+    throw InputError(
+        fmt::format("--emit {}: {} stores the offset in {}: give the units of the data with --units nT|uT|mG|G",
+                    export_format_name(format), firmware_long_name(format), unit_long_name(firmware)));
   }
   if (!data_units.empty()) nanotesla_per_unit(data_units);
 }
@@ -167,8 +175,9 @@ std::string ardupilot_text(const Calibration<3>& cal, const std::string& provena
   const Vector3& o = cal.offset;
   std::string frame, orientation_lines;
   if (orientation == nullptr) {
-    frame = "# Frame: ArduPilot applies these after rotating the reading by COMPASS_ORIENT (AHRS_ORIENTATION for an\n"
-            "# internal compass), so they are for a recording in that rotated frame.\n";
+    frame =
+        "# Frame: ArduPilot applies these after rotating the reading by COMPASS_ORIENT (AHRS_ORIENTATION for an\n"
+        "# internal compass), so they are for a recording in that rotated frame.\n";
   } else if (custom == nullptr) {
     frame = fmt::format(
         "# Frame: body (aligned with the accelerometer). ArduPilot rotates the reading by COMPASS_ORIENT = P, then\n"
@@ -188,7 +197,8 @@ std::string ardupilot_text(const Calibration<3>& cal, const std::string& provena
         "# leaves {},\n"
         "# more than {} degrees, which ArduPilot's symmetric matrix cannot carry (not representable).\n"
         "# Orientation: so the whole alignment (sensor to body) is written as ArduPilot's custom rotation, exactly:\n"
-        "# COMPASS_ORIENT 101 = ROTATION_CUSTOM_1, CUST_ROT1_ROLL/PITCH/YAW = roll {:.4f}, pitch {:.4f}, yaw {:.4f} deg\n"
+        "# COMPASS_ORIENT 101 = ROTATION_CUSTOM_1, CUST_ROT1_ROLL/PITCH/YAW = roll {:.4f}, pitch {:.4f}, yaw {:.4f} "
+        "deg\n"
         "# (P = Rz(yaw) Ry(pitch) Rx(roll); ArduPilot 4.2 and later, CUST_ROT_ENABLE 1, then reboot; 4.1 and older:\n"
         "# COMPASS_ORIENT 100 with COMPASS_CUS_ROLL/PIT/YAW the same angles). Residual not represented: none.\n"
         "# ArduPilot rotates the reading by P, then applies these (rotate_field, then correct_field): offset P*o,\n"
@@ -196,9 +206,10 @@ std::string ardupilot_text(const Calibration<3>& cal, const std::string& provena
         "# internal one is rotated by AHRS_ORIENTATION instead.\n",
         orientation->number, orientation->name, residual_text(*orientation), kMountResidualWarningDeg, rpy(0), rpy(1),
         rpy(2));
-    orientation_lines = fmt::format("COMPASS_ORIENT,101\nCUST_ROT_ENABLE,1\nCUST_ROT1_ROLL,{}\nCUST_ROT1_PITCH,{}\n"
-                                    "CUST_ROT1_YAW,{}\n",
-                                    rpy(0), rpy(1), rpy(2));
+    orientation_lines = fmt::format(
+        "COMPASS_ORIENT,101\nCUST_ROT_ENABLE,1\nCUST_ROT1_ROLL,{}\nCUST_ROT1_PITCH,{}\n"
+        "CUST_ROT1_YAW,{}\n",
+        rpy(0), rpy(1), rpy(2));
   }
   return fmt::format(
       "# MagBench calibration for ArduPilot ({}); field {} mG\n"
@@ -221,15 +232,19 @@ std::string px4_text(const Calibration<3>& cal, const std::string& provenance, c
   const Vector3& o = cal.offset;
   const std::string frame =
       orientation == nullptr
-          ? std::string("# Frame: the sensor frame, applied before the board-orientation rotation (CAL_MAG0_ROT, SENS_BOARD_ROT).\n")
-          : fmt::format("# Frame: the sensor frame; PX4 applies these, then rotates by CAL_MAG0_ROT = P into the body frame\n"
-                        "# (aligned with the accelerometer): body = P * S * (mag - OFF) (calibration::Magnetometer::Correct).\n"
-                        "# Orientation: CAL_MAG0_ROT {} = {}, the nearest standard rotation to the alignment (sensor to\n"
-                        "# body). Residual not represented: {}.\n"
-                        "# PX4's matrix is symmetric, so it cannot carry a rotation: the output is the aligned calibration's\n"
-                        "# turned back by the residual, its magnitude exact. CAL_MAG0_ROT rotates an external magnetometer; an\n"
-                        "# internal one is rotated by SENS_BOARD_ROT instead.\n",
-                        orientation->number, orientation->name, residual_text(*orientation));
+          ? std::string(
+                "# Frame: the sensor frame, applied before the board-orientation rotation (CAL_MAG0_ROT, "
+                "SENS_BOARD_ROT).\n")
+          : fmt::format(
+                "# Frame: the sensor frame; PX4 applies these, then rotates by CAL_MAG0_ROT = P into the body frame\n"
+                "# (aligned with the accelerometer): body = P * S * (mag - OFF) (calibration::Magnetometer::Correct).\n"
+                "# Orientation: CAL_MAG0_ROT {} = {}, the nearest standard rotation to the alignment (sensor to\n"
+                "# body). Residual not represented: {}.\n"
+                "# PX4's matrix is symmetric, so it cannot carry a rotation: the output is the aligned calibration's\n"
+                "# turned back by the residual, its magnitude exact. CAL_MAG0_ROT rotates an external magnetometer; "
+                "an\n"
+                "# internal one is rotated by SENS_BOARD_ROT instead.\n",
+                orientation->number, orientation->name, residual_text(*orientation));
   return fmt::format(
       "# MagBench calibration for PX4 ({}); field {} G\n"
       "# Units: CAL_MAG0_*OFF and the field in gauss, PX4's, converted from the data's; *SCALE and *ODIAG are\n"
@@ -260,10 +275,14 @@ ExportFormat parse_export_format(const std::string& name) {
 
 const char* firmware_units(ExportFormat format) {
   switch (format) {
-    case ExportFormat::kArduPilot: return "mG";
-    case ExportFormat::kPx4: return "G";
-    case ExportFormat::kMotionCal: return "uT";
-    default: return "";
+    case ExportFormat::kArduPilot:
+      return "mG";
+    case ExportFormat::kPx4:
+      return "G";
+    case ExportFormat::kMotionCal:
+      return "uT";
+    default:
+      return "";
   }
 }
 
@@ -319,7 +338,8 @@ std::string export_calibration(const Calibration<3>& calibration, ExportFormat f
     case ExportFormat::kMotionCal:
       return fmt::format(
           "MagBench calibration ({}) in MotionCal's form: corrected = mapping * (raw - offset)\n"
-          "Units: offset and field in microtesla, MotionCal's, converted from the data's; the mapping is dimensionless.\n"
+          "Units: offset and field in microtesla, MotionCal's, converted from the data's; the mapping is "
+          "dimensionless.\n"
           "{}\n"
           "Frame: the raw sensor axes MotionCal receives.\n"
           "Magnetic Offset\n{}  {}  {}\n"
@@ -333,9 +353,10 @@ std::string export_calibration(const Calibration<3>& calibration, ExportFormat f
 std::string export_calibration(const Calibration<3>& calibration, ExportFormat format, const std::string& provenance,
                                const std::string& data_units, double input_scale, const ExportAlignment& alignment) {
   if (format != ExportFormat::kArduPilot && format != ExportFormat::kPx4) {
-    throw InputError(fmt::format("--emit {}: the mount orientation of an aligned calibration is written by --emit ardupilot "
-                                 "and px4 only",
-                                 export_format_name(format)));
+    throw InputError(
+        fmt::format("--emit {}: the mount orientation of an aligned calibration is written by --emit ardupilot "
+                    "and px4 only",
+                    export_format_name(format)));
   }
   const Firmware firmware = format == ExportFormat::kArduPilot ? Firmware::kArduPilot : Firmware::kPx4;
   check_exportable(calibration);
@@ -379,9 +400,10 @@ std::optional<std::string> unrepresentable_mount(ExportFormat format, const Matr
 std::string export_calibration(const Calibration<2>& cal, ExportFormat format, const std::string& provenance,
                                const std::string& data_units, double input_scale) {
   if (format != ExportFormat::kC && format != ExportFormat::kMatlab) {
-    throw InputError(fmt::format("--emit {} with --planar: the format has no 2-D form (its calibrations are 3-D); a planar "
-                                 "calibration exports as json, c or matlab",
-                                 export_format_name(format)));
+    throw InputError(
+        fmt::format("--emit {} with --planar: the format has no 2-D form (its calibrations are 3-D); a planar "
+                    "calibration exports as json, c or matlab",
+                    export_format_name(format)));
   }
   check_exportable(cal);
   if (!data_units.empty()) nanotesla_per_unit(data_units);
@@ -413,16 +435,19 @@ std::string export_calibration(const Calibration<2>& cal, ExportFormat format, c
 ExportFormat detect_export_format(std::string_view text, const std::string& source) {
   const std::size_t first = text.find_first_not_of(" \t\r\n");
   if (first != std::string_view::npos && text[first] == '{') return ExportFormat::kJson;
-  const std::pair<const char*, ExportFormat> markers[] = {
-      {"magbench_compensation_matrix", ExportFormat::kC}, {"COMPASS_OFS_X", ExportFormat::kArduPilot},
-      {"CAL_MAG0_XOFF", ExportFormat::kPx4},             {"expmfs", ExportFormat::kMatlab},
-      {"Combined bias (b):", ExportFormat::kMagneto},     {"Magnetic Mapping", ExportFormat::kMotionCal}};
+  const std::pair<const char*, ExportFormat> markers[] = {{"magbench_compensation_matrix", ExportFormat::kC},
+                                                          {"COMPASS_OFS_X", ExportFormat::kArduPilot},
+                                                          {"CAL_MAG0_XOFF", ExportFormat::kPx4},
+                                                          {"expmfs", ExportFormat::kMatlab},
+                                                          {"Combined bias (b):", ExportFormat::kMagneto},
+                                                          {"Magnetic Mapping", ExportFormat::kMotionCal}};
   for (const auto& [marker, format] : markers) {
     if (text.find(marker) != std::string_view::npos) return format;
   }
-  throw InputError(fmt::format("{}: not a calibration: expected the JSON of `magbench calibrate` or one of its --emit "
-                               "formats ({})",
-                               source, fmt::join(kNames, ", ")));
+  throw InputError(
+      fmt::format("{}: not a calibration: expected the JSON of `magbench calibrate` or one of its --emit "
+                  "formats ({})",
+                  source, fmt::join(kNames, ", ")));
 }
 
 namespace {
@@ -439,7 +464,8 @@ void read_units_line(std::string_view text, const std::string& source, ExportFor
     try {
       nanotesla_per_unit(units);
     } catch (const InputError&) {
-      throw InputError(fmt::format("{}: data units '{}': expected nT, uT, mG or G", text_location(text, at, source), units));
+      throw InputError(
+          fmt::format("{}: data units '{}': expected nT, uT, mG or G", text_location(text, at, source), units));
     }
     out.data_units = units;
   }
@@ -485,10 +511,10 @@ Matrix3 orientation_of(std::string_view text, std::string_view label, Firmware f
   for (const StandardRotation& r : standard_rotations(firmware)) {
     if (static_cast<double>(r.number) == number) return rotation_matrix(r);
   }
-  throw InputError(fmt::format("{}: {} {}: not a standard rotation of {}{}",
-                               text_location(text, text.find(label) + label.size(), source), orientation_parameter(firmware),
-                               number, firmware == Firmware::kArduPilot ? "ArduPilot" : "PX4",
-                               firmware == Firmware::kArduPilot ? " (0..43, or 101 with CUST_ROT1_ROLL/PITCH/YAW)" : " (0..47)"));
+  throw InputError(fmt::format(
+      "{}: {} {}: not a standard rotation of {}{}", text_location(text, text.find(label) + label.size(), source),
+      orientation_parameter(firmware), number, firmware == Firmware::kArduPilot ? "ArduPilot" : "PX4",
+      firmware == Firmware::kArduPilot ? " (0..43, or 101 with CUST_ROT1_ROLL/PITCH/YAW)" : " (0..47)"));
 }
 
 }  // namespace
@@ -501,8 +527,9 @@ ImportedCalibration import_calibration(std::string_view text, ExportFormat forma
   if (out.units.empty()) out.units = out.data_units;
   auto numbers = [&](std::string_view label, int n) { return numbers_after(text, label, n, source, format); };
   auto get1 = [&](std::string_view label) { return numbers(label, 1)[0]; };
-  const bool planar = (format == ExportFormat::kC && text.find("magbench_hard_iron_offset[2]") != std::string_view::npos) ||
-                      (format == ExportFormat::kMatlab && text.find("MagBench planar calibration") != std::string_view::npos);
+  const bool planar =
+      (format == ExportFormat::kC && text.find("magbench_hard_iron_offset[2]") != std::string_view::npos) ||
+      (format == ExportFormat::kMatlab && text.find("MagBench planar calibration") != std::string_view::npos);
   if (planar) {
     Calibration<2> cal;
     const bool c = format == ExportFormat::kC;
@@ -550,8 +577,9 @@ ImportedCalibration import_calibration(std::string_view text, ExportFormat forma
       w = symmetric_of(get({"COMPASS_DIA_X,", "COMPASS_DIA_Y,", "COMPASS_DIA_Z,", "COMPASS_ODI_X,", "COMPASS_ODI_Y,",
                             "COMPASS_ODI_Z,"}));
       cal.field_norm = field_of_comment();
-      // An aligned export (COMPASS_ORIENT written): ArduPilot rotates first, body = M (P raw + OFS) = M P (raw + P^T OFS),
-      // so the calibration read back is the body-frame one, W = M P, offset = P^T (-OFS).
+      // An aligned export (COMPASS_ORIENT written): ArduPilot rotates first,
+      // body = M (P raw + OFS) = M P (raw + P^T OFS), so the calibration read back is the body-frame one, W = M P,
+      // offset = P^T (-OFS).
       if (text.find("\nCOMPASS_ORIENT,") != std::string_view::npos) {
         const Matrix3 p = orientation_of(text, "\nCOMPASS_ORIENT,", Firmware::kArduPilot, source, get1);
         w = (w * p).eval();

@@ -48,7 +48,6 @@ const std::vector<std::string>& export_format_names();
 ExportFormat parse_export_format(const std::string& name);  // throws InputError listing the names
 const char* export_format_name(ExportFormat format);
 
-
 // The units a format stores offsets and field in ("mG", "G", "uT"), or "" for those in the data's units.
 const char* firmware_units(ExportFormat format);
 
@@ -72,9 +71,11 @@ std::string export_calibration(const Calibration<2>& calibration, ExportFormat f
 // --emit ardupilot and px4 of it write the orientation parameter of the nearest standard rotation P (R = E P, E the
 // residual in the body frame) and the calibration that P turns into the body frame:
 //   ArduPilot rotates, then corrects (AP_Compass_Backend::accumulate_sample: rotate_field, then correct_field):
-//       body = M (P raw + OFS), so  COMPASS_ORIENT = P,  OFS = -P offset,  M = P W P^T   (then body = P W (raw - offset))
+//       body = M (P raw + OFS), so  COMPASS_ORIENT = P,  OFS = -P offset,  M = P W P^T
+//       (then body = P W (raw - offset))
 //   PX4 corrects, then rotates (calibration::Magnetometer::Correct: body = P S (raw - OFF)):
-//       CAL_MAG0_ROT = P,  OFF = offset,  S = W                                        (then body = P W (raw - offset))
+//       CAL_MAG0_ROT = P,  OFF = offset,  S = W
+//       (then body = P W (raw - offset))
 // Both reproduce the aligned calibration exactly when the residual E is the identity. A residual cannot be folded
 // into the matrix: both firmwares store a symmetric M or S, and with M (or S) symmetric positive definite the
 // rotation factor of M P (or P S) is exactly P, so the firmware's output is the aligned one turned by E^T, its
@@ -102,9 +103,9 @@ std::optional<std::string> unrepresentable_mount(ExportFormat format, const Matr
 ExportFormat detect_export_format(std::string_view text, const std::string& source);
 
 struct ImportedCalibration {
-  AnyCalibration calibration;   // as written: offset and field in `units`
-  std::string units;            // the units of the numbers as written; "" when not recorded
-  std::string data_units;       // the units of the recording it was made from; "" when not recorded
+  AnyCalibration calibration;         // as written: offset and field in `units`
+  std::string units;                  // the units of the numbers as written; "" when not recorded
+  std::string data_units;             // the units of the recording it was made from; "" when not recorded
   std::optional<double> input_scale;  // the --scale that recording was read with, when recorded
 };
 

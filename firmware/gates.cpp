@@ -13,7 +13,7 @@ namespace {
 constexpr double kCapZ = 0.98;        // 1 region:   dz = 0.02
 constexpr double kTemperateZ = 0.68;  // 15 regions: dz = 0.30
 constexpr int kTemperate = 15;
-constexpr int kTropic = 34;           // 34 regions: dz = 0.68
+constexpr int kTropic = 34;  // 34 regions: dz = 0.68
 
 double longitude_of(const Vector3& d) { return std::atan2(d.y(), d.x()) + kPi; }  // 0 .. 2 pi
 
@@ -22,7 +22,8 @@ int cell(double longitude, int cells) {
   return std::clamp(c, 0, cells - 1);
 }
 
-GateCheck make(const char* firmware, const char* check, double value, std::string limit, bool pass, std::string note = "") {
+GateCheck make(const char* firmware, const char* check, double value, std::string limit, bool pass,
+               std::string note = "") {
   return {firmware, check, value, std::move(limit), pass ? GateVerdict::kPass : GateVerdict::kFail, std::move(note)};
 }
 
@@ -34,10 +35,14 @@ GateCheck unknown(const char* firmware, const char* check, std::string limit) {
 
 const char* gate_verdict_name(GateVerdict verdict) {
   switch (verdict) {
-    case GateVerdict::kPass: return "pass";
-    case GateVerdict::kFail: return "FAIL";
-    case GateVerdict::kWarning: return "warning";
-    case GateVerdict::kUnknown: return "unknown";
+    case GateVerdict::kPass:
+      return "pass";
+    case GateVerdict::kFail:
+      return "FAIL";
+    case GateVerdict::kWarning:
+      return "warning";
+    case GateVerdict::kUnknown:
+      return "unknown";
   }
   return "unknown";
 }
@@ -93,8 +98,8 @@ Vector3 sphere_region_centre(int region) {
   return Vector3(-r * std::cos(lon), -r * std::sin(lon), z);  // longitude_of() adds pi
 }
 
-GateReport evaluate_gates(const Calibration<3>& calibration, const Samples<3>& raw, std::optional<double> gauss_per_data_unit,
-                          const GateLimits& limits) {
+GateReport evaluate_gates(const Calibration<3>& calibration, const Samples<3>& raw,
+                          std::optional<double> gauss_per_data_unit, const GateLimits& limits) {
   const Calibration<3> cal = to_canonical(calibration, CanonicalForm::kSymmetric);
   const Matrix3& w = cal.compensation_matrix;
   const double field = cal.field_norm;
@@ -109,14 +114,16 @@ GateReport evaluate_gates(const Calibration<3>& calibration, const Samples<3>& r
   const double offset_max = cal.offset.cwiseAbs().maxCoeff();
   if (gauss_per_data_unit) {
     const double mg = 1000.0 * *gauss_per_data_unit;
-    out.push_back(make("ardupilot", "fitness", fitness * mg, fmt::format("<= {} mG (COMPASS_CAL_FIT)", limits.ardupilot_fit_mgauss),
+    out.push_back(make("ardupilot", "fitness", fitness * mg,
+                       fmt::format("<= {} mG (COMPASS_CAL_FIT)", limits.ardupilot_fit_mgauss),
                        fitness * mg <= limits.ardupilot_fit_mgauss, "RMS of field - |corrected|"));
     out.push_back(make("ardupilot", "radius", field * mg, "150 .. 950 mG", field * mg > 150.0 && field * mg < 950.0));
     out.push_back(make("ardupilot", "offset", offset_max * mg,
                        fmt::format("< {} mG per axis (COMPASS_OFFS_MAX)", limits.ardupilot_offset_max_mgauss),
                        offset_max * mg < limits.ardupilot_offset_max_mgauss, "largest |COMPASS_OFS_*|"));
   } else {
-    out.push_back(unknown("ardupilot", "fitness", fmt::format("<= {} mG (COMPASS_CAL_FIT)", limits.ardupilot_fit_mgauss)));
+    out.push_back(
+        unknown("ardupilot", "fitness", fmt::format("<= {} mG (COMPASS_CAL_FIT)", limits.ardupilot_fit_mgauss)));
     out.push_back(unknown("ardupilot", "radius", "150 .. 950 mG"));
     out.push_back(unknown("ardupilot", "offset", fmt::format("< {} mG per axis", limits.ardupilot_offset_max_mgauss)));
   }
@@ -125,7 +132,8 @@ GateReport evaluate_gates(const Calibration<3>& calibration, const Samples<3>& r
   Eigen::Index furthest = 0;
   (diagonal.array() - 1.0).abs().maxCoeff(&furthest);
   const double worst_diagonal = diagonal(furthest);
-  out.push_back(make("ardupilot", "diagonal", worst_diagonal, "0.2 .. 5", diagonal_ok, "COMPASS_DIA_* furthest from 1"));
+  out.push_back(
+      make("ardupilot", "diagonal", worst_diagonal, "0.2 .. 5", diagonal_ok, "COMPASS_DIA_* furthest from 1"));
   const double off_diagonal = std::max({std::abs(w(0, 1)), std::abs(w(0, 2)), std::abs(w(1, 2))});
   out.push_back(make("ardupilot", "off-diagonal", off_diagonal, "< 1", off_diagonal < 1.0, "largest |COMPASS_ODI_*|"));
 
@@ -143,7 +151,8 @@ GateReport evaluate_gates(const Calibration<3>& calibration, const Samples<3>& r
     out.push_back(unknown("px4", "radius", "0.2 .. 0.7 G"));
     out.push_back(unknown("px4", "offset", "<= 1.3 G per axis (warning only)"));
   }
-  out.push_back(make("px4", "scale", diagonal.minCoeff(), "> 0", diagonal.minCoeff() > 0.0, "smallest CAL_MAG0_*SCALE"));
+  out.push_back(
+      make("px4", "scale", diagonal.minCoeff(), "> 0", diagonal.minCoeff() > 0.0, "smallest CAL_MAG0_*SCALE"));
 
   // MotionCal, on the corrected samples: its four figures in percent (gaps in regions).
   std::array<int, 100> count{};
@@ -157,7 +166,8 @@ GateReport evaluate_gates(const Calibration<3>& calibration, const Samples<3>& r
   }
   double gaps = 0.0;
   for (const int c : count) gaps += c == 0 ? 1.0 : c == 1 ? 0.2 : c == 2 ? 0.01 : 0.0;
-  out.push_back(make("motioncal", "gaps", gaps, "< 15", gaps < 15.0, "empty regions of 100 (1 each; 0.2 for one sample)"));
+  out.push_back(
+      make("motioncal", "gaps", gaps, "< 15", gaps < 15.0, "empty regions of 100 (1 each; 0.2 for one sample)"));
   const double mean = magnitude.mean();
   const double variance = std::sqrt((magnitude - mean).square().sum() / n) / mean * 100.0;
   out.push_back(make("motioncal", "variance", variance, "< 4.5 %", variance < 4.5, "sd / mean of |corrected|"));
@@ -165,12 +175,14 @@ GateReport evaluate_gates(const Calibration<3>& calibration, const Samples<3>& r
   int occupied = 0;
   for (int r = 0; r < 100; ++r) {
     if (count[static_cast<std::size_t>(r)] == 0) continue;
-    wobble_sum += sum[static_cast<std::size_t>(r)] / count[static_cast<std::size_t>(r)] - mean * sphere_region_centre(r);
+    wobble_sum +=
+        sum[static_cast<std::size_t>(r)] / count[static_cast<std::size_t>(r)] - mean * sphere_region_centre(r);
     ++occupied;
   }
   const double wobble = occupied == 0 ? 100.0 : (wobble_sum / occupied).norm() / mean * 100.0;
   out.push_back(make("motioncal", "wobble", wobble, "< 4 %", wobble < 4.0, "mean offset of region centroids"));
-  const double fit_error = std::sqrt((magnitude.square() - field * field).square().sum() / n) * 100.0 / (2.0 * field * field);
+  const double fit_error =
+      std::sqrt((magnitude.square() - field * field).square().sum() / n) * 100.0 / (2.0 * field * field);
   out.push_back(make("motioncal", "fit error", fit_error, "< 5 %", fit_error < 5.0, "RMS of |c|^2 - B^2 over 2 B^2"));
   return report;
 }

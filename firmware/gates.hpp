@@ -12,8 +12,8 @@
 namespace magbench {
 
 struct GateLimits {
-  double ardupilot_fit_mgauss = 16.0;          // COMPASS_CAL_FIT
-  double ardupilot_offset_max_mgauss = 1800.0; // COMPASS_OFFS_MAX
+  double ardupilot_fit_mgauss = 16.0;           // COMPASS_CAL_FIT
+  double ardupilot_offset_max_mgauss = 1800.0;  // COMPASS_OFFS_MAX
 };
 
 enum class GateVerdict { kPass, kFail, kWarning, kUnknown };
@@ -25,7 +25,7 @@ struct GateCheck {
   double value = 0.0;    // the figure, in the units of `limit`
   std::string limit;     // e.g. "<= 16 mG"
   GateVerdict verdict = GateVerdict::kUnknown;
-  std::string note;      // why unknown, or what the figure is
+  std::string note;  // why unknown, or what the figure is
 };
 
 struct GateReport {

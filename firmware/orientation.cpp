@@ -180,11 +180,13 @@ PolarFactors polar_decomposition(const Matrix3& a) {
 }
 
 MountOrientation nearest_standard_rotation(const Matrix3& sensor_to_body, Firmware firmware) {
-  if (!sensor_to_body.allFinite() || (sensor_to_body.transpose() * sensor_to_body - Matrix3::Identity()).norm() > 1e-6 ||
+  if (!sensor_to_body.allFinite() ||
+      (sensor_to_body.transpose() * sensor_to_body - Matrix3::Identity()).norm() > 1e-6 ||
       sensor_to_body.determinant() < 0.0) {
-    throw InputError(fmt::format("the alignment is not a rotation (orthonormal, determinant +1): no {} mount orientation "
-                                 "describes it",
-                                 firmware == Firmware::kArduPilot ? "ArduPilot" : "PX4"));
+    throw InputError(
+        fmt::format("the alignment is not a rotation (orthonormal, determinant +1): no {} mount orientation "
+                    "describes it",
+                    firmware == Firmware::kArduPilot ? "ArduPilot" : "PX4"));
   }
   MountOrientation best;
   best.firmware = firmware;
@@ -207,11 +209,11 @@ MountOrientation nearest_standard_rotation(const Matrix3& sensor_to_body, Firmwa
 
 std::string mount_orientation_warning(const MountOrientation& orientation) {
   if (!orientation.warning()) return "";
-  return fmt::format("the magnetometer is mounted {:.1f} degrees from the nearest {} standard rotation ({} = {}, {}): a "
-                     "mount no standard rotation describes (more than {} degrees)",
-                     orientation.residual_deg, orientation.firmware == Firmware::kArduPilot ? "ArduPilot" : "PX4",
-                     orientation_parameter(orientation.firmware), orientation.number, orientation.name,
-                     kMountResidualWarningDeg);
+  return fmt::format(
+      "the magnetometer is mounted {:.1f} degrees from the nearest {} standard rotation ({} = {}, {}): a "
+      "mount no standard rotation describes (more than {} degrees)",
+      orientation.residual_deg, orientation.firmware == Firmware::kArduPilot ? "ArduPilot" : "PX4",
+      orientation_parameter(orientation.firmware), orientation.number, orientation.name, kMountResidualWarningDeg);
 }
 
 nlohmann::json mount_orientation_json(const Matrix3& sensor_to_body) {

@@ -30,16 +30,16 @@ namespace magbench {
 
 enum class Firmware { kArduPilot, kPx4 };
 
-const char* firmware_name(Firmware firmware);           // "ardupilot", "px4"
-const char* orientation_parameter(Firmware firmware);   // "COMPASS_ORIENT", "CAL_MAG0_ROT"
+const char* firmware_name(Firmware firmware);          // "ardupilot", "px4"
+const char* orientation_parameter(Firmware firmware);  // "COMPASS_ORIENT", "CAL_MAG0_ROT"
 
 // A residual beyond the nearest standard rotation larger than this is a mount no standard rotation describes.
 inline constexpr double kMountResidualWarningDeg = 3.0;
 
 struct StandardRotation {
-  const char* name;   // the firmware's enumerator, e.g. "ROTATION_YAW_90"
-  int number;         // its value, the parameter's value
-  double roll_deg;    // the angles the firmware defines it by (P = Rz(yaw) Ry(pitch) Rx(roll))
+  const char* name;  // the firmware's enumerator, e.g. "ROTATION_YAW_90"
+  int number;        // its value, the parameter's value
+  double roll_deg;   // the angles the firmware defines it by (P = Rz(yaw) Ry(pitch) Rx(roll))
   double pitch_deg;
   double yaw_deg;
 };
@@ -57,11 +57,11 @@ double rotation_angle_deg(const Matrix3& rotation);
 
 struct MountOrientation {
   Firmware firmware = Firmware::kArduPilot;
-  std::string name;                      // e.g. "ROTATION_YAW_270"
-  int number = 0;                        // the COMPASS_ORIENT / CAL_MAG0_ROT value
+  std::string name;                        // e.g. "ROTATION_YAW_270"
+  int number = 0;                          // the COMPASS_ORIENT / CAL_MAG0_ROT value
   Matrix3 standard = Matrix3::Identity();  // P, sensor -> body
   Matrix3 residual = Matrix3::Identity();  // E = R P^T, in the body frame: R = E P
-  double residual_deg = 0.0;             // the angle of E
+  double residual_deg = 0.0;               // the angle of E
   bool warning() const { return residual_deg > kMountResidualWarningDeg; }
 };
 

@@ -77,14 +77,17 @@ void unlist_temporary(int& slot) {
 
 constexpr std::string_view kTemporaryMark = ".magbench-tmp.";
 
-std::string temporary_name(const std::string& name, long long pid) { return fmt::format(".{}{}{}", name, kTemporaryMark, pid); }
+std::string temporary_name(const std::string& name, long long pid) {
+  return fmt::format(".{}{}{}", name, kTemporaryMark, pid);
+}
 
 // Temporaries of `name` left by a run that is gone (killed by a signal no handler can catch). Conservative:
 // only our own naming, a regular file of ours, and a process id that no longer exists.
 void remove_stale_temporaries(const fs::path& dir, const std::string& name) {
   const std::string stem = fmt::format(".{}{}", name, kTemporaryMark);
   std::error_code error;
-  for (fs::directory_iterator it(dir.empty() ? fs::path(".") : dir, error), end; !error && it != end; it.increment(error)) {
+  for (fs::directory_iterator it(dir.empty() ? fs::path(".") : dir, error), end; !error && it != end;
+       it.increment(error)) {
     const std::string entry = it->path().filename().string();
     if (entry.size() <= stem.size() || entry.compare(0, stem.size(), stem) != 0) continue;
     const char* digits = entry.data() + stem.size();
@@ -174,7 +177,8 @@ TargetState examine_target(const std::string& path, const fs::path& target) {
 }
 
 bool same_file(const std::string& a, const std::string& b) {
-  struct stat sa {}, sb {};
+  struct stat sa {
+  }, sb{};
   return ::stat(a.c_str(), &sa) == 0 && ::stat(b.c_str(), &sb) == 0 && sa.st_dev == sb.st_dev && sa.st_ino == sb.st_ino;
 }
 
@@ -214,8 +218,8 @@ void OutputSet::prepare() {
     for (const std::string& dir : directories_) {
       std::vector<fs::path> missing;
       std::error_code error;
-      for (fs::path p = fs::absolute(dir, error).lexically_normal(); !p.empty() && !fs::exists(fs::symlink_status(p, error));
-           p = p.parent_path()) {
+      for (fs::path p = fs::absolute(dir, error).lexically_normal();
+           !p.empty() && !fs::exists(fs::symlink_status(p, error)); p = p.parent_path()) {
         missing.push_back(p);
         if (p == p.parent_path()) break;
       }
@@ -254,7 +258,8 @@ void OutputSet::prepare() {
       }
       if (state.exists) {
         // Keep the owner where we may (root replacing another user's file) and the permission bits.
-        if (::fchown(fd, state.info.st_uid, state.info.st_gid) != 0) { /* not permitted: the file becomes ours */ }
+        if (::fchown(fd, state.info.st_uid, state.info.st_gid) != 0) { /* not permitted: the file becomes ours */
+        }
         if (::fchmod(fd, state.info.st_mode & 0777) != 0) {
           const int error = errno;
           ::close(fd);
@@ -349,7 +354,8 @@ void check_output_paths(const std::vector<std::string>& outputs, const std::vect
     for (const std::string& input : inputs) {
       if (state.exists && input != "-" && same_file(target.string(), input)) {
         const std::string named = input == path ? std::string() : fmt::format(" ({})", input);
-        throw InputError(fmt::format("{}: is also an input of this command{}: write the output to another file", path, named));
+        throw InputError(
+            fmt::format("{}: is also an input of this command{}: write the output to another file", path, named));
       }
     }
     std::error_code error;
@@ -373,7 +379,8 @@ void check_output_directory(const std::string& path) {
     return;
   }
   fs::path existing = fs::absolute(path, error).lexically_normal();
-  while (existing.has_parent_path() && existing != existing.parent_path() && !fs::exists(fs::symlink_status(existing, error))) {
+  while (existing.has_parent_path() && existing != existing.parent_path() &&
+         !fs::exists(fs::symlink_status(existing, error))) {
     existing = existing.parent_path();
   }
   if (!fs::is_directory(existing, error)) {

@@ -43,13 +43,13 @@ class OutputSet {
  private:
   enum class Kind { kStandardOutput, kDescriptor, kReplace, kExternal, kInPlace };
   struct Entry {
-    std::string path;        // as given, for messages
-    std::string target;      // the file written: the path with its symlinks followed
-    std::string temporary;   // beside the target, for kReplace and kExternal
+    std::string path;       // as given, for messages
+    std::string target;     // the file written: the path with its symlinks followed
+    std::string temporary;  // beside the target, for kReplace and kExternal
     std::string content;
     Kind kind = Kind::kReplace;
-    int slot = -1;           // in the signal handler's list while the temporary exists
-    int descriptor = -1;     // kDescriptor: /dev/stderr, /dev/fd/N
+    int slot = -1;        // in the signal handler's list while the temporary exists
+    int descriptor = -1;  // kDescriptor: /dev/stderr, /dev/fd/N
   };
   void discard() noexcept;
   std::vector<Entry> entries_;

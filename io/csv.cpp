@@ -141,15 +141,16 @@ class TableParser {
     if (!std::isfinite(options.scale) || options.scale == 0.0) {
       throw InputError(fmt::format("--scale {}: expected a finite, non-zero factor", options.scale));
     }
-    const std::size_t numbered = static_cast<std::size_t>(
-        std::count_if(options.columns.begin(), options.columns.end(), [](const auto& c) { return column_number(c) > 0; }));
+    const std::size_t numbered = static_cast<std::size_t>(std::count_if(
+        options.columns.begin(), options.columns.end(), [](const auto& c) { return column_number(c) > 0; }));
     if (numbered != 0 && numbered != options.columns.size()) {
       throw InputError(fmt::format("--columns {}: give every column by name or every column by number (from 1)",
                                    fmt::join(options.columns, ",")));
     }
     by_number_ = numbered != 0;
     for (auto c = options.columns.begin(); c != options.columns.end(); ++c) {
-      const bool twice = by_number_ ? std::any_of(options.columns.begin(), c, [&](const auto& d) { return column_number(d) == column_number(*c); })
+      const bool twice = by_number_ ? std::any_of(options.columns.begin(), c,
+                                                  [&](const auto& d) { return column_number(d) == column_number(*c); })
                                     : std::find(options.columns.begin(), c, *c) != c;
       if (twice) {
         throw InputError(fmt::format("--columns {}: column '{}' is requested twice: name each sensor axis once",
@@ -159,20 +160,24 @@ class TableParser {
     if (by_number_) {
       for (const auto& c : options.columns) index_.push_back(column_number(c) - 1);
     }
-    if (!options.alternative_columns.empty() && (by_number_ || options.alternative_columns.size() != options.columns.size())) {
+    if (!options.alternative_columns.empty() &&
+        (by_number_ || options.alternative_columns.size() != options.columns.size())) {
       throw InputError(fmt::format("{}: alternative column names need named columns of the same count", source_));
     }
     table_.columns = options.columns;
     wanted_ = fmt::format("{}", fmt::join(options.columns, ", "));
-    if (!options.alternative_columns.empty()) wanted_ += fmt::format(" (or {})", fmt::join(options.alternative_columns, ", "));
+    if (!options.alternative_columns.empty())
+      wanted_ += fmt::format(" (or {})", fmt::join(options.alternative_columns, ", "));
   }
 
   void line(std::string_view text, std::int64_t number) {
     constexpr std::string_view kByteOrderMark = "\xEF\xBB\xBF";  // UTF-8's, written by some spreadsheet programs
-    if (number == 1 && text.substr(0, kByteOrderMark.size()) == kByteOrderMark) text.remove_prefix(kByteOrderMark.size());
+    if (number == 1 && text.substr(0, kByteOrderMark.size()) == kByteOrderMark)
+      text.remove_prefix(kByteOrderMark.size());
     if (std::memchr(text.data(), '\0', text.size()) != nullptr) {
-      throw InputError(fmt::format("{}: the file is binary (it contains NUL bytes), expected text with one sample per line",
-                                   line_location(source_, number)));
+      throw InputError(
+          fmt::format("{}: the file is binary (it contains NUL bytes), expected text with one sample per line",
+                      line_location(source_, number)));
     }
     if (is_skipped(text)) return;
     if (first_content_line_ == 0) {
@@ -201,16 +206,18 @@ class TableParser {
       split(first_content_, first);
       std::vector<std::string> found;
       for (const auto& f : first) found.emplace_back(f.text);
-      throw InputError(fmt::format("{}: no header line names the columns {}; the first line has: {} (choose columns "
-                                   "with --columns, by name or by number)",
-                                   line_location(source_, first_content_line_), wanted_, fmt::join(found, ", ")));
+      throw InputError(
+          fmt::format("{}: no header line names the columns {}; the first line has: {} (choose columns "
+                      "with --columns, by name or by number)",
+                      line_location(source_, first_content_line_), wanted_, fmt::join(found, ", ")));
     }
     if (table_.data_rows == 0) {
       if (by_number_) {
         throw InputError(fmt::format("{}: no line has numbers in columns {}; the first line has: {}", source_, wanted_,
                                      first_content_));
       }
-      throw InputError(fmt::format("{}: the header is not followed by any data rows", line_location(source_, table_.header_line)));
+      throw InputError(
+          fmt::format("{}: the header is not followed by any data rows", line_location(source_, table_.header_line)));
     }
     table_.values = store_.to_matrix();
     if (options_.keep_other_fields) table_.requested_fields = index_;
@@ -288,8 +295,9 @@ class TableParser {
   void data_row(std::int64_t number) {
     if (table_.first_data_line == 0) table_.first_data_line = number;
     if (fields_.size() != row_fields_) {
-      throw InputError(fmt::format("{}: {} fields, but the {} on line {} has {}", line_location(source_, number), fields_.size(),
-                                   by_number_ ? "first data row" : "header", row_fields_line_, row_fields_));
+      throw InputError(fmt::format("{}: {} fields, but the {} on line {} has {}", line_location(source_, number),
+                                   fields_.size(), by_number_ ? "first data row" : "header", row_fields_line_,
+                                   row_fields_));
     }
     double* row = store_.new_row();
     for (std::size_t c = 0; c < index_.size(); ++c) {
@@ -305,14 +313,14 @@ class TableParser {
           throw InputError(fmt::format("{}: column '{}' holds '{}', expected a finite number",
                                        line_location(source_, number, field.column), table_.columns[c], field.text));
         case NumberStatus::kNotANumber:
-          throw InputError(fmt::format("{}: expected a number in column '{}', found {}",
-                                       line_location(source_, number, field.column), table_.columns[c],
-                                       field.text.empty() ? std::string("an empty field") : fmt::format("'{}'", field.text)));
+          throw InputError(fmt::format(
+              "{}: expected a number in column '{}', found {}", line_location(source_, number, field.column),
+              table_.columns[c], field.text.empty() ? std::string("an empty field") : fmt::format("'{}'", field.text)));
       }
       row[c] = x * options_.scale;
       if (!std::isfinite(row[c])) {
-        throw InputError(fmt::format("{}: '{}' times --scale {} is out of range", line_location(source_, number, field.column),
-                                     field.text, options_.scale));
+        throw InputError(fmt::format("{}: '{}' times --scale {} is out of range",
+                                     line_location(source_, number, field.column), field.text, options_.scale));
       }
     }
     if (options_.keep_other_fields) keep_other_fields();

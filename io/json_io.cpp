@@ -54,7 +54,8 @@ Eigen::MatrixXd read_matrix(const json& doc, const std::string& key, const std::
   Eigen::MatrixXd m(n, n);
   for (Eigen::Index r = 0; r < n; ++r) {
     const json& row = a[static_cast<std::size_t>(r)];
-    if (!row.is_array() || row.size() != static_cast<std::size_t>(n)) bad(source, key, fmt::format("expected {} rows of {} numbers", n, n));
+    if (!row.is_array() || row.size() != static_cast<std::size_t>(n))
+      bad(source, key, fmt::format("expected {} rows of {} numbers", n, n));
     for (Eigen::Index c = 0; c < n; ++c) {
       const json& x = row[static_cast<std::size_t>(c)];
       if (!x.is_number() || !std::isfinite(x.get<double>())) bad(source, key, "expected finite numbers");
@@ -146,7 +147,8 @@ template json summary_to_json<2>(const SolverSummary<2>&, const Samples<2>&, con
 template json summary_to_json<3>(const SolverSummary<3>&, const Samples<3>&, const std::string&, CanonicalForm);
 
 AnyCalibration calibration_from_json(const json& doc, const std::string& source) {
-  if (!doc.is_object()) throw InputError(fmt::format("{}: expected a JSON object with offset, matrix and field", source));
+  if (!doc.is_object())
+    throw InputError(fmt::format("{}: expected a JSON object with offset, matrix and field", source));
   const Eigen::VectorXd offset = read_vector(doc, "offset", source);
   const double field = read_positive(doc, "field", source);
   if (offset.size() == 3) {
@@ -195,10 +197,11 @@ void check_calibration_fits_truth(const AnyCalibration& calibration, const std::
     pattern = pattern && pattern->is_object() && pattern->contains(key) ? &(*pattern)[key] : nullptr;
   }
   if (std::holds_alternative<Calibration<2>>(calibration) && pattern && *pattern != "planar") {
-    throw InputError(fmt::format("{}: a planar (2-D) calibration, and {} is the truth of a 3-D recording (sampling "
-                                 "pattern {}): score it against the truth of a planar simulation, or calibrate "
-                                 "without --planar",
-                                 calibration_source, truth_source, pattern->dump()));
+    throw InputError(
+        fmt::format("{}: a planar (2-D) calibration, and {} is the truth of a 3-D recording (sampling "
+                    "pattern {}): score it against the truth of a planar simulation, or calibrate "
+                    "without --planar",
+                    calibration_source, truth_source, pattern->dump()));
   }
 }
 
@@ -265,7 +268,9 @@ class JsonScanner {
 
   char peek() const { return pos_ < text_.size() ? text_[pos_] : '\0'; }
   void skip_space() {
-    while (pos_ < text_.size() && (text_[pos_] == ' ' || text_[pos_] == '\t' || text_[pos_] == '\n' || text_[pos_] == '\r')) ++pos_;
+    while (pos_ < text_.size() &&
+           (text_[pos_] == ' ' || text_[pos_] == '\t' || text_[pos_] == '\n' || text_[pos_] == '\r'))
+      ++pos_;
   }
   bool fail(std::size_t at, std::string what) {
     if (problem.empty()) {
@@ -312,7 +317,8 @@ class JsonScanner {
           if (peek() != '"' || !string_token(key)) return stopped_ = true, false;
           if (!keys.insert(key).second) {
             return fail(key_at, fmt::format("the key \"{}\" appears twice in this object (the reader would keep "
-                                            "only the last silently): remove one", key));
+                                            "only the last silently): remove one",
+                                            key));
           }
           skip_space();
           if (peek() != ':') return stopped_ = true, false;
@@ -335,7 +341,9 @@ class JsonScanner {
       return string_token(ignored);
     }
     const std::size_t start = pos_;
-    while (pos_ < text_.size() && std::string_view("+-.0123456789eEtruefalsn").find(text_[pos_]) != std::string_view::npos) ++pos_;
+    while (pos_ < text_.size() &&
+           std::string_view("+-.0123456789eEtruefalsn").find(text_[pos_]) != std::string_view::npos)
+      ++pos_;
     if (pos_ == start) return stopped_ = true, false;
     if (c == '-' || (c >= '0' && c <= '9')) {
       const std::string number(text_.substr(start, pos_ - start));
@@ -360,7 +368,8 @@ JsonDocument parse_document(std::string text, const std::string& source, bool re
     doc.value = json::parse(text);
   } catch (const json::parse_error& e) {
     // nlohmann counts bytes from 1; the location is of the byte it stopped at.
-    throw InputError(fmt::format("{}: not valid JSON: {}", text_location(text, e.byte == 0 ? 0 : e.byte - 1, source), e.what()));
+    throw InputError(
+        fmt::format("{}: not valid JSON: {}", text_location(text, e.byte == 0 ? 0 : e.byte - 1, source), e.what()));
   } catch (const json::exception& e) {
     parse_failure = e.what();  // a number out of range (406): the scan below finds where
   }

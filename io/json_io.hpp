@@ -17,8 +17,8 @@ namespace magbench {
 //  "fit", "canonical", "planar", "instrument"}: matrix is W in the requested canonical form, row-major;
 // residual_rms is what the fit leaves on the samples it was given (one pass over them, here).
 template <int Dim>
-nlohmann::json summary_to_json(const SolverSummary<Dim>& summary, const Samples<Dim>& samples, const std::string& method,
-                               CanonicalForm form);
+nlohmann::json summary_to_json(const SolverSummary<Dim>& summary, const Samples<Dim>& samples,
+                               const std::string& method, CanonicalForm form);
 
 // A calibration read back from any JSON with "offset", "matrix" and "field" (a calibrate output, or a
 // truth file). Two-entry offsets give a planar calibration. Throws InputError naming the source.

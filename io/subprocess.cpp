@@ -161,7 +161,8 @@ SubprocessResult run_subprocess(const std::string& program, const std::vector<st
   set_non_blocking(out_read.get());
   set_non_blocking(err_read.get());
 
-  const auto deadline = start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(options.timeout_s));
+  const auto deadline =
+      start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(options.timeout_s));
   std::size_t written = 0;
   if (input.empty()) in_write.reset();
   bool stderr_overflow = false;
@@ -190,7 +191,8 @@ SubprocessResult run_subprocess(const std::string& program, const std::vector<st
         // EPIPE: it stopped reading (exited, or closed its input); what it writes still counts.
         if ((n < 0 && errno != EAGAIN && errno != EINTR) || written == input.size()) in_write.reset();
       } else if (fds[k].fd == out_read.get()) {
-        if (!drain(out_read.get(), result.standard_output, options.max_stdout_bytes, result.stdout_overflow)) out_read.reset();
+        if (!drain(out_read.get(), result.standard_output, options.max_stdout_bytes, result.stdout_overflow))
+          out_read.reset();
       } else if (!drain(err_read.get(), result.standard_error, options.max_stderr_bytes, stderr_overflow)) {
         err_read.reset();
       }

@@ -10,18 +10,18 @@
 namespace magbench {
 
 struct SubprocessOptions {
-  double timeout_s = 60.0;                          // wall clock, from the spawn
-  std::size_t max_stdout_bytes = 256u << 20;        // more is a failure (the program is killed)
-  std::size_t max_stderr_bytes = 64u << 10;         // more is read and dropped (the first bytes are kept)
+  double timeout_s = 60.0;                    // wall clock, from the spawn
+  std::size_t max_stdout_bytes = 256u << 20;  // more is a failure (the program is killed)
+  std::size_t max_stderr_bytes = 64u << 10;   // more is read and dropped (the first bytes are kept)
 };
 
 struct SubprocessResult {
-  std::string spawn_error;   // non-empty when the program could not be started (then nothing below applies)
-  bool timed_out = false;    // killed at the limit
+  std::string spawn_error;       // non-empty when the program could not be started (then nothing below applies)
+  bool timed_out = false;        // killed at the limit
   bool stdout_overflow = false;  // killed for writing more than max_stdout_bytes
-  bool exited = false;       // exit_code is valid
+  bool exited = false;           // exit_code is valid
   int exit_code = -1;
-  int signal = 0;            // the signal that ended it, when not exited
+  int signal = 0;  // the signal that ended it, when not exited
   std::string standard_output;
   std::string standard_error;
   double wall_time_s = 0.0;  // spawn to reaping

@@ -12,7 +12,8 @@ namespace magbench {
 BodyFrameMetrics evaluate_body_frame(const Calibration<3>& estimate, const Truth& truth) {
   if (!truth.alignment) throw std::invalid_argument("the truth has no body frame (a scenario without an imu section)");
   const Eigen::FullPivLU<Matrix3> lu(estimate.compensation_matrix);
-  if (!lu.isInvertible() || !estimate.compensation_matrix.allFinite()) throw std::invalid_argument("the calibration is singular");
+  if (!lu.isInvertible() || !estimate.compensation_matrix.allFinite())
+    throw std::invalid_argument("the calibration is singular");
   const Calibration<3> body = truth.body_calibration();
   BodyFrameMetrics m;
   // Rotation error: the rotation part U V^T (det +1) of W_est W_b^-1.
@@ -20,7 +21,8 @@ BodyFrameMetrics evaluate_body_frame(const Calibration<3>& estimate, const Truth
                                       Eigen::ComputeFullU | Eigen::ComputeFullV);
   Matrix3 fix = Matrix3::Identity();
   fix(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0.0 ? -1.0 : 1.0;
-  m.rotation_error_deg = rad_to_deg(Eigen::AngleAxisd(Matrix3(svd.matrixU() * fix * svd.matrixV().transpose())).angle());
+  m.rotation_error_deg =
+      rad_to_deg(Eigen::AngleAxisd(Matrix3(svd.matrixU() * fix * svd.matrixV().transpose())).angle());
 
   // A level compass: heading psi, body field (B_h cos psi, -B_h sin psi, B_v), raw = W_b^-1 b + o; the heading
   // read back is atan2(-c_y, c_x) of the corrected vector, with no rotation fitted.

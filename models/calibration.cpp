@@ -52,8 +52,8 @@ std::string calibration_problem(const Calibration<Dim>& c) {
                        kSmallestGain, kLargestGain);
   }
   if (sv(0) > kMaxConditionNumber * sv(Dim - 1)) {
-    return fmt::format("the condition number {:.3g} of the matrix W exceeds {:g}: it is nearly singular", sv(0) / sv(Dim - 1),
-                       kMaxConditionNumber);
+    return fmt::format("the condition number {:.3g} of the matrix W exceeds {:g}: it is nearly singular",
+                       sv(0) / sv(Dim - 1), kMaxConditionNumber);
   }
   return {};
 }
@@ -65,8 +65,7 @@ Calibration<Dim> to_canonical(const Calibration<Dim>& calibration, CanonicalForm
   return result;
 }
 
-Calibration<3> calibration_from_distortion(const Matrix3& distortion_matrix, const Vector3& offset,
-                                           double field_norm) {
+Calibration<3> calibration_from_distortion(const Matrix3& distortion_matrix, const Vector3& offset, double field_norm) {
   const Eigen::PartialPivLU<Matrix3> lu(distortion_matrix);
   if (!distortion_matrix.allFinite() || std::abs(lu.determinant()) <= 0.0) {
     throw std::invalid_argument("distortion matrix C is singular");

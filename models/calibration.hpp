@@ -22,8 +22,8 @@ template <int Dim>
 struct Calibration {
   static constexpr int kDim = Dim;
   Matrix<Dim> compensation_matrix = Matrix<Dim>::Identity();  // W
-  Vector<Dim> offset = Vector<Dim>::Zero();                  // o, raw units
-  double field_norm = 1.0;                                   // |W (raw - o)| for a perfect sample
+  Vector<Dim> offset = Vector<Dim>::Zero();                   // o, raw units
+  double field_norm = 1.0;                                    // |W (raw - o)| for a perfect sample
 
   // corrected = W (raw - o), for one sample or a block of them (one per column).
   template <typename Derived>
@@ -50,7 +50,8 @@ struct Calibration {
 
 // The one check of a calibration before it is applied, exported or scored: every value finite, the field
 // positive, the offset and the field within 1e-30 .. 1e30 (the band of readings and fields the solvers
-// accept), W's singular values within 1e-60 .. 1e60 (a field over a reading's scale, both in that band), and W's condition number (largest over smallest singular value) at most
+// accept), W's singular values within 1e-60 .. 1e60 (a field over a reading's scale, both in that band),
+// and W's condition number (largest over smallest singular value) at most
 // kMaxConditionNumber. 1e6 is far beyond any physical sensor (soft iron and scale errors give a few),
 // and keeps about ten digits in W^-1 and four in W^T W (condition 1e12) in double precision. Returns why the
 // calibration cannot be used, or an empty string.
@@ -68,7 +69,6 @@ template <int Dim>
 Matrix<Dim> compensation_from_metric(const Matrix<Dim>& metric, CanonicalForm form);
 
 // The calibration that undoes a known distortion y = C B + b (the truth of a simulation).
-Calibration<3> calibration_from_distortion(const Matrix3& distortion_matrix, const Vector3& offset,
-                                           double field_norm);
+Calibration<3> calibration_from_distortion(const Matrix3& distortion_matrix, const Vector3& offset, double field_norm);
 
 }  // namespace magbench

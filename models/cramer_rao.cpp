@@ -26,7 +26,8 @@ Vector9 residual_gradient(const Matrix3& w, const Vector3& centred) {
 
 }  // namespace
 
-Eigen::Matrix<double, 9, 9> fisher_information(const Calibration<3>& truth, const Samples<3>& noise_free, double sigma) {
+Eigen::Matrix<double, 9, 9> fisher_information(const Calibration<3>& truth, const Samples<3>& noise_free,
+                                               double sigma) {
   const Matrix3 w = compensation_from_metric<3>(truth.metric(), CanonicalForm::kUpperTriangular);
   Eigen::Matrix<double, 9, 9> fisher = Eigen::Matrix<double, 9, 9>::Zero();
   for (Eigen::Index i = 0; i < noise_free.cols(); ++i) {
@@ -45,7 +46,8 @@ CramerRaoBound cramer_rao_bound(const Calibration<3>& truth, const Samples<3>& n
   const Eigen::Matrix<double, 9, 9> fisher = fisher_information(truth, noise_free, sigma);
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 9, 9>> eig(fisher);
   if (!(eig.eigenvalues()(0) > 1e-12 * eig.eigenvalues()(8))) return bound;
-  bound.covariance = eig.eigenvectors() * eig.eigenvalues().cwiseInverse().asDiagonal() * eig.eigenvectors().transpose();
+  bound.covariance =
+      eig.eigenvectors() * eig.eigenvalues().cwiseInverse().asDiagonal() * eig.eigenvectors().transpose();
   bound.valid = true;
   bound.offset_rms = std::sqrt(bound.covariance.bottomRightCorner<3, 3>().trace());
 
@@ -81,8 +83,9 @@ CramerRaoBound cramer_rao_bound(const Calibration<3>& truth, const Samples<3>& n
 
 namespace magbench {
 
-AlignmentBound alignment_cramer_rao_bound(const Calibration<3>& truth, const Samples<3>& body_field, const Samples<3>& up,
-                                          double inclination_deg, double sigma_mag, double sigma_accel) {
+AlignmentBound alignment_cramer_rao_bound(const Calibration<3>& truth, const Samples<3>& body_field,
+                                          const Samples<3>& up, double inclination_deg, double sigma_mag,
+                                          double sigma_accel) {
   using Matrix13 = Eigen::Matrix<double, 13, 13>;
   AlignmentBound bound;
   const Matrix3 w = truth.compensation_matrix;
@@ -122,7 +125,8 @@ AlignmentBound alignment_cramer_rao_bound(const Calibration<3>& truth, const Sam
   }
   const Eigen::SelfAdjointEigenSolver<Matrix13> eig(fisher);
   if (!(eig.eigenvalues()(0) > 1e-12 * eig.eigenvalues()(12))) return bound;
-  bound.covariance = eig.eigenvectors() * eig.eigenvalues().cwiseInverse().asDiagonal() * eig.eigenvectors().transpose();
+  bound.covariance =
+      eig.eigenvectors() * eig.eigenvalues().cwiseInverse().asDiagonal() * eig.eigenvectors().transpose();
   Eigen::Matrix<double, 3, 9> to_phi;  // phi = vee(skew(dW W^-1)), first order in dW
   for (int e = 0; e < 9; ++e) {
     Matrix3 dw = Matrix3::Zero();

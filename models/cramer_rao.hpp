@@ -9,7 +9,7 @@ namespace magbench {
 
 struct CramerRaoBound {
   Eigen::Matrix<double, 9, 9> covariance = Eigen::Matrix<double, 9, 9>::Zero();  // W11 W12 W13 W22 W23 W33 o1 o2 o3
-  double offset_rms = 0.0;     // sqrt(E |o_est - o|^2), raw units
+  double offset_rms = 0.0;                                                       // sqrt(E |o_est - o|^2), raw units
   double shape_rms = 0.0;      // sqrt(E |M_est - M|_F^2) / |M|_F, M = W^T W at unit determinant
   double magnitude_rms = 0.0;  // RMS corrected-magnitude error on uniform test directions, field units
   bool valid = false;          // false when the Fisher information is singular (e.g. planar data)
@@ -29,13 +29,14 @@ CramerRaoBound cramer_rao_bound(const Calibration<3>& truth, const Samples<3>& n
 struct AlignmentBound {
   Eigen::Matrix<double, 13, 13> covariance = Eigen::Matrix<double, 13, 13>::Zero();
   Matrix3 rotation_covariance = Matrix3::Zero();  // of phi, W_b -> exp([phi]x) W_b, rad^2
-  double rotation_rms_deg = 0.0;  // sqrt(E |phi|^2): the RMS angle of polar(W_est W_b^-1)
+  double rotation_rms_deg = 0.0;                  // sqrt(E |phi|^2): the RMS angle of polar(W_est W_b^-1)
   double dip_sigma_deg = 0.0;
   bool valid = false;
 };
 // `truth`: the body-frame calibration W_b, o, |B|; `body_field`: the noise-free field in the body frame and
 // `up`: the noise-free unit specific force (up) in the body frame, per sample; `inclination_deg` the dip.
-AlignmentBound alignment_cramer_rao_bound(const Calibration<3>& truth, const Samples<3>& body_field, const Samples<3>& up,
-                                          double inclination_deg, double sigma_mag, double sigma_accel);
+AlignmentBound alignment_cramer_rao_bound(const Calibration<3>& truth, const Samples<3>& body_field,
+                                          const Samples<3>& up, double inclination_deg, double sigma_mag,
+                                          double sigma_accel);
 
 }  // namespace magbench

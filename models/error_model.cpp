@@ -36,9 +36,7 @@ InstrumentParameters decompose_instrument(const Matrix3& c) {
   return p;
 }
 
-Matrix3 SensorErrorModel::distortion_matrix() const {
-  return instrument.matrix() * (Matrix3::Identity() + soft_iron);
-}
+Matrix3 SensorErrorModel::distortion_matrix() const { return instrument.matrix() * (Matrix3::Identity() + soft_iron); }
 
 Vector3 SensorErrorModel::total_offset() const { return distortion_matrix() * hard_iron + zero_bias; }
 

@@ -29,10 +29,10 @@ struct InstrumentParameters {
 InstrumentParameters decompose_instrument(const Matrix3& upper_triangular_c);
 
 struct SensorErrorModel {
-  InstrumentParameters instrument;               // S and N
-  Vector3 zero_bias = Vector3::Zero();           // b_s, field units
-  Vector3 hard_iron = Vector3::Zero();           // B_hi, field units, constant in the sensor frame
-  Matrix3 soft_iron = Matrix3::Zero();           // C_si, dimensionless
+  InstrumentParameters instrument;      // S and N
+  Vector3 zero_bias = Vector3::Zero();  // b_s, field units
+  Vector3 hard_iron = Vector3::Zero();  // B_hi, field units, constant in the sensor frame
+  Matrix3 soft_iron = Matrix3::Zero();  // C_si, dimensionless
 
   // Eq. (5): C = S N (I + C_si).
   Matrix3 distortion_matrix() const;

@@ -117,7 +117,8 @@ ErrorMetrics evaluate_calibration<3>(const Calibration<3>& estimate, const Truth
   metrics.magnitude_rms_error = magnitude_rms<3>(estimate, field, fresh_raw);
 
   Samples<3> body(3, kMetricHeadings);
-  for (int k = 0; k < kMetricHeadings; ++k) body.col(k) = level_body_field(truth.field_vector, 2.0 * kPi * k / kMetricHeadings);
+  for (int k = 0; k < kMetricHeadings; ++k)
+    body.col(k) = level_body_field(truth.field_vector, 2.0 * kPi * k / kMetricHeadings);
   const Samples<3> raw = (truth.distortion_matrix * body).colwise() + truth.offset;
   const Samples<3> corrected = estimate.apply(raw) * (field / estimate.field_norm);
   heading_errors<3>(corrected, body, metrics);

@@ -92,8 +92,8 @@ WmmModel parse_wmm_coefficients(std::string_view text, std::string_view source) 
     const bool in_range = values[0] >= 1 && values[0] <= kMaxDegree && values[1] >= 0 && values[1] <= values[0];
     const int n = in_range ? static_cast<int>(values[0]) : 0, m = in_range ? static_cast<int>(values[1]) : 0;
     if (!in_range || values[0] != n || values[1] != m) {
-      throw fail(fmt::format("degree {} and order {} are not whole numbers with 1 <= n <= {} and 0 <= m <= n",
-                             words[0], words[1], kMaxDegree));
+      throw fail(fmt::format("degree {} and order {} are not whole numbers with 1 <= n <= {} and 0 <= m <= n", words[0],
+                             words[1], kMaxDegree));
     }
     if (n > model.degree) {
       model.degree = n;
@@ -102,7 +102,8 @@ WmmModel parse_wmm_coefficients(std::string_view text, std::string_view source) 
       seen.resize(static_cast<std::size_t>(n) + 1);
       for (int k = 0; k <= n; ++k) seen[static_cast<std::size_t>(k)].resize(static_cast<std::size_t>(k) + 1, false);
     }
-    if (seen[static_cast<std::size_t>(n)][static_cast<std::size_t>(m)]) throw fail(fmt::format("n {} m {} given twice", n, m));
+    if (seen[static_cast<std::size_t>(n)][static_cast<std::size_t>(m)])
+      throw fail(fmt::format("n {} m {} given twice", n, m));
     seen[static_cast<std::size_t>(n)][static_cast<std::size_t>(m)] = true;
     const std::size_t i = coefficient_index(n, m);
     model.g[i] = values[2];
@@ -151,9 +152,10 @@ const WmmModel& wmm_model_for(double year) {
   for (const WmmModel& model : shipped_wmm_models()) {
     if (model.covers(year)) return model;
   }
-  throw InputError(fmt::format("the date {:.4f} (decimal year) is outside every shipped World Magnetic Model: {} "
-                               "(the end of each range excluded)",
-                               year, shipped_wmm_ranges()));
+  throw InputError(
+      fmt::format("the date {:.4f} (decimal year) is outside every shipped World Magnetic Model: {} "
+                  "(the end of each range excluded)",
+                  year, shipped_wmm_ranges()));
 }
 
 GeomagneticField world_magnetic_field(const GeodeticSite& site, double year, const WmmModel& model) {
@@ -255,17 +257,20 @@ CalendarDate parse_iso_date(const std::string& text, std::string_view what) {
     }
     return true;
   };
-  const bool shape = text.size() == 10 && digits(0, 4) && text[4] == '-' && digits(5, 2) && text[7] == '-' && digits(8, 2);
+  const bool shape =
+      text.size() == 10 && digits(0, 4) && text[4] == '-' && digits(5, 2) && text[7] == '-' && digits(8, 2);
   if (!shape) throw InputError(fmt::format("{} '{}': expected a date YYYY-MM-DD", what, text));
   CalendarDate date{std::stoi(text.substr(0, 4)), std::stoi(text.substr(5, 2)), std::stoi(text.substr(8, 2))};
   if (date.month < 1 || date.month > 12 || date.day < 1 || date.day > days_in_month(date.year, date.month)) {
-    throw InputError(fmt::format("{} '{}': no such day (expected YYYY-MM-DD, month 01 .. 12, day within the month)", what,
-                                 text));
+    throw InputError(
+        fmt::format("{} '{}': no such day (expected YYYY-MM-DD, month 01 .. 12, day within the month)", what, text));
   }
   return date;
 }
 
-std::string iso_date(const CalendarDate& date) { return fmt::format("{:04}-{:02}-{:02}", date.year, date.month, date.day); }
+std::string iso_date(const CalendarDate& date) {
+  return fmt::format("{:04}-{:02}-{:02}", date.year, date.month, date.day);
+}
 
 CalendarDate today_utc() {
   const std::chrono::year_month_day today{std::chrono::floor<std::chrono::days>(std::chrono::system_clock::now())};

@@ -15,16 +15,16 @@
 namespace magbench {
 namespace {
 
-constexpr double kPlanarThinness = 0.05;   // smallest/largest principal spread below this: a plane
+constexpr double kPlanarThinness = 0.05;  // smallest/largest principal spread below this: a plane
 constexpr double kOutlierSds = 6.0;
-constexpr double kStillSpread = 0.02;      // RMS spread of the readings over their mean magnitude
-constexpr double kNearDeg = 10.0;          // a test direction within this of a sample is covered
-constexpr double kConcentrated = 0.7;      // covered share over that of as many uniform samples
-constexpr double kPoorCondition = 1e4;     // Jacobi-scaled: above this, parameters trade against each other
+constexpr double kStillSpread = 0.02;   // RMS spread of the readings over their mean magnitude
+constexpr double kNearDeg = 10.0;       // a test direction within this of a sample is covered
+constexpr double kConcentrated = 0.7;   // covered share over that of as many uniform samples
+constexpr double kPoorCondition = 1e4;  // Jacobi-scaled: above this, parameters trade against each other
 constexpr double kSingularCondition = 1e10;
-constexpr double kOneAxisTiltDeg = 30.0;   // the field's angle to the rotation plane spans less: one axis
-constexpr double kAxisAlignedDeg = 10.0;   // a rotation axis this close to a sensor axis is that axis
-constexpr int kGapTestDirections = 2000;   // about 4.5 degrees apart
+constexpr double kOneAxisTiltDeg = 30.0;  // the field's angle to the rotation plane spans less: one axis
+constexpr double kAxisAlignedDeg = 10.0;  // a rotation axis this close to a sensor axis is that axis
+constexpr int kGapTestDirections = 2000;  // about 4.5 degrees apart
 constexpr Eigen::Index kGapSampleLimit = 20000;
 const char* const kAxis[3] = {"X", "Y", "Z"};
 
@@ -37,12 +37,14 @@ double median(std::vector<double> v) {
 template <int Dim>
 void check_usable(const Samples<Dim>& raw, std::size_t repeated_rows) {
   if (raw.cols() > 0 && (raw.colwise() - raw.col(0)).cwiseAbs().maxCoeff() == 0.0) {
-    throw InputError(fmt::format("every one of the {} rows is the same reading: the sensor is stuck or was not moved "
-                                 "(a calibration needs readings in many orientations)",
-                                 static_cast<std::size_t>(raw.cols()) + repeated_rows));
+    throw InputError(
+        fmt::format("every one of the {} rows is the same reading: the sensor is stuck or was not moved "
+                    "(a calibration needs readings in many orientations)",
+                    static_cast<std::size_t>(raw.cols()) + repeated_rows));
   }
   if (raw.cols() < 10) {
-    throw InputError(fmt::format("only {} distinct samples: a calibration needs at least 10, in many orientations", raw.cols()));
+    throw InputError(
+        fmt::format("only {} distinct samples: a calibration needs at least 10, in many orientations", raw.cols()));
   }
 }
 
@@ -81,7 +83,8 @@ std::pair<std::string, SolverSummary<Dim>> preliminary_fit(const Samples<Dim>& r
     last = find_solver(method).solve(raw, options);
     if (last.converged()) return {method == std::string("ceres") ? "ceres (huber loss, from ellipsoid)" : method, last};
   }
-  throw InputError(fmt::format("no preliminary fit converged ({}): the samples do not describe an ellipsoid", last.message));
+  throw InputError(
+      fmt::format("no preliminary fit converged ({}): the samples do not describe an ellipsoid", last.message));
 }
 
 // Residuals in per-axis noise units: (|W (y - o)| - F) / |W^T u|, whose sd is the per-axis noise.
@@ -102,9 +105,10 @@ void field_mismatch(const InspectOptions& options, InspectReport& r) {
   const double ratio = r.raw_radius / *options.field_norm;
   if (std::abs(ratio - 1.0) <= kFieldMismatchShare) return;
   r.findings.push_back(
-      {fmt::format("the recording's radius {:.4g} is {:.3g} times the reference field {:.4g} ({}), beyond the {:.0f} % a "
-                   "sensor's gain explains: a units mistake, or iron nearby",
-                   r.raw_radius, ratio, *options.field_norm, options.field_source, 100.0 * kFieldMismatchShare),
+      {fmt::format(
+           "the recording's radius {:.4g} is {:.3g} times the reference field {:.4g} ({}), beyond the {:.0f} % a "
+           "sensor's gain explains: a units mistake, or iron nearby",
+           r.raw_radius, ratio, *options.field_norm, options.field_source, 100.0 * kFieldMismatchShare),
        "check --units and --scale against the sensor's datasheet (nT, uT, mG, G differ by factors of 10 or more); if "
        "they are right, record away from steel, cars, desks and electronics"});
 }
@@ -131,16 +135,18 @@ void noise_and_outliers(const Calibration<Dim>& cal, const Samples<Dim>& raw, In
   r.noise_relative = robust_sd / raw_field;
   if (r.noise_relative > kNoisyRecordingShare) {
     r.findings.push_back(
-        {fmt::format("the noise is about {:.2g} % of the field per axis ({:.3g} raw units), more than a sensor held still "
-                     "shows (below {:.0f} %): vibration, currents or motion during the recording",
-                     100.0 * r.noise_relative, robust_sd, 100.0 * kNoisyRecordingShare),
+        {fmt::format(
+             "the noise is about {:.2g} % of the field per axis ({:.3g} raw units), more than a sensor held still "
+             "shows (below {:.0f} %): vibration, currents or motion during the recording",
+             100.0 * r.noise_relative, robust_sd, 100.0 * kNoisyRecordingShare),
          "record on the ground with motors and radios off, turning the sensor by hand (an in-flight log is no "
          "calibration recording); any fit of these samples is only as good as that noise"});
   }
   if (r.outliers > 0) {
     r.findings.push_back(
-        {fmt::format("{} samples ({:.2g} %) lie more than {} robust sd ({:.3g} raw units) off the fitted ellipsoid", r.outliers,
-                     100.0 * static_cast<double>(r.outliers) / static_cast<double>(raw.cols()), kOutlierSds, robust_sd),
+        {fmt::format("{} samples ({:.2g} %) lie more than {} robust sd ({:.3g} raw units) off the fitted ellipsoid",
+                     r.outliers, 100.0 * static_cast<double>(r.outliers) / static_cast<double>(raw.cols()), kOutlierSds,
+                     robust_sd),
          "check for moving iron, motors or currents near the sensor while recording; calibrate with a robust loss: "
          "--method ceres --opt loss=huber"});
   }
@@ -157,18 +163,20 @@ void common_findings(const Samples<Dim>& raw, const InspectOptions& options, Ins
   if (repeated_share >= 0.01) {  // a few coincidences happen in quantised data
     const double share = 100.0 * static_cast<double>(options.repeated_rows) /
                          static_cast<double>(options.repeated_rows + static_cast<std::size_t>(raw.cols()));
-    r.findings.push_back({fmt::format("{} rows ({:.3g} %) repeat the row before them (a sample-and-hold sensor read faster "
-                                      "than it measures, or a stalled bus): collapsed",
-                                      options.repeated_rows, share),
-                          "read the sensor at its output rate (or on data-ready); keep the repeats with --keep-repeats"});
+    r.findings.push_back(
+        {fmt::format("{} rows ({:.3g} %) repeat the row before them (a sample-and-hold sensor read faster "
+                     "than it measures, or a stalled bus): collapsed",
+                     options.repeated_rows, share),
+         "read the sensor at its output rate (or on data-ready); keep the repeats with --keep-repeats"});
   }
   for (const auto& s : r.saturated) {
-    r.findings.push_back({fmt::format("axis {}: the sensor saturates (the same extreme reading again and again)", s),
-                          "choose a larger measurement range, or move the sensor away from magnets and iron; drop those samples"});
+    r.findings.push_back(
+        {fmt::format("axis {}: the sensor saturates (the same extreme reading again and again)", s),
+         "choose a larger measurement range, or move the sensor away from magnets and iron; drop those samples"});
   }
   if (raw.cols() < 100) {
-    r.findings.push_back({fmt::format("only {} samples", raw.cols()),
-                          "record a few hundred or more, spread over all orientations"});
+    r.findings.push_back(
+        {fmt::format("only {} samples", raw.cols()), "record a few hundred or more, spread over all orientations"});
   }
 }
 
@@ -183,7 +191,8 @@ struct Coverage {
 
 Coverage measure_coverage(const Samples<3>& directions, InspectReport& r) {
   std::array<bool, 100> hit{};
-  for (Eigen::Index i = 0; i < directions.cols(); ++i) hit[static_cast<std::size_t>(sphere_region(directions.col(i)))] = true;
+  for (Eigen::Index i = 0; i < directions.cols(); ++i)
+    hit[static_cast<std::size_t>(sphere_region(directions.col(i)))] = true;
   r.coverage = static_cast<double>(std::count(hit.begin(), hit.end(), true)) / 100.0;
   const Eigen::Index stride = std::max<Eigen::Index>(1, directions.cols() / kGapSampleLimit);
   Coverage c;
@@ -193,7 +202,8 @@ Coverage measure_coverage(const Samples<3>& directions, InspectReport& r) {
   const double near_dot = std::cos(deg_to_rad(kNearDeg));
   for (Eigen::Index t = 0; t < test.cols(); ++t) {
     double best = -1.0;
-    for (Eigen::Index i = 0; i < directions.cols(); i += stride) best = std::max(best, test.col(t).dot(directions.col(i)));
+    for (Eigen::Index i = 0; i < directions.cols(); i += stride)
+      best = std::max(best, test.col(t).dot(directions.col(i)));
     near += best >= near_dot ? 1 : 0;
     if (best < worst_dot) {
       worst_dot = best;
@@ -235,7 +245,9 @@ bool turned_about_one_axis(const Samples<3>& directions, InspectReport& r) {
     elevation[static_cast<std::size_t>(i)] = rad_to_deg(std::asin(std::clamp(axis.dot(directions.col(i)), -1.0, 1.0)));
   }
   std::sort(elevation.begin(), elevation.end());
-  const auto at = [&](double share) { return elevation[static_cast<std::size_t>(share * static_cast<double>(elevation.size() - 1))]; };
+  const auto at = [&](double share) {
+    return elevation[static_cast<std::size_t>(share * static_cast<double>(elevation.size() - 1))];
+  };
   const double low = at(0.01), high = at(0.99), range = high - low;
   if (range >= kOneAxisTiltDeg || std::max(std::abs(low), std::abs(high)) >= 90.0 - range / 2.0) return false;
   r.rotation_axis = axis;
@@ -243,18 +255,21 @@ bool turned_about_one_axis(const Samples<3>& directions, InspectReport& r) {
   const bool aligned = axis(largest) >= std::cos(deg_to_rad(kAxisAlignedDeg));
   const int a = static_cast<int>(largest == 0 ? 1 : 0), b = static_cast<int>(largest == 2 ? 1 : 2);
   const std::string planar = !aligned ? std::string()
-                             : largest == 2 ? std::string("--planar (the X and Y columns)")
-                                            : fmt::format("--planar --columns naming the {} and {} columns", kAxis[a], kAxis[b]);
+                             : largest == 2
+                                 ? std::string("--planar (the X and Y columns)")
+                                 : fmt::format("--planar --columns naming the {} and {} columns", kAxis[a], kAxis[b]);
   r.findings.push_back(
-      {fmt::format("the sensor turned about one axis only, ({:.2f}, {:.2f}, {:.2f}) in sensor axes: the field's angle to "
-                   "the plane across it spans {:.0f} degrees; a 3-D fit cannot pin the gain and offset along that axis "
-                   "(a firmware's gate may still pass it)",
-                   axis(0), axis(1), axis(2), range),
-       aligned ? fmt::format("for a level compass calibrate in 2-D: {}; for a 3-D calibration tumble the sensor through "
-                             "every orientation",
-                             planar)
-               : std::string("the axis is not a sensor axis, so --planar (two sensor axes) does not fit either: mount the "
-                             "sensor with an axis along the turn, or tumble it for a 3-D calibration")});
+      {fmt::format(
+           "the sensor turned about one axis only, ({:.2f}, {:.2f}, {:.2f}) in sensor axes: the field's angle to "
+           "the plane across it spans {:.0f} degrees; a 3-D fit cannot pin the gain and offset along that axis "
+           "(a firmware's gate may still pass it)",
+           axis(0), axis(1), axis(2), range),
+       aligned
+           ? fmt::format("for a level compass calibrate in 2-D: {}; for a 3-D calibration tumble the sensor through "
+                         "every orientation",
+                         planar)
+           : std::string("the axis is not a sensor axis, so --planar (two sensor axes) does not fit either: mount the "
+                         "sensor with an axis along the turn, or tumble it for a 3-D calibration")});
   return true;
 }
 
@@ -270,42 +285,45 @@ void classify_motion(const Coverage& c, bool one_axis, InspectReport& r) {
     r.motion = Motion::kFullTumble;
   }
   if (r.motion == Motion::kGreatCircles) {
-    r.findings.push_back({fmt::format("the directions lie on a few bands (rotations about a few axes): {:.0f} % of the sphere "
-                                      "is within {} degrees of a sample, {:.0f} % of what as many tumbled samples would reach",
-                                      100.0 * c.near_share, kNearDeg, 100.0 * c.concentration),
-                          "also tumble the sensor between those rotations, so that the field visits the whole sphere"});
+    r.findings.push_back(
+        {fmt::format("the directions lie on a few bands (rotations about a few axes): {:.0f} % of the sphere "
+                     "is within {} degrees of a sample, {:.0f} % of what as many tumbled samples would reach",
+                     100.0 * c.near_share, kNearDeg, 100.0 * c.concentration),
+         "also tumble the sensor between those rotations, so that the field visits the whole sphere"});
   }
   if (r.motion == Motion::kCap || (!one_axis && r.largest_gap_deg > 45.0)) {
     r.findings.push_back(
         {fmt::format("the directions cover {:.0f} % of the sphere's 100 regions; the largest cap with no sample has a "
                      "half-angle of {:.0f} degrees, around ({:.2f}, {:.2f}, {:.2f}) in sensor axes",
                      100.0 * r.coverage, r.largest_gap_deg, c.emptiest(0), c.emptiest(1), c.emptiest(2)),
-         fmt::format("turn the sensor so that the field points into that empty part (a {} so far)", motion_name(r.motion))});
+         fmt::format("turn the sensor so that the field points into that empty part (a {} so far)",
+                     motion_name(r.motion))});
   }
   for (int k = 0; k < 3; ++k) {
     const double span = r.elevation_max_deg(k) - r.elevation_min_deg(k);
     if (span >= 90.0) continue;
     const int a = (k + 1) % 3, b = (k + 2) % 3;
-    r.findings.push_back({fmt::format("the field's angle to the sensor's {}{} plane only spans {:.0f} to {:.0f} degrees",
-                                      kAxis[std::min(a, b)], kAxis[std::max(a, b)], r.elevation_min_deg(k),
-                                      r.elevation_max_deg(k)),
-                          fmt::format("rotate about the {} or {} axis too, so that the {} axis points up and down",
-                                      kAxis[std::min(a, b)], kAxis[std::max(a, b)], kAxis[k])});
+    r.findings.push_back(
+        {fmt::format("the field's angle to the sensor's {}{} plane only spans {:.0f} to {:.0f} degrees",
+                     kAxis[std::min(a, b)], kAxis[std::max(a, b)], r.elevation_min_deg(k), r.elevation_max_deg(k)),
+         fmt::format("rotate about the {} or {} axis too, so that the {} axis points up and down",
+                     kAxis[std::min(a, b)], kAxis[std::max(a, b)], kAxis[k])});
   }
-
 }
 
 // Conditioning: the Fisher information at the preliminary fit, with unit diagonal (scale-free).
 void measure_conditioning(const Samples<3>& raw, InspectReport& r) {
   const Eigen::Matrix<double, 9, 9> fisher = fisher_information(r.preliminary, raw, 1.0);
   const Eigen::Matrix<double, 9, 1> scale = fisher.diagonal().cwiseSqrt().cwiseInverse();
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 9, 9>> eig(scale.asDiagonal() * fisher * scale.asDiagonal());
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 9, 9>> eig(scale.asDiagonal() * fisher *
+                                                                       scale.asDiagonal());
   const double smallest = std::max(eig.eigenvalues()(0), 0.0);
   r.condition_number = smallest > 0.0 ? eig.eigenvalues()(8) / smallest : std::numeric_limits<double>::infinity();
   if (r.condition_number > kPoorCondition) {
     std::vector<std::string> weak;
     for (int p = 0; p < 9; ++p) {
-      if (std::abs(eig.eigenvectors()(p, 0)) > 0.3) weak.push_back(calibration_parameter_names()[static_cast<std::size_t>(p)]);
+      if (std::abs(eig.eigenvectors()(p, 0)) > 0.3)
+        weak.push_back(calibration_parameter_names()[static_cast<std::size_t>(p)]);
     }
     if (r.condition_number > kSingularCondition) r.undetermined = weak;
     r.findings.push_back(
@@ -320,18 +338,23 @@ void measure_conditioning(const Samples<3>& raw, InspectReport& r) {
 
 const char* motion_name(Motion motion) {
   switch (motion) {
-    case Motion::kStill: return "still";
-    case Motion::kPlanar: return "planar";
-    case Motion::kCap: return "cap";
-    case Motion::kGreatCircles: return "great circles";
-    case Motion::kFullTumble: return "full tumble";
+    case Motion::kStill:
+      return "still";
+    case Motion::kPlanar:
+      return "planar";
+    case Motion::kCap:
+      return "cap";
+    case Motion::kGreatCircles:
+      return "great circles";
+    case Motion::kFullTumble:
+      return "full tumble";
   }
   return "unknown";
 }
 
 const std::vector<std::string>& calibration_parameter_names() {
-  static const std::vector<std::string> names = {"gain X",  "cross-axis XY", "cross-axis XZ", "gain Y",  "cross-axis YZ",
-                                                 "gain Z",  "offset X",      "offset Y",      "offset Z"};
+  static const std::vector<std::string> names = {"gain X", "cross-axis XY", "cross-axis XZ", "gain Y",  "cross-axis YZ",
+                                                 "gain Z", "offset X",      "offset Y",      "offset Z"};
   return names;
 }
 
@@ -344,21 +367,23 @@ InspectReport inspect_recording(const Samples<3>& raw, const InspectOptions& opt
   const double spread = std::sqrt((raw.colwise() - mean).squaredNorm() / static_cast<double>(raw.cols()));
   if (spread < kStillSpread * mean.norm()) {
     r.motion = Motion::kStill;
-    r.findings.push_back({fmt::format("the readings hardly change (RMS spread {:.3g}, {:.2g} % of their mean {:.3g}): the "
-                                      "sensor was held still",
-                                      spread, 100.0 * spread / mean.norm(), mean.norm()),
-                          "rotate the sensor through every orientation (a slow tumble, or figure eights)"});
+    r.findings.push_back(
+        {fmt::format("the readings hardly change (RMS spread {:.3g}, {:.2g} % of their mean {:.3g}): the "
+                     "sensor was held still",
+                     spread, 100.0 * spread / mean.norm(), mean.norm()),
+         "rotate the sensor through every orientation (a slow tumble, or figure eights)"});
     return r;
   }
   if (r.thinness < kPlanarThinness) {
     r.motion = Motion::kPlanar;
     r.condition_number = std::numeric_limits<double>::infinity();
     r.undetermined = {"the offset and gain along the plane's normal"};
-    r.findings.push_back({fmt::format("the samples lie in a plane (spread across it {:.2g} of the spread along it): the "
-                                      "sensor turned about one axis only",
-                                      r.thinness),
-                          "for a level compass calibrate with --planar; for a 3-D calibration also rotate about a "
-                          "horizontal axis (tilt the sensor through every direction)"});
+    r.findings.push_back(
+        {fmt::format("the samples lie in a plane (spread across it {:.2g} of the spread along it): the "
+                     "sensor turned about one axis only",
+                     r.thinness),
+         "for a level compass calibrate with --planar; for a 3-D calibration also rotate about a "
+         "horizontal axis (tilt the sensor through every direction)"});
     return r;
   }
   const auto [method, fit] = preliminary_fit(raw, options.field_norm);
@@ -381,9 +406,10 @@ InspectReport inspect_planar_recording(const Samples<2>& raw, const InspectOptio
   common_findings(raw, options, r);
   r.motion = Motion::kPlanar;
   if (r.thinness < kPlanarThinness) {
-    throw InputError(fmt::format("the 2-D samples lie along a line (spread across it {:.2g} of the spread along it): the "
-                                 "sensor was not turned",
-                                 r.thinness));
+    throw InputError(
+        fmt::format("the 2-D samples lie along a line (spread across it {:.2g} of the spread along it): the "
+                    "sensor was not turned",
+                    r.thinness));
   }
   const auto [method, fit] = preliminary_fit(raw, options.field_norm);
   r.preliminary_method = method;
@@ -412,8 +438,7 @@ InspectReport inspect_planar_recording(const Samples<2>& raw, const InspectOptio
   if (gap > 30.0) {
     r.findings.push_back({fmt::format("no heading between {:.0f} and {:.0f} degrees (a gap of {:.0f}); {:.0f} % of the "
                                       "36 ten-degree sectors hold a sample",
-                                      gap_start, std::fmod(gap_start + gap, 360.0), gap,
-                                      100.0 * r.coverage),
+                                      gap_start, std::fmod(gap_start + gap, 360.0), gap, 100.0 * r.coverage),
                           "turn the sensor through the full circle, slowly and evenly"});
   }
   noise_and_outliers(fit.calibration, raw, r);

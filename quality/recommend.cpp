@@ -24,7 +24,8 @@ double spread(const Calibration<Dim>& cal, const Samples<Dim>& raw) {
 // Fold k of the cross-validation: the samples i with i mod folds == k (held out) or the others; the held-out
 // side leaves out the given sorted indices (the outliers).
 template <int Dim>
-Samples<Dim> fold(const Samples<Dim>& raw, int folds, int k, bool held_out, const std::vector<Eigen::Index>& left_out = {}) {
+Samples<Dim> fold(const Samples<Dim>& raw, int folds, int k, bool held_out,
+                  const std::vector<Eigen::Index>& left_out = {}) {
   std::vector<Eigen::Index> keep;
   for (Eigen::Index i = 0; i < raw.cols(); ++i) {
     if ((i % folds == k) != held_out) continue;
@@ -86,7 +87,8 @@ std::vector<Candidate> candidates(const InspectReport& quality, const RecommendO
   }
   for (const std::string& method : options.also_methods) {
     const Solver* solver = &find_solver(method);
-    const bool listed = std::any_of(out.begin(), out.end(), [&](const Candidate& c) { return c.solver == solver && c.options.empty(); });
+    const bool listed = std::any_of(out.begin(), out.end(),
+                                    [&](const Candidate& c) { return c.solver == solver && c.options.empty(); });
     if (!listed) out.push_back({solver, {}});
   }
   // inspect advises a robust loss when it finds outliers: try it.
@@ -97,8 +99,8 @@ std::vector<Candidate> candidates(const InspectReport& quality, const RecommendO
 }
 
 template <int Dim>
-SolverScore score(const Candidate& c, const Samples<Dim>& raw, const Recommendation& rec, const Calibration<Dim>& reference,
-                  const Samples<Dim>& directions, const RecommendOptions& options) {
+SolverScore score(const Candidate& c, const Samples<Dim>& raw, const Recommendation& rec,
+                  const Calibration<Dim>& reference, const Samples<Dim>& directions, const RecommendOptions& options) {
   const Solver& solver = *c.solver;
   SolverOptions solver_options;  // solvers see the field they would see on the recording
   solver_options.field_norm = options.field_norm;
@@ -145,7 +147,8 @@ SolverScore score(const Candidate& c, const Samples<Dim>& raw, const Recommendat
   int ok = 0;
   for (int t = 0; t < options.trials; ++t) {
     Random rng(options.seed + 0x9E3779B97F4A7C15ull * static_cast<std::uint64_t>(t + 1));
-    const SolverSummary<Dim> fit = solver.solve(simulated(reference, directions, raw, rec.quality, rng), solver_options);
+    const SolverSummary<Dim> fit =
+        solver.solve(simulated(reference, directions, raw, rec.quality, rng), solver_options);
     if (!fit.converged()) {
       ++s.simulated_failures;
       continue;
@@ -173,7 +176,8 @@ void rank_scores(Recommendation& rec, const RecommendOptions& options) {
   for (const auto& s : rec.ranked) {
     if (qualified(s)) best_held = std::min(best_held, s.held_out_spread);
   }
-  for (auto& s : rec.ranked) s.fits_recording = qualified(s) && s.held_out_spread <= (1.0 + kHeldOutTolerance) * best_held;
+  for (auto& s : rec.ranked)
+    s.fits_recording = qualified(s) && s.held_out_spread <= (1.0 + kHeldOutTolerance) * best_held;
   // Those that fit the recording by simulated heading error, then the other qualified ones by held-out spread,
   // then the rest.
   const auto group = [](const SolverScore& s) { return s.fits_recording ? 0 : qualified(s) ? 1 : s.converged ? 2 : 3; };
@@ -183,14 +187,16 @@ void rank_scores(Recommendation& rec, const RecommendOptions& options) {
     return a.held_out_spread < b.held_out_spread;
   });
   if (rec.ranked.empty() || !rec.ranked.front().fits_recording) {
-    rec.reason = options.budget_us ? fmt::format("no solver converged on every fold and trial within {} us", *options.budget_us)
-                                   : "no solver converged on every fold and trial";
+    rec.reason = options.budget_us
+                     ? fmt::format("no solver converged on every fold and trial within {} us", *options.budget_us)
+                     : "no solver converged on every fold and trial";
     return;
   }
   const SolverScore& most_accurate = rec.ranked.front();
   std::vector<const SolverScore*> equals;
   for (const auto& s : rec.ranked) {
-    if (s.fits_recording && s.heading_rms_deg <= (1.0 + kHeadingTolerance) * most_accurate.heading_rms_deg) equals.push_back(&s);
+    if (s.fits_recording && s.heading_rms_deg <= (1.0 + kHeadingTolerance) * most_accurate.heading_rms_deg)
+      equals.push_back(&s);
   }
   const auto single_pass = [](const SolverScore* s) { return find_solver(s->method).reads_samples_once(); };
   const bool any_single_pass = std::any_of(equals.begin(), equals.end(), single_pass);
@@ -205,13 +211,15 @@ void rank_scores(Recommendation& rec, const RecommendOptions& options) {
       chosen == &most_accurate
           ? fmt::format("the smallest heading error on simulated recordings like this one ({:.3g} deg RMS)",
                         chosen->heading_rms_deg)
-          : fmt::format("a heading error of {:.3g} deg RMS on simulated recordings like this one ({} has the best, "
-                        "{:.3g} deg; within 10 % counts as equal)",
-                        chosen->heading_rms_deg, most_accurate.label(), most_accurate.heading_rms_deg);
-  rec.reason = fmt::format("{}: held-out magnitude spread {:.3g} % on the recording (the best {:.3g} %; within 5 % counts "
-                           "as equal), {}, {}offset error {:.3g} raw units RMS (the smallest among the equals)",
-                           chosen->label(), 100.0 * chosen->held_out_spread, 100.0 * best_held, heading,
-                           any_single_pass ? "a single pass over the data, " : "", chosen->offset_rms);
+          : fmt::format(
+                "a heading error of {:.3g} deg RMS on simulated recordings like this one ({} has the best, "
+                "{:.3g} deg; within 10 % counts as equal)",
+                chosen->heading_rms_deg, most_accurate.label(), most_accurate.heading_rms_deg);
+  rec.reason = fmt::format(
+      "{}: held-out magnitude spread {:.3g} % on the recording (the best {:.3g} %; within 5 % counts "
+      "as equal), {}, {}offset error {:.3g} raw units RMS (the smallest among the equals)",
+      chosen->label(), 100.0 * chosen->held_out_spread, 100.0 * best_held, heading,
+      any_single_pass ? "a single pass over the data, " : "", chosen->offset_rms);
 }
 
 namespace {
@@ -224,20 +232,25 @@ Recommendation recommend(const Samples<Dim>& raw, const RecommendOptions& option
   rec.held_out_excludes_outliers = rec.quality.outliers > 0;
   const Calibration<Dim> reference = preliminary_of<Dim>(rec.quality);
   const Samples<Dim> directions = reference.apply(raw).colwise().normalized();
-  for (const Candidate& c : candidates<Dim>(rec.quality, options)) rec.ranked.push_back(score<Dim>(c, raw, rec, reference, directions, options));
+  for (const Candidate& c : candidates<Dim>(rec.quality, options))
+    rec.ranked.push_back(score<Dim>(c, raw, rec, reference, directions, options));
   rank_scores(rec, options);
   return rec;
 }
 
 }  // namespace
 
-std::string SolverScore::label() const { return options.empty() ? method : fmt::format("{} {}", method, fmt::join(options, " ")); }
+std::string SolverScore::label() const {
+  return options.empty() ? method : fmt::format("{} {}", method, fmt::join(options, " "));
+}
 
-Recommendation recommend_solver(const Samples<3>& raw, const RecommendOptions& options, const InspectOptions& inspect_options) {
+Recommendation recommend_solver(const Samples<3>& raw, const RecommendOptions& options,
+                                const InspectOptions& inspect_options) {
   InspectReport quality = inspect_recording(raw, inspect_options);
   if (quality.preliminary_method.empty()) {
-    throw InputError("the samples lie in a plane: no 3-D calibration can be recommended (for a level compass: "
-                     "recommend --planar)");
+    throw InputError(
+        "the samples lie in a plane: no 3-D calibration can be recommended (for a level compass: "
+        "recommend --planar)");
   }
   return recommend<3>(raw, options, std::move(quality));
 }

@@ -38,7 +38,8 @@ class FieldReader {
     return object_.contains(key);
   }
 
-  double number(const std::string& key, double fallback, double low = -kLargestMagnitude, double high = kLargestMagnitude) {
+  double number(const std::string& key, double fallback, double low = -kLargestMagnitude,
+                double high = kLargestMagnitude) {
     if (!has(key)) return fallback;
     return checked_number(object_.at(key), key, low, high);
   }
@@ -47,7 +48,8 @@ class FieldReader {
   std::uint64_t whole(const std::string& key, std::uint64_t fallback, std::uint64_t low, std::uint64_t high) {
     if (!has(key)) return fallback;
     const json& value = object_.at(key);
-    if (!value.is_number_integer()) fail(key, fmt::format("expected a whole number in {} .. {}, found {}", low, high, value.dump()));
+    if (!value.is_number_integer())
+      fail(key, fmt::format("expected a whole number in {} .. {}, found {}", low, high, value.dump()));
     if (!is_whole_number(value) || value.get<std::uint64_t>() < low || value.get<std::uint64_t>() > high) {
       fail(key, fmt::format("{} is out of range {} .. {}", value.dump(), low, high));
     }
@@ -148,9 +150,7 @@ const std::vector<std::string> kPatternNames = {"uniform", "cap", "planar", "tum
 
 }  // namespace
 
-const char* pattern_name(SamplingPattern pattern) {
-  return kPatternNames[static_cast<std::size_t>(pattern)].c_str();
-}
+const char* pattern_name(SamplingPattern pattern) { return kPatternNames[static_cast<std::size_t>(pattern)].c_str(); }
 
 double Disturbance::falloff() const {
   if (object == "none") return 0.0;
@@ -196,7 +196,8 @@ Scenario read_scenario(const json& document, const std::string& source, const Js
       }
       s.field_vector = f.vector3("vector", Vector3::Zero());
       if (!(s.field_norm() >= kSmallestField && s.field_norm() <= kLargestField)) {
-        f.fail("vector", fmt::format("its magnitude {:g} is outside {:g} .. {:g}", s.field_norm(), kSmallestField, kLargestField));
+        f.fail("vector", fmt::format("its magnitude {:g} is outside {:g} .. {:g}", s.field_norm(), kSmallestField,
+                                     kLargestField));
       }
     } else {
       const double magnitude = f.number("magnitude", 50.0, kSmallestField, kLargestField);
@@ -287,10 +288,12 @@ Scenario read_scenario(const json& document, const std::string& source, const Js
     imu.gyro_bias = f.vector3("gyro_bias", Vector3::Zero());
     imu.gyro_noise = f.number("gyro_noise", 0.0, 0.0);
     imu.misalignment_deg = f.vector3("misalignment_deg", Vector3::Zero());
-    if (imu.misalignment_deg.cwiseAbs().maxCoeff() > 360.0) f.fail("misalignment_deg", "each angle must be within +-360 degrees");
+    if (imu.misalignment_deg.cwiseAbs().maxCoeff() > 360.0)
+      f.fail("misalignment_deg", "each angle must be within +-360 degrees");
     f.finish();
     if (s.pattern != SamplingPattern::kTumble && s.pattern != SamplingPattern::kYawTilt) {
-      top.fail("imu", fmt::format("an IMU needs a time series: sampling.pattern tumble or yaw_tilt, not {}", pattern_name(s.pattern)));
+      top.fail("imu", fmt::format("an IMU needs a time series: sampling.pattern tumble or yaw_tilt, not {}",
+                                  pattern_name(s.pattern)));
     }
   }
   top.finish();
@@ -309,7 +312,9 @@ Scenario read_scenario(const json& document, const std::string& source, const Js
 
 }  // namespace
 
-Scenario scenario_from_json(const json& document, const std::string& source) { return read_scenario(document, source, nullptr); }
+Scenario scenario_from_json(const json& document, const std::string& source) {
+  return read_scenario(document, source, nullptr);
+}
 
 Scenario scenario_from_json(const JsonDocument& file) { return read_scenario(file.value, file.source, &file); }
 
@@ -325,7 +330,8 @@ json scenario_to_json(const Scenario& s) {
       {"field", {{"vector", vec(s.field_vector)}}},
       {"sensor",
        {{"scale_factors", vec(in.scale_factors)},
-        {"nonorthogonality_deg", vec(Vector3(rad_to_deg(in.alpha_rad), rad_to_deg(in.beta_rad), rad_to_deg(in.gamma_rad)))},
+        {"nonorthogonality_deg",
+         vec(Vector3(rad_to_deg(in.alpha_rad), rad_to_deg(in.beta_rad), rad_to_deg(in.gamma_rad)))},
         {"zero_bias", vec(s.sensor.zero_bias)},
         {"hard_iron", vec(s.sensor.hard_iron)},
         {"soft_iron", soft}}},
@@ -356,9 +362,12 @@ json scenario_to_json(const Scenario& s) {
   // Only a scenario with an IMU records one: the truth of every other scenario keeps its bytes.
   if (s.imu.enabled) {
     const ImuModel& imu = s.imu;
-    document["imu"] = {{"gravity", imu.gravity},         {"accel_noise", imu.accel_noise},
-                       {"accel_scale", vec(imu.accel_scale)}, {"accel_bias", vec(imu.accel_bias)},
-                       {"gyro_bias", vec(imu.gyro_bias)},   {"gyro_noise", imu.gyro_noise},
+    document["imu"] = {{"gravity", imu.gravity},
+                       {"accel_noise", imu.accel_noise},
+                       {"accel_scale", vec(imu.accel_scale)},
+                       {"accel_bias", vec(imu.accel_bias)},
+                       {"gyro_bias", vec(imu.gyro_bias)},
+                       {"gyro_noise", imu.gyro_noise},
                        {"misalignment_deg", vec(imu.misalignment_deg)}};
   }
   return document;

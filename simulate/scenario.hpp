@@ -24,14 +24,14 @@ enum class SamplingPattern {
 // when level) and the gyroscope the body angular rate. The magnetometer's axes are rotated from the body
 // (accelerometer) axes by `misalignment_deg`.
 struct ImuModel {
-  bool enabled = false;                      // the scenario has an "imu" section
-  double gravity = 9.80665;                  // m/s^2
-  double accel_noise = 0.0;                  // m/s^2 per axis
-  Vector3 accel_scale = Vector3::Ones();     // per-axis gain of the accelerometer
-  Vector3 accel_bias = Vector3::Zero();      // m/s^2
-  Vector3 gyro_bias = Vector3::Zero();       // rad/s
-  double gyro_noise = 0.0;                   // rad/s per axis
-  Vector3 misalignment_deg = Vector3::Zero(); // roll, pitch, yaw of the magnetometer axes in the body frame
+  bool enabled = false;                        // the scenario has an "imu" section
+  double gravity = 9.80665;                    // m/s^2
+  double accel_noise = 0.0;                    // m/s^2 per axis
+  Vector3 accel_scale = Vector3::Ones();       // per-axis gain of the accelerometer
+  Vector3 accel_bias = Vector3::Zero();        // m/s^2
+  Vector3 gyro_bias = Vector3::Zero();         // rad/s
+  double gyro_noise = 0.0;                     // rad/s per axis
+  Vector3 misalignment_deg = Vector3::Zero();  // roll, pitch, yaw of the magnetometer axes in the body frame
   // M = Rz(yaw) Ry(pitch) Rx(roll): a vector's body coordinates from its magnetometer coordinates, v_b = M v_m.
   Matrix3 misalignment() const;
 };
@@ -40,12 +40,12 @@ struct ImuModel {
 // turns on). Its remanent part adds hard iron and its induced part soft iron, both scaled by the dipole
 // falloff (radius / (radius + distance))^3 from their values at contact.
 struct Disturbance {
-  std::string object = "none";                   // "none", "A" (round iron block), "B" (iron plate), "custom"
-  double distance_cm = 0.0;                      // from the object's surface to the sensor
-  double radius_cm = 0.0;                        // from the object's centre to its surface
-  Vector3 remanent_at_contact = Vector3::Zero(); // hard iron at distance 0, in units of |B|
-  double induced_at_contact = 0.0;               // soft-iron strength k at distance 0: C = k (3 r r^T - I)
-  Vector3 direction = Vector3::UnitZ();          // from the object to the sensor, sensor frame
+  std::string object = "none";                    // "none", "A" (round iron block), "B" (iron plate), "custom"
+  double distance_cm = 0.0;                       // from the object's surface to the sensor
+  double radius_cm = 0.0;                         // from the object's centre to its surface
+  Vector3 remanent_at_contact = Vector3::Zero();  // hard iron at distance 0, in units of |B|
+  double induced_at_contact = 0.0;                // soft-iron strength k at distance 0: C = k (3 r r^T - I)
+  Vector3 direction = Vector3::UnitZ();           // from the object to the sensor, sensor frame
 
   double falloff() const;
   Vector3 hard_iron(double field_norm) const;

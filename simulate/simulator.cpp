@@ -71,7 +71,8 @@ Samples<3> body_fields(const Scenario& s, Random& rng, std::vector<double>& time
         attitudes.push_back(attitude);
         body.col(i) = attitude.conjugate() * world;
         const double angle = omega.norm() * dt;
-        if (angle > 0.0) attitude = (attitude * Eigen::Quaterniond(Eigen::AngleAxisd(angle, omega.normalized()))).normalized();
+        if (angle > 0.0)
+          attitude = (attitude * Eigen::Quaterniond(Eigen::AngleAxisd(angle, omega.normalized()))).normalized();
         for (int j = 0; j < 3; ++j) omega(j) = keep * omega(j) + innovation * rng.normal();
       }
       break;
@@ -119,7 +120,8 @@ void simulate_imu(const Scenario& s, const std::vector<Eigen::Quaterniond>& atti
     // The body rate over the step to the next sample (the last repeats the one before it).
     const Eigen::Index from = i + 1 < n ? i : std::max<Eigen::Index>(i - 1, 0);
     const Eigen::Index to = std::min<Eigen::Index>(from + 1, n - 1);
-    const Eigen::AngleAxisd step(attitudes[static_cast<std::size_t>(from)].conjugate() * attitudes[static_cast<std::size_t>(to)]);
+    const Eigen::AngleAxisd step(attitudes[static_cast<std::size_t>(from)].conjugate() *
+                                 attitudes[static_cast<std::size_t>(to)]);
     rec.gyro.col(i) = step.axis() * step.angle() / dt + imu.gyro_bias;
   }
   for (Eigen::Index i = 0; i < n; ++i) {

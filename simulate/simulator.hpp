@@ -9,9 +9,9 @@
 namespace magbench {
 
 struct Recording {
-  Samples<3> raw;                 // one reading per column, raw units
-  std::vector<double> time_s;     // sample times, for time-series patterns (tumble); empty otherwise
-  Samples<3> body_field;          // the true field in the sensor frame, per sample, before distortion
+  Samples<3> raw;              // one reading per column, raw units
+  std::vector<double> time_s;  // sample times, for time-series patterns (tumble); empty otherwise
+  Samples<3> body_field;       // the true field in the sensor frame, per sample, before distortion
   std::vector<int> outlier_indices;
   Truth truth;
   // With an IMU (Scenario::imu): accelerometer (m/s^2) and gyroscope (rad/s) readings in the body frame, one

@@ -90,7 +90,14 @@ SolverSummary<Dim> fit_als(const Moments<Dim>& moments, const OptionValues& valu
 }  // namespace
 
 std::vector<OptionSpec> AlsSolver::option_specs() const {
-  return {{"sigma", OptionSpec::Kind::kReal, "estimate", "noise standard deviation per axis, raw units", {}, 0, 1e300, "estimate"}};
+  return {{"sigma",
+           OptionSpec::Kind::kReal,
+           "estimate",
+           "noise standard deviation per axis, raw units",
+           {},
+           0,
+           1e300,
+           "estimate"}};
 }
 
 SolverSummary<3> AlsSolver::solve_spatial(const SolverInput<3>& input) const {

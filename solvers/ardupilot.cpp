@@ -38,7 +38,7 @@ std::string why_unfinished(const ArduPilotRun& run) {
       run.samples_read, step_one ? "step one (sphere fit)" : "step two (ellipsoid fit)", run.attempts,
       run.samples_collected, ardupilot::kNumSamples,
       run.samples_collected < ardupilot::kNumSamples ? "new samples must differ in direction from every stored one"
-                                                      : "the fit steps need one sample each");
+                                                     : "the fit steps need one sample each");
   if (!run.failures.empty()) text += fmt::format("; earlier attempts: {}", fmt::join(run.failures, "; "));
   return text;
 }
@@ -74,20 +74,41 @@ std::vector<Eigen::Index> ardupilot_buffer(const Samples<3>& samples_mG, const a
 
 std::vector<OptionSpec> ArduPilotSolver::option_specs() const {
   return {
-      {"fitness_mG", OptionSpec::Kind::kReal, "16",
+      {"fitness_mG",
+       OptionSpec::Kind::kReal,
+       "16",
        "COMPASS_CAL_FIT: the RMS residual (mG) the final fit must reach to be accepted (the vehicle applies it to "
        "its primary external compass and twice it, 32 by default, to internal and secondary ones)",
-       {}, 0.01, 1000.0, ""},
-      {"offset_max_mG", OptionSpec::Kind::kInteger, "1800",
-       "COMPASS_OFFS_MAX: each offset component (mG) must stay below this", {}, 1.0, 32767.0, ""},
-      {"retry", OptionSpec::Kind::kChoice, "on",
+       {},
+       0.01,
+       1000.0,
+       ""},
+      {"offset_max_mG",
+       OptionSpec::Kind::kInteger,
+       "1800",
+       "COMPASS_OFFS_MAX: each offset component (mG) must stay below this",
+       {},
+       1.0,
+       32767.0,
+       ""},
+      {"retry",
+       OptionSpec::Kind::kChoice,
+       "on",
        "restart the calibration on a failed fit and keep reading the stream (MAV_CMD_DO_START_MAG_CAL autoretry, "
        "as Mission Planner and QGroundControl start it); off: the first failure is final",
-       {"on", "off"}, 0, 0, ""},
-      {"fix_radius", OptionSpec::Kind::kChoice, "off",
+       {"on", "off"},
+       0,
+       0,
+       ""},
+      {"fix_radius",
+       OptionSpec::Kind::kChoice,
+       "off",
        "on: later firmware's WMM radius check and scale factor, with --field as the expected field (fails as "
        "BAD_RADIUS beyond a 1.5x correction)",
-       {"off", "on"}, 0, 0, ""},
+       {"off", "on"},
+       0,
+       0,
+       ""},
   };
 }
 

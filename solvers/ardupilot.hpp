@@ -15,16 +15,16 @@ namespace magbench {
 // What one run of the calibrator over a stream ends with.
 struct ArduPilotRun {
   ardupilot::Status status = ardupilot::Status::kRunningStepOne;  // running_*: the stream ended first
-  ardupilot::Params params;             // radius, ofs, diag, offdiag (mG, the firmware's param_t)
-  float scale_factor = 0.0f;            // fix_radius()'s scale, 0 when not asked (as without a GPS fix)
-  float fitness_mG = 0.0f;              // get_fitness(): the RMS residual over the buffer
-  int samples_collected = 0;            // in the buffer at the end
-  int samples_thinned = 0;              // dropped by the last thinning
+  ardupilot::Params params;   // radius, ofs, diag, offdiag (mG, the firmware's param_t)
+  float scale_factor = 0.0f;  // fix_radius()'s scale, 0 when not asked (as without a GPS fix)
+  float fitness_mG = 0.0f;    // get_fitness(): the RMS residual over the buffer
+  int samples_collected = 0;  // in the buffer at the end
+  int samples_thinned = 0;    // dropped by the last thinning
   int attempts = 1;
-  int fit_steps = 0;                    // LM steps of the last attempt
-  long samples_read = 0;                // stream samples consumed until the calibrator finished
-  std::vector<Eigen::Index> buffer;     // stream index of each buffered sample, in buffer order
-  std::vector<std::string> failures;    // one line per failed attempt
+  int fit_steps = 0;                  // LM steps of the last attempt
+  long samples_read = 0;              // stream samples consumed until the calibrator finished
+  std::vector<Eigen::Index> buffer;   // stream index of each buffered sample, in buffer order
+  std::vector<std::string> failures;  // one line per failed attempt
 };
 
 // Runs the calibrator over the samples (milligauss, one per column) in column order, stopping when it

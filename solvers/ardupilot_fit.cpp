@@ -29,7 +29,9 @@ Vec3f softiron_times(const Params& q, const Vec3f& v) {
   return {dx * v.x + ox * v.y + oy * v.z, ox * v.x + dy * v.y + oz * v.z, oy * v.x + oz * v.y + dz * v.z};
 }
 // calc_residual(): radius - |S (sample + offset)|.
-float residual(const Vec3f& sample, const Params& q) { return q.p[0] - length(softiron_times(q, add(sample, q.offset()))); }
+float residual(const Vec3f& sample, const Params& q) {
+  return q.p[0] - length(softiron_times(q, add(sample, q.offset())));
+}
 bool is_equal(float a, float b) { return std::fabs(a - b) < FLT_EPSILON; }  // AP_Math is_equal(float)
 
 // The partial derivatives of the residual (calc_sphere_jacob / calc_ellipsoid_jacob). With s = sample +
@@ -173,7 +175,8 @@ void Calibrator::update() {
     if (fit_step_ >= kStepOneFitSteps) {
       if (is_equal(fitness_, initial_fitness_) || std::isnan(fitness_)) {
         fail(Status::kFailed, fmt::format("step one: the sphere fit did not improve on its start (mean squared "
-                                          "residual {:g} mG^2): diverging", fitness_));
+                                          "residual {:g} mG^2): diverging",
+                                          fitness_));
       }
       // As the firmware does, step two follows even after a retry restarted the attempt: thin_samples()
       // then runs on an empty buffer (its uint16_t loop wraps, see thin_samples).
@@ -315,7 +318,7 @@ void Calibrator::run_ellipsoid_fit() {
   for (int k = 0; k < collected_; ++k) {
     const Vec3f sample = buffer_[k].get();
     const Jacobian jac = jacobian(sample, fit1);
-    const float row[n] = {jac.offset[0], jac.offset[1], jac.offset[2], jac.diag[0],   jac.diag[1],
+    const float row[n] = {jac.offset[0], jac.offset[1],  jac.offset[2],  jac.diag[0],   jac.diag[1],
                           jac.diag[2],   jac.offdiag[0], jac.offdiag[1], jac.offdiag[2]};
     for (int i = 0; i < n; ++i) {
       for (int j = 0; j < n; ++j) {
@@ -368,7 +371,8 @@ std::string Calibrator::fit_rejection() const {
     }
   }
   for (int i = 0; i < 3; ++i) {
-    if (!(q.p[4 + i] > 0.2f && q.p[4 + i] < 5.0f)) return fmt::format("diagonal {} = {:.4g} outside (0.2, 5)", "xyz"[i], q.p[4 + i]);
+    if (!(q.p[4 + i] > 0.2f && q.p[4 + i] < 5.0f))
+      return fmt::format("diagonal {} = {:.4g} outside (0.2, 5)", "xyz"[i], q.p[4 + i]);
   }
   for (int i = 0; i < 3; ++i) {
     if (!(std::fabs(q.p[7 + i]) < 1.0f)) return fmt::format("off-diagonal {} = {:.4g} reaches 1", "xyz"[i], q.p[7 + i]);

@@ -17,16 +17,16 @@
 
 namespace magbench::ardupilot {
 
-inline constexpr int kNumSamples = 300;         // COMPASS_CAL_NUM_SAMPLES (CompassCalibrator.h)
-inline constexpr int kSphereParams = 4;         // COMPASS_CAL_NUM_SPHERE_PARAMS: radius, offset
-inline constexpr int kEllipsoidParams = 9;      // COMPASS_CAL_NUM_ELLIPSOID_PARAMS: offset, diag, offdiag
-inline constexpr int kStepOneFitSteps = 10;     // update(): _fit_step >= 10 ends step one
-inline constexpr int kStepTwoSphereSteps = 15;  // update(): sphere steps while _fit_step < 15
-inline constexpr int kStepTwoFitSteps = 35;     // update(): _fit_step >= 35 ends step two
-inline constexpr float kInitialRadius_mG = 200.0f;      // reset_state()
-inline constexpr float kDefaultFitness_mG = 16.0f;      // COMPASS_CAL_FIT, the AP_Compass parameter's default
-inline constexpr int kDefaultOffsetMax_mG = 1800;       // COMPASS_OFFS_MAX default (issue 13)
-inline constexpr float kMaxScaleFactor = 1.5f;          // COMPASS_MAX_SCALE_FACTOR (later CompassCalibrator.h)
+inline constexpr int kNumSamples = 300;             // COMPASS_CAL_NUM_SAMPLES (CompassCalibrator.h)
+inline constexpr int kSphereParams = 4;             // COMPASS_CAL_NUM_SPHERE_PARAMS: radius, offset
+inline constexpr int kEllipsoidParams = 9;          // COMPASS_CAL_NUM_ELLIPSOID_PARAMS: offset, diag, offdiag
+inline constexpr int kStepOneFitSteps = 10;         // update(): _fit_step >= 10 ends step one
+inline constexpr int kStepTwoSphereSteps = 15;      // update(): sphere steps while _fit_step < 15
+inline constexpr int kStepTwoFitSteps = 35;         // update(): _fit_step >= 35 ends step two
+inline constexpr float kInitialRadius_mG = 200.0f;  // reset_state()
+inline constexpr float kDefaultFitness_mG = 16.0f;  // COMPASS_CAL_FIT, the AP_Compass parameter's default
+inline constexpr int kDefaultOffsetMax_mG = 1800;   // COMPASS_OFFS_MAX default (issue 13)
+inline constexpr float kMaxScaleFactor = 1.5f;      // COMPASS_MAX_SCALE_FACTOR (later CompassCalibrator.h)
 
 // The firmware's 16-bit generator (AP_Math get_random16): two multiply-with-carry halves, a fixed seed at
 // boot. Only the calibrator draws from it here, as on a vehicle whose other users of it are idle.
@@ -73,10 +73,10 @@ struct Params {
 };
 
 struct Settings {
-  float fitness_mG = kDefaultFitness_mG;   // COMPASS_CAL_FIT: the RMS residual a fit must reach
+  float fitness_mG = kDefaultFitness_mG;               // COMPASS_CAL_FIT: the RMS residual a fit must reach
   std::uint16_t offset_max_mG = kDefaultOffsetMax_mG;  // COMPASS_OFFS_MAX (AP_Int16, passed as uint16_t)
-  bool retry = true;                       // start(retry, ...): restart on failure, as the GCSs ask
-  std::optional<float> expected_radius_mG; // WMM field for later firmware's fix_radius(), when asked
+  bool retry = true;                                   // start(retry, ...): restart on failure, as the GCSs ask
+  std::optional<float> expected_radius_mG;             // WMM field for later firmware's fix_radius(), when asked
 };
 
 // One calibration as CompassCalibrator::start(retry, delay 0, offset_max) leaves it; feed() is

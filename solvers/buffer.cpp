@@ -24,8 +24,10 @@ Samples<Dim> columns_in_file_order(const Samples<Dim>& samples, std::vector<Eige
 // Each firmware's selection runs in its own units, as its calibrator does.
 Samples<3> in_units(const Samples<3>& samples, const std::string& data_units, const char* units, const char* policy) {
   if (data_units.empty()) {
-    throw InputError(fmt::format("--opt buffer_policy={}: the firmware's buffer works in {}: give the data's units "
-                                 "(--units nT, uT, mG or G)", policy, units));
+    throw InputError(
+        fmt::format("--opt buffer_policy={}: the firmware's buffer works in {}: give the data's units "
+                    "(--units nT, uT, mG or G)",
+                    policy, units));
   }
   return samples_in_units(samples, data_units, units);
 }
@@ -36,9 +38,10 @@ Samples<3> motioncal_selection(const Samples<3>& samples, int capacity, const st
 
 Samples<3> ardupilot_selection(const Samples<3>& samples, int capacity, const std::string& data_units) {
   if (capacity != ardupilot::kNumSamples) {
-    throw InputError(fmt::format("--opt buffer_policy=ardupilot: ArduPilot's buffer holds {} samples "
-                                 "(COMPASS_CAL_NUM_SAMPLES), not {}: give buffer={}",
-                                 ardupilot::kNumSamples, capacity, ardupilot::kNumSamples));
+    throw InputError(
+        fmt::format("--opt buffer_policy=ardupilot: ArduPilot's buffer holds {} samples "
+                    "(COMPASS_CAL_NUM_SAMPLES), not {}: give buffer={}",
+                    ardupilot::kNumSamples, capacity, ardupilot::kNumSamples));
   }
   return columns_in_file_order(samples, ardupilot_buffer(in_units(samples, data_units, "mG", "ardupilot")));
 }
@@ -89,27 +92,45 @@ class SplitMix64 {
 
 std::vector<OptionSpec> embedded_option_specs() {
   return {
-      {"precision", OptionSpec::Kind::kChoice, "double",
+      {"precision",
+       OptionSpec::Kind::kChoice,
+       "double",
        "embedded: float rounds the samples to float and accumulates the moments in float (what stays double: "
        "`methods --verbose`)",
-       {"double", "float"}, 0, 0, ""},
-      {"buffer", OptionSpec::Kind::kInteger, "all",
-       "embedded: fit only the samples a buffer of this many keeps (all when it holds every sample)", {}, 1, 1e9, "all"},
-      {"buffer_policy", OptionSpec::Kind::kChoice, "first",
+       {"double", "float"},
+       0,
+       0,
+       ""},
+      {"buffer",
+       OptionSpec::Kind::kInteger,
+       "all",
+       "embedded: fit only the samples a buffer of this many keeps (all when it holds every sample)",
+       {},
+       1,
+       1e9,
+       "all"},
+      {"buffer_policy",
+       OptionSpec::Kind::kChoice,
+       "first",
        "embedded: which samples the buffer keeps: the first K, a seeded uniform reservoir, or a firmware's own rule",
-       {"first", "reservoir", "motioncal", "ardupilot"}, 0, 0, ""},
+       {"first", "reservoir", "motioncal", "ardupilot"},
+       0,
+       0,
+       ""},
   };
 }
 
 std::vector<std::string> mcu_constraint_options() {
-  return {"precision=float", fmt::format("buffer={}", kMcuBufferSamples), fmt::format("buffer_policy={}", kMcuBufferPolicy)};
+  return {"precision=float", fmt::format("buffer={}", kMcuBufferSamples),
+          fmt::format("buffer_policy={}", kMcuBufferPolicy)};
 }
 
 std::string mcu_constraint_description() {
   // kMcuBufferPolicy is "reservoir" (buffer.hpp says why).
-  return fmt::format("precision=float, buffer={} samples, buffer_policy={} (a uniform sample of the recording, fixed "
-                     "seed {:#x}; MotionCal's own selection, which needs the data's units, is buffer_policy=motioncal)",
-                     kMcuBufferSamples, kMcuBufferPolicy, kReservoirSeed);
+  return fmt::format(
+      "precision=float, buffer={} samples, buffer_policy={} (a uniform sample of the recording, fixed "
+      "seed {:#x}; MotionCal's own selection, which needs the data's units, is buffer_policy=motioncal)",
+      kMcuBufferSamples, kMcuBufferPolicy, kReservoirSeed);
 }
 
 EmbeddedSettings embedded_settings(const OptionValues& values, const std::vector<std::string>& assignments) {
@@ -120,8 +141,10 @@ EmbeddedSettings embedded_settings(const OptionValues& values, const std::vector
                                         [](const std::string& a) { return a.rfind("buffer_policy=", 0) == 0; });
   if (values.text("buffer") == "all") {
     if (policy_given) {
-      throw InputError(fmt::format("--opt buffer_policy={}: a policy selects samples only for a buffer; give "
-                                   "--opt buffer=K too", settings.buffer_policy));
+      throw InputError(
+          fmt::format("--opt buffer_policy={}: a policy selects samples only for a buffer; give "
+                      "--opt buffer=K too",
+                      settings.buffer_policy));
     }
     return settings;
   }
@@ -149,19 +172,21 @@ std::vector<Eigen::Index> reservoir_buffer(Eigen::Index count, int capacity, std
 }
 
 template <int Dim>
-Samples<Dim> buffered_samples(const Samples<Dim>& samples, const EmbeddedSettings& settings, const std::string& data_units) {
+Samples<Dim> buffered_samples(const Samples<Dim>& samples, const EmbeddedSettings& settings,
+                              const std::string& data_units) {
   const int capacity = settings.buffer_samples;
   if (const FirmwareBufferPolicy* entry = firmware_policy(settings.buffer_policy); entry != nullptr) {
     if constexpr (Dim == 3) {
       return entry->select(samples, capacity, data_units);
     } else {
-      throw InputError(fmt::format("--opt buffer_policy={}: the firmware's buffer takes 3-D samples, not planar ones",
-                                   entry->name));
+      throw InputError(
+          fmt::format("--opt buffer_policy={}: the firmware's buffer takes 3-D samples, not planar ones", entry->name));
     }
   }
   if (capacity <= 0 || samples.cols() <= capacity) return samples;
-  return columns_in_file_order(samples, settings.buffer_policy == "reservoir" ? reservoir_buffer(samples.cols(), capacity)
-                                                                              : first_buffer(samples.cols(), capacity));
+  return columns_in_file_order(samples, settings.buffer_policy == "reservoir"
+                                            ? reservoir_buffer(samples.cols(), capacity)
+                                            : first_buffer(samples.cols(), capacity));
 }
 
 template Samples<2> buffered_samples<2>(const Samples<2>&, const EmbeddedSettings&, const std::string&);

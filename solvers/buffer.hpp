@@ -53,6 +53,7 @@ using FirmwareBufferSelection = Samples<3> (*)(const Samples<3>& samples, int ca
 // selection runs whatever the count). Throws InputError (planar data with a firmware policy, an unwired
 // policy, a selection's own refusal).
 template <int Dim>
-Samples<Dim> buffered_samples(const Samples<Dim>& samples, const EmbeddedSettings& settings, const std::string& data_units);
+Samples<Dim> buffered_samples(const Samples<Dim>& samples, const EmbeddedSettings& settings,
+                              const std::string& data_units);
 
 }  // namespace magbench

@@ -125,9 +125,23 @@ SolverSummary<Dim> fit_ellipsoid(const Moments<Dim>& moments, const OptionValues
 
 std::vector<OptionSpec> EllipsoidSolver::option_specs() const {
   return {
-      {"variant", OptionSpec::Kind::kChoice, "pylvanainen", "normalisation of the algebraic fit", {"svd", "pylvanainen", "li"}, 0, 0, ""},
+      {"variant",
+       OptionSpec::Kind::kChoice,
+       "pylvanainen",
+       "normalisation of the algebraic fit",
+       {"svd", "pylvanainen", "li"},
+       0,
+       0,
+       ""},
       {"li_k", OptionSpec::Kind::kReal, "4", "li: the constraint's k (4 guarantees an ellipsoid)", {}, 4, 1e6, ""},
-      {"li_search", OptionSpec::Kind::kChoice, "on", "li: raise k to the largest that still gives an ellipsoid", {"on", "off"}, 0, 0, ""},
+      {"li_search",
+       OptionSpec::Kind::kChoice,
+       "on",
+       "li: raise k to the largest that still gives an ellipsoid",
+       {"on", "off"},
+       0,
+       0,
+       ""},
   };
 }
 

@@ -81,9 +81,11 @@ void read_answer(const nlohmann::json& answer, SolverSummary<Dim>& summary, cons
     throw InputError(fmt::format("\"matrix\" must be {} rows of {} numbers, found {}", Dim, Dim, matrix.dump()));
   }
   for (int r = 0; r < Dim; ++r) {
-    summary.calibration.compensation_matrix.row(r) = vector_of(matrix[static_cast<std::size_t>(r)], fmt::format("\"matrix\" row {}", r + 1)).transpose();
+    summary.calibration.compensation_matrix.row(r) =
+        vector_of(matrix[static_cast<std::size_t>(r)], fmt::format("\"matrix\" row {}", r + 1)).transpose();
   }
-  if (!(std::abs(summary.calibration.compensation_matrix.determinant()) > 0.0)) throw InputError("\"matrix\" is singular");
+  if (!(std::abs(summary.calibration.compensation_matrix.determinant()) > 0.0))
+    throw InputError("\"matrix\" is singular");
   if (answer.contains("field")) {
     const double field = finite_number(answer["field"], "\"field\"");
     if (!(field > 0.0)) throw InputError(fmt::format("\"field\" must be positive, found {}", field));
@@ -94,7 +96,8 @@ void read_answer(const nlohmann::json& answer, SolverSummary<Dim>& summary, cons
   }
   bool converged = true;
   if (answer.contains("converged")) {
-    if (!answer["converged"].is_boolean()) throw InputError(fmt::format("\"converged\" must be true or false, found {}", answer["converged"].dump()));
+    if (!answer["converged"].is_boolean())
+      throw InputError(fmt::format("\"converged\" must be true or false, found {}", answer["converged"].dump()));
     converged = answer["converged"].get<bool>();
   }
   if (answer.contains("iterations")) {
@@ -124,21 +127,24 @@ std::string resolve_external_method(const std::string& method, const std::string
 
 ExternalSolver::ExternalSolver(std::string program) : program_(std::move(program)) {
   if (program_.empty()) {
-    throw InputError("method 'external:' names no program: give external:PATH, the path of an executable "
-                     "(docs/external.md)");
+    throw InputError(
+        "method 'external:' names no program: give external:PATH, the path of an executable "
+        "(docs/external.md)");
   }
   std::error_code error;
   const auto status = std::filesystem::status(program_, error);
   if (!std::filesystem::exists(status)) {
-    throw InputError(fmt::format("method 'external:{}': no such file (PATH is a file's path, relative to the current "
-                                 "folder or, in an experiment, to the experiment's; $PATH is not searched)",
-                                 program_));
+    throw InputError(
+        fmt::format("method 'external:{}': no such file (PATH is a file's path, relative to the current "
+                    "folder or, in an experiment, to the experiment's; $PATH is not searched)",
+                    program_));
   }
   if (!std::filesystem::is_regular_file(status)) {
     throw InputError(fmt::format("method 'external:{}': not a regular file", program_));
   }
   if (::access(program_.c_str(), X_OK) != 0) {
-    throw InputError(fmt::format("method 'external:{}': not executable (chmod +x it, and give a script a #! line)", program_));
+    throw InputError(
+        fmt::format("method 'external:{}': not executable (chmod +x it, and give a script a #! line)", program_));
   }
 }
 
@@ -147,9 +153,14 @@ std::string ExternalSolver::description() const {
 }
 
 std::vector<OptionSpec> external_option_specs() {
-  return {{"timeout_s", OptionSpec::Kind::kReal, fmt::format("{:g}", kDefaultTimeoutS),
+  return {{"timeout_s",
+           OptionSpec::Kind::kReal,
+           fmt::format("{:g}", kDefaultTimeoutS),
            "wall-clock limit of one run of the program, seconds: beyond it the program is killed and the solve fails",
-           {}, 1e-3, 1e6, ""}};
+           {},
+           1e-3,
+           1e6,
+           ""}};
 }
 
 std::string ExternalSolver::float_precision_scope() const {
@@ -176,17 +187,21 @@ SolverSummary<Dim> ExternalSolver::run_program(const SolverInput<Dim>& input) co
     return summary;
   }
   if (run.timed_out) {
-    summary.message = with_stderr(fmt::format("{} ran longer than timeout_s = {:g} s and was killed", who,
-                                              process_options.timeout_s), run);
+    summary.message = with_stderr(
+        fmt::format("{} ran longer than timeout_s = {:g} s and was killed", who, process_options.timeout_s), run);
     return summary;
   }
   if (run.stdout_overflow) {
-    summary.message = with_stderr(fmt::format("{} wrote more than {} bytes on its stdout (one JSON object expected) and "
-                                              "was killed", who, process_options.max_stdout_bytes), run);
+    summary.message =
+        with_stderr(fmt::format("{} wrote more than {} bytes on its stdout (one JSON object expected) and "
+                                "was killed",
+                                who, process_options.max_stdout_bytes),
+                    run);
     return summary;
   }
   if (!run.exited) {
-    summary.message = with_stderr(fmt::format("{} was killed by signal {} ({})", who, run.signal, ::strsignal(run.signal)), run);
+    summary.message =
+        with_stderr(fmt::format("{} was killed by signal {} ({})", who, run.signal, ::strsignal(run.signal)), run);
     return summary;
   }
   if (run.exit_code != 0) {

@@ -73,8 +73,9 @@ class Iteration {
         // The literal eq. (7) update is not scale-free (ALGORITHMS.md 1.3): it keeps the paper's units.
         field_(settings.literal_update ? input.options.field_norm.value_or(1.0)
                : unit                  ? *unit
-               : settings.stream ? window_radius<Dim>(input.samples, std::min<Eigen::Index>(settings.window_size, input.samples.cols()))
-                                 : input.moments.scale),
+               : settings.stream       ? window_radius<Dim>(input.samples, std::min<Eigen::Index>(settings.window_size,
+                                                                                            input.samples.cols()))
+                                       : input.moments.scale),
         settings_(settings),
         basis_(unknowns_basis<Dim>(input.kind)),
         moments_(input.moments) {
@@ -98,7 +99,8 @@ class Iteration {
     // The linear unknowns are L itself (design columns 2 x_j).
     const Eigen::SelfAdjointEigenSolver<Matrix<Dim>> eig(q);
     const Vector<Dim> d = eig.eigenvalues();
-    if (!(d.cwiseAbs().minCoeff() > 1e-14 * d.cwiseAbs().maxCoeff())) return failed(summary, "the increment matrix Q is singular");
+    if (!(d.cwiseAbs().minCoeff() > 1e-14 * d.cwiseAbs().maxCoeff()))
+      return failed(summary, "the increment matrix Q is singular");
     // Step 7: b_inc = Q^{-1} L, through the eigendecomposition.
     const Vector<Dim> b_inc_unit = eig.eigenvectors() * (eig.eigenvectors().transpose() * l).cwiseQuotient(d);
     Matrix<Dim> c_inc = Matrix<Dim>::Identity();
@@ -107,10 +109,11 @@ class Iteration {
       // Step 8, eq. (17): C_inc = V D^{-1/2} V^T (the square root: with D itself the update overshoots).
       c_inc = eig.eigenvectors() * d.cwiseSqrt().cwiseInverse().asDiagonal() * eig.eigenvectors().transpose();
     } else if (settings_.strict) {
-      return failed(summary, fmt::format("the increment matrix Q is not positive definite (eigenvalues {:.3g} .. {:.3g}) "
-                                         "at iteration {}: the centre guess lies outside the data ellipsoid, as when "
-                                         "the hard iron exceeds the field; the paper's algorithm stops here",
-                                         d.minCoeff(), d.maxCoeff(), k + 1));
+      return failed(summary,
+                    fmt::format("the increment matrix Q is not positive definite (eigenvalues {:.3g} .. {:.3g}) "
+                                "at iteration {}: the centre guess lies outside the data ellipsoid, as when "
+                                "the hard iron exceeds the field; the paper's algorithm stops here",
+                                d.minCoeff(), d.maxCoeff(), k + 1));
     }
     // Step 9: the offset update uses the previous C (consistent), or adds b_inc as eq. (7) prints it.
     const Vector<Dim> b_inc = field_ * b_inc_unit;
@@ -139,10 +142,11 @@ class Iteration {
   // Step 11: corrected = C^{-1} (raw - b); the message of an iteration that has not converged.
   void finish(const Matrix<Dim>& c, const Vector<Dim>& b, SolverSummary<Dim>& summary) const {
     if (summary.status == SolverStatus::kNoConvergence && !summary.history.empty()) {
-      summary.message = fmt::format("no convergence to {:.3g} in {} iterations (last |C_inc - I| = {:.3g}, "
-                                    "|b_inc| / field = {:.3g})",
-                                    settings_.tolerance, summary.iterations, summary.history.back().increment_norm,
-                                    summary.history.back().offset_increment);
+      summary.message = fmt::format(
+          "no convergence to {:.3g} in {} iterations (last |C_inc - I| = {:.3g}, "
+          "|b_inc| / field = {:.3g})",
+          settings_.tolerance, summary.iterations, summary.history.back().increment_norm,
+          summary.history.back().offset_increment);
     }
     const Eigen::PartialPivLU<Matrix<Dim>> lu(c);
     summary.calibration.compensation_matrix = lu.solve(Matrix<Dim>::Identity());
@@ -199,9 +203,10 @@ class Iteration {
     constexpr int m = kQuadricSize<Dim> - 1;
     Eigen::Matrix<double, m, 1> doubling = Eigen::Matrix<double, m, 1>::Ones();
     doubling.template tail<Dim>().setConstant(2.0);
-    const QuadricVector<Dim> target = join_quadric<Dim>(Matrix<Dim>::Identity(), Vector<Dim>::Zero(), -1.0);  // |x|^2 - 1
-    const SmallMatrix ata = basis_.transpose() * doubling.asDiagonal() * sx.template topLeftCorner<m, m>() *
-                                doubling.asDiagonal() * basis_;
+    const QuadricVector<Dim> target =
+        join_quadric<Dim>(Matrix<Dim>::Identity(), Vector<Dim>::Zero(), -1.0);  // |x|^2 - 1
+    const SmallMatrix ata =
+        basis_.transpose() * doubling.asDiagonal() * sx.template topLeftCorner<m, m>() * doubling.asDiagonal() * basis_;
     const SmallVector ate = basis_.transpose() * doubling.asDiagonal() * (sx.template topRows<m>() * target);
     const Eigen::LDLT<SmallMatrix> ldlt(ata);
     if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return false;
@@ -224,7 +229,8 @@ Settings settings_from(const SolverOptions& options, const OptionValues& values)
   s.window_size = values.integer("window_size");
   s.strict = values.text("strict") == "on";
   s.sample_space = values.text("space") == "samples";
-  s.max_iterations = values.text("max_iterations") == "default" ? options.max_iterations : values.integer("max_iterations");
+  s.max_iterations =
+      values.text("max_iterations") == "default" ? options.max_iterations : values.integer("max_iterations");
   s.tolerance = values.text("tolerance") == "default" ? options.tolerance : values.real("tolerance");
   return s;
 }
@@ -234,13 +240,48 @@ Settings settings_from(const SolverOptions& options, const OptionValues& values)
 std::vector<OptionSpec> IterativeSolver::option_specs() const {
   using K = OptionSpec::Kind;
   return {
-      {"update", K::kChoice, "consistent", "offset update: b += C b_inc (consistent) or b += b_inc (eq. 7 literal)", {"consistent", "literal"}, 0, 0, ""},
-      {"window", K::kChoice, "all", "samples per iteration: all, or a new window of window_size consecutive ones", {"all", "stream"}, 0, 0, ""},
+      {"update",
+       K::kChoice,
+       "consistent",
+       "offset update: b += C b_inc (consistent) or b += b_inc (eq. 7 literal)",
+       {"consistent", "literal"},
+       0,
+       0,
+       ""},
+      {"window",
+       K::kChoice,
+       "all",
+       "samples per iteration: all, or a new window of window_size consecutive ones",
+       {"all", "stream"},
+       0,
+       0,
+       ""},
       {"window_size", K::kInteger, "20", "q, the stream window (the paper: more than 9)", {}, 10, 1e9, ""},
-      {"strict", K::kChoice, "off", "on: fail when Q is not positive definite, as the paper; off: centre-only step", {"off", "on"}, 0, 0, ""},
-      {"space", K::kChoice, "moments", "window=all computed on the one-pass moments, or sample by sample", {"moments", "samples"}, 0, 0, ""},
+      {"strict",
+       K::kChoice,
+       "off",
+       "on: fail when Q is not positive definite, as the paper; off: centre-only step",
+       {"off", "on"},
+       0,
+       0,
+       ""},
+      {"space",
+       K::kChoice,
+       "moments",
+       "window=all computed on the one-pass moments, or sample by sample",
+       {"moments", "samples"},
+       0,
+       0,
+       ""},
       {"max_iterations", K::kInteger, "default", "iteration cap (default: SolverOptions, 200)", {}, 1, 1e9, "default"},
-      {"tolerance", K::kReal, "default", "stop when |C_inc - I|_F and |b_inc|/field are below (default 1e-10)", {}, 0, 1, "default"},
+      {"tolerance",
+       K::kReal,
+       "default",
+       "stop when |C_inc - I|_F and |b_inc|/field are below (default 1e-10)",
+       {},
+       0,
+       1,
+       "default"},
   };
 }
 
@@ -262,7 +303,8 @@ template <int Dim>
 bool IterativeWindowStream<Dim>::applies(const SolverOptions& options) {
   const IterativeSolver solver;
   try {
-    return OptionValues::parse(solver.accepted_option_specs(), options.method_options, solver.name()).text("window") == "stream";
+    return OptionValues::parse(solver.accepted_option_specs(), options.method_options, solver.name()).text("window") ==
+           "stream";
   } catch (const InputError&) {
     return false;  // the moments' path reports the bad option
   }
@@ -274,8 +316,9 @@ IterativeWindowStream<Dim>::IterativeWindowStream(SolverOptions options) : optio
   values_ = OptionValues::parse(solver.accepted_option_specs(), options_.method_options, solver.name());
   const EmbeddedSettings embedded = embedded_settings(values_, options_.method_options);
   if (embedded.buffer_samples > 0 || embedded.precision != Precision::kDouble) {
-    throw InputError("the embedded options (buffer, precision=float) emulate a firmware's batch; they do not apply to a "
-                     "stream");
+    throw InputError(
+        "the embedded options (buffer, precision=float) emulate a firmware's batch; they do not apply to a "
+        "stream");
   }
   kind_ = options_.fit_kind.value_or(solver.fit_kinds().front());
   window_size_ = values_.integer("window_size");
@@ -292,7 +335,7 @@ void IterativeWindowStream<Dim>::update(const Vector<Dim>& sample) {
   if (state_.status == SolverStatus::kNumericalFailure) return;  // failed for good, as the batch stops
   if (max_iterations_ >= 0 && state_.iterations >= max_iterations_) return;
   if (unit_ == 0.0) unit_ = window_radius<Dim>(window_, window_size_);  // the first window's, as the batch's unit
-  const Moments<Dim> moments;  // not read by window=stream
+  const Moments<Dim> moments;                                           // not read by window=stream
   const SolverInput<Dim> input{window_, moments, options_, values_, kind_};
   // The window is the whole of Iteration's samples, so its iteration k reads it from its start.
   const Iteration<Dim> iteration(input, settings_from(options_, values_), unit_);
@@ -319,7 +362,8 @@ SolverSummary<Dim> IterativeWindowStream<Dim>::current() const {
   Calibration<Dim>& cal = summary.calibration;
   const double det = cal.compensation_matrix.determinant();
   if (std::isfinite(det) && det != 0.0) {
-    const double factor = options_.field_norm ? *options_.field_norm / cal.field_norm : std::pow(std::abs(det), -1.0 / Dim);
+    const double factor =
+        options_.field_norm ? *options_.field_norm / cal.field_norm : std::pow(std::abs(det), -1.0 / Dim);
     cal.compensation_matrix *= factor;
     cal.field_norm *= factor;
   }

@@ -188,13 +188,13 @@ SolverSummary<Dim> fit_schur(const SolverInput<Dim>& input) {
       return start;
     }
     Eigen::Map<Vector<Dim>>(directions.data() + Dim * i) = x / radius;
-    start_distances[static_cast<std::size_t>(i)] = kappa * std::abs(radius - 1.0) / radius *
-                                                   (initial.distortion * x).norm();
+    start_distances[static_cast<std::size_t>(i)] =
+        kappa * std::abs(radius - 1.0) / radius * (initial.distortion * x).norm();
   }
 
   CeresRun run = describe_run<Dim>(input, theta.data());
-  const std::unique_ptr<ceres::LossFunction> loss = make_loss(input.values, start_distances, frame.field_norm,
-                                                                 run.loss_scale);
+  const std::unique_ptr<ceres::LossFunction> loss =
+      make_loss(input.values, start_distances, frame.field_norm, run.loss_scale);
   SharedInstrument<Dim> shared(theta.data());
   // Ceres 2.1's fixed-size SphereManifold<2> does not compile (a 2 x 1 row-major Jacobian): the circle is dynamic.
   std::conditional_t<Dim == 3, ceres::SphereManifold<3>, ceres::SphereManifold<ceres::DYNAMIC>> sphere(Dim);
@@ -222,10 +222,15 @@ SolverSummary<Dim> fit_schur(const SolverInput<Dim>& input) {
 
 std::vector<OptionSpec> MaximumLikelihoodSolver::option_specs() const {
   std::vector<OptionSpec> specs = refinement_option_specs(name(), "als");
-  specs.push_back({"elimination", OptionSpec::Kind::kChoice, "projection",
+  specs.push_back({"elimination",
+                   OptionSpec::Kind::kChoice,
+                   "projection",
                    "how the directions go: projection (each at its closest point, Schur-projected normal equations "
                    "in one pass) or schur (2N + 9 unknowns on SphereManifold, Ceres' DENSE_SCHUR); the same optimum",
-                   {"projection", "schur"}, 0, 0, ""});
+                   {"projection", "schur"},
+                   0,
+                   0,
+                   ""});
   return specs;
 }
 

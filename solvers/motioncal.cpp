@@ -39,13 +39,17 @@ int sphere_region(float x, float y, float z) {
     region = 99;
   } else if (latitude > 0.74776F || latitude < -0.74776F) {
     region = float_to_int(std::floor(longitude * static_cast<float>(15.0 / (pi * 2.0))));
-    if (region < 0) region = 0;
-    else if (region > 14) region = 14;
+    if (region < 0)
+      region = 0;
+    else if (region > 14)
+      region = 14;
     region += latitude > 0.0 ? 1 : 84;
   } else {
     region = float_to_int(std::floor(longitude * static_cast<float>(34.0 / (pi * 2.0))));
-    if (region < 0) region = 0;
-    else if (region > 33) region = 33;
+    if (region < 0)
+      region = 0;
+    else if (region > 33)
+      region = 33;
     region += latitude >= 0.0 ? 16 : 50;
   }
   return region;
@@ -60,9 +64,12 @@ int slot_region(const MagCalibration& cal, int slot) {
 float gap_error_of(const int (&spheredist)[100]) {
   float error = 0.0F;
   for (const int num : spheredist) {
-    if (num == 0) error += 1.0F;
-    else if (num == 1) error += 0.2F;
-    else if (num == 2) error += 0.01F;
+    if (num == 0)
+      error += 1.0F;
+    else if (num == 1)
+      error += 0.2F;
+    else if (num == 2)
+      error += 0.01F;
   }
   return error;
 }
@@ -74,7 +81,9 @@ std::int16_t to_counts(double microtesla, CountRounding rounding, bool* wrapped)
   const float scaled = static_cast<float>(microtesla) * 10.0F;
   const float whole = rounding == CountRounding::kTruncate ? std::trunc(scaled) : std::nearbyint(scaled);
   // beyond int's range the sketch's conversion is undefined: saturated here (such readings wrap anyway)
-  const std::int64_t value = whole >= 2147483647.0F ? INT_MAX : whole <= -2147483648.0F ? INT_MIN : static_cast<std::int64_t>(whole);
+  const std::int64_t value = whole >= 2147483647.0F    ? INT_MAX
+                             : whole <= -2147483648.0F ? INT_MIN
+                                                       : static_cast<std::int64_t>(whole);
   if (wrapped != nullptr) *wrapped = value < INT16_MIN || value > INT16_MAX;
   // ascii_parse stores the int into an int16_t: modulo 2^16
   return static_cast<std::int16_t>(static_cast<std::uint16_t>(static_cast<std::uint64_t>(value) & 0xFFFFU));
@@ -114,7 +123,9 @@ float surface_gap_error(const MagCalibration& cal) {
 }
 
 Stream::Stream(const StreamOptions& options)
-    : options_(options), cal_(options.capacity), sources_(static_cast<std::size_t>(options.capacity), -1),
+    : options_(options),
+      cal_(options.capacity),
+      sources_(static_cast<std::size_t>(options.capacity), -1),
       regions_(static_cast<std::size_t>(options.capacity), -1) {
   reset(cal_);
 }
@@ -217,8 +228,10 @@ void Stream::add(const std::int16_t counts[3], Eigen::Index source) {
         const auto& p = cal_.BpFast[static_cast<std::size_t>(i)];
         const std::uint64_t before = distance_squared(p, old), after = distance_squared(p, now);
         std::uint64_t& best = row_minimum_[static_cast<std::size_t>(i)];
-        if (after < best) best = after;
-        else if (before == best && after > before) rescan_row(i);
+        if (after < best)
+          best = after;
+        else if (before == best && after > before)
+          rescan_row(i);
       }
       rescan_row(slot);
     }
@@ -274,7 +287,8 @@ int minimum_for(int solver) {
 
 std::vector<Eigen::Index> motioncal_buffer(const Samples<3>& samples, int capacity) {
   if (capacity < 1 || capacity > INT16_MAX) {
-    throw InputError(fmt::format("MotionCal's buffer holds 1 .. {} samples (its count is an int16), not {}", INT16_MAX, capacity));
+    throw InputError(
+        fmt::format("MotionCal's buffer holds 1 .. {} samples (its count is an int16), not {}", INT16_MAX, capacity));
   }
   if (!samples.allFinite()) throw InputError("MotionCal's buffer cannot take non-finite samples");
   motioncal::StreamOptions options;
@@ -294,14 +308,24 @@ std::vector<Eigen::Index> motioncal_buffer(const Samples<3>& samples, int capaci
 
 std::vector<OptionSpec> MotionCalSolver::option_specs() const {
   return {
-      {"counts", OptionSpec::Kind::kChoice, "truncate",
+      {"counts",
+       OptionSpec::Kind::kChoice,
+       "truncate",
        "how a reading in uT becomes MotionCal's int16 count of 0.1 uT: truncate (the sender sketches' int(uT*10)) "
        "or nearest",
-       {"truncate", "nearest"}, 0, 0, ""},
-      {"display_every", OptionSpec::Kind::kInteger, "1",
+       {"truncate", "nearest"},
+       0,
+       0,
+       ""},
+      {"display_every",
+       OptionSpec::Kind::kInteger,
+       "1",
        "readings between two redraws of the GUI; the buffer's replacement rule reads the coverage (gap error) of "
        "the last redraw",
-       {}, 1, 1e6, ""},
+       {},
+       1,
+       1e6,
+       ""},
   };
 }
 
@@ -309,8 +333,8 @@ SolverSummary<3> MotionCalSolver::solve_spatial(const SolverInput<3>& input) con
   motioncal::StreamOptions options;
   options.forced_solver = forced_solver_of(input.options.fit_kind);
   options.display_every = input.values.integer("display_every");
-  options.rounding =
-      input.values.text("counts") == "nearest" ? motioncal::CountRounding::kNearest : motioncal::CountRounding::kTruncate;
+  options.rounding = input.values.text("counts") == "nearest" ? motioncal::CountRounding::kNearest
+                                                              : motioncal::CountRounding::kTruncate;
   motioncal::Stream stream(options);
   int wrapped = 0;
   for (Eigen::Index i = 0; i < input.samples.cols(); ++i) {
@@ -353,9 +377,10 @@ SolverSummary<3> MotionCalSolver::solve_spatial(const SolverInput<3>& input) con
   std::string fallback = "none";
   if (options.forced_solver == 0 && solver != 0 && solver < 10) {
     fallback = stream.accepted_count() < motioncal::kMinimum10
-                   ? fmt::format("{}: the buffer held {} samples at the accepted run, fewer than the {} of the 10-element "
-                                 "fit (MINMEASUREMENTS10CAL)",
-                                 solver_word(solver), stream.accepted_count(), motioncal::kMinimum10)
+                   ? fmt::format(
+                         "{}: the buffer held {} samples at the accepted run, fewer than the {} of the 10-element "
+                         "fit (MINMEASUREMENTS10CAL)",
+                         solver_word(solver), stream.accepted_count(), motioncal::kMinimum10)
                    : fmt::format("{}: every 10-element trial was rejected by the fit-error rules", solver_word(solver));
   }
   report.words = {{"solver", solver_word(solver)},

@@ -1,5 +1,6 @@
-// `motioncal`: PJRC MotionCal's magnetic calibration (PaulStoffregen/MotionCal @c24740cd8f8a2ccd5f8aa06be8965ff52b7ee920)
-// as the GUI runs it on a stream: each reading converted to int16 counts of 0.1 uT, put in the 650-slot buffer
+// `motioncal`: PJRC MotionCal's magnetic calibration
+// (PaulStoffregen/MotionCal @c24740cd8f8a2ccd5f8aa06be8965ff52b7ee920) as the GUI runs it on a stream: each reading
+// converted to int16 counts of 0.1 uT, put in the 650-slot buffer
 // (rawdata.c add_magcal_data; once full, choose_discard_magcal picks the slot to overwrite), and every 20th
 // reading MagCal_Run fits the 4-, 7- or 10-element model chosen by the buffer's count and keeps the trial only
 // if its fit-error rules accept it (magcal.c). The maths is solvers/motioncal_magcal.hpp; the firmware, and
@@ -45,8 +46,8 @@ float surface_gap_error(const MagCalibration& cal);
 
 struct StreamOptions {
   int capacity = kBufferSize;
-  int forced_solver = 0;       // 0: MotionCal's choice by count; 4, 7 or 10 forced
-  int display_every = 1;       // readings between two redraws of the GUI (the gap error is the last drawn)
+  int forced_solver = 0;  // 0: MotionCal's choice by count; 4, 7 or 10 forced
+  int display_every = 1;  // readings between two redraws of the GUI (the gap error is the last drawn)
   CountRounding rounding = CountRounding::kTruncate;
 };
 
@@ -59,13 +60,13 @@ class Stream {
 
   const MagCalibration& calibration() const { return cal_; }
   const std::vector<Eigen::Index>& slot_sources() const { return sources_; }  // -1 for an empty slot
-  int runs() const { return runs_; }              // MagCal_Run calls that ran a solver
-  int accepted() const { return accepted_; }      // ... whose trial was accepted
+  int runs() const { return runs_; }                                          // MagCal_Run calls that ran a solver
+  int accepted() const { return accepted_; }                                  // ... whose trial was accepted
   int last_solver() const { return last_solver_; }
   int replacements_worst_fit() const { return worst_fit_; }  // slots overwritten by the field-error rule
   int replacements_closest_pair() const { return closest_pair_; }
-  int filled() const { return filled_; }                  // valid slots
-  int accepted_count() const { return accepted_count_; }  // valid slots at the run that gave the calibration
+  int filled() const { return filled_; }                        // valid slots
+  int accepted_count() const { return accepted_count_; }        // valid slots at the run that gave the calibration
   float last_trial_field() const { return last_trial_field_; }  // trB of the last run, uT
 
  private:
@@ -79,9 +80,9 @@ class Stream {
   MagCalibration cal_;
   std::vector<Eigen::Index> sources_;
   GlibcRandom random_;
-  int waitcount_ = 0;      // MagCal_Run's static
-  int runcount_ = 0;       // choose_discard_magcal's static
-  float gaps_ = 100.0F;    // quality_surface_gap_error of the last redraw (100 before any)
+  int waitcount_ = 0;    // MagCal_Run's static
+  int runcount_ = 0;     // choose_discard_magcal's static
+  float gaps_ = 100.0F;  // quality_surface_gap_error of the last redraw (100 before any)
   long readings_ = 0;
   int filled_ = 0;
   // The drawn buffer, kept up to date instead of redrawn: each slot's sphere region under the current

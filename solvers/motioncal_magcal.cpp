@@ -9,10 +9,10 @@
 namespace magbench::motioncal {
 namespace {
 
-constexpr float kDefaultB = 50.0F;          // DEFAULTB, magcal.c
-constexpr float kOneThird = 0.33333333F;    // ONETHIRD
-constexpr float kOneSixth = 0.166666667F;   // ONESIXTH
-constexpr int kJacobiSweeps = 15;           // NITERATIONS, matrix.c eigencompute
+constexpr float kDefaultB = 50.0F;         // DEFAULTB, magcal.c
+constexpr float kOneThird = 0.33333333F;   // ONETHIRD
+constexpr float kOneSixth = 0.166666667F;  // ONESIXTH
+constexpr int kJacobiSweeps = 15;          // NITERATIONS, matrix.c eigencompute
 
 // C's fabs(float): double.
 double cfabs(float x) { return std::fabs(static_cast<double>(x)); }
@@ -230,7 +230,9 @@ void update_calibration_4inv(MagCalibration& cal) {
   std::int16_t iOffset[3] = {0, 0, 0};
   const int iCount = for_each_valid(cal, iOffset, [&](int j) {
     for (int k = 0; k < 3; k++) {
-      cal.vecA[k] = static_cast<float>(static_cast<std::int32_t>(cal.BpFast[j][k]) - static_cast<std::int32_t>(iOffset[k])) * fscaling;
+      cal.vecA[k] =
+          static_cast<float>(static_cast<std::int32_t>(cal.BpFast[j][k]) - static_cast<std::int32_t>(iOffset[k])) *
+          fscaling;
       cal.vecA[k + 3] = cal.vecA[k] * cal.vecA[k];
     }
     const float fBp2 = cal.vecA[3] + cal.vecA[4] + cal.vecA[5];
@@ -268,7 +270,8 @@ void update_calibration_4inv(MagCalibration& cal) {
   for (int k = 0; k < 3; k++) cal.trV[k] = 0.5F * cal.vecA[k];
   cal.trB = std::sqrt(cal.vecA[3] + cal.trV[0] * cal.trV[0] + cal.trV[1] * cal.trV[1] + cal.trV[2] * cal.trV[2]);
   cal.trFitErrorpc = std::sqrt(fE / static_cast<float>(cal.MagBufferCount)) * 100.0F / (2.0F * cal.trB * cal.trB);
-  for (int k = 0; k < 3; k++) cal.trV[k] = cal.trV[k] * kDefaultB + static_cast<float>(iOffset[k]) * kMicroteslaPerCount;
+  for (int k = 0; k < 3; k++)
+    cal.trV[k] = cal.trV[k] * kDefaultB + static_cast<float>(iOffset[k]) * kMicroteslaPerCount;
   cal.trB *= kDefaultB;
 }
 
@@ -281,7 +284,9 @@ void update_calibration_7eig(MagCalibration& cal) {
   std::int16_t iOffset[3] = {0, 0, 0};
   const int iCount = for_each_valid(cal, iOffset, [&](int j) {
     for (int k = 0; k < 3; k++) {
-      cal.vecA[k + 3] = static_cast<float>(static_cast<std::int32_t>(cal.BpFast[j][k]) - static_cast<std::int32_t>(iOffset[k])) * fscaling;
+      cal.vecA[k + 3] =
+          static_cast<float>(static_cast<std::int32_t>(cal.BpFast[j][k]) - static_cast<std::int32_t>(iOffset[k])) *
+          fscaling;
       cal.vecA[k] = cal.vecA[k + 3] * cal.vecA[k + 3];
     }
     for (int m = 0; m < 6; m++) cal.matA[m][6] += cal.vecA[m];
@@ -332,7 +337,9 @@ void update_calibration_10eig(MagCalibration& cal) {
   std::int16_t iOffset[3] = {0, 0, 0};
   const int iCount = for_each_valid(cal, iOffset, [&](int j) {
     for (int k = 0; k < 3; k++) {
-      cal.vecA[k + 6] = static_cast<float>(static_cast<std::int32_t>(cal.BpFast[j][k]) - static_cast<std::int32_t>(iOffset[k])) * fscaling;
+      cal.vecA[k + 6] =
+          static_cast<float>(static_cast<std::int32_t>(cal.BpFast[j][k]) - static_cast<std::int32_t>(iOffset[k])) *
+          fscaling;
     }
     cal.vecA[0] = cal.vecA[6] * cal.vecA[6];
     cal.vecA[1] = 2.0F * cal.vecA[6] * cal.vecA[7];
@@ -372,12 +379,14 @@ void update_calibration_10eig(MagCalibration& cal) {
     cal.trV[k] *= -0.5F;
   }
   const float* v = cal.trV;
-  cal.trB = std::sqrt(static_cast<float>(
-      cfabs(cal.A[0][0] * v[0] * v[0] + 2.0F * cal.A[0][1] * v[0] * v[1] + 2.0F * cal.A[0][2] * v[0] * v[2] +
-            cal.A[1][1] * v[1] * v[1] + 2.0F * cal.A[1][2] * v[1] * v[2] + cal.A[2][2] * v[2] * v[2] - cal.matB[9][j])));
-  cal.trFitErrorpc = 50.0F * std::sqrt(static_cast<float>(cfabs(cal.vecA[j]) / static_cast<float>(cal.MagBufferCount))) /
+  cal.trB = std::sqrt(static_cast<float>(cfabs(
+      cal.A[0][0] * v[0] * v[0] + 2.0F * cal.A[0][1] * v[0] * v[1] + 2.0F * cal.A[0][2] * v[0] * v[2] +
+      cal.A[1][1] * v[1] * v[1] + 2.0F * cal.A[1][2] * v[1] * v[2] + cal.A[2][2] * v[2] * v[2] - cal.matB[9][j])));
+  cal.trFitErrorpc = 50.0F *
+                     std::sqrt(static_cast<float>(cfabs(cal.vecA[j]) / static_cast<float>(cal.MagBufferCount))) /
                      (cal.trB * cal.trB);
-  for (int k = 0; k < 3; k++) cal.trV[k] = cal.trV[k] * kDefaultB + static_cast<float>(iOffset[k]) * kMicroteslaPerCount;
+  for (int k = 0; k < 3; k++)
+    cal.trV[k] = cal.trV[k] * kDefaultB + static_cast<float>(iOffset[k]) * kMicroteslaPerCount;
   cal.trB *= kDefaultB;
   scale_3x3(cal.A, std::pow(det, -(kOneThird)));
   cal.trB *= std::pow(det, -(kOneSixth));
@@ -444,7 +453,8 @@ RunOutcome run_calibration(MagCalibration& cal, int forced) {
   return outcome;
 }
 
-std::array<float, 3> apply_calibration(const MagCalibration& cal, std::int16_t rawx, std::int16_t rawy, std::int16_t rawz) {
+std::array<float, 3> apply_calibration(const MagCalibration& cal, std::int16_t rawx, std::int16_t rawy,
+                                       std::int16_t rawz) {
   const float x = (static_cast<float>(rawx) * kMicroteslaPerCount) - cal.V[0];
   const float y = (static_cast<float>(rawy) * kMicroteslaPerCount) - cal.V[1];
   const float z = (static_cast<float>(rawz) * kMicroteslaPerCount) - cal.V[2];

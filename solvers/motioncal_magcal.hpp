@@ -12,13 +12,13 @@
 
 namespace magbench::motioncal {
 
-inline constexpr int kBufferSize = 650;          // MAGBUFFSIZE, imuread.h
-inline constexpr int kMinimum4 = 40;             // MINMEASUREMENTS4CAL, magcal.c
-inline constexpr int kMinimum7 = 100;            // MINMEASUREMENTS7CAL
-inline constexpr int kMinimum10 = 150;           // MINMEASUREMENTS10CAL
-inline constexpr int kRunEvery = 20;             // MagCal_Run: "if (++waitcount < 20) return 0"
-inline constexpr float kMinimumFieldUt = 22.0F;  // MINBFITUT
-inline constexpr float kMaximumFieldUt = 67.0F;  // MAXBFITUT
+inline constexpr int kBufferSize = 650;             // MAGBUFFSIZE, imuread.h
+inline constexpr int kMinimum4 = 40;                // MINMEASUREMENTS4CAL, magcal.c
+inline constexpr int kMinimum7 = 100;               // MINMEASUREMENTS7CAL
+inline constexpr int kMinimum10 = 150;              // MINMEASUREMENTS10CAL
+inline constexpr int kRunEvery = 20;                // MagCal_Run: "if (++waitcount < 20) return 0"
+inline constexpr float kMinimumFieldUt = 22.0F;     // MINBFITUT
+inline constexpr float kMaximumFieldUt = 67.0F;     // MAXBFITUT
 inline constexpr float kMicroteslaPerCount = 0.1F;  // FXOS8700_UTPERCOUNT (magcal.c), UT_PER_COUNT (imuread.h)
 
 // MagCalibration_t (imuread.h) with the buffer's capacity a parameter (MAGBUFFSIZE in the firmware). The
@@ -26,13 +26,13 @@ inline constexpr float kMicroteslaPerCount = 0.1F;  // FXOS8700_UTPERCOUNT (magc
 struct MagCalibration {
   explicit MagCalibration(int capacity);
 
-  float V[3] = {};            // hard iron offset, uT
-  float invW[3][3] = {};      // inverse soft iron matrix
-  float B = 0.0F;             // geomagnetic field magnitude, uT
+  float V[3] = {};        // hard iron offset, uT
+  float invW[3][3] = {};  // inverse soft iron matrix
+  float B = 0.0F;         // geomagnetic field magnitude, uT
   float FourBsq = 0.0F;
-  float FitError = 0.0F;      // percent
-  float FitErrorAge = 0.0F;   // percent, grows by 2 % at every calibration run
-  float trV[3] = {};          // trial values of the same
+  float FitError = 0.0F;     // percent
+  float FitErrorAge = 0.0F;  // percent, grows by 2 % at every calibration run
+  float trV[3] = {};         // trial values of the same
   float trinvW[3][3] = {};
   float trB = 0.0F;
   float trFitErrorpc = 0.0F;
@@ -42,7 +42,7 @@ struct MagCalibration {
   float matB[10][10] = {};
   float vecA[10] = {};
   float vecB[4] = {};
-  std::int8_t ValidMagCal = 0;  // 0, or the solver (4, 7, 10) of the accepted calibration
+  std::int8_t ValidMagCal = 0;                      // 0, or the solver (4, 7, 10) of the accepted calibration
   std::vector<std::array<std::int16_t, 3>> BpFast;  // counts of 0.1 uT
   std::vector<std::int8_t> valid;                   // 1 = the slot holds a sample
   std::int16_t MagBufferCount = 0;
@@ -73,7 +73,8 @@ void update_calibration_7eig(MagCalibration& cal);
 void update_calibration_10eig(MagCalibration& cal);
 
 // apply_calibration (visualize.c): invW ((float)raw * 0.1 - V), in float.
-std::array<float, 3> apply_calibration(const MagCalibration& cal, std::int16_t rawx, std::int16_t rawy, std::int16_t rawz);
+std::array<float, 3> apply_calibration(const MagCalibration& cal, std::int16_t rawx, std::int16_t rawy,
+                                       std::int16_t rawz);
 
 // eigencompute (matrix.c): cyclic Jacobi on the top-left n x n of A (changed), unsorted eigenvalues and
 // eigenvectors (columns). Public for the tests.

@@ -44,7 +44,8 @@ struct MagnitudeModel {
     return out;
   }
 
-  bool residuals(const Prepared& prepared, const SampleBatch<Dim>& y, ResidualBatch& r, GradientBatch<Dim>* gradients) const {
+  bool residuals(const Prepared& prepared, const SampleBatch<Dim>& y, ResidualBatch& r,
+                 GradientBatch<Dim>* gradients) const {
     const Matrix<Dim>& w = prepared.block.compensation;
     const Rows x = times(w, (y.colwise() - prepared.offset).array());
     const ResidualBatch n = x.colwise().squaredNorm().sqrt();
@@ -94,15 +95,31 @@ SolverSummary<Dim> refine(const SolverInput<Dim>& input) {
 
 std::vector<OptionSpec> NonlinearLeastSquaresSolver::option_specs() const {
   std::vector<OptionSpec> specs = refinement_option_specs(name(), "als");
-  specs.push_back({"residual", OptionSpec::Kind::kChoice, "magnitude",
-                   "|W (y - o)| - F, or squared: |W (y - o)|^2 - F^2", {"magnitude", "squared"}, 0, 0, ""});
-  specs.push_back({"weighting", OptionSpec::Kind::kChoice, "on",
-                   "divide each residual by its first-order standard deviation |W^T u| (sensor-frame noise)", {"on", "off"}, 0, 0, ""});
+  specs.push_back({"residual",
+                   OptionSpec::Kind::kChoice,
+                   "magnitude",
+                   "|W (y - o)| - F, or squared: |W (y - o)|^2 - F^2",
+                   {"magnitude", "squared"},
+                   0,
+                   0,
+                   ""});
+  specs.push_back({"weighting",
+                   OptionSpec::Kind::kChoice,
+                   "on",
+                   "divide each residual by its first-order standard deviation |W^T u| (sensor-frame noise)",
+                   {"on", "off"},
+                   0,
+                   0,
+                   ""});
   return specs;
 }
 
-SolverSummary<3> NonlinearLeastSquaresSolver::solve_spatial(const SolverInput<3>& input) const { return refine<3>(input); }
+SolverSummary<3> NonlinearLeastSquaresSolver::solve_spatial(const SolverInput<3>& input) const {
+  return refine<3>(input);
+}
 
-SolverSummary<2> NonlinearLeastSquaresSolver::solve_planar(const SolverInput<2>& input) const { return refine<2>(input); }
+SolverSummary<2> NonlinearLeastSquaresSolver::solve_planar(const SolverInput<2>& input) const {
+  return refine<2>(input);
+}
 
 }  // namespace magbench

@@ -30,8 +30,8 @@ std::string check_value(const OptionSpec& spec, const std::string& value) {
   }
   if (!spec.special.empty() && value == spec.special) return {};
   double x = 0.0;
-  if (!parse_number(value, x) || (spec.kind == OptionSpec::Kind::kInteger && std::floor(x) != x) ||
-      x < spec.minimum || x > spec.maximum) {
+  if (!parse_number(value, x) || (spec.kind == OptionSpec::Kind::kInteger && std::floor(x) != x) || x < spec.minimum ||
+      x > spec.maximum) {
     return fmt::format("'{}' is not allowed: expected {}", value, spec.allowed());
   }
   return {};

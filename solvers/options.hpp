@@ -18,7 +18,7 @@ struct OptionSpec {
   std::vector<std::string> choices;  // kChoice
   double minimum = 0.0;              // kReal, kInteger (inclusive)
   double maximum = 0.0;
-  std::string special;               // kReal, kInteger: a word accepted besides numbers ("estimate", "auto")
+  std::string special;  // kReal, kInteger: a word accepted besides numbers ("estimate", "auto")
 
   // "one of a, b, c" or "a number in [lo, hi]".
   std::string allowed() const;

@@ -273,7 +273,7 @@ FitReport lm_mag_fit(const float x[], const float y[], const float z[], unsigned
 CheckReport check_calibration_result(const SphereParams& p) {
   // mag_calibration.cpp @e3fd506, check_calibration_result, for the first magnetometer (instance 0).
   CheckReport report;
-  const float must_be_finite[] = {p.offset[0], p.offset[1], p.offset[2], p.radius,     p.diag[0],
+  const float must_be_finite[] = {p.offset[0], p.offset[1], p.offset[2],  p.radius,     p.diag[0],
                                   p.diag[1],   p.diag[2],   p.offdiag[0], p.offdiag[1], p.offdiag[2]};
   for (const float v : must_be_finite) {
     if (!std::isfinite(v)) {
@@ -282,7 +282,8 @@ CheckReport check_calibration_result(const SphereParams& p) {
     }
   }
   if (p.radius < 0.2f || p.radius >= 0.7f) {  // "earth field between 0.25 and 0.65 Gauss"
-    report.reason = fmt::format("Retry calibration (mag 0 sphere radius invalid {:.3f})", static_cast<double>(p.radius));
+    report.reason =
+        fmt::format("Retry calibration (mag 0 sphere radius invalid {:.3f})", static_cast<double>(p.radius));
     return report;
   }
   for (const float v : {p.radius, p.diag[0], p.diag[1], p.diag[2]}) {
@@ -306,18 +307,33 @@ CheckReport check_calibration_result(const SphereParams& p) {
 
 std::vector<OptionSpec> Px4Solver::option_specs() const {
   return {
-      {"initial_radius", OptionSpec::Kind::kReal, "0.2",
+      {"initial_radius",
+       OptionSpec::Kind::kReal,
+       "0.2",
        "radius the sphere fit starts from, gauss: PX4's MAG_SPHERE_RADIUS_DEFAULT 0.2, or the World Magnetic Model's "
        "field strength PX4 uses when it has a GPS fix",
-       {}, 0.001, 10.0, ""},
-      {"sides", OptionSpec::Kind::kInteger, "6",
+       {},
+       0.001,
+       10.0,
+       ""},
+      {"sides",
+       OptionSpec::Kind::kInteger,
+       "6",
        "sides in CAL_MAG_SIDES: 6 stores offset, scales and off-diagonals; 3-5 fit the ellipsoid but keep the "
        "existing (here identity) scale matrix and store the offset only; 1-2 fit the sphere only",
-       {}, 1, 6, ""},
-      {"deadband", OptionSpec::Kind::kChoice, "off",
+       {},
+       1,
+       6,
+       ""},
+      {"deadband",
+       OptionSpec::Kind::kChoice,
+       "off",
        "on: store a value only as Magnetometer::set_offset/set_scale/set_offdiagonal do, when it differs from the "
        "existing calibration (here a fresh one: offset 0, identity) by more than 0.005 G / 0.01 / 0.01",
-       {"off", "on"}, 0, 0, ""},
+       {"off", "on"},
+       0,
+       0,
+       ""},
   };
 }
 
@@ -326,9 +342,10 @@ SolverSummary<3> Px4Solver::solve_spatial(const SolverInput<3>& input) const {
   const auto n = static_cast<unsigned>(input.samples.cols());
   if (n > 65535u) {
     summary.status = SolverStatus::kNumericalFailure;
-    summary.message = fmt::format("{} samples: PX4's lm_fit counts samples in a uint16_t, so above 65535 its loops never "
-                                  "end on the firmware (PX4 itself collects 240); give at most 65535",
-                                  n);
+    summary.message = fmt::format(
+        "{} samples: PX4's lm_fit counts samples in a uint16_t, so above 65535 its loops never "
+        "end on the firmware (PX4 itself collects 240); give at most 65535",
+        n);
     return summary;
   }
   // The collected set, in float as PX4's worker_data.x/y/z hold it.
@@ -350,8 +367,10 @@ SolverSummary<3> Px4Solver::solve_spatial(const SolverInput<3>& input) const {
 
   FirmwareReport firmware{"px4", "G", {}, {}, {}};
   firmware.words.emplace_back("sphere_fit", sphere.ok ? "ok" : "failed");
-  firmware.words.emplace_back("ellipsoid_fit", !sphere.ok ? "not run" : !ellipsoid_runs ? "skipped (sides <= 2)"
-                                               : ellipsoid.ok ? "ok" : "failed (its last accepted iterate is kept)");
+  firmware.words.emplace_back("ellipsoid_fit", !sphere.ok        ? "not run"
+                                               : !ellipsoid_runs ? "skipped (sides <= 2)"
+                                               : ellipsoid.ok    ? "ok"
+                                                                 : "failed (its last accepted iterate is kept)");
   summary.iterations = sphere.iterations + ellipsoid.iterations;
   const double fitness = ellipsoid_runs ? ellipsoid.fitness : sphere.fitness;
   const auto add = [&](const char* key, Eigen::MatrixXd value) { firmware.values.emplace_back(key, std::move(value)); };
@@ -381,7 +400,8 @@ SolverSummary<3> Px4Solver::solve_spatial(const SolverInput<3>& input) const {
   std::array<float, 3> offset{0.f, 0.f, 0.f}, diag{1.f, 1.f, 1.f}, offdiag{0.f, 0.f, 0.f};
   if (!deadband || norm_squared(params.offset) > 0.005f * 0.005f) offset = params.offset;
   if (sides == 6) {
-    const std::array<float, 3> diag_change = {diag[0] - params.diag[0], diag[1] - params.diag[1], diag[2] - params.diag[2]};
+    const std::array<float, 3> diag_change = {diag[0] - params.diag[0], diag[1] - params.diag[1],
+                                              diag[2] - params.diag[2]};
     if (!deadband || norm_squared(diag_change) > 0.01f * 0.01f) diag = params.diag;
     if (!deadband || norm_squared(params.offdiag) > 0.01f * 0.01f) offdiag = params.offdiag;
   }

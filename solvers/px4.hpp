@@ -33,9 +33,9 @@ struct SphereParams {
 };
 
 struct FitReport {
-  bool ok = false;              // lm_mag_fit returned PX4_OK
-  int iterations = 0;           // iterations run (at most 100)
-  float fitness = 0.f;          // iteration_result::cost at the end: sqrt(sum of squared residuals) / N, gauss
+  bool ok = false;               // lm_mag_fit returned PX4_OK
+  int iterations = 0;            // iterations run (at most 100)
+  float fitness = 0.f;           // iteration_result::cost at the end: sqrt(sum of squared residuals) / N, gauss
   float gradient_damping = 0.f;  // lambda at the end
 };
 

@@ -51,7 +51,8 @@ int offdiagonal_index(int j, int l) {
 
 // Coefficients of the Hermite polynomials H_k(t; s2) with E[H_k(t + noise)] = t^k (ALGORITHMS.md 6).
 std::array<std::array<double, 5>, 5> hermite(double s2) {
-  return {{{1, 0, 0, 0, 0}, {0, 1, 0, 0, 0}, {-s2, 0, 1, 0, 0}, {0, -3 * s2, 0, 1, 0}, {3 * s2 * s2, 0, -6 * s2, 0, 1}}};
+  return {
+      {{1, 0, 0, 0, 0}, {0, 1, 0, 0, 0}, {-s2, 0, 1, 0, 0}, {0, -3 * s2, 0, 1, 0}, {3 * s2 * s2, 0, -6 * s2, 0, 1}}};
 }
 
 }  // namespace
@@ -76,7 +77,8 @@ Moments<3> accumulate_moments_in(const Samples<3>& samples, const Vector<3>& cen
   m.scale = scale;
   m.count = static_cast<double>(samples.cols());
   const Scalar inv = Scalar(1) / static_cast<Scalar>(scale);
-  const Scalar cx = static_cast<Scalar>(centre(0)), cy = static_cast<Scalar>(centre(1)), cz = static_cast<Scalar>(centre(2));
+  const Scalar cx = static_cast<Scalar>(centre(0)), cy = static_cast<Scalar>(centre(1)),
+               cz = static_cast<Scalar>(centre(2));
   // One accumulator per monomial, in registers; no allocation, no branches: the loop vectorises.
   Scalar s[35] = {};
   const double* p = samples.data();
@@ -112,7 +114,8 @@ Moments<2> accumulate_moments_2d_in(const Samples<2>& samples, const Vector<2>& 
   const Scalar cx = static_cast<Scalar>(centre(0)), cy = static_cast<Scalar>(centre(1));
   Scalar s[5][5] = {};
   for (Eigen::Index i = 0; i < samples.cols(); ++i) {
-    const Scalar x = (static_cast<Scalar>(samples(0, i)) - cx) * inv, y = (static_cast<Scalar>(samples(1, i)) - cy) * inv;
+    const Scalar x = (static_cast<Scalar>(samples(0, i)) - cx) * inv,
+                 y = (static_cast<Scalar>(samples(1, i)) - cy) * inv;
     Scalar xa = 1;
     for (int a = 0; a <= 4; ++a) {
       Scalar yb = 1;
@@ -140,7 +143,8 @@ Moments<2> accumulate_moments<2>(const Samples<2>& samples, const Vector<2>& cen
 }
 
 template <int Dim>
-Moments<Dim> accumulate_moments(const Samples<Dim>& samples, const Vector<Dim>& centre, double scale, Precision precision) {
+Moments<Dim> accumulate_moments(const Samples<Dim>& samples, const Vector<Dim>& centre, double scale,
+                                Precision precision) {
   if (precision == Precision::kDouble) return accumulate_moments<Dim>(samples, centre, scale);
   if constexpr (Dim == 3) {
     return accumulate_moments_in<float>(samples, centre, scale);
@@ -284,8 +288,9 @@ QuadricMatrix<Dim> quadric_scatter(const Moments<Dim>& m, double noise_variance)
     for (int k = i; k < kQuadricSize<Dim>; ++k) {
       const auto& u = terms[i];
       const auto& v = terms[k];
-      s(i, k) = s(k, i) = u.coefficient * v.coefficient *
-                          moment(u.exponent[0] + v.exponent[0], u.exponent[1] + v.exponent[1], u.exponent[2] + v.exponent[2]);
+      s(i, k) = s(k, i) =
+          u.coefficient * v.coefficient *
+          moment(u.exponent[0] + v.exponent[0], u.exponent[1] + v.exponent[1], u.exponent[2] + v.exponent[2]);
     }
   }
   return s;
@@ -296,10 +301,12 @@ QuadricMatrix<Dim> affine_quadric_map(const Matrix<Dim>& a, const Vector<Dim>& c
   constexpr int n = kQuadricSize<Dim>;
   QuadricMatrix<Dim> t = QuadricMatrix<Dim>::Zero();
   // Row `row` += factor * (g.x + g0)(h.x + h0), written in the phi basis.
-  const auto add_product = [&](int row, const Vector<Dim>& g, double g0, const Vector<Dim>& h, double h0, double factor) {
+  const auto add_product = [&](int row, const Vector<Dim>& g, double g0, const Vector<Dim>& h, double h0,
+                               double factor) {
     for (int m = 0; m < Dim; ++m) t(row, m) += factor * g(m) * h(m);
     for (int m = 0; m < Dim; ++m) {
-      for (int q = m + 1; q < Dim; ++q) t(row, offdiagonal_index<Dim>(m, q)) += factor * 0.5 * (g(m) * h(q) + g(q) * h(m));
+      for (int q = m + 1; q < Dim; ++q)
+        t(row, offdiagonal_index<Dim>(m, q)) += factor * 0.5 * (g(m) * h(q) + g(q) * h(m));
     }
     for (int m = 0; m < Dim; ++m) t(row, n - 1 - Dim + m) += factor * (g0 * h(m) + h0 * g(m));
     t(row, n - 1) += factor * g0 * h0;
@@ -369,39 +376,42 @@ std::string ellipsoid_from_quadric(const QuadricVector<Dim>& theta, const Moment
   const double largest = lambda.cwiseAbs().maxCoeff();
   if (!(largest > 0.0) || lambda.minCoeff() * lambda.maxCoeff() <= 0.0 ||
       lambda.cwiseAbs().minCoeff() < 1e-12 * largest) {
-    return fmt::format("the fitted quadric is not an ellipsoid (its shape matrix has eigenvalues {:.3g} .. {:.3g}): "
-                       "the data do not determine an ellipsoid; more coverage or less noise is needed",
-                       lambda.minCoeff(), lambda.maxCoeff());
+    return fmt::format(
+        "the fitted quadric is not an ellipsoid (its shape matrix has eigenvalues {:.3g} .. {:.3g}): "
+        "the data do not determine an ellipsoid; more coverage or less noise is needed",
+        lambda.minCoeff(), lambda.maxCoeff());
   }
   // Centre b = -A^{-1} p / 2 and k = b^T A b - d, solved through the eigendecomposition (no inverse).
   const Vector<Dim> b = -0.5 * (eig.eigenvectors() * (eig.eigenvectors().transpose() * p).cwiseQuotient(lambda));
   const double k = b.dot(a * b) - d;
   const Vector<Dim> g = lambda / k;
   if (!(g.minCoeff() > 0.0) || !g.allFinite()) {
-    return fmt::format("the fitted quadric is not an ellipsoid (A/k has eigenvalues {:.3g} .. {:.3g}): an imaginary "
-                       "or degenerate quadric",
-                       g.minCoeff(), g.maxCoeff());
+    return fmt::format(
+        "the fitted quadric is not an ellipsoid (A/k has eigenvalues {:.3g} .. {:.3g}): an imaginary "
+        "or degenerate quadric",
+        g.minCoeff(), g.maxCoeff());
   }
   // Back to raw coordinates y = centre + scale x: (y - o)^T M (y - o) = 1.
   calibration.offset = moments.centre + moments.scale * b;
-  const Matrix<Dim> metric = eig.eigenvectors() * (g / (moments.scale * moments.scale)).asDiagonal() * eig.eigenvectors().transpose();
+  const Matrix<Dim> metric =
+      eig.eigenvectors() * (g / (moments.scale * moments.scale)).asDiagonal() * eig.eigenvectors().transpose();
   calibration.compensation_matrix = compensation_from_metric<Dim>(metric, CanonicalForm::kUpperTriangular);
   calibration.field_norm = 1.0;
   return {};
 }
 
-#define MAGBENCH_INSTANTIATE(D)                                                                          \
-  template void centre_and_scale<D>(const Samples<D>&, Vector<D>&, double&);                             \
-  template Moments<D> recentred<D>(const Moments<D>&, const Vector<D>&, double);                        \
-  template bool normalised_moments<D>(const Samples<D>&, Moments<D>&);                                   \
-  template bool normalise_raw_moments<D>(const Moments<D>&, Moments<D>&);                                \
-  template bool normalised_moments<D>(const Samples<D>&, Moments<D>&, Precision);                        \
-  template Moments<D> accumulate_moments<D>(const Samples<D>&, const Vector<D>&, double, Precision);     \
-  template QuadricMatrix<D> quadric_scatter<D>(const Moments<D>&, double);                               \
-  template QuadricMatrix<D> affine_quadric_map<D>(const Matrix<D>&, const Vector<D>&);                   \
-  template void split_quadric<D>(const QuadricVector<D>&, Matrix<D>&, Vector<D>&, double&);              \
-  template QuadricVector<D> join_quadric<D>(const Matrix<D>&, const Vector<D>&, double);                 \
-  template Matrix<D> second_moments<D>(const Moments<D>&);                                               \
+#define MAGBENCH_INSTANTIATE(D)                                                                      \
+  template void centre_and_scale<D>(const Samples<D>&, Vector<D>&, double&);                         \
+  template Moments<D> recentred<D>(const Moments<D>&, const Vector<D>&, double);                     \
+  template bool normalised_moments<D>(const Samples<D>&, Moments<D>&);                               \
+  template bool normalise_raw_moments<D>(const Moments<D>&, Moments<D>&);                            \
+  template bool normalised_moments<D>(const Samples<D>&, Moments<D>&, Precision);                    \
+  template Moments<D> accumulate_moments<D>(const Samples<D>&, const Vector<D>&, double, Precision); \
+  template QuadricMatrix<D> quadric_scatter<D>(const Moments<D>&, double);                           \
+  template QuadricMatrix<D> affine_quadric_map<D>(const Matrix<D>&, const Vector<D>&);               \
+  template void split_quadric<D>(const QuadricVector<D>&, Matrix<D>&, Vector<D>&, double&);          \
+  template QuadricVector<D> join_quadric<D>(const Matrix<D>&, const Vector<D>&, double);             \
+  template Matrix<D> second_moments<D>(const Moments<D>&);                                           \
   template std::string ellipsoid_from_quadric<D>(const QuadricVector<D>&, const Moments<D>&, Calibration<D>&);
 MAGBENCH_INSTANTIATE(2)
 MAGBENCH_INSTANTIATE(3)

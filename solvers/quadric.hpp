@@ -22,7 +22,7 @@ using SmallMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 10,
 using SmallVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 10, 1>;
 
 template <int Dim>
-inline constexpr int kQuadricSize = Dim * (Dim + 1) / 2 + Dim + 1;
+inline constexpr int kQuadricSize = Dim*(Dim + 1) / 2 + Dim + 1;
 template <int Dim>
 using QuadricVector = Eigen::Matrix<double, kQuadricSize<Dim>, 1>;
 template <int Dim>
@@ -54,7 +54,8 @@ Moments<Dim> accumulate_moments(const Samples<Dim>& samples, const Vector<Dim>& 
 // The same pass with the accumulators (and the normalisation) in `precision`: kFloat sums in float, as an
 // MCU's firmware would, and widens the sums exactly into the double Moments.
 template <int Dim>
-Moments<Dim> accumulate_moments(const Samples<Dim>& samples, const Vector<Dim>& centre, double scale, Precision precision);
+Moments<Dim> accumulate_moments(const Samples<Dim>& samples, const Vector<Dim>& centre, double scale,
+                                Precision precision);
 // The same moments about another centre and scale (binomial expansion; no pass over the data).
 template <int Dim>
 Moments<Dim> recentred(const Moments<Dim>& moments, const Vector<Dim>& centre, double scale);

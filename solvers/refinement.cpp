@@ -82,15 +82,34 @@ std::vector<OptionSpec> refinement_option_specs(const std::string& solver_name, 
   starts.emplace_back("identity");
   return {
       {"init", OptionSpec::Kind::kChoice, default_init,
-       "the start: a registered solver's calibration, or identity: W = g I (g putting the RMS magnitude at the field), o = 0", starts, 0, 0, ""},
-      {"loss", OptionSpec::Kind::kChoice, "none", "robust loss on each sample's residual, against outliers",
-       {"none", "huber", "cauchy", "soft_l1"}, 0, 0, ""},
-      {"loss_scale", OptionSpec::Kind::kReal, "auto",
+       "the start: a registered solver's calibration, or identity: W = g I (g putting the RMS magnitude at the field), "
+       "o = 0",
+       starts, 0, 0, ""},
+      {"loss",
+       OptionSpec::Kind::kChoice,
+       "none",
+       "robust loss on each sample's residual, against outliers",
+       {"none", "huber", "cauchy", "soft_l1"},
+       0,
+       0,
+       ""},
+      {"loss_scale",
+       OptionSpec::Kind::kReal,
+       "auto",
        "where the robust loss starts to discount, field units (auto: 1.345 x, 2.385 x for cauchy, the robust spread "
        "of the start's residuals)",
-       {}, 1e-300, 1e300, "auto"},
-      {"uncertainty", OptionSpec::Kind::kChoice, "on", "parameter standard deviations from ceres::Covariance",
-       {"on", "off"}, 0, 0, ""},
+       {},
+       1e-300,
+       1e300,
+       "auto"},
+      {"uncertainty",
+       OptionSpec::Kind::kChoice,
+       "on",
+       "parameter standard deviations from ceres::Covariance",
+       {"on", "off"},
+       0,
+       0,
+       ""},
   };
 }
 
@@ -115,7 +134,8 @@ SolverSummary<Dim> initial_calibration(const SolverInput<Dim>& input, Refinement
     start = solver.solve(input.samples, options);
     if (!start.converged()) {
       start.status = SolverStatus::kNumericalFailure;
-      start.message = fmt::format("the start from '{}' failed ({}); choose another with --opt init=...", init, start.message);
+      start.message =
+          fmt::format("the start from '{}' failed ({}); choose another with --opt init=...", init, start.message);
       return start;
     }
   }
@@ -132,7 +152,8 @@ std::unique_ptr<ceres::LossFunction> make_loss(const OptionValues& values, const
   double scale = 0.0;  // in units of the field, as the residuals
   if (values.text("loss_scale") == "auto") {
     std::vector<double> magnitudes(start_residuals.size());
-    std::transform(start_residuals.begin(), start_residuals.end(), magnitudes.begin(), [](double r) { return std::abs(r); });
+    std::transform(start_residuals.begin(), start_residuals.end(), magnitudes.begin(),
+                   [](double r) { return std::abs(r); });
     const auto middle = magnitudes.begin() + static_cast<std::ptrdiff_t>(magnitudes.size() / 2);
     std::nth_element(magnitudes.begin(), middle, magnitudes.end());
     const double spread = 1.4826 * *middle;  // the standard deviation, for Gaussian residuals
@@ -161,7 +182,8 @@ ParameterUncertainty<Dim> uncertainty_of(ceres::Problem& problem, double* theta,
   const std::vector<std::pair<const double*, const double*>> blocks = {{theta, theta}};
   Eigen::Matrix<double, P, P, Eigen::RowMajor> c;
   ParameterUncertainty<Dim> u;
-  if (!covariance.Compute(blocks, &problem) || !covariance.GetCovarianceBlock(theta, theta, c.data()) || !c.allFinite()) {
+  if (!covariance.Compute(blocks, &problem) || !covariance.GetCovarianceBlock(theta, theta, c.data()) ||
+      !c.allFinite()) {
     problem_text = "the covariance is not defined: the data do not determine every parameter";
     return u;
   }

@@ -24,7 +24,7 @@ class Problem;
 namespace magbench {
 
 template <int Dim>
-inline constexpr int kShapeParameters = Dim * (Dim + 1) / 2;  // scale factors and angles: 6 or 3
+inline constexpr int kShapeParameters = Dim*(Dim + 1) / 2;  // scale factors and angles: 6 or 3
 template <int Dim>
 inline constexpr int kInstrumentParameters = kShapeParameters<Dim> + Dim;  // with the offset: 9 or 5
 template <int Dim>

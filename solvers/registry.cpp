@@ -68,8 +68,10 @@ const Solver& find_solver(const std::string& name) {
     if (solver->name() == name) return *solver;
     names.push_back(solver->name());
   }
-  throw InputError(fmt::format("no method named '{}'; registered methods: {} (or external:PATH, a program of your own: "
-                               "`magbench methods --verbose`)", name, fmt::join(names, ", ")));
+  throw InputError(
+      fmt::format("no method named '{}'; registered methods: {} (or external:PATH, a program of your own: "
+                  "`magbench methods --verbose`)",
+                  name, fmt::join(names, ", ")));
 }
 
 void register_solver(std::unique_ptr<const Solver> solver) {
@@ -77,17 +79,20 @@ void register_solver(std::unique_ptr<const Solver> solver) {
   if (!solver) throw std::invalid_argument("register_solver: a null solver");
   const std::string name = solver->name();
   if (name.empty() || name.find_first_of(" \t\n\r,\"") != std::string::npos) {
-    throw std::invalid_argument(fmt::format("register_solver: the name '{}' must be non-empty, without blank space, "
-                                            "commas or quotes (it names a column of the results)", name));
+    throw std::invalid_argument(
+        fmt::format("register_solver: the name '{}' must be non-empty, without blank space, "
+                    "commas or quotes (it names a column of the results)",
+                    name));
   }
   if (is_external_method(name)) {
-    throw std::invalid_argument(fmt::format("register_solver: '{}': names beginning with {} are external programs", name,
-                                            kExternalPrefix));
+    throw std::invalid_argument(
+        fmt::format("register_solver: '{}': names beginning with {} are external programs", name, kExternalPrefix));
   }
   const std::lock_guard<std::mutex> lock(mutex);
   auto& solvers = registry();
   for (const auto& s : solvers) {
-    if (s->name() == name) throw std::invalid_argument(fmt::format("register_solver: a solver named '{}' is already registered", name));
+    if (s->name() == name)
+      throw std::invalid_argument(fmt::format("register_solver: a solver named '{}' is already registered", name));
   }
   solvers.push_back(std::move(solver));
 }

@@ -77,7 +77,8 @@ std::string check_samples(const Samples<Dim>& samples, FitKind kind, double dege
     for (Eigen::Index i = 0; i < samples.cols(); ++i) {
       for (int j = 0; j < Dim; ++j) {
         if (!std::isfinite(samples(j, i))) {
-          return fmt::format("sample {} has a non-finite {} value: remove it or fix the recording", i + 1, axis_names[j]);
+          return fmt::format("sample {} has a non-finite {} value: remove it or fix the recording", i + 1,
+                             axis_names[j]);
         }
       }
     }
@@ -86,9 +87,10 @@ std::string check_samples(const Samples<Dim>& samples, FitKind kind, double dege
   const int needed = fit_unknowns(kind, Dim);
   if (samples.cols() < needed) {
     if (std::string problem = non_finite(); !problem.empty()) return problem;
-    return fmt::format("{} samples are too few for a {} fit, which has {} unknowns: record at least {} (a few hundred "
-                       "over all orientations is typical)",
-                       samples.cols(), fit_kind_name(kind), needed, needed);
+    return fmt::format(
+        "{} samples are too few for a {} fit, which has {} unknowns: record at least {} (a few hundred "
+        "over all orientations is typical)",
+        samples.cols(), fit_kind_name(kind), needed, needed);
   }
   // The one pass over the data: the moments every solver works from, and the spread judged here.
   if (!normalised_moments<Dim>(samples, moments, precision)) return non_finite();
@@ -101,28 +103,34 @@ std::string check_moments(const Moments<Dim>& moments, double degeneracy_ratio) 
   // exponent range (measured: fits fail from 1e-77 and 1e103); no magnetometer reports such numbers.
   constexpr double kSmallest = 1e-30, kLargest = 1e30;
   if (!(moments.centre.cwiseAbs().maxCoeff() + moments.scale <= kLargest)) {
-    return fmt::format("readings reach {:.3g}: beyond about {:g} the calibration's arithmetic overflows; rescale "
-                       "them (calibrate --scale)", moments.centre.cwiseAbs().maxCoeff() + moments.scale, kLargest);
+    return fmt::format(
+        "readings reach {:.3g}: beyond about {:g} the calibration's arithmetic overflows; rescale "
+        "them (calibrate --scale)",
+        moments.centre.cwiseAbs().maxCoeff() + moments.scale, kLargest);
   }
   if (!(moments.scale > 1e-12 * moments.centre.norm())) {
     return "all samples are the same point: the sensor did not move, or its readings are stuck";
   }
   if (moments.scale < kSmallest) {
-    return fmt::format("the samples spread over only {:.3g}: below {:g} the calibration's arithmetic underflows; rescale "
-                       "the readings (calibrate --scale)", moments.scale, kSmallest);
+    return fmt::format(
+        "the samples spread over only {:.3g}: below {:g} the calibration's arithmetic underflows; rescale "
+        "the readings (calibrate --scale)",
+        moments.scale, kSmallest);
   }
   const Eigen::SelfAdjointEigenSolver<Matrix<Dim>> eig(second_moments<Dim>(moments) / moments.count);
   // Spreads (standard deviations along the principal axes), largest first.
   const Vector<Dim> spread = eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().reverse();
   if (spread(1) < degeneracy_ratio * spread(0)) {
-    return fmt::format("samples lie along a line (spread ratio {:.3g}): the sensor must turn, not only move along "
-                       "one axis; rotate it through all orientations",
-                       spread(1) / spread(0));
+    return fmt::format(
+        "samples lie along a line (spread ratio {:.3g}): the sensor must turn, not only move along "
+        "one axis; rotate it through all orientations",
+        spread(1) / spread(0));
   }
   if (Dim == 3 && spread(Dim - 1) < degeneracy_ratio * spread(0)) {
-    return fmt::format("samples span a plane (spread ratio {:.3g}): rotate the sensor about more axes, or use --planar "
-                       "for rotation in a horizontal plane",
-                       spread(Dim - 1) / spread(0));
+    return fmt::format(
+        "samples span a plane (spread ratio {:.3g}): rotate the sensor about more axes, or use --planar "
+        "for rotation in a horizontal plane",
+        spread(Dim - 1) / spread(0));
   }
   return {};
 }
@@ -168,8 +176,10 @@ SolverSummary<Dim> Solver::run(const Samples<Dim>& samples, const SolverOptions&
     summary.samples = static_cast<int>(samples.cols());
     summary.fit_kind = options.fit_kind.value_or(fit_kinds().front());
     if (options.data_units.empty()) {
-      summary.message = fmt::format("method '{}' works in {}, as the firmware does: give the data's units (--units "
-                                    "nT, uT, mG or G)", name(), units);
+      summary.message = fmt::format(
+          "method '{}' works in {}, as the firmware does: give the data's units (--units "
+          "nT, uT, mG or G)",
+          name(), units);
       return summary;
     }
     try {
@@ -211,7 +221,8 @@ SolverSummary<Dim> Solver::run_in_own_units(const Samples<Dim>& samples, const S
   if (std::find(kinds.begin(), kinds.end(), kind) == kinds.end()) {
     std::vector<std::string> names;
     for (const FitKind k : kinds) names.emplace_back(fit_kind_name(k));
-    summary.message = fmt::format("method '{}' does not fit '{}'; it fits: {}", name(), fit_kind_name(kind), fmt::join(names, ", "));
+    summary.message =
+        fmt::format("method '{}' does not fit '{}'; it fits: {}", name(), fit_kind_name(kind), fmt::join(names, ", "));
     return finish(summary);
   }
   if (options.field_norm && !(std::isfinite(*options.field_norm) && *options.field_norm > 0.0)) {
@@ -219,9 +230,10 @@ SolverSummary<Dim> Solver::run_in_own_units(const Samples<Dim>& samples, const S
     return finish(summary);
   }
   if (options.field_norm && !(*options.field_norm >= kSmallestField && *options.field_norm <= kLargestField)) {
-    summary.message = fmt::format("the reference field {:g} is outside {:g} .. {:g}, the range the calibration's "
-                                  "arithmetic represents: give it in another unit (and --scale the readings alike)",
-                                  *options.field_norm, kSmallestField, kLargestField);
+    summary.message = fmt::format(
+        "the reference field {:g} is outside {:g} .. {:g}, the range the calibration's "
+        "arithmetic represents: give it in another unit (and --scale the readings alike)",
+        *options.field_norm, kSmallestField, kLargestField);
     return finish(summary);
   }
   OptionValues values;
@@ -244,8 +256,10 @@ SolverSummary<Dim> Solver::run_in_own_units(const Samples<Dim>& samples, const S
   if (embedded.precision == Precision::kFloat) {
     constexpr double kLargestFloat = 3.4e38;
     if (fitted->allFinite() && !(fitted->cwiseAbs().maxCoeff() < kLargestFloat)) {
-      summary.message = fmt::format("readings reach {:.3g}, beyond float's range: precision=float cannot hold them; "
-                                    "rescale them (calibrate --scale)", fitted->cwiseAbs().maxCoeff());
+      summary.message = fmt::format(
+          "readings reach {:.3g}, beyond float's range: precision=float cannot hold them; "
+          "rescale them (calibrate --scale)",
+          fitted->cwiseAbs().maxCoeff());
       return finish(summary);
     }
     constrained = fitted->template cast<float>().template cast<double>();
@@ -254,15 +268,16 @@ SolverSummary<Dim> Solver::run_in_own_units(const Samples<Dim>& samples, const S
   Moments<Dim> moments;
   if (std::string problem = check_samples<Dim>(*fitted, kind, options.degeneracy_ratio, moments, embedded.precision);
       !problem.empty()) {
-    summary.message = embedded.buffer_samples > 0 ? fmt::format("the buffer keeps {} of the {} samples: {}", fitted->cols(),
-                                                                samples.cols(), problem)
+    summary.message = embedded.buffer_samples > 0 ? fmt::format("the buffer keeps {} of the {} samples: {}",
+                                                                fitted->cols(), samples.cols(), problem)
                                                   : std::move(problem);
     return finish(summary);
   }
 
   SolverSummary<Dim> result = solve_checked<Dim>(SolverInput<Dim>{*fitted, moments, options, values, kind});
   result.samples = summary.samples;  // the input's count; a buffer's is the diagnostic below
-  if (embedded.buffer_samples > 0) result.diagnostics.emplace_back("buffer_samples_fitted", static_cast<double>(fitted->cols()));
+  if (embedded.buffer_samples > 0)
+    result.diagnostics.emplace_back("buffer_samples_fitted", static_cast<double>(fitted->cols()));
   return finish(result);
 }
 
@@ -285,7 +300,7 @@ SolverSummary<Dim> Solver::solve_checked(const SolverInput<Dim>& input) const {
   const double det = cal.compensation_matrix.determinant();
   if (cal.compensation_matrix.allFinite() && cal.offset.allFinite() && std::isfinite(cal.field_norm) &&
       cal.field_norm > 0.0 && std::isfinite(det) && det != 0.0) {
-    const double factor = options.field_norm      ? *options.field_norm / cal.field_norm
+    const double factor = options.field_norm           ? *options.field_norm / cal.field_norm
                           : working_units() != nullptr ? 1.0
                                                        : std::pow(std::abs(det), -1.0 / Dim);
     cal.compensation_matrix *= factor;
@@ -306,20 +321,25 @@ SolverSummary<Dim> Solver::solve_checked(const SolverInput<Dim>& input) const {
 }
 
 std::string Solver::streaming_refusal(const OptionValues&) const {
-  return fmt::format("method '{}' reads the samples themselves, not only their moments, so it cannot update per "
-                     "sample; track streams als, ellipsoid, merayo and iterative", name());
+  return fmt::format(
+      "method '{}' reads the samples themselves, not only their moments, so it cannot update per "
+      "sample; track streams als, ellipsoid, merayo and iterative",
+      name());
 }
 
-SolverSummary<3> Solver::solve_moments(const Moments<3>& moments, long long samples, const SolverOptions& options) const {
+SolverSummary<3> Solver::solve_moments(const Moments<3>& moments, long long samples,
+                                       const SolverOptions& options) const {
   return run_on_moments<3>(moments, samples, options);
 }
 
-SolverSummary<2> Solver::solve_moments(const Moments<2>& moments, long long samples, const SolverOptions& options) const {
+SolverSummary<2> Solver::solve_moments(const Moments<2>& moments, long long samples,
+                                       const SolverOptions& options) const {
   return run_on_moments<2>(moments, samples, options);
 }
 
 template <int Dim>
-SolverSummary<Dim> Solver::run_on_moments(const Moments<Dim>& moments, long long samples, const SolverOptions& options) const {
+SolverSummary<Dim> Solver::run_on_moments(const Moments<Dim>& moments, long long samples,
+                                          const SolverOptions& options) const {
   const auto start = std::chrono::steady_clock::now();
   SolverSummary<Dim> summary;
   const std::vector<FitKind> kinds = fit_kinds();
@@ -335,8 +355,9 @@ SolverSummary<Dim> Solver::run_on_moments(const Moments<Dim>& moments, long long
     values = OptionValues::parse(accepted_option_specs(), options.method_options, name());
     const EmbeddedSettings embedded = embedded_settings(values, options.method_options);
     if (embedded.buffer_samples > 0 || embedded.precision != Precision::kDouble) {
-      throw InputError("the embedded options (buffer, precision=float) emulate a firmware's batch; they do not apply "
-                       "to moments updated per sample");
+      throw InputError(
+          "the embedded options (buffer, precision=float) emulate a firmware's batch; they do not apply "
+          "to moments updated per sample");
     }
   } catch (const InputError& e) {
     summary.message = e.what();
@@ -352,13 +373,13 @@ SolverSummary<Dim> Solver::run_on_moments(const Moments<Dim>& moments, long long
   }
   if (options.field_norm && !(std::isfinite(*options.field_norm) && *options.field_norm >= kSmallestField &&
                               *options.field_norm <= kLargestField)) {
-    summary.message = fmt::format("the reference field must be a positive number in {:g} .. {:g}, not {}", kSmallestField,
-                                  kLargestField, *options.field_norm);
+    summary.message = fmt::format("the reference field must be a positive number in {:g} .. {:g}, not {}",
+                                  kSmallestField, kLargestField, *options.field_norm);
     return finish(summary);
   }
   if (const int needed = fit_unknowns(kind, Dim); samples < needed) {
-    summary.message = fmt::format("{} samples are too few for a {} fit, which has {} unknowns", samples, fit_kind_name(kind),
-                                  needed);
+    summary.message =
+        fmt::format("{} samples are too few for a {} fit, which has {} unknowns", samples, fit_kind_name(kind), needed);
     return finish(summary);
   }
   if (std::string problem = check_moments<Dim>(moments, options.degeneracy_ratio); !problem.empty()) {

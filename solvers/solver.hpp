@@ -66,11 +66,11 @@ struct RefinementReport {
   std::string initialisation;  // the solver that gave the start, or "identity"
   std::string termination;     // Ceres' termination type, e.g. CONVERGENCE
   int iterations = 0;
-  double initial_cost = 0.0;   // Ceres' cost, 1/2 sum of squared residuals (field units)
+  double initial_cost = 0.0;  // Ceres' cost, 1/2 sum of squared residuals (field units)
   double final_cost = 0.0;
   std::string loss = "none";
-  double loss_scale = 0.0;     // field units; 0 without a robust loss
-  std::string brief_report;    // ceres::Solver::Summary::BriefReport(): its costs in units of the field squared
+  double loss_scale = 0.0;   // field units; 0 without a robust loss
+  std::string brief_report;  // ceres::Solver::Summary::BriefReport(): its costs in units of the field squared
 };
 
 // Standard deviations of the instrument parameters (refinement.hpp: C = S N, offset), from the covariance
@@ -81,7 +81,7 @@ struct ParameterUncertainty {
   Vector<Dim> scale_factors = Vector<Dim>::Zero();  // raw units per field unit, as the instrument's s_i
   Eigen::Matrix<double, Dim*(Dim - 1) / 2, 1> nonorthogonality_deg =
       Eigen::Matrix<double, Dim*(Dim - 1) / 2, 1>::Zero();  // alpha, beta, gamma (3-D) or alpha (2-D)
-  double residual_sigma = 0.0;                      // the residuals' standard deviation, field units
+  double residual_sigma = 0.0;                              // the residuals' standard deviation, field units
 };
 
 // What a firmware calibrator stores, by the firmware's own names and in its own units (ArduPilot's ofs,
@@ -91,7 +91,7 @@ struct FirmwareReport {
   std::string units;     // of the numbers below that carry units
   // A 1x1 value is written as a number, a single column as a list, anything else as a list of rows.
   std::vector<std::pair<std::string, Eigen::MatrixXd>> values;
-  std::vector<std::pair<std::string, long long>> counts;  // samples, iterations, attempts: written as integers
+  std::vector<std::pair<std::string, long long>> counts;   // samples, iterations, attempts: written as integers
   std::vector<std::pair<std::string, std::string>> words;  // e.g. the solver MotionCal chose, a failure reason
 };
 
@@ -104,11 +104,11 @@ struct SolverSummary {
   int samples = 0;
   int iterations = 0;
   double wall_time_s = 0.0;
-  std::vector<IterationRecord> history;              // iterative solvers: one record per iteration
+  std::vector<IterationRecord> history;                     // iterative solvers: one record per iteration
   std::vector<std::pair<std::string, double>> diagnostics;  // solver-specific figures (e.g. an estimated noise)
-  std::optional<RefinementReport> refinement;                // solvers on Ceres
-  std::optional<ParameterUncertainty<Dim>> uncertainty;       // solvers on Ceres, unless turned off
-  std::optional<FirmwareReport> firmware;                     // firmware emulations: what the firmware stores
+  std::optional<RefinementReport> refinement;               // solvers on Ceres
+  std::optional<ParameterUncertainty<Dim>> uncertainty;     // solvers on Ceres, unless turned off
+  std::optional<FirmwareReport> firmware;                   // firmware emulations: what the firmware stores
 
   bool converged() const { return status == SolverStatus::kConverged; }
   std::string BriefReport() const;

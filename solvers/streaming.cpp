@@ -22,8 +22,20 @@ const std::array<std::array<int, 3>, StreamingMoments<Dim>::kSums>& sum_exponent
             {0, 0, 3}, {4, 0, 0}, {3, 1, 0}, {3, 0, 1}, {2, 2, 0}, {2, 1, 1}, {2, 0, 2}, {1, 3, 0}, {1, 2, 1},
             {1, 1, 2}, {1, 0, 3}, {0, 4, 0}, {0, 3, 1}, {0, 2, 2}, {0, 1, 3}, {0, 0, 4}}};
     } else {
-      t = {{{1, 0, 0}, {0, 1, 0}, {2, 0, 0}, {1, 1, 0}, {0, 2, 0}, {3, 0, 0}, {2, 1, 0}, {1, 2, 0}, {0, 3, 0},
-            {4, 0, 0}, {3, 1, 0}, {2, 2, 0}, {1, 3, 0}, {0, 4, 0}}};
+      t = {{{1, 0, 0},
+            {0, 1, 0},
+            {2, 0, 0},
+            {1, 1, 0},
+            {0, 2, 0},
+            {3, 0, 0},
+            {2, 1, 0},
+            {1, 2, 0},
+            {0, 3, 0},
+            {4, 0, 0},
+            {3, 1, 0},
+            {2, 2, 0},
+            {1, 3, 0},
+            {0, 4, 0}}};
     }
     return t;
   }();
@@ -52,7 +64,8 @@ Moments<Dim> StreamingMoments<Dim>::raw() const {
   m.count = count_ / newest;
   m.sums[0] = m.count;
   const auto& exps = sum_exponents<Dim>();
-  for (int k = 0; k < kSums; ++k) m.sums[sum_index(exps[static_cast<std::size_t>(k)])] = sums_[static_cast<std::size_t>(k)] / newest;
+  for (int k = 0; k < kSums; ++k)
+    m.sums[sum_index(exps[static_cast<std::size_t>(k)])] = sums_[static_cast<std::size_t>(k)] / newest;
   return m;
 }
 
@@ -64,7 +77,8 @@ void StreamingMoments<Dim>::renormalise() {
   m = recentred<Dim>(m, Vector<Dim>(shift_ + mean), 1.0);
   shift_ = m.centre;
   const auto& exps = sum_exponents<Dim>();
-  for (int k = 0; k < kSums; ++k) sums_[static_cast<std::size_t>(k)] = m.sums[sum_index(exps[static_cast<std::size_t>(k)])];
+  for (int k = 0; k < kSums; ++k)
+    sums_[static_cast<std::size_t>(k)] = m.sums[sum_index(exps[static_cast<std::size_t>(k)])];
   count_ = m.count;
   weight_ = growth_;  // the newest sample weighs 1 after the division in raw(); the next one 1 / lambda
 }
@@ -81,7 +95,8 @@ std::string StreamingCalibrator<Dim>::refusal(const Solver& solver, const Solver
     return fmt::format("method '{}' emulates a firmware's batch calibration, which does not stream", solver.name());
   }
   try {
-    const OptionValues values = OptionValues::parse(solver.accepted_option_specs(), options.method_options, solver.name());
+    const OptionValues values =
+        OptionValues::parse(solver.accepted_option_specs(), options.method_options, solver.name());
     const EmbeddedSettings embedded = embedded_settings(values, options.method_options);
     if (embedded.buffer_samples > 0 || embedded.precision != Precision::kDouble) {
       return "the embedded options (buffer, precision=float) emulate a firmware's batch; they do not apply to moments "
@@ -143,7 +158,8 @@ void OffsetRampFilter<Dim>::update(const Vector<Dim>& sample) {
   const double q_rate = r_raw / (memory_ * memory_ * memory_ * memory_);
   // Predict: o += v; P = F P F^T + Q with F = [I I; 0 I].
   state_.template head<Dim>() += state_.template tail<Dim>();
-  const Matrix<Dim> oo = covariance_.template topLeftCorner<Dim, Dim>(), ov = covariance_.template topRightCorner<Dim, Dim>(),
+  const Matrix<Dim> oo = covariance_.template topLeftCorner<Dim, Dim>(),
+                    ov = covariance_.template topRightCorner<Dim, Dim>(),
                     vv = covariance_.template bottomRightCorner<Dim, Dim>();
   covariance_.template topLeftCorner<Dim, Dim>() = oo + ov + ov.transpose() + vv;
   covariance_.template topRightCorner<Dim, Dim>() = ov + vv;

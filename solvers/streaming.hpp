@@ -43,7 +43,8 @@ class StreamingMoments {
     } else {
       const double x = d(0), y = d(1);
       const double xx = x * x, xy = x * y, yy = y * y;
-      const double m[kSums] = {x, y, xx, xy, yy, xx * x, xx * y, xy * y, yy * y, xx * xx, xx * xy, xx * yy, xy * yy, yy * yy};
+      const double m[kSums] = {x,      y,      xx,      xy,      yy,      xx * x,  xx * y,
+                               xy * y, yy * y, xx * xx, xx * xy, xx * yy, xy * yy, yy * yy};
       for (int k = 0; k < kSums; ++k) sums_[static_cast<std::size_t>(k)] += w * m[k];
     }
     count_ += w;
@@ -133,7 +134,7 @@ class OffsetRampFilter {
   Calibration<Dim> shape_;
   State state_ = State::Zero();
   Covariance covariance_ = Covariance::Zero();
-  double gain_ = 1.0;                // |det W|^(1/Dim): field units per raw unit
+  double gain_ = 1.0;                 // |det W|^(1/Dim): field units per raw unit
   double innovation_variance_ = 0.0;  // running mean of the squared innovations (field units^2)
   double innovation_weight_ = 0.0;
 };

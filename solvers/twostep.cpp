@@ -90,8 +90,8 @@ SolverSummary<Dim> fit_twostep(const Moments<Dim>& moments, const SolverOptions&
     }
   }
   if (summary.status != SolverStatus::kConverged) {
-    summary.message = fmt::format("Gauss-Newton did not converge to {:.3g} in {} iterations", options.tolerance,
-                                  summary.iterations);
+    summary.message =
+        fmt::format("Gauss-Newton did not converge to {:.3g} in {} iterations", options.tolerance, summary.iterations);
   }
   summary.calibration.compensation_matrix = w;
   summary.calibration.offset = b;
@@ -102,7 +102,14 @@ SolverSummary<Dim> fit_twostep(const Moments<Dim>& moments, const SolverOptions&
 }  // namespace
 
 std::vector<OptionSpec> TwoStepSolver::option_specs() const {
-  return {{"sigma", OptionSpec::Kind::kReal, "0", "noise sigma per axis (raw units) for the bias term mu", {}, 0, 1e300, ""}};
+  return {{"sigma",
+           OptionSpec::Kind::kReal,
+           "0",
+           "noise sigma per axis (raw units) for the bias term mu",
+           {},
+           0,
+           1e300,
+           ""}};
 }
 
 SolverSummary<3> TwoStepSolver::solve_spatial(const SolverInput<3>& input) const {

@@ -19,9 +19,11 @@ namespace magbench {
 namespace {
 
 constexpr std::size_t kDoubleBytes = sizeof(double);
-std::size_t scalar_bytes(Precision precision) { return precision == Precision::kFloat ? sizeof(float) : sizeof(double); }
+std::size_t scalar_bytes(Precision precision) {
+  return precision == Precision::kFloat ? sizeof(float) : sizeof(double);
+}
 
-constexpr std::size_t kQuadric = kQuadricSize<3>;   // n = 10 coefficients
+constexpr std::size_t kQuadric = kQuadricSize<3>;     // n = 10 coefficients
 constexpr std::size_t kSquare = kQuadric * kQuadric;  // an n x n matrix
 // The streaming pass: 34 monomial sums and the count, the first sample it is accumulated about, and the
 // normalised centre and scale (quadric.cpp accumulate_moments, normalised_moments).
@@ -40,9 +42,10 @@ WorkingMemory streamed(Precision precision, std::size_t solve_doubles, const cha
   WorkingMemory memory;
   memory.sample_bytes = 0;
   memory.solve_bytes = kMomentPassScalars * scalar_bytes(precision) + solve_doubles * kDoubleBytes;
-  memory.basis = fmt::format("streams its moments (no sample buffer needed, whatever the buffer): {} accumulators "
-                             "in {}, {} doubles for {}",
-                             kMomentPassScalars, precision_name(precision), solve_doubles, solve);
+  memory.basis = fmt::format(
+      "streams its moments (no sample buffer needed, whatever the buffer): {} accumulators "
+      "in {}, {} doubles for {}",
+      kMomentPassScalars, precision_name(precision), solve_doubles, solve);
   return memory;
 }
 
@@ -68,7 +71,8 @@ std::optional<WorkingMemory> AlsSolver::working_memory(int, Precision precision)
   // Psi(s) = P0 + s P1 + s^2 P2 (three n^2), one evaluation of Psi and its eigendecomposition (vectors n^2,
   // values n, tridiagonal workspace n^2), the basis, beta.
   const std::size_t doubles = 3 * kSquare + kSquare + (kSquare + kQuadric + kSquare) + kSquare + kQuadric;
-  return streamed(precision, doubles + kExtractionDoubles, "P0, P1, P2, Psi(s) and its 10x10 eigensolver, the extraction");
+  return streamed(precision, doubles + kExtractionDoubles,
+                  "P0, P1, P2, Psi(s) and its 10x10 eigensolver, the extraction");
 }
 
 std::optional<WorkingMemory> TwoStepSolver::working_memory(int, Precision precision) const {
@@ -76,7 +80,8 @@ std::optional<WorkingMemory> TwoStepSolver::working_memory(int, Precision precis
   // 9 x 10 Jacobian rows, the 9 x 9 normal matrix and its factor, W, G, b and the step.
   const std::size_t start = kScatterDoubles + constrained_minimum_doubles(kQuadric) + kExtractionDoubles;
   const std::size_t step = 2 * kSquare + 9 * kQuadric + 2 * 81 + 9 + 9 + 3 + 9;
-  return streamed(precision, kSquare + std::max(start, step), "the scatter, and the larger of its start and a Gauss-Newton step");
+  return streamed(precision, kSquare + std::max(start, step),
+                  "the scatter, and the larger of its start and a Gauss-Newton step");
 }
 
 std::optional<WorkingMemory> IterativeSolver::working_memory(int buffer_samples, Precision precision) const {
@@ -107,10 +112,11 @@ std::optional<WorkingMemory> RefinementSolver::working_memory(int buffer_samples
   memory.sample_bytes = static_cast<std::size_t>(buffer_samples) * 3 * scalar_bytes(precision);
   const std::size_t ceres_doubles = 3 * 64 + 64 + 9 * 64 + 3 * 81 + 9 + 9 + 10 + 90;
   memory.solve_bytes = kMomentPassScalars * scalar_bytes(precision) + ceres_doubles * kDoubleBytes;
-  memory.basis = fmt::format("the buffer stored ({} x 3 in {}), {} doubles of the normal-equation pass; Ceres' own "
-                             "workspace for the 10 x 9 problem is not counted (ml's schur formulation also "
-                             "stores 2N + 9 unknowns and per-sample Jacobians)",
-                             buffer_samples, precision_name(precision), ceres_doubles);
+  memory.basis = fmt::format(
+      "the buffer stored ({} x 3 in {}), {} doubles of the normal-equation pass; Ceres' own "
+      "workspace for the 10 x 9 problem is not counted (ml's schur formulation also "
+      "stores 2N + 9 unknowns and per-sample Jacobians)",
+      buffer_samples, precision_name(precision), ceres_doubles);
   return memory;
 }
 
@@ -134,8 +140,9 @@ std::optional<WorkingMemory> ArduPilotSolver::working_memory(int, Precision) con
   WorkingMemory memory;
   memory.sample_bytes = 300 * 3 * kInt16Bytes;
   memory.solve_bytes = (2 * 81 + 9 + 3 * 10 + 7 * 81) * kFloatBytes;
-  memory.basis = "the firmware's 300-sample int16 buffer (its size whatever the buffer option), the ellipsoid step's "
-                 "9x9 normal equations, parameter sets and the 9x9 inverse's workspace, in float";
+  memory.basis =
+      "the firmware's 300-sample int16 buffer (its size whatever the buffer option), the ellipsoid step's "
+      "9x9 normal equations, parameter sets and the 9x9 inverse's workspace, in float";
   return memory;
 }
 
@@ -149,8 +156,9 @@ std::optional<WorkingMemory> Px4Solver::working_memory(int buffer_samples, Preci
   WorkingMemory memory;
   memory.sample_bytes = static_cast<std::size_t>(buffer_samples) * 3 * kFloatBytes;
   memory.solve_bytes = (3 * 81 + 3 * 81 + 9 + 2 * 9) * kFloatBytes;
-  memory.basis = "the collected points as three float arrays, the ellipsoid step's 9x9 matrices and the inverse's "
-                 "workspace, in float";
+  memory.basis =
+      "the collected points as three float arrays, the ellipsoid step's 9x9 matrices and the inverse's "
+      "workspace, in float";
   return memory;
 }
 
@@ -166,8 +174,9 @@ std::optional<WorkingMemory> MotionCalSolver::working_memory(int buffer_samples,
   WorkingMemory memory;
   memory.sample_bytes = static_cast<std::size_t>(buffer_samples) * (3 * kInt16Bytes + 1);
   memory.solve_bytes = 262 * kFloatBytes + 1 + kInt16Bytes;
-  memory.basis = "MagCalibration_t: the int16 buffer and its valid flags per slot, the 10x10 scratch matrices and "
-                 "the current and trial solutions in float";
+  memory.basis =
+      "MagCalibration_t: the int16 buffer and its valid flags per slot, the 10x10 scratch matrices and "
+      "the current and trial solutions in float";
   return memory;
 }
 

@@ -58,6 +58,8 @@ inline double relative_offset_error(const Calibration<3>& est, const Truth& trut
   return (est.offset - truth.offset).norm() / raw_radius;
 }
 
-inline double relative_metric_error(const Matrix3& est, const Matrix3& truth) { return (est - truth).norm() / truth.norm(); }
+inline double relative_metric_error(const Matrix3& est, const Matrix3& truth) {
+  return (est - truth).norm() / truth.norm();
+}
 
 }  // namespace magbench

@@ -26,7 +26,8 @@ const std::string kAccMag = std::string(MAGBENCH_SOURCE_DIR) + "/tests/data/accm
 Scenario target_scenario(std::uint64_t seed, const Vector3& misalignment_deg) {
   Scenario s = scenario_from_json(nlohmann::json::parse(R"({
     "field": {"magnitude": 50.0, "inclination_deg": 60.0},
-    "sensor": {"scale_factors": [1.08, 0.95, 1.03], "nonorthogonality_deg": [1.5, -1.0, 2.0], "hard_iron": [12.0, -8.0, 20.0]},
+    "sensor": {"scale_factors": [1.08, 0.95, 1.03], "nonorthogonality_deg": [1.5, -1.0, 2.0],
+      "hard_iron": [12.0, -8.0, 20.0]},
     "noise": {"sigma": 0.05},
     "sampling": {"pattern": "tumble", "samples": 3000, "sample_rate_hz": 50.0, "angular_rate_dps": 90.0},
     "imu": {"accel_noise": 0.02, "gyro_noise": 0.002}})"),
@@ -58,8 +59,9 @@ TEST(Alignment, SimulatedTumblesReachTheTargetAndTheCramerRaoBound) {
     ASSERT_TRUE(aligned.ok) << aligned.message;
     EXPECT_EQ(aligned.samples_used, 3000);
     const BodyFrameMetrics metrics = evaluate_body_frame(aligned.calibration, rec.truth);
-    const AlignmentBound bound = alignment_cramer_rao_bound(rec.truth.body_calibration(), *rec.truth.alignment * rec.body_field,
-                                                            rec.up, 60.0, s.noise_sigma, s.imu.accel_noise / s.imu.gravity);
+    const AlignmentBound bound =
+        alignment_cramer_rao_bound(rec.truth.body_calibration(), *rec.truth.alignment * rec.body_field, rec.up, 60.0,
+                                   s.noise_sigma, s.imu.accel_noise / s.imu.gravity);
     ASSERT_TRUE(bound.valid);
     error_sq += metrics.rotation_error_deg * metrics.rotation_error_deg;
     bound_sq += bound.rotation_rms_deg * bound.rotation_rms_deg;
@@ -74,8 +76,8 @@ TEST(Alignment, SimulatedTumblesReachTheTargetAndTheCramerRaoBound) {
   const double rms_error = std::sqrt(error_sq / kTrials), rms_bound = std::sqrt(bound_sq / kTrials);
   RecordProperty("rotation_rms_deg", std::to_string(rms_error));
   RecordProperty("bound_rms_deg", std::to_string(rms_bound));
-  std::cout << "rotation error RMS " << rms_error << " deg, bound " << rms_bound << " deg, ratio " << rms_error / rms_bound
-            << ", level heading RMS " << std::sqrt(heading_sq / kTrials) << " deg\n";
+  std::cout << "rotation error RMS " << rms_error << " deg, bound " << rms_bound << " deg, ratio "
+            << rms_error / rms_bound << ", level heading RMS " << std::sqrt(heading_sq / kTrials) << " deg\n";
   EXPECT_LE(rms_error, 0.02);
   EXPECT_LE(rms_error, 1.2 * rms_bound);
   EXPECT_LE(std::sqrt(heading_sq / kTrials), 0.05);
@@ -156,8 +158,8 @@ TEST(Alignment, ReducesTheHeldOutDipSpreadOfTheAccmagRecording) {
     ASSERT_TRUE(aligned.ok) << aligned.message;
     const double before = standard_deviation(gravity_field_angles_deg(magnitude_only, mag_test, acc_test));
     const double after = standard_deviation(gravity_field_angles_deg(aligned.calibration, mag_test, acc_test));
-    std::cout << "accmag held-out dip spread (fit on " << (fit == 0 ? "even" : "odd") << "): " << before << " deg -> " << after
-              << " deg; used " << aligned.samples_used << " of " << mag.cols() << "\n";
+    std::cout << "accmag held-out dip spread (fit on " << (fit == 0 ? "even" : "odd") << "): " << before << " deg -> "
+              << after << " deg; used " << aligned.samples_used << " of " << mag.cols() << "\n";
     before_sq += before * before;
     after_sq += after * after;
   }
@@ -181,13 +183,15 @@ class AlignmentCli : public ::testing::Test {
                                {"sampling", {{"pattern", "tumble"}, {"samples", 1500}}},
                                {"imu", {{"accel_noise", 0.02}, {"misalignment_deg", {8.0, -3.0, 15.0}}}}};
     write_text(dir / "s.json", scenario.dump());
-    const RunResult sim = run_magbench(dir, "simulate " + shell_quoted(dir / "s.json") + " -o " + shell_quoted(dir / "imu.csv") +
-                                                " --truth " + shell_quoted(dir / "truth.json"));
+    const RunResult sim =
+        run_magbench(dir, "simulate " + shell_quoted(dir / "s.json") + " -o " + shell_quoted(dir / "imu.csv") +
+                              " --truth " + shell_quoted(dir / "truth.json"));
     ASSERT_EQ(sim.exit_code, 0) << sim.err;
   }
   // calibrate must refuse: exit 2, one message naming `expected`, nothing on stdout, no output file.
   void expect_refused(const std::string& args, const std::string& expected) {
-    const RunResult run = run_magbench(dir, "calibrate --method ml -q " + args + " -o " + shell_quoted(dir / "refused.json"));
+    const RunResult run =
+        run_magbench(dir, "calibrate --method ml -q " + args + " -o " + shell_quoted(dir / "refused.json"));
     EXPECT_EQ(run.exit_code, 2) << args;
     EXPECT_TRUE(run.out.empty()) << args;
     EXPECT_NE(run.err.find(expected), std::string::npos) << args << ": " << run.err;
@@ -197,35 +201,39 @@ class AlignmentCli : public ::testing::Test {
 };
 
 TEST_F(AlignmentCli, CalibrateAlignsToAutoDetectedAccelerometerColumnsAndEvaluateScoresTheBodyFrame) {
-  const RunResult cal = run_magbench(dir, "calibrate --method ml --field 50 -q " + shell_quoted(dir / "imu.csv") + " -o " +
-                                              shell_quoted(dir / "cal.json"));
+  const RunResult cal = run_magbench(dir, "calibrate --method ml --field 50 -q " + shell_quoted(dir / "imu.csv") +
+                                              " -o " + shell_quoted(dir / "cal.json"));
   ASSERT_EQ(cal.exit_code, 0) << cal.err;
   const nlohmann::json out = nlohmann::json::parse(read_text(dir / "cal.json"));
   EXPECT_EQ(out["frame"], "accelerometer");
   EXPECT_EQ(out["alignment"]["accel_columns_detected"], true);
   EXPECT_NEAR(out["inclination_deg"].get<double>(), 60.0, 0.05);
   EXPECT_EQ(out["alignment_samples"]["used"], 1500);
-  for (const char* key : {"roll_deg", "pitch_deg", "yaw_deg"}) EXPECT_GT(out["alignment"]["sigma_deg"].size(), 0u) << key;
-  const RunResult eval = run_magbench(dir, "evaluate " + shell_quoted(dir / "cal.json") + " " + shell_quoted(dir / "truth.json") +
-                                               " --noise 0.05");
+  for (const char* key : {"roll_deg", "pitch_deg", "yaw_deg"})
+    EXPECT_GT(out["alignment"]["sigma_deg"].size(), 0u) << key;
+  const RunResult eval = run_magbench(
+      dir, "evaluate " + shell_quoted(dir / "cal.json") + " " + shell_quoted(dir / "truth.json") + " --noise 0.05");
   ASSERT_EQ(eval.exit_code, 0) << eval.err;
   const nlohmann::json scores = nlohmann::json::parse(eval.out);
   EXPECT_LT(scores["body_frame"]["rotation_error_deg"].get<double>(), 0.05);
   EXPECT_LT(scores["body_frame"]["heading_rms_error_deg"].get<double>(), 0.05);
   EXPECT_GT(scores["cramer_rao"]["rotation_rms_deg"].get<double>(), 0.0);
   // Without alignment the same recording's compass is off by degrees.
-  const RunResult plain = run_magbench(dir, "calibrate --method ml --field 50 -q --no-accel " + shell_quoted(dir / "imu.csv") +
-                                                " -o " + shell_quoted(dir / "plain.json"));
+  const RunResult plain =
+      run_magbench(dir, "calibrate --method ml --field 50 -q --no-accel " + shell_quoted(dir / "imu.csv") + " -o " +
+                            shell_quoted(dir / "plain.json"));
   ASSERT_EQ(plain.exit_code, 0) << plain.err;
   const nlohmann::json plain_scores = nlohmann::json::parse(
       run_magbench(dir, "evaluate " + shell_quoted(dir / "plain.json") + " " + shell_quoted(dir / "truth.json")).out);
   EXPECT_GT(plain_scores["body_frame"]["heading_rms_error_deg"].get<double>(), 3.0);
   // apply writes body-frame vectors and says so.
-  const RunResult applied = run_magbench(dir, "apply " + shell_quoted(dir / "cal.json") + " " + shell_quoted(dir / "imu.csv"));
+  const RunResult applied =
+      run_magbench(dir, "apply " + shell_quoted(dir / "cal.json") + " " + shell_quoted(dir / "imu.csv"));
   ASSERT_EQ(applied.exit_code, 0) << applied.err;
   EXPECT_NE(applied.out.substr(0, applied.out.find('\n')).find("frame: the accelerometer's axes"), std::string::npos);
   // The exports state the frame.
-  const RunResult c = run_magbench(dir, "calibrate --method ml --field 50 -q --emit c " + shell_quoted(dir / "imu.csv"));
+  const RunResult c =
+      run_magbench(dir, "calibrate --method ml --field 50 -q --emit c " + shell_quoted(dir / "imu.csv"));
   ASSERT_EQ(c.exit_code, 0) << c.err;
   EXPECT_NE(c.out.find("Frame: the accelerometer's axes"), std::string::npos) << c.out;
 }

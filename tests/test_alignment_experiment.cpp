@@ -41,9 +41,10 @@ TEST(AlignmentExperiment, ScoresTheBodyFrameWithAndWithoutAlignment) {
   EXPECT_GT(rows[1].body_frame->unaligned_heading_rms_deg, 10.0);
   EXPECT_GT(rows[1].body_frame->unaligned_heading_rms_deg, 100.0 * rows[1].body_frame->heading_rms_deg);
   const std::string csv = comparison_csv(rows);
-  EXPECT_NE(csv.substr(0, csv.find('\n')).find(",residual_rms,alignment_failures,body_rotation_rms_deg,body_rotation_p95_deg,"
-                                               "body_heading_rms_deg,body_heading_p95_deg,unaligned_heading_rms_deg,"
-                                               "unaligned_heading_p95_deg,body_dip_spread_rms_deg"),
+  EXPECT_NE(csv.substr(0, csv.find('\n'))
+                .find(",residual_rms,alignment_failures,body_rotation_rms_deg,body_rotation_p95_deg,"
+                      "body_heading_rms_deg,body_heading_p95_deg,unaligned_heading_rms_deg,"
+                      "unaligned_heading_p95_deg,body_dip_spread_rms_deg"),
             std::string::npos)
       << csv;
   EXPECT_EQ(comparison_json("a", "", rows)["rows"][1]["unaligned_heading_rms_deg"].get<double>(),
@@ -51,7 +52,8 @@ TEST(AlignmentExperiment, ScoresTheBodyFrameWithAndWithoutAlignment) {
   EXPECT_NE(comparison_markdown("a", "", rows).find("| heading unaligned (deg) |"), std::string::npos);
   // Shards carry the body-frame records: merged, the same rows.
   std::vector<TrialResults> shards;
-  for (int i = 1; i <= 2; ++i) shards.push_back(trials_from_json(json::parse(trials_to_json(run_trials(e, {0, 1, i, 2})).dump()), "shard"));
+  for (int i = 1; i <= 2; ++i)
+    shards.push_back(trials_from_json(json::parse(trials_to_json(run_trials(e, {0, 1, i, 2})).dump()), "shard"));
   EXPECT_EQ(comparison_csv(reduce_trials(merge_trials(shards, {"a", "b"}))), csv);
 }
 

@@ -31,12 +31,17 @@ nlohmann::json stream_scenario(int samples, double noise_mG = 1.0, std::uint64_t
   return {{"units", "mG"},
           {"seed", seed},
           {"field", {{"magnitude", 500.0}, {"inclination_deg", 60.0}}},
-          {"sensor", {{"scale_factors", {1.08, 0.95, 1.03}}, {"nonorthogonality_deg", {1.5, -1.0, 2.0}}, {"hard_iron", {120.0, -80.0, 60.0}}}},
+          {"sensor",
+           {{"scale_factors", {1.08, 0.95, 1.03}},
+            {"nonorthogonality_deg", {1.5, -1.0, 2.0}},
+            {"hard_iron", {120.0, -80.0, 60.0}}}},
           {"noise", {{"sigma", noise_mG}}},
           {"sampling", {{"pattern", "uniform"}, {"samples", samples}}}};
 }
 
-Recording stream(int samples, double noise_mG = 1.0) { return simulate(scenario_from_json(stream_scenario(samples, noise_mG), "test")); }
+Recording stream(int samples, double noise_mG = 1.0) {
+  return simulate(scenario_from_json(stream_scenario(samples, noise_mG), "test"));
+}
 
 TEST(ArduPilotRandom, FirstValuesAreTheMultiplyWithCarryDefinition) {
   // get_random16: z = 36969 (z mod 2^16) + floor(z / 2^16), w = 18000 (w mod 2^16) + floor(w / 2^16) from
@@ -103,7 +108,8 @@ TEST(ArduPilotBuffer, NeverExceedsItsSizeAndThinningKeepsHalf) {
   Calibrator cal(Settings{});
   int full_at = -1, thinned_at = -1;
   for (int i = 0; i < rec.raw.cols() && cal.running(); ++i) {
-    cal.feed({static_cast<float>(rec.raw(0, i)), static_cast<float>(rec.raw(1, i)), static_cast<float>(rec.raw(2, i))}, i);
+    cal.feed({static_cast<float>(rec.raw(0, i)), static_cast<float>(rec.raw(1, i)), static_cast<float>(rec.raw(2, i))},
+             i);
     ASSERT_LE(cal.samples_collected(), kNumSamples);
     if (full_at < 0 && cal.samples_collected() == kNumSamples) full_at = i;
     if (thinned_at < 0 && cal.status() == Status::kRunningStepTwo) {
@@ -274,23 +280,37 @@ TEST(ArduPilotGolden, MatchesTheFirmwareTranscriptionToTheBit) {
     return nlohmann::json{{"scale_factors", scale}, {"nonorthogonality_deg", angles}, {"hard_iron", iron}};
   };
   const Golden cases[] = {
-      {{{"units", "mG"}, {"seed", 100}, {"field", {{"magnitude", 500.0}, {"inclination_deg", 62.70115048526884}}},
+      {{{"units", "mG"},
+        {"seed", 100},
+        {"field", {{"magnitude", 500.0}, {"inclination_deg", 62.70115048526884}}},
         {"sensor", sensor({0.968447048926952, 0.8644859270880437, 1.0963822875973923},
                           {-2.435219748361905, 0.4967280354201309, 2.4582243788586133},
                           {-228.24145533147063, -331.2422130486627, -65.46227890339242})},
-        {"noise", {{"sigma", 2.0}}}, {"sampling", {{"pattern", "uniform"}, {"samples", 800}}}},
-       Status::kSuccess, 1, 762, 300,
-       {0x1.e84f2cp+8f, 0x1.a34c24p+7f, 0x1.1ec534p+8f, 0x1.1f5ab4p+6f, 0x1.027996p+0f, 0x1.218134p+0f,
-        0x1.c8a634p-1f, 0x1.7212cep-6f, -0x1.4b7984p-6f, -0x1.6dfd2p-8f},
-       0x1.148174p+1f, 19958072},
-      {{{"units", "mG"}, {"seed", 103}, {"field", {{"magnitude", 500.0}, {"inclination_deg", 25.25599624545002}}},
+        {"noise", {{"sigma", 2.0}}},
+        {"sampling", {{"pattern", "uniform"}, {"samples", 800}}}},
+       Status::kSuccess,
+       1,
+       762,
+       300,
+       {0x1.e84f2cp+8f, 0x1.a34c24p+7f, 0x1.1ec534p+8f, 0x1.1f5ab4p+6f, 0x1.027996p+0f, 0x1.218134p+0f, 0x1.c8a634p-1f,
+        0x1.7212cep-6f, -0x1.4b7984p-6f, -0x1.6dfd2p-8f},
+       0x1.148174p+1f,
+       19958072},
+      {{{"units", "mG"},
+        {"seed", 103},
+        {"field", {{"magnitude", 500.0}, {"inclination_deg", 25.25599624545002}}},
         {"sensor", sensor({0.9782776917008208, 0.9442441511130374, 1.0256685590522916},
                           {-0.28089374177534765, -1.2013980188179059, 1.7662768891349465},
                           {159.19554698365698, -204.72279142227768, 59.53896820693683})},
-        {"noise", {{"sigma", 20.0}}}, {"sampling", {{"pattern", "uniform"}, {"samples", 3000}}}},
-       Status::kRunningStepTwo, 5, 3000, 267,
+        {"noise", {{"sigma", 20.0}}},
+        {"sampling", {{"pattern", "uniform"}, {"samples", 3000}}}},
+       Status::kRunningStepTwo,
+       5,
+       3000,
+       267,
        {0x1.ed183cp+8f, -0x1.3ef47ap+7f, 0x1.83a08p+7f, -0x1.cb994ep+5f, 1, 1, 1, 0, 0, 0},
-       0x1.81ef16p+4f, 100715642},
+       0x1.81ef16p+4f,
+       100715642},
   };
   for (const Golden& g : cases) {
     const Recording rec = simulate(scenario_from_json(g.scenario, "golden"));
@@ -312,14 +332,17 @@ class ArduPilotCli : public ::testing::Test {
  protected:
   void write_stream(int samples, const std::string& name) {
     testing::write_text(dir / "scenario.json", stream_scenario(samples).dump());
-    ASSERT_EQ(run_magbench(dir, "simulate " + shell_quoted(dir / "scenario.json") + " -o " + shell_quoted(dir / name)).exit_code, 0);
+    ASSERT_EQ(run_magbench(dir, "simulate " + shell_quoted(dir / "scenario.json") + " -o " + shell_quoted(dir / name))
+                  .exit_code,
+              0);
   }
   ScratchDir dir;
 };
 
 TEST_F(ArduPilotCli, ShortStreamFailsWithTheFirmwaresReason) {
   write_stream(200, "short.csv");
-  const testing::RunResult r = run_magbench(dir, "calibrate " + shell_quoted(dir / "short.csv") + " --method ardupilot --units mG");
+  const testing::RunResult r =
+      run_magbench(dir, "calibrate " + shell_quoted(dir / "short.csv") + " --method ardupilot --units mG");
   EXPECT_EQ(r.exit_code, 1) << r.err;
   EXPECT_TRUE(r.out.empty());
   EXPECT_TRUE(contains(r.err, "the stream ended (200 samples) before the calibrator completed")) << r.err;
@@ -328,13 +351,18 @@ TEST_F(ArduPilotCli, ShortStreamFailsWithTheFirmwaresReason) {
 
 TEST_F(ArduPilotCli, RefusesWithoutUnitsAndWritesTheSameBytesTwice) {
   write_stream(3000, "raw.csv");
-  const testing::RunResult bare = run_magbench(dir, "calibrate " + shell_quoted(dir / "raw.csv") + " --method ardupilot");
+  const testing::RunResult bare =
+      run_magbench(dir, "calibrate " + shell_quoted(dir / "raw.csv") + " --method ardupilot");
   EXPECT_EQ(bare.exit_code, 2);
   EXPECT_TRUE(bare.out.empty());
   EXPECT_TRUE(contains(bare.err, "--units")) << bare.err;
   const std::string args = " --method ardupilot --units mG --quiet -o ";
-  ASSERT_EQ(run_magbench(dir, "calibrate " + shell_quoted(dir / "raw.csv") + args + shell_quoted(dir / "a.json")).exit_code, 0);
-  ASSERT_EQ(run_magbench(dir, "calibrate " + shell_quoted(dir / "raw.csv") + args + shell_quoted(dir / "b.json")).exit_code, 0);
+  ASSERT_EQ(
+      run_magbench(dir, "calibrate " + shell_quoted(dir / "raw.csv") + args + shell_quoted(dir / "a.json")).exit_code,
+      0);
+  ASSERT_EQ(
+      run_magbench(dir, "calibrate " + shell_quoted(dir / "raw.csv") + args + shell_quoted(dir / "b.json")).exit_code,
+      0);
   const std::string a = read_text(dir / "a.json");
   EXPECT_EQ(a, read_text(dir / "b.json"));
   const nlohmann::json j = nlohmann::json::parse(a);

@@ -42,7 +42,8 @@ TEST(Calibration, CanonicalFormsKeepTheMetricAndHaveTheirShape) {
   EXPECT_NEAR(sym.apply(raw).norm(), c.apply(raw).norm(), 1e-12);
   EXPECT_NEAR(upper.apply(raw).norm(), c.apply(raw).norm(), 1e-12);
   // Round trip between the forms.
-  const Calibration<3> back = to_canonical(to_canonical(sym, CanonicalForm::kUpperTriangular), CanonicalForm::kSymmetric);
+  const Calibration<3> back =
+      to_canonical(to_canonical(sym, CanonicalForm::kUpperTriangular), CanonicalForm::kSymmetric);
   EXPECT_LT((back.compensation_matrix - sym.compensation_matrix).norm(), 1e-13);
 }
 

@@ -9,8 +9,8 @@ namespace {
 
 using nlohmann::json;
 using testing::read_text;
-using testing::RunResult;
 using testing::run_magbench;
+using testing::RunResult;
 using testing::ScratchDir;
 using testing::write_text;
 
@@ -22,8 +22,14 @@ TEST(Cli, SimulateGivesTheSameBytesTwice) {
   ScratchDir dir;
   for (const char* name : {"default", "planar_bench", "tumble"}) {
     const std::string scenario = kScenarios + name + ".json";
-    ASSERT_EQ(run_magbench(dir, "simulate " + scenario + " --seed 9 -o " + shell_quoted(dir / "a.csv") + " --truth " + shell_quoted(dir / "a.json")).exit_code, 0);
-    ASSERT_EQ(run_magbench(dir, "simulate " + scenario + " --seed 9 -o " + shell_quoted(dir / "b.csv") + " --truth " + shell_quoted(dir / "b.json")).exit_code, 0);
+    ASSERT_EQ(run_magbench(dir, "simulate " + scenario + " --seed 9 -o " + shell_quoted(dir / "a.csv") + " --truth " +
+                                    shell_quoted(dir / "a.json"))
+                  .exit_code,
+              0);
+    ASSERT_EQ(run_magbench(dir, "simulate " + scenario + " --seed 9 -o " + shell_quoted(dir / "b.csv") + " --truth " +
+                                    shell_quoted(dir / "b.json"))
+                  .exit_code,
+              0);
     EXPECT_EQ(read_text(dir / "a.csv"), read_text(dir / "b.csv")) << name;
     EXPECT_EQ(read_text(dir / "a.json"), read_text(dir / "b.json")) << name;
     const RunResult other = run_magbench(dir, "simulate " + scenario + " --seed 10");
@@ -41,7 +47,8 @@ TEST(Cli, SimulateCalibrateEvaluateRecoversTheHardIronWithinTheNoise) {
   const RunResult cal = run_magbench(dir, "calibrate --method sphere --field 50 " + shell_quoted(dir / "raw.csv"));
   ASSERT_EQ(cal.exit_code, 0) << cal.err;
   const json c = json::parse(cal.out);
-  for (const char* key : {"method", "samples", "offset", "matrix", "field", "converged", "iterations", "residual_rms"}) {
+  for (const char* key :
+       {"method", "samples", "offset", "matrix", "field", "converged", "iterations", "residual_rms"}) {
     EXPECT_TRUE(c.contains(key)) << key;
   }
   EXPECT_EQ(c["method"], "sphere");
@@ -51,7 +58,8 @@ TEST(Cli, SimulateCalibrateEvaluateRecoversTheHardIronWithinTheNoise) {
   const json truth = json::parse(read_text(dir / "truth.json"));
   const double sigma = truth["scenario"]["noise"]["sigma"];
   write_text(dir / "cal.json", cal.out);
-  const RunResult eval = run_magbench(dir, "evaluate " + shell_quoted(dir / "cal.json") + " " + shell_quoted(dir / "truth.json"));
+  const RunResult eval =
+      run_magbench(dir, "evaluate " + shell_quoted(dir / "cal.json") + " " + shell_quoted(dir / "truth.json"));
   ASSERT_EQ(eval.exit_code, 0) << eval.err;
   const json m = json::parse(eval.out);
   // The expected offset error is 3 sigma / sqrt(N) = 0.0047; one draw stays well within 3x of it.
@@ -60,15 +68,20 @@ TEST(Cli, SimulateCalibrateEvaluateRecoversTheHardIronWithinTheNoise) {
   EXPECT_LT(std::abs(m["gain_error"].get<double>()), 1e-3);
   EXPECT_LT(m["heading_max_error_deg"].get<double>(), 0.05);
   // The truth file is itself a calibration: it scores zero.
-  const json self = json::parse(run_magbench(dir, "evaluate " + shell_quoted(dir / "truth.json") + " " + shell_quoted(dir / "truth.json")).out);
+  const json self = json::parse(
+      run_magbench(dir, "evaluate " + shell_quoted(dir / "truth.json") + " " + shell_quoted(dir / "truth.json")).out);
   EXPECT_LT(self["offset_error"].get<double>(), 1e-12);
   EXPECT_LT(self["heading_max_error_deg"].get<double>(), 1e-9);
 }
 
 TEST(Cli, CalibrateWritesAtomicallyAndCanonicalFormsAgree) {
   ScratchDir dir;
-  ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios + "hard_iron_only.json -o " + shell_quoted(dir / "raw.csv")).exit_code, 0);
-  ASSERT_EQ(run_magbench(dir, "calibrate " + shell_quoted(dir / "raw.csv") + " -o " + shell_quoted(dir / "cal.json")).exit_code, 0);
+  ASSERT_EQ(
+      run_magbench(dir, "simulate " + kScenarios + "hard_iron_only.json -o " + shell_quoted(dir / "raw.csv")).exit_code,
+      0);
+  ASSERT_EQ(run_magbench(dir, "calibrate " + shell_quoted(dir / "raw.csv") + " -o " + shell_quoted(dir / "cal.json"))
+                .exit_code,
+            0);
   const RunResult upper = run_magbench(dir, "calibrate --canonical upper " + shell_quoted(dir / "raw.csv"));
   ASSERT_EQ(upper.exit_code, 0);
   const json a = json::parse(read_text(dir / "cal.json"));
@@ -78,7 +91,8 @@ TEST(Cli, CalibrateWritesAtomicallyAndCanonicalFormsAgree) {
   EXPECT_EQ(a["offset"], b["offset"]);
   std::size_t files = 0;
   for (const auto& entry : std::filesystem::directory_iterator(dir.path())) {
-    EXPECT_EQ(entry.path().filename().string().find("magbench-tmp"), std::string::npos) << "a temporary file was left behind";
+    EXPECT_EQ(entry.path().filename().string().find("magbench-tmp"), std::string::npos)
+        << "a temporary file was left behind";
     ++files;
   }
   EXPECT_EQ(files, 2u);
@@ -86,8 +100,10 @@ TEST(Cli, CalibrateWritesAtomicallyAndCanonicalFormsAgree) {
 
 TEST(Cli, PlanarCalibrationOfALevelTurn) {
   ScratchDir dir;
-  ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios + "planar_bench.json --set disturbance.object=none --set noise.sigma=0 "
-                              "--set noise.quantisation_step=0 -o " + shell_quoted(dir / "raw.csv") + " --truth " + shell_quoted(dir / "t.json"))
+  ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios +
+                                  "planar_bench.json --set disturbance.object=none --set noise.sigma=0 "
+                                  "--set noise.quantisation_step=0 -o " +
+                                  shell_quoted(dir / "raw.csv") + " --truth " + shell_quoted(dir / "t.json"))
                 .exit_code,
             0);
   // A 3-D fit refuses the plane and says what to do.
@@ -96,14 +112,16 @@ TEST(Cli, PlanarCalibrationOfALevelTurn) {
   EXPECT_TRUE(spatial.out.empty());
   EXPECT_NE(spatial.err.find("samples span a plane"), std::string::npos) << spatial.err;
   EXPECT_NE(spatial.err.find("--planar"), std::string::npos);
-  const RunResult planar = run_magbench(dir, "calibrate --method sphere --planar --field 276.67 " + shell_quoted(dir / "raw.csv"));
+  const RunResult planar =
+      run_magbench(dir, "calibrate --method sphere --planar --field 276.67 " + shell_quoted(dir / "raw.csv"));
   ASSERT_EQ(planar.exit_code, 0) << planar.err;
   const json c = json::parse(planar.out);
   EXPECT_EQ(c["offset"].size(), 2u);
   EXPECT_EQ(c["matrix"].size(), 2u);
   EXPECT_EQ(c["planar"], true);
   write_text(dir / "c.json", planar.out);
-  const json m = json::parse(run_magbench(dir, "evaluate " + shell_quoted(dir / "c.json") + " " + shell_quoted(dir / "t.json")).out);
+  const json m = json::parse(
+      run_magbench(dir, "evaluate " + shell_quoted(dir / "c.json") + " " + shell_quoted(dir / "t.json")).out);
   EXPECT_EQ(m["planar"], true);
   // Scale and non-orthogonality are outside the sphere model: the heading error shows them.
   EXPECT_LT(m["offset_error"].get<double>(), 3.0);
@@ -113,7 +131,8 @@ TEST(Cli, PlanarCalibrationOfALevelTurn) {
 TEST(Cli, CollinearInputIsRefused) {
   ScratchDir dir;
   std::string csv = "x,y,z\n";
-  for (int i = 0; i < 100; ++i) csv += std::to_string(i) + "," + std::to_string(2 * i) + "," + std::to_string(-i) + "\n";
+  for (int i = 0; i < 100; ++i)
+    csv += std::to_string(i) + "," + std::to_string(2 * i) + "," + std::to_string(-i) + "\n";
   write_text(dir / "line.csv", csv);
   const RunResult r = run_magbench(dir, "calibrate " + shell_quoted(dir / "line.csv"));
   EXPECT_EQ(r.exit_code, 2);
@@ -151,7 +170,8 @@ INSTANTIATE_TEST_SUITE_P(
 
 TEST(Cli, BadFlagsAndFilesExitTwo) {
   ScratchDir dir;
-  ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios + "default.json -o " + shell_quoted(dir / "raw.csv")).exit_code, 0);
+  ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios + "default.json -o " + shell_quoted(dir / "raw.csv")).exit_code,
+            0);
   const std::string raw = shell_quoted(dir / "raw.csv");
   const struct {
     std::string args, message;
@@ -166,7 +186,9 @@ TEST(Cli, BadFlagsAndFilesExitTwo) {
       {"simulate " + shell_quoted(dir / "missing.json"), "missing.json: cannot open the file"},
       {"simulate " + kScenarios + "default.json --set sensor.hardiron=[1,2,3]", "sensor.hardiron: unknown field"},
       {"evaluate " + raw + " " + raw, "raw.csv:1:1: not valid JSON"},
-      {"frobnicate", "unknown command 'frobnicate'; commands: simulate, calibrate, evaluate, compare, merge, check, methods, apply, inspect, recommend"},
+      {"frobnicate",
+       "unknown command 'frobnicate'; commands: simulate, calibrate, evaluate, compare, merge, check, methods, apply, "
+       "inspect, recommend"},
   };
   for (const auto& c : cases) {
     const RunResult r = run_magbench(dir, c.args);
@@ -183,8 +205,9 @@ TEST(Cli, RefinementReportsUncertaintyAndEvaluateTheBoundRatios) {
   const std::string raw = shell_quoted(dir / "raw.csv"), truth = shell_quoted(dir / "truth.json");
   ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios + "default.json -o " + raw + " --truth " + truth).exit_code, 0);
   for (const char* method : {"ceres", "ml"}) {
-    const RunResult cal = run_magbench(dir, std::string("calibrate --method ") + method + " --field 50 --opt loss=huber " + raw +
-                                                " -o " + shell_quoted(dir / "cal.json"));
+    const RunResult cal =
+        run_magbench(dir, std::string("calibrate --method ") + method + " --field 50 --opt loss=huber " + raw + " -o " +
+                              shell_quoted(dir / "cal.json"));
     ASSERT_EQ(cal.exit_code, 0) << cal.err;
     const json out = json::parse(read_text(dir / "cal.json"));
     for (const char* key : {"offset", "scale_factors", "nonorthogonality_deg"}) {
@@ -194,7 +217,8 @@ TEST(Cli, RefinementReportsUncertaintyAndEvaluateTheBoundRatios) {
     EXPECT_EQ(out["refinement"]["termination"], "CONVERGENCE");
     EXPECT_EQ(out["refinement"]["loss"], "huber");
     EXPECT_GT(out["refinement"]["loss_scale"].get<double>(), 0.0);
-    const RunResult eval = run_magbench(dir, "evaluate " + shell_quoted(dir / "cal.json") + " " + truth + " --noise 0.05");
+    const RunResult eval =
+        run_magbench(dir, "evaluate " + shell_quoted(dir / "cal.json") + " " + truth + " --noise 0.05");
     ASSERT_EQ(eval.exit_code, 0) << eval.err;
     const json e = json::parse(eval.out);
     // One recording's error over the RMS bound: of order one for an efficient solver.
@@ -202,14 +226,17 @@ TEST(Cli, RefinementReportsUncertaintyAndEvaluateTheBoundRatios) {
       EXPECT_GT(e["over_bound"][key].get<double>(), 0.05) << method << " " << key;
       EXPECT_LT(e["over_bound"][key].get<double>(), 4.0) << method << " " << key;
     }
-    EXPECT_DOUBLE_EQ(e["over_bound"]["offset"].get<double>(), e["offset_error"].get<double>() / e["cramer_rao"]["offset_rms"].get<double>());
+    EXPECT_DOUBLE_EQ(e["over_bound"]["offset"].get<double>(),
+                     e["offset_error"].get<double>() / e["cramer_rao"]["offset_rms"].get<double>());
   }
   const RunResult bad_init = run_magbench(dir, "calibrate --method ceres --opt init=nothing " + raw);
   EXPECT_EQ(bad_init.exit_code, 2);
   EXPECT_NE(bad_init.err.find("init"), std::string::npos) << bad_init.err;
-  write_text(dir / "bare.json",
-             R"({"offset": [0, 0, 0], "field_vector": [20, 0, 40], "distortion_matrix": [[1, 0, 0], [0, 1, 0], [0, 0, 1]]})");
-  const RunResult no_scenario = run_magbench(dir, "evaluate " + shell_quoted(dir / "cal.json") + " " + shell_quoted(dir / "bare.json") + " --noise 0.05");
+  write_text(
+      dir / "bare.json",
+      R"({"offset": [0, 0, 0], "field_vector": [20, 0, 40], "distortion_matrix": [[1, 0, 0], [0, 1, 0], [0, 0, 1]]})");
+  const RunResult no_scenario = run_magbench(
+      dir, "evaluate " + shell_quoted(dir / "cal.json") + " " + shell_quoted(dir / "bare.json") + " --noise 0.05");
   EXPECT_EQ(no_scenario.exit_code, 2);
   EXPECT_NE(no_scenario.err.find("scenario"), std::string::npos) << no_scenario.err;
 }

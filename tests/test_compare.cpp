@@ -19,7 +19,10 @@ json experiment_doc(double sigma, int trials) {
   return {{"description", "test"},
           {"scenario",
            {{"field", {{"magnitude", 50.0}}},
-            {"sensor", {{"scale_factors", {1.08, 0.95, 1.03}}, {"nonorthogonality_deg", {1.5, -1.0, 2.0}}, {"hard_iron", {12.0, -8.0, 20.0}}}},
+            {"sensor",
+             {{"scale_factors", {1.08, 0.95, 1.03}},
+              {"nonorthogonality_deg", {1.5, -1.0, 2.0}},
+              {"hard_iron", {12.0, -8.0, 20.0}}}},
             {"noise", {{"sigma", sigma}}},
             {"sampling", {{"samples", 500}}}}},
           {"grid", {{{"path", "sampling.pattern"}, {"values", {"uniform", "cap"}}}}},
@@ -47,7 +50,8 @@ TEST(Compare, ShardsMergeIntoTheUnshardedBytes) {
   const Experiment e = experiment_from_json(experiment_doc(0.5, 5), "test.json", ".");
   const auto whole = run_comparison(e, {0, 2, 1, 1});
   std::vector<TrialResults> shards;
-  for (int i = 1; i <= 3; ++i) shards.push_back(trials_from_json(json::parse(trials_to_json(run_trials(e, {0, 1, i, 3})).dump()), "shard"));
+  for (int i = 1; i <= 3; ++i)
+    shards.push_back(trials_from_json(json::parse(trials_to_json(run_trials(e, {0, 1, i, 3})).dump()), "shard"));
   const auto merged = reduce_trials(merge_trials(shards, {"a", "b", "c"}));
   EXPECT_EQ(comparison_csv(merged), comparison_csv(whole));
   // Timings differ between runs: the same (cell, solver) rows, each with a measured time.
@@ -64,19 +68,23 @@ TEST(Compare, ShardsMergeIntoTheUnshardedBytes) {
 
   testing::ScratchDir dir;
   const std::string experiment = std::string(MAGBENCH_SOURCE_DIR) + "/bench/experiments/regression.json";
-  ASSERT_EQ(testing::run_magbench(dir, fmt::format("compare '{}' --trials 3 -o '{}'", experiment, (dir / "whole").string())).exit_code, 0);
+  ASSERT_EQ(
+      testing::run_magbench(dir, fmt::format("compare '{}' --trials 3 -o '{}'", experiment, (dir / "whole").string()))
+          .exit_code,
+      0);
   for (const char* shard : {"1/2", "2/2"}) {
-    const auto r = testing::run_magbench(dir, fmt::format("compare '{}' --trials 3 --shard {} -o '{}'", experiment, shard,
-                                                         (dir / (std::string("s") + shard[0])).string()));
+    const auto r = testing::run_magbench(dir, fmt::format("compare '{}' --trials 3 --shard {} -o '{}'", experiment,
+                                                          shard, (dir / (std::string("s") + shard[0])).string()));
     ASSERT_EQ(r.exit_code, 0) << r.err;
   }
-  const auto merge = testing::run_magbench(dir, fmt::format("merge '{}' '{}' -o '{}'", (dir / "s1").string(), (dir / "s2").string(),
-                                                           (dir / "merged").string()));
+  const auto merge = testing::run_magbench(dir, fmt::format("merge '{}' '{}' -o '{}'", (dir / "s1").string(),
+                                                            (dir / "s2").string(), (dir / "merged").string()));
   ASSERT_EQ(merge.exit_code, 0) << merge.err;
   for (const char* file : {"results.csv", "results.json", "SUMMARY.md"}) {
     EXPECT_EQ(testing::read_text(dir / "merged" / file), testing::read_text(dir / "whole" / file)) << file;
   }
-  const auto partial = testing::run_magbench(dir, fmt::format("merge '{}' -o '{}'", (dir / "s1").string(), (dir / "m2").string()));
+  const auto partial =
+      testing::run_magbench(dir, fmt::format("merge '{}' -o '{}'", (dir / "s1").string(), (dir / "m2").string()));
   EXPECT_EQ(partial.exit_code, 2);
   EXPECT_NE(partial.err.find("missing"), std::string::npos) << partial.err;
 }
@@ -143,7 +151,8 @@ TEST(Compare, BadExperimentsAreRefusedWithTheReason) {
 TEST(Compare, CommandWritesItsFilesOrExitsTwo) {
   testing::ScratchDir dir;
   const std::string experiment = std::string(MAGBENCH_SOURCE_DIR) + "/bench/experiments/bound_ratios.json";
-  const auto run = testing::run_magbench(dir, fmt::format("compare '{}' --trials 2 --threads 2 -o '{}'", experiment, (dir / "out").string()));
+  const auto run = testing::run_magbench(
+      dir, fmt::format("compare '{}' --trials 2 --threads 2 -o '{}'", experiment, (dir / "out").string()));
   ASSERT_EQ(run.exit_code, 0) << run.err;
   for (const char* file : {"results.csv", "results.json", "SUMMARY.md", "time.csv"}) {
     EXPECT_FALSE(testing::read_text(dir / "out" / file).empty()) << file;
@@ -203,7 +212,8 @@ TEST(Check, PassesOnItsOwnBaselineAndNamesWhatGotWorse) {
 // Release build, for which they were measured).
 TEST(Check, TheCommittedBaselineHolds) {
   const std::string path = std::string(MAGBENCH_SOURCE_DIR) + "/results/baseline.json";
-  const CheckReport report = check_baseline(read_json_file_for_test(path), path, std::string(MAGBENCH_SOURCE_DIR) + "/results", false);
+  const CheckReport report =
+      check_baseline(read_json_file_for_test(path), path, std::string(MAGBENCH_SOURCE_DIR) + "/results", false);
   for (const auto& line : report.accuracy_changes) ADD_FAILURE() << line;
 }
 

@@ -24,7 +24,9 @@ std::string error_of(const std::string& path, const std::vector<std::string>& co
 TEST(Csv, ReadsColumnsByNameSkippingPreambleCommentsAndBlanks) {
   ScratchDir dir;
   const auto path = (dir / "r.csv").string();
-  write_text(path, "Fs,50.00\nInitialization time,60\n# a comment\n t , \"mx\" ,my,mz\r\n\n1,2.5,-3,4e2\r\n# mid\n2, +5 ,6,7\n");
+  write_text(
+      path,
+      "Fs,50.00\nInitialization time,60\n# a comment\n t , \"mx\" ,my,mz\r\n\n1,2.5,-3,4e2\r\n# mid\n2, +5 ,6,7\n");
   const SampleTable t = read_samples(path, {{"mx", "my", "mz"}});
   EXPECT_EQ(t.header_line, 4);
   ASSERT_EQ(t.values.cols(), 2);
@@ -41,7 +43,8 @@ TEST(Csv, ReadsColumnsByNameSkippingPreambleCommentsAndBlanks) {
 TEST(Csv, RoundTripsExactly) {
   ScratchDir dir;
   Eigen::MatrixXd m(3, 4);
-  m << 0.1, 1e-300, -2.5e17, 3.0, 1.0 / 3.0, -0.0, 123456789.123456789, 7, 2.0 / 3.0, 5e-324, 1.7976931348623157e308, -1;
+  m << 0.1, 1e-300, -2.5e17, 3.0, 1.0 / 3.0, -0.0, 123456789.123456789, 7, 2.0 / 3.0, 5e-324, 1.7976931348623157e308,
+      -1;
   write_text(dir / "m.csv", format_csv({"x", "y", "z"}, m));
   EXPECT_EQ(read_samples((dir / "m.csv").string(), {{"x", "y", "z"}}).values, m);
 }
@@ -74,7 +77,8 @@ INSTANTIATE_TEST_SUITE_P(
         Malformed{"NaN", "x,y,z\n1,2,3\nnan,2,3\n", ":3:1: column 'x' holds 'nan', expected a finite number"},
         Malformed{"Inf", "x,y,z\n1,2,-inf\n", ":2:5: column 'z' holds '-inf', expected a finite number"},
         Malformed{"OutOfRange", "x,y,z\n1,2,1e999\n", ":2:5: the number '1e999' in column 'z' is out of range"},
-        Malformed{"MissingColumn", "x,y\n1,2\n", ":1: no header line names the columns x, y, z; the first line has: x, y"},
+        Malformed{"MissingColumn", "x,y\n1,2\n",
+                  ":1: no header line names the columns x, y, z; the first line has: x, y"},
         Malformed{"RaggedRow", "x,y,z\n1,2,3\n4,5\n", ":3: 2 fields, but the header on line 1 has 3"},
         Malformed{"LongRow", "x,y,z\n1,2,3,4\n", ":2: 4 fields, but the header on line 1 has 3"},
         Malformed{"DuplicateColumn", "x,y,z,x\n1,2,3,4\n", ":1:7: column 'x' appears twice in the header"},
@@ -139,7 +143,8 @@ TEST(Csv, RefusesMixedOrZeroColumnNumbersAndAZeroScale) {
   EXPECT_NE(message({{"1", "y", "3"}}).find("by name or every column by number"), std::string::npos);
   EXPECT_NE(message({{"x", "y", "z"}, 0.0}).find("--scale 0: expected a finite, non-zero factor"), std::string::npos);
   EXPECT_NE(message({{"5", "6", "7"}}).find("r.csv: no line has numbers in columns 5, 6, 7"), std::string::npos);
-  EXPECT_NE(message({{"1", "2", "3"}, 1e308}).find("r.csv:1:3: '2' times --scale 1e+308 is out of range"), std::string::npos)
+  EXPECT_NE(message({{"1", "2", "3"}, 1e308}).find("r.csv:1:3: '2' times --scale 1e+308 is out of range"),
+            std::string::npos)
       << message({{"1", "2", "3"}, 1e308});
 }
 
@@ -155,7 +160,8 @@ TEST(Csv, AlternativeNamesServeWhenTheColumnsAreNotInTheHeader) {
     parse_samples("a,b,c\n1,2,3\n", options, "r.csv");
     FAIL();
   } catch (const InputError& e) {
-    EXPECT_NE(std::string(e.what()).find("r.csv:1: no header line names the columns x, y, z (or mx, my, mz)"), std::string::npos)
+    EXPECT_NE(std::string(e.what()).find("r.csv:1: no header line names the columns x, y, z (or mx, my, mz)"),
+              std::string::npos)
         << e.what();
   }
 }

@@ -133,7 +133,9 @@ TEST(EmbeddedPrecision, FloatSolveMovesTheFitByLessThanTheFloatBound) {
     EXPECT_LE(offset_change, bound) << name;
     EXPECT_LE(metric_change, bound) << name;
     // Against the truth: no worse than the double fit by more than the bound.
-    EXPECT_LE(relative_offset_error(flt.calibration, rec.truth), relative_offset_error(dbl.calibration, rec.truth) + bound) << name;
+    EXPECT_LE(relative_offset_error(flt.calibration, rec.truth),
+              relative_offset_error(dbl.calibration, rec.truth) + bound)
+        << name;
     if (std::string(name) == "ceres") {
       // Ceres runs in double on the rounded samples (each moved by at most eps/2 of its magnitude) and converges
       // to the same optimum from the float start: the fit moves by the samples' rounding, in units of the scale.
@@ -196,8 +198,10 @@ TEST(EmbeddedBuffer, BufferHoldingEverySampleFitsThemAll) {
   const Solver& ellipsoid = find_solver("ellipsoid");
   const Calibration<3> all = ellipsoid.solve(y, field_options()).calibration;
   for (const char* policy : {"buffer_policy=first", "buffer_policy=reservoir"}) {
-    EXPECT_TRUE(same_calibration(ellipsoid.solve(y, field_options({"buffer=2000", policy})).calibration, all)) << policy;
-    EXPECT_TRUE(same_calibration(ellipsoid.solve(y, field_options({"buffer=99999", policy})).calibration, all)) << policy;
+    EXPECT_TRUE(same_calibration(ellipsoid.solve(y, field_options({"buffer=2000", policy})).calibration, all))
+        << policy;
+    EXPECT_TRUE(same_calibration(ellipsoid.solve(y, field_options({"buffer=99999", policy})).calibration, all))
+        << policy;
   }
 }
 
@@ -287,23 +291,27 @@ class EmbeddedCli : public ::testing::Test {
   void SetUp() override {
     const std::string scenario = std::string(MAGBENCH_SOURCE_DIR) + "/simulate/scenarios/default.json";
     ASSERT_EQ(run_magbench(dir_, "simulate " + shell_quoted(scenario) + " --set sampling.samples=1500 -o " +
-                                     shell_quoted(dir_ / "raw.csv")).exit_code, 0);
+                                     shell_quoted(dir_ / "raw.csv"))
+                  .exit_code,
+              0);
   }
   ScratchDir dir_;
   std::string raw() const { return shell_quoted(dir_ / "raw.csv"); }
 };
 
 TEST_F(EmbeddedCli, CalibrateFitsTheBufferAndSaysHowManySamples) {
-  const RunResult r = run_magbench(dir_, "calibrate " + raw() + " --method als --opt buffer=650 --opt buffer_policy=first");
+  const RunResult r =
+      run_magbench(dir_, "calibrate " + raw() + " --method als --opt buffer=650 --opt buffer_policy=first");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const json out = json::parse(r.out);
   EXPECT_EQ(out.dump().find("buffer_samples_fitted") != std::string::npos, true) << r.out;
-  const RunResult no_units = run_magbench(dir_, "calibrate " + raw() + " --method als --opt buffer=650 --opt buffer_policy=motioncal");
+  const RunResult no_units =
+      run_magbench(dir_, "calibrate " + raw() + " --method als --opt buffer=650 --opt buffer_policy=motioncal");
   EXPECT_EQ(no_units.exit_code, 2);
   EXPECT_TRUE(no_units.out.empty());
   EXPECT_TRUE(contains(no_units.err, "give the data's units")) << no_units.err;
-  const RunResult motioncal =
-      run_magbench(dir_, "calibrate " + raw() + " --units uT --method als --opt buffer=650 --opt buffer_policy=motioncal");
+  const RunResult motioncal = run_magbench(
+      dir_, "calibrate " + raw() + " --units uT --method als --opt buffer=650 --opt buffer_policy=motioncal");
   ASSERT_EQ(motioncal.exit_code, 0) << motioncal.err;
   EXPECT_LE(json::parse(motioncal.out)["diagnostics"]["buffer_samples_fitted"].get<double>(), 650.0) << motioncal.out;
   const RunResult zero = run_magbench(dir_, "calibrate " + raw() + " --method als --opt buffer=0");
@@ -315,7 +323,8 @@ TEST_F(EmbeddedCli, MethodsVerbosePrintsRamAndWhatStaysDouble) {
   const RunResult r = run_magbench(dir_, "methods --verbose");
   ASSERT_EQ(r.exit_code, 0);
   for (const Solver* solver : portable_solvers()) {
-    const std::string expected = fmt::format("RAM at buffer 650: {} bytes (float)", solver->working_memory_bytes(650, Precision::kFloat));
+    const std::string expected =
+        fmt::format("RAM at buffer 650: {} bytes (float)", solver->working_memory_bytes(650, Precision::kFloat));
     EXPECT_TRUE(contains(r.out, expected)) << solver->name() << ": " << expected;
   }
   EXPECT_TRUE(contains(r.out, "Ceres' iterations (residuals, Jacobians, the Levenberg-Marquardt steps) run in double"));
@@ -335,7 +344,8 @@ TEST_F(EmbeddedCli, RecommendMcuRanksUnderTheNamedConstraints) {
   const RunResult text = run_magbench(dir_, "recommend " + raw() + " --mcu --trials 2");
   ASSERT_EQ(text.exit_code, 0) << text.err;
   EXPECT_TRUE(contains(text.out, std::string("constraints (--mcu): every solver, fold and simulated recording under "
-                                             "precision=float, buffer=650 samples, buffer_policy=") + kMcuBufferPolicy));
+                                             "precision=float, buffer=650 samples, buffer_policy=") +
+                                     kMcuBufferPolicy));
 }
 
 TEST_F(EmbeddedCli, InspectMcuReportsTheBuffer) {

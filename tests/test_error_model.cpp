@@ -16,7 +16,7 @@ TEST(NonOrthogonality, MatchesEquationTwoByHand) {
   const double r2 = std::sqrt(2.0), r3 = std::sqrt(3.0);
   Matrix3 expected;
   expected << (r3 / 2) * (r2 / 2), 0.5 * (r2 / 2), r2 / 2,  //
-      0.0, 0.5, r3 / 2,                                    //
+      0.0, 0.5, r3 / 2,                                     //
       0.0, 0.0, 1.0;
   const Matrix3 n = nonorthogonality_matrix(deg_to_rad(30.0), deg_to_rad(60.0), deg_to_rad(45.0));
   EXPECT_LT((n - expected).cwiseAbs().maxCoeff(), 1e-15);

@@ -19,8 +19,8 @@ namespace {
 
 using nlohmann::json;
 using testing::read_text;
-using testing::RunResult;
 using testing::run_magbench;
+using testing::RunResult;
 using testing::ScratchDir;
 using testing::shell_quoted;
 using testing::write_text;
@@ -65,7 +65,8 @@ TEST(CliFirmwareUnits, CalibrateRecordsTheUnitsAndExportsConvertThemToTheFirmwar
   const char* axes = "XYZ";
   for (int i = 0; i < 3; ++i) {
     EXPECT_EQ(value_after(ardupilot.out, fmt::format("COMPASS_OFS_{},", axes[i])), -offset[i].get<double>() * 10.0);
-    EXPECT_EQ(value_after(ardupilot.out, fmt::format("COMPASS_DIA_{},", axes[i])), rec.calibration["matrix"][i][i].get<double>());
+    EXPECT_EQ(value_after(ardupilot.out, fmt::format("COMPASS_DIA_{},", axes[i])),
+              rec.calibration["matrix"][i][i].get<double>());
   }
   EXPECT_EQ(value_after(ardupilot.out, "; field "), field * 10.0);
   EXPECT_NE(ardupilot.out.find("milligauss"), std::string::npos) << ardupilot.out;
@@ -84,7 +85,8 @@ TEST(CliFirmwareUnits, CalibrateRecordsTheUnitsAndExportsConvertThemToTheFirmwar
   EXPECT_NE(motioncal.out.find("microtesla"), std::string::npos);
   // The formats in the data's units say which.
   for (const char* format : {"c", "matlab", "magneto"}) {
-    const RunResult r = rec.run(fmt::format("calibrate --method ellipsoid --field 50 --units uT --emit {} {}", format, rec.raw));
+    const RunResult r =
+        rec.run(fmt::format("calibrate --method ellipsoid --field 50 --units uT --emit {} {}", format, rec.raw));
     ASSERT_EQ(r.exit_code, 0) << r.err;
     EXPECT_NE(r.out.find("data units: uT"), std::string::npos) << format << "\n" << r.out;
   }
@@ -99,8 +101,9 @@ TEST(CliFirmwareUnits, FirmwareExportsWithoutUnitsAreRefusedNamingUnits) {
     EXPECT_FALSE(std::filesystem::exists(rec.dir / "out.param")) << format;
   }
   // A hand-written parameter file says nothing of the recording's units: apply needs --units.
-  write_text(rec.dir / "hand.param", "COMPASS_OFS_X,-150\nCOMPASS_OFS_Y,100\nCOMPASS_OFS_Z,-250\nCOMPASS_DIA_X,1\nCOMPASS_DIA_Y,1\n"
-                                     "COMPASS_DIA_Z,1\nCOMPASS_ODI_X,0\nCOMPASS_ODI_Y,0\nCOMPASS_ODI_Z,0\n");
+  write_text(rec.dir / "hand.param",
+             "COMPASS_OFS_X,-150\nCOMPASS_OFS_Y,100\nCOMPASS_OFS_Z,-250\nCOMPASS_DIA_X,1\nCOMPASS_DIA_Y,1\n"
+             "COMPASS_DIA_Z,1\nCOMPASS_ODI_X,0\nCOMPASS_ODI_Y,0\nCOMPASS_ODI_Z,0\n");
   const std::string args = "apply " + shell_quoted(rec.dir / "hand.param") + " " + rec.raw;
   expect_refused(rec.run(args), "--units", args);
   // With --units the milligauss offsets are converted to the recording's microtesla: 150 mG = 15 uT.
@@ -123,7 +126,10 @@ TEST(CliFirmwareUnits, ApplyConvertsEveryExportBackToTheRecordingsUnits) {
   write_text(rec.dir / "raw_mG.csv", format_csv({"x", "y", "z"}, 10.0 * raw.values));
   for (const char* format : {"c", "ardupilot", "px4", "matlab", "magneto", "motioncal"}) {
     const auto file = shell_quoted(rec.dir / (std::string("cal.") + format));
-    ASSERT_EQ(rec.run(fmt::format("calibrate --method ellipsoid --field 50 --units uT --emit {} {} -o {}", format, rec.raw, file)).exit_code, 0);
+    ASSERT_EQ(rec.run(fmt::format("calibrate --method ellipsoid --field 50 --units uT --emit {} {} -o {}", format,
+                                  rec.raw, file))
+                  .exit_code,
+              0);
     const RunResult applied = rec.run("apply " + file + " " + rec.raw);
     ASSERT_EQ(applied.exit_code, 0) << format << applied.err;
     const SampleTable got = parse_samples(applied.out, {{"x", "y", "z"}}, format);
@@ -142,15 +148,18 @@ TEST(CliApply, AppliesTheRecordedScaleAndSaysSo) {
   const SampleTable raw = read_samples((rec.dir / "raw.csv").string(), {{"x", "y", "z"}, 1.0, false});
   std::string counts = "t,ax,x,y,z\n";
   for (Eigen::Index i = 0; i < raw.values.cols(); ++i) {
-    counts += fmt::format("{}.5,0.0{},{},{},{}\n", i, i % 7, raw.values(0, i) / 0.15, raw.values(1, i) / 0.15, raw.values(2, i) / 0.15);
+    counts += fmt::format("{}.5,0.0{},{},{},{}\n", i, i % 7, raw.values(0, i) / 0.15, raw.values(1, i) / 0.15,
+                          raw.values(2, i) / 0.15);
   }
   write_text(rec.dir / "counts.csv", counts);
   const std::string counts_path = shell_quoted(rec.dir / "counts.csv");
-  ASSERT_EQ(rec.run("calibrate --method ellipsoid --field 50 --scale 0.15 " + counts_path + " -o " + rec.cal).exit_code, 0);
+  ASSERT_EQ(rec.run("calibrate --method ellipsoid --field 50 --scale 0.15 " + counts_path + " -o " + rec.cal).exit_code,
+            0);
   const RunResult applied = rec.run("apply " + rec.cal + " " + counts_path);
   ASSERT_EQ(applied.exit_code, 0) << applied.err;
   EXPECT_EQ(applied.out.rfind("# ", 0), 0u) << applied.out.substr(0, 200);
-  EXPECT_NE(applied.out.substr(0, applied.out.find('\n')).find("scale 0.15 (recorded in the calibration)"), std::string::npos)
+  EXPECT_NE(applied.out.substr(0, applied.out.find('\n')).find("scale 0.15 (recorded in the calibration)"),
+            std::string::npos)
       << applied.out.substr(0, 200);
   const SampleTable got = parse_samples(applied.out, {{"x", "y", "z"}}, "applied");
   // corrected = W (0.15 counts - offset): |corrected| is near the 50 uT field, not 50 / 0.15.
@@ -161,7 +170,8 @@ TEST(CliApply, AppliesTheRecordedScaleAndSaysSo) {
   const RunResult same = rec.run("apply " + rec.cal + " --scale 0.15 " + counts_path);
   EXPECT_EQ(same.exit_code, 0) << same.err;
   EXPECT_EQ(same.out.substr(same.out.find('\n')), applied.out.substr(applied.out.find('\n')));
-  EXPECT_NE(same.out.substr(0, same.out.find('\n')).find("scale 0.15 (given by --scale, as recorded)"), std::string::npos)
+  EXPECT_NE(same.out.substr(0, same.out.find('\n')).find("scale 0.15 (given by --scale, as recorded)"),
+            std::string::npos)
       << same.out.substr(0, 200);
 }
 
@@ -177,10 +187,12 @@ TEST(CliApply, KeepsEveryRowAndPassesThroughTheOtherColumns) {
   }
   write_text(dir / "log.csv", csv);
   write_text(dir / "cal.json", R"({"offset": [30, -5, 12], "matrix": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "field": 50})");
-  const RunResult r = run_magbench(dir, "apply " + shell_quoted(dir / "cal.json") + " " + shell_quoted(dir / "log.csv"));
+  const RunResult r =
+      run_magbench(dir, "apply " + shell_quoted(dir / "cal.json") + " " + shell_quoted(dir / "log.csv"));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   std::vector<std::string> in_lines, out_lines;
-  for (std::size_t s = 0, e; (e = csv.find('\n', s)) != std::string::npos; s = e + 1) in_lines.push_back(csv.substr(s, e - s));
+  for (std::size_t s = 0, e; (e = csv.find('\n', s)) != std::string::npos; s = e + 1)
+    in_lines.push_back(csv.substr(s, e - s));
   for (std::size_t s = 0, e; (e = r.out.find('\n', s)) != std::string::npos; s = e + 1) {
     if (r.out[s] != '#') out_lines.push_back(r.out.substr(s, e - s));
   }
@@ -211,14 +223,14 @@ TEST(CliApply, RefusesAFieldItCannotPassThrough) {
   write_text(dir / "log.txt", "t x y z\n0 1 2 3\n1,5 2 3 4\n");
   write_text(dir / "cal.json", R"({"offset": [0, 0, 0], "matrix": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "field": 50})");
   const std::string args = "apply " + shell_quoted(dir / "cal.json") + " " + shell_quoted(dir / "log.txt");
-  expect_refused(run_magbench(dir, args), "log.txt: data row 2, column t holds '1,5': a comma cannot pass into the CSV output",
-                 args);
+  expect_refused(run_magbench(dir, args),
+                 "log.txt: data row 2, column t holds '1,5': a comma cannot pass into the CSV output", args);
 }
 
 TEST(CliCalibrationCheck, SingularAbsurdAndIllConditionedCalibrationsAreRefusedByApplyEvaluateAndImports) {
   ScratchDir dir;
-  ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios + "hard_iron_only.json -o " + shell_quoted(dir / "raw.csv") + " --truth " +
-                                  shell_quoted(dir / "truth.json"))
+  ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios + "hard_iron_only.json -o " + shell_quoted(dir / "raw.csv") +
+                                  " --truth " + shell_quoted(dir / "truth.json"))
                 .exit_code,
             0);
   const struct {
@@ -232,7 +244,8 @@ TEST(CliCalibrationCheck, SingularAbsurdAndIllConditionedCalibrationsAreRefusedB
   for (const auto& c : cases) {
     write_text(dir / (c.name + ".json"), R"({"offset":[0,0,0],"field":50,"matrix":)" + c.matrix + "}");
     const std::string cal = shell_quoted(dir / (c.name + ".json"));
-    const std::string apply = "apply " + cal + " " + shell_quoted(dir / "raw.csv") + " -o " + shell_quoted(dir / "out.csv");
+    const std::string apply =
+        "apply " + cal + " " + shell_quoted(dir / "raw.csv") + " -o " + shell_quoted(dir / "out.csv");
     expect_refused(run_magbench(dir, apply), c.message, apply);
     EXPECT_FALSE(std::filesystem::exists(dir / "out.csv"));
     const std::string evaluate = "evaluate " + cal + " " + shell_quoted(dir / "truth.json");
@@ -261,26 +274,33 @@ TEST(CliCalibrationCheck, TheConditionNumberLimitIsTheDocumentedOne) {
 
 TEST(CliCalibrationCheck, MalformedNumbersAndRepeatedKeysInAnExportAreRefusedWithTheirPlace) {
   ScratchDir dir;
-  ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios + "hard_iron_only.json -o " + shell_quoted(dir / "raw.csv")).exit_code, 0);
-  const std::string good = "COMPASS_OFS_X,-150\nCOMPASS_OFS_Y,100\nCOMPASS_OFS_Z,-250\nCOMPASS_DIA_X,1\nCOMPASS_DIA_Y,1\n"
-                           "COMPASS_DIA_Z,1\nCOMPASS_ODI_X,0\nCOMPASS_ODI_Y,0\nCOMPASS_ODI_Z,0\n";
+  ASSERT_EQ(
+      run_magbench(dir, "simulate " + kScenarios + "hard_iron_only.json -o " + shell_quoted(dir / "raw.csv")).exit_code,
+      0);
+  const std::string good =
+      "COMPASS_OFS_X,-150\nCOMPASS_OFS_Y,100\nCOMPASS_OFS_Z,-250\nCOMPASS_DIA_X,1\nCOMPASS_DIA_Y,1\n"
+      "COMPASS_DIA_Z,1\nCOMPASS_ODI_X,0\nCOMPASS_ODI_Y,0\nCOMPASS_ODI_Z,0\n";
   const struct {
     std::string name, text, message;
   } cases[] = {
-      {"malformed", "COMPASS_DIA_X,1.2.3\n" + good.substr(good.find("COMPASS_DIA_Y")) + good.substr(0, good.find("COMPASS_DIA_X")),
+      {"malformed",
+       "COMPASS_DIA_X,1.2.3\n" + good.substr(good.find("COMPASS_DIA_Y")) + good.substr(0, good.find("COMPASS_DIA_X")),
        "malformed.param:1:15: expected a finite number after 'COMPASS_DIA_X,', found '1.2.3'"},
       {"repeated", good + "COMPASS_OFS_Y,7\n", "repeated.param:10:1: 'COMPASS_OFS_Y' appears again (first on line 2)"},
   };
   for (const auto& c : cases) {
     write_text(dir / (c.name + ".param"), c.text);
-    const std::string args = "apply --units mG " + shell_quoted(dir / (c.name + ".param")) + " " + shell_quoted(dir / "raw.csv");
+    const std::string args =
+        "apply --units mG " + shell_quoted(dir / (c.name + ".param")) + " " + shell_quoted(dir / "raw.csv");
     expect_refused(run_magbench(dir, args), c.message, args);
   }
 }
 
 TEST(CliReader, ByteOrderMarkDoubleSignsRepeatedColumnsAndUnderflow) {
   ScratchDir dir;
-  ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios + "hard_iron_only.json -o " + shell_quoted(dir / "raw.csv")).exit_code, 0);
+  ASSERT_EQ(
+      run_magbench(dir, "simulate " + kScenarios + "hard_iron_only.json -o " + shell_quoted(dir / "raw.csv")).exit_code,
+      0);
   const std::string raw = read_text(dir / "raw.csv");
   write_text(dir / "bom.csv", "\xEF\xBB\xBF" + raw);
   const RunResult with_bom = run_magbench(dir, "calibrate " + shell_quoted(dir / "bom.csv"));
@@ -314,7 +334,9 @@ TEST(CliStdin, ADashReadsTheRecordingOrTheCalibrationFromStandardInput) {
   const RunResult applied = rec.run("apply " + rec.cal + " " + rec.raw);
   const RunResult applied_stdin = rec.run("apply " + rec.cal + " - < " + rec.raw);
   ASSERT_EQ(applied_stdin.exit_code, 0) << applied_stdin.err;
-  const auto body = [](const std::string& s) { return s.substr(s.find("\nx,y,z")); };  // past the comment naming the input
+  const auto body = [](const std::string& s) {
+    return s.substr(s.find("\nx,y,z"));
+  };  // past the comment naming the input
   EXPECT_EQ(body(applied_stdin.out), body(applied.out));
   const RunResult cal_stdin = rec.run("apply - " + rec.raw + " < " + rec.cal);
   ASSERT_EQ(cal_stdin.exit_code, 0) << cal_stdin.err;
@@ -326,7 +348,8 @@ TEST(CliStdin, ADashReadsTheRecordingOrTheCalibrationFromStandardInput) {
   const RunResult recommended = rec.run("recommend --trials 1 --json - < " + rec.raw);
   EXPECT_EQ(recommended.exit_code, 0) << recommended.err;
   write_text(rec.dir / "bad.csv", "x,y,z\n1,2,oops\n");
-  expect_refused(rec.run("calibrate - < " + shell_quoted(rec.dir / "bad.csv")), "<stdin>:2:5: expected a number", "stdin error");
+  expect_refused(rec.run("calibrate - < " + shell_quoted(rec.dir / "bad.csv")), "<stdin>:2:5: expected a number",
+                 "stdin error");
 }
 
 TEST(CliPlanarExports, TwoDimensionalFormsAreWrittenAndAppliedAndTheFirmwareFormatsRefusedWithTheReason) {
@@ -340,7 +363,8 @@ TEST(CliPlanarExports, TwoDimensionalFormsAreWrittenAndAppliedAndTheFirmwareForm
   const SampleTable expected = parse_samples(reference.out, {{"x", "y"}}, "reference");
   for (const char* format : {"c", "matlab"}) {
     const auto file = shell_quoted(dir / (std::string("planar.") + format));
-    const RunResult written = run_magbench(dir, fmt::format("calibrate --planar --method ellipsoid --units mG --emit {} {} -o {}", format, raw, file));
+    const RunResult written = run_magbench(
+        dir, fmt::format("calibrate --planar --method ellipsoid --units mG --emit {} {} -o {}", format, raw, file));
     ASSERT_EQ(written.exit_code, 0) << format << written.err;
     const RunResult applied = run_magbench(dir, "apply " + file + " " + raw);
     ASSERT_EQ(applied.exit_code, 0) << format << applied.err;

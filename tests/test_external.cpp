@@ -50,9 +50,11 @@ Recording tumble(int samples, unsigned seed = 3) {
   return simulate(scenario_from_json(scenario, "test"));
 }
 
-constexpr const char* kIdentityAnswer = R"({"offset": [1, 2, 3], "matrix": [[2, 0, 0], [0, 2, 0], [0, 0, 2]], "iterations": 7})";
+constexpr const char* kIdentityAnswer =
+    R"({"offset": [1, 2, 3], "matrix": [[2, 0, 0], [0, 2, 0], [0, 0, 2]], "iterations": 7})";
 
-SolverSummary<3> solve_with(const std::string& program, const Samples<3>& samples, std::vector<std::string> options = {}) {
+SolverSummary<3> solve_with(const std::string& program, const Samples<3>& samples,
+                            std::vector<std::string> options = {}) {
   SolverOptions solver_options;
   solver_options.method_options = std::move(options);
   return find_solver(std::string(kExternalPrefix) + program).solve(samples, solver_options);
@@ -60,9 +62,11 @@ SolverSummary<3> solve_with(const std::string& program, const Samples<3>& sample
 
 TEST(External, GivesTheSamplesAsCsvAndTheFieldAndReadsTheCalibration) {
   const ScratchDir dir;
-  const std::string program = script(dir, "fixed.sh",
-                                     "cat > \"$(dirname \"$0\")/input.csv\"; echo \"$@\" > \"$(dirname \"$0\")/args.txt\"; "
-                                     "echo '" + std::string(kIdentityAnswer) + "'");
+  const std::string program =
+      script(dir, "fixed.sh",
+             "cat > \"$(dirname \"$0\")/input.csv\"; echo \"$@\" > \"$(dirname \"$0\")/args.txt\"; "
+             "echo '" +
+                 std::string(kIdentityAnswer) + "'");
   const Recording rec = tumble(200);
   SolverOptions options;
   options.field_norm = 50.0;
@@ -106,9 +110,10 @@ TEST(External, GivesTheSamplesAsCsvAndTheFieldAndReadsTheCalibration) {
 
 TEST(External, PlanarGetsTwoColumnsAndTheFlag) {
   const ScratchDir dir;
-  const std::string program = script(dir, "planar.sh",
-                                     "head -n 1 > \"$(dirname \"$0\")/header.txt\"; cat > /dev/null; echo \"$@\" > "
-                                     "\"$(dirname \"$0\")/args.txt\"; echo '{\"offset\": [4, 5], \"matrix\": [[1, 0], [0, 1]], \"field\": 9}'");
+  const std::string program =
+      script(dir, "planar.sh",
+             "head -n 1 > \"$(dirname \"$0\")/header.txt\"; cat > /dev/null; echo \"$@\" > "
+             "\"$(dirname \"$0\")/args.txt\"; echo '{\"offset\": [4, 5], \"matrix\": [[1, 0], [0, 1]], \"field\": 9}'");
   const Recording rec = tumble(100);
   const Samples<2> horizontal = rec.raw.topRows<2>();
   const SolverSummary<2> s = find_solver("external:" + program).solve(horizontal, SolverOptions{});
@@ -132,34 +137,38 @@ TEST(External, RefusesMalformedAnswersNamingTheProblem) {
       {"hello", "no usable calibration"},
       {R"({"offset": [NaN, 0, 0], "matrix": [[1, 0, 0], [0, 1, 0], [0, 0, 1]]})", "no usable calibration"},
       {R"({"offset": [0, 0, 0], "matrix": [[1e400, 0, 0], [0, 1, 0], [0, 0, 1]]})", "no usable calibration"},
-      {R"({"offset": [0, 0, 0], "matrix": [[null, 0, 0], [0, 1, 0], [0, 0, 1]]})", "entry 1 of \"matrix\" row 1 is null"},
+      {R"({"offset": [0, 0, 0], "matrix": [[null, 0, 0], [0, 1, 0], [0, 0, 1]]})",
+       "entry 1 of \"matrix\" row 1 is null"},
       {R"({"offset": [0, 0, 0], "matrix": [[1, 0], [0, 1]]})", "\"matrix\" must be 3 rows"},
       {R"({"offset": [0, 0], "matrix": [[1, 0, 0], [0, 1, 0], [0, 0, 1]]})", "\"offset\" must be a list of 3"},
       {R"({"matrix": [[1, 0, 0], [0, 1, 0], [0, 0, 1]]})", "\"offset\" is missing"},
       {R"({"offset": [0, 0, 0], "matrix": [[1, 0, 0], [0, 1, 0], [0, 0, 0]]})", "singular"},
-      {R"({"offset": [0, 0, 0], "matrix": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "field": -1})", "\"field\" must be positive"},
+      {R"({"offset": [0, 0, 0], "matrix": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "field": -1})",
+       "\"field\" must be positive"},
       {R"([1, 2, 3])", "expected a JSON object"},
       {R"({"offset": [0, 0, 0], "matrix": [[1, 0, 0], [0, 1, 0], [0, 0, 1]]} {})", "no usable calibration"},
   };
   int k = 0;
   for (const auto& c : cases) {
-    const std::string program =
-        script(dir, "answer" + std::to_string(k++) + ".sh", std::string("cat > /dev/null; echo 'a warning' >&2; echo '") + c.answer + "'");
+    const std::string program = script(dir, "answer" + std::to_string(k++) + ".sh",
+                                       std::string("cat > /dev/null; echo 'a warning' >&2; echo '") + c.answer + "'");
     const SolverSummary<3> s = solve_with(program, rec.raw);
     EXPECT_EQ(s.status, SolverStatus::kNumericalFailure) << c.answer;
     EXPECT_NE(s.message.find(c.expected), std::string::npos) << c.answer << " -> " << s.message;
     EXPECT_NE(s.message.find("a warning"), std::string::npos) << s.message;
   }
   const std::string unconverged =
-      script(dir, "unconverged.sh", std::string("cat > /dev/null; echo '") +
-                                        R"({"offset": [0, 0, 0], "matrix": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "converged": false})" + "'");
+      script(dir, "unconverged.sh",
+             std::string("cat > /dev/null; echo '") +
+                 R"({"offset": [0, 0, 0], "matrix": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "converged": false})" + "'");
   EXPECT_EQ(solve_with(unconverged, rec.raw).status, SolverStatus::kNoConvergence);
 }
 
 TEST(External, ExitStatusAndSignalAreFailuresWithTheProgramsStderr) {
   const ScratchDir dir;
   const Recording rec = tumble(100);
-  const SolverSummary<3> exited = solve_with(script(dir, "exit3.sh", "cat > /dev/null; echo 'Traceback: no numpy' >&2; exit 3"), rec.raw);
+  const SolverSummary<3> exited =
+      solve_with(script(dir, "exit3.sh", "cat > /dev/null; echo 'Traceback: no numpy' >&2; exit 3"), rec.raw);
   EXPECT_EQ(exited.status, SolverStatus::kNumericalFailure);
   EXPECT_NE(exited.message.find("exited with status 3"), std::string::npos) << exited.message;
   EXPECT_NE(exited.message.find("Traceback: no numpy"), std::string::npos) << exited.message;
@@ -201,7 +210,8 @@ TEST(External, TimeoutKillsAndReapsTheProgram) {
 TEST(External, ProgramThatIgnoresItsInputStillAnswers) {
   const ScratchDir dir;
   const Recording rec = tumble(20000);
-  const SolverSummary<3> s = solve_with(script(dir, "ignores.sh", std::string("echo '") + kIdentityAnswer + "'"), rec.raw);
+  const SolverSummary<3> s =
+      solve_with(script(dir, "ignores.sh", std::string("echo '") + kIdentityAnswer + "'"), rec.raw);
   EXPECT_TRUE(s.converged()) << s.BriefReport();
 }
 
@@ -228,7 +238,8 @@ TEST(CliExternal, CalibrateRunsTheExampleAndReportsItsTimeApart) {
   const ScratchDir dir;
   const Recording rec = tumble(500);
   std::string csv = "x,y,z\n";
-  for (Eigen::Index i = 0; i < rec.raw.cols(); ++i) csv += fmt::format("{},{},{}\n", rec.raw(0, i), rec.raw(1, i), rec.raw(2, i));
+  for (Eigen::Index i = 0; i < rec.raw.cols(); ++i)
+    csv += fmt::format("{},{},{}\n", rec.raw(0, i), rec.raw(1, i), rec.raw(2, i));
   write_text(dir / "rec.csv", csv);
   const auto run = run_magbench(dir, "calibrate --method external:" + shell_quoted(kExample) + " --field 50 --timing " +
                                          shell_quoted(dir / "rec.csv"));
@@ -250,18 +261,22 @@ TEST(CliExternal, CalibrateRunsTheExampleAndReportsItsTimeApart) {
 
 TEST(CliExternal, FailuresExitOneWithTheProgramsStderrAndMissingProgramsTwo) {
   const ScratchDir dir;
-  write_text(dir / "rec.csv", "x,y,z\n1,0,0\n0,1,0\n0,0,1\n-1,0,0\n0,-1,0\n0,0,-1\n0.6,0.8,0\n0,0.6,0.8\n0.8,0,0.6\n-0.6,-0.8,0\n");
-  const std::string failing = script(dir, "fails.sh", "cat > /dev/null; echo 'my solver: singular normal matrix' >&2; exit 2");
-  const auto failed = run_magbench(dir, "calibrate --method external:" + shell_quoted(failing) + " " + shell_quoted(dir / "rec.csv"));
+  write_text(dir / "rec.csv",
+             "x,y,z\n1,0,0\n0,1,0\n0,0,1\n-1,0,0\n0,-1,0\n0,0,-1\n0.6,0.8,0\n0,0.6,0.8\n0.8,0,0.6\n-0.6,-0.8,0\n");
+  const std::string failing =
+      script(dir, "fails.sh", "cat > /dev/null; echo 'my solver: singular normal matrix' >&2; exit 2");
+  const auto failed =
+      run_magbench(dir, "calibrate --method external:" + shell_quoted(failing) + " " + shell_quoted(dir / "rec.csv"));
   EXPECT_EQ(failed.exit_code, 1);
   EXPECT_EQ(failed.out, "");
   EXPECT_NE(failed.err.find("my solver: singular normal matrix"), std::string::npos) << failed.err;
   const std::string slow = script(dir, "slow.sh", "sleep 30");
-  const auto timed_out = run_magbench(dir, "calibrate --method external:" + shell_quoted(slow) + " --opt timeout_s=0.2 " +
-                                               shell_quoted(dir / "rec.csv"));
+  const auto timed_out = run_magbench(dir, "calibrate --method external:" + shell_quoted(slow) +
+                                               " --opt timeout_s=0.2 " + shell_quoted(dir / "rec.csv"));
   EXPECT_EQ(timed_out.exit_code, 1);
   EXPECT_NE(timed_out.err.find("killed"), std::string::npos) << timed_out.err;
-  const auto missing = run_magbench(dir, "calibrate --method external:" + shell_quoted(dir / "nope.py") + " " + shell_quoted(dir / "rec.csv"));
+  const auto missing = run_magbench(
+      dir, "calibrate --method external:" + shell_quoted(dir / "nope.py") + " " + shell_quoted(dir / "rec.csv"));
   EXPECT_EQ(missing.exit_code, 2);
   EXPECT_EQ(missing.out, "");
   EXPECT_NE(missing.err.find("nope.py': no such file"), std::string::npos) << missing.err;
@@ -278,12 +293,16 @@ TEST(CliExternal, CompareRanksTheExampleBesideTheInProcessSolvers) {
   fs::copy_file(kExample, dir / "exp" / "solvers" / "mine.py");
   const nlohmann::json experiment = {
       {"description", "an external solver beside the in-process one it reimplements"},
-      {"scenario", {{"field", {{"magnitude", 50.0}}}, {"sensor", {{"hard_iron", {12.0, -8.0, 20.0}}, {"scale_factors", {1.1, 0.9, 1.0}}}},
-                    {"noise", {{"sigma", 0.05}}}, {"sampling", {{"samples", 300}}}}},
+      {"scenario",
+       {{"field", {{"magnitude", 50.0}}},
+        {"sensor", {{"hard_iron", {12.0, -8.0, 20.0}}, {"scale_factors", {1.1, 0.9, 1.0}}}},
+        {"noise", {{"sigma", 0.05}}},
+        {"sampling", {{"samples", 300}}}}},
       {"solvers", {{{"method", "ellipsoid"}}, {{"method", "external:solvers/mine.py"}, {"label", "mine"}}}},
       {"trials", 2}};
   write_text(dir / "exp" / "e.json", experiment.dump());
-  const auto run = run_magbench(dir, "compare " + shell_quoted(dir / "exp" / "e.json") + " -o " + shell_quoted(dir / "out"));
+  const auto run =
+      run_magbench(dir, "compare " + shell_quoted(dir / "exp" / "e.json") + " -o " + shell_quoted(dir / "out"));
   ASSERT_EQ(run.exit_code, 0) << run.err;
   std::istringstream results(read_text(dir / "out" / "results.csv"));
   std::string header, ellipsoid, mine;
@@ -314,10 +333,12 @@ TEST(CliExternal, RecommendAlsoRanksAnExternalProgram) {
   const ScratchDir dir;
   const Recording rec = tumble(400);
   std::string csv = "x,y,z\n";
-  for (Eigen::Index i = 0; i < rec.raw.cols(); ++i) csv += fmt::format("{},{},{}\n", rec.raw(0, i), rec.raw(1, i), rec.raw(2, i));
+  for (Eigen::Index i = 0; i < rec.raw.cols(); ++i)
+    csv += fmt::format("{},{},{}\n", rec.raw(0, i), rec.raw(1, i), rec.raw(2, i));
   write_text(dir / "rec.csv", csv);
-  const auto run = run_magbench(dir, "recommend --json --trials 2 --field 50 --also external:" + shell_quoted(kExample) + " " +
-                                         shell_quoted(dir / "rec.csv"));
+  const auto run =
+      run_magbench(dir, "recommend --json --trials 2 --field 50 --also external:" + shell_quoted(kExample) + " " +
+                            shell_quoted(dir / "rec.csv"));
   ASSERT_EQ(run.exit_code, 0) << run.err;
   const nlohmann::json out = nlohmann::json::parse(run.out);
   bool found = false;

@@ -45,9 +45,10 @@ std::vector<double> test_row(const std::string& table, int line) {
   return v;
 }
 
-void expect_field_json(const json& j, const std::vector<double>& row, const std::string& model, const std::string& date) {
-  for (const char* key : {"model", "date", "north_nT", "east_nT", "down_nT", "horizontal_nT", "total_nT", "inclination_deg",
-                          "declination_deg", "site"}) {
+void expect_field_json(const json& j, const std::vector<double>& row, const std::string& model,
+                       const std::string& date) {
+  for (const char* key : {"model", "date", "north_nT", "east_nT", "down_nT", "horizontal_nT", "total_nT",
+                          "inclination_deg", "declination_deg", "site"}) {
     EXPECT_TRUE(j.contains(key)) << key << " in " << j.dump();
   }
   EXPECT_EQ(j.value("model", ""), model);
@@ -72,7 +73,8 @@ TEST(FieldCli, JsonIsTheOfficialTestValue) {
   // WMM2015_test_values.csv line 5: 2015.0, 100 km above the ellipsoid, 80 N, 0 E; the model by date.
   const std::vector<double> row15 = test_row("WMM2015_test_values.csv", 5);
   ASSERT_EQ(row15[0], 2015.0);
-  r = run_magbench(dir, fmt::format("field --site {:g},{:g},{:g} --date 2015-01-01 --json", row15[2], row15[3], 1000 * row15[1]));
+  r = run_magbench(
+      dir, fmt::format("field --site {:g},{:g},{:g} --date 2015-01-01 --json", row15[2], row15[3], 1000 * row15[1]));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const json j = json::parse(r.out);
   expect_field_json(j, row15, "WMM2015", "2015-01-01");
@@ -90,8 +92,8 @@ TEST(FieldCli, TextIsATableOfTheSameField) {
 
 TEST(FieldCli, BadSitesAreRefused) {
   ScratchDir dir;
-  for (const char* site : {"91,0", "-90.5,0", "10", "1,2,3,4", "a,2", "10,360", "10,-181", "1,,2", "1,2,", "nan,2", "10,20,1e7",
-                           "10,20,-5000", "10;20"}) {
+  for (const char* site : {"91,0", "-90.5,0", "10", "1,2,3,4", "a,2", "10,360", "10,-181", "1,,2", "1,2,", "nan,2",
+                           "10,20,1e7", "10,20,-5000", "10;20"}) {
     expect_refused(run_magbench(dir, fmt::format("field --site='{}' --date 2026-01-01", site)), "--site", site);
   }
   expect_refused(run_magbench(dir, "field --date 2026-01-01"), "--site", "no --site");
@@ -107,7 +109,8 @@ TEST(FieldCli, BadDatesAndDatesOutsideEveryModelAreRefusedWithTheRanges) {
     expect_refused(run_magbench(dir, fmt::format("field --site 10,20 --date {}", date)), ranges, date);
   }
   expect_refused(run_magbench(dir, "field --site 10,20 --date 2026-01-01 --model WMM2015"), ranges, "WMM2015 in 2026");
-  expect_refused(run_magbench(dir, "field --site 10,20 --date 2026-01-01 --model WMM2020"), "WMM2015, WMM2025", "no such model");
+  expect_refused(run_magbench(dir, "field --site 10,20 --date 2026-01-01 --model WMM2020"), "WMM2015, WMM2025",
+                 "no such model");
 }
 
 // Without --date the field is today's (UTC): the model covering today, or the refusal with the ranges.
@@ -127,10 +130,14 @@ TEST(FieldCli, TheDefaultDateIsTodayUtc) {
 
 // A 3-D recording in microtesla of a 53 uT field (the model's 53.03 uT at 45.5 N, 73.6 W on 2026-06-01).
 std::string recording_in_microtesla(const ScratchDir& dir) {
-  write_text(dir / "scenario.json",
-             R"({"field": {"magnitude": 53.0}, "sensor": {"scale_factors": [1.06, 0.95, 1.01], "hard_iron": [12, -8, 20]},
+  write_text(
+      dir / "scenario.json",
+      R"({"field": {"magnitude": 53.0}, "sensor": {"scale_factors": [1.06, 0.95, 1.01], "hard_iron": [12, -8, 20]},
                  "noise": {"sigma": 0.05}, "sampling": {"samples": 400}})");
-  EXPECT_EQ(run_magbench(dir, "simulate " + shell_quoted(dir / "scenario.json") + " -o " + shell_quoted(dir / "raw.csv")).exit_code, 0);
+  EXPECT_EQ(
+      run_magbench(dir, "simulate " + shell_quoted(dir / "scenario.json") + " -o " + shell_quoted(dir / "raw.csv"))
+          .exit_code,
+      0);
   return shell_quoted(dir / "raw.csv");
 }
 
@@ -141,12 +148,16 @@ TEST(SiteCli, SiteNeedsUnitsAndExcludesField) {
   const std::string raw = recording_in_microtesla(dir);
   for (const char* command : {"calibrate", "inspect", "recommend --trials 1"}) {
     expect_refused(run_magbench(dir, fmt::format("{} {} {}", command, kSite, raw)), "--units", command);
-    expect_refused(run_magbench(dir, fmt::format("{} {} --units uT --field 53 {}", command, kSite, raw)), "not both", command);
-    expect_refused(run_magbench(dir, fmt::format("{} --date 2026-06-01 --units uT {}", command, raw)), "--site", command);
+    expect_refused(run_magbench(dir, fmt::format("{} {} --units uT --field 53 {}", command, kSite, raw)), "not both",
+                   command);
+    expect_refused(run_magbench(dir, fmt::format("{} --date 2026-06-01 --units uT {}", command, raw)), "--site",
+                   command);
     expect_refused(run_magbench(dir, fmt::format("{} --site 45.5,-73.6 --date 2022-06-01 --units uT {}", command, raw)),
                    "WMM2025 for 2025.0 .. 2030.0", command);
-    expect_refused(run_magbench(dir, fmt::format("{} --site 95,0 --units uT {}", command, raw)), "--site '95,0'", command);
-    expect_refused(run_magbench(dir, fmt::format("{} {} --units furlongs {}", command, kSite, raw)), "--units", command);
+    expect_refused(run_magbench(dir, fmt::format("{} --site 95,0 --units uT {}", command, raw)), "--site '95,0'",
+                   command);
+    expect_refused(run_magbench(dir, fmt::format("{} {} --units furlongs {}", command, kSite, raw)), "--units",
+                   command);
   }
 }
 
@@ -159,7 +170,8 @@ TEST(SiteCli, CalibrateWithASiteIsCalibrateWithTheModelsField) {
   const json model = json::parse(field.out);
   const double total_uT = model["total_nT"].get<double>() / 1000.0;
   const RunResult by_site = run_magbench(dir, fmt::format("calibrate -q {} --units uT {}", kSite, raw));
-  const RunResult by_field = run_magbench(dir, fmt::format("calibrate -q --field {:.17g} --units uT {}", total_uT, raw));
+  const RunResult by_field =
+      run_magbench(dir, fmt::format("calibrate -q --field {:.17g} --units uT {}", total_uT, raw));
   ASSERT_EQ(by_site.exit_code, 0) << by_site.err;
   ASSERT_EQ(by_field.exit_code, 0) << by_field.err;
   const json a = json::parse(by_site.out), b = json::parse(by_field.out);

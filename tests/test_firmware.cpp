@@ -75,7 +75,8 @@ TEST(Exports, MalformedImportsNameTheProblem) {
     import_calibration("COMPASS_OFS_X,1\nCOMPASS_OFS_Y,oops\n", ExportFormat::kArduPilot, "cal.param");
     FAIL();
   } catch (const InputError& e) {
-    EXPECT_NE(std::string(e.what()).find("cal.param:2:15: expected a finite number after 'COMPASS_OFS_Y,'"), std::string::npos)
+    EXPECT_NE(std::string(e.what()).find("cal.param:2:15: expected a finite number after 'COMPASS_OFS_Y,'"),
+              std::string::npos)
         << e.what();
   }
   EXPECT_THROW(detect_export_format("hello", "x.txt"), InputError);
@@ -103,7 +104,8 @@ TEST(Gates, FailuresAreTheOnesTheFirmwareWouldReport) {
   for (const auto& check : report.checks) {
     const bool should_fail = check.firmware == "ardupilot" && check.check == "offset";
     if (check.check == "offset" && (check.firmware == "ardupilot" || check.firmware == "px4")) ++offset_checks;
-    EXPECT_EQ(check.verdict == GateVerdict::kFail, should_fail) << check.firmware << " " << check.check << " " << check.value;
+    EXPECT_EQ(check.verdict == GateVerdict::kFail, should_fail)
+        << check.firmware << " " << check.check << " " << check.value;
     if (check.firmware == "px4" && check.check == "offset") {
       EXPECT_EQ(check.verdict, GateVerdict::kWarning);
     }

@@ -53,7 +53,8 @@ TEST(FirmwareCompare, RecommendWithUnitsRanksTheFirmwareAndComparesTheNamedOne) 
   // PX4's fit on every sample of a full tumble is an ellipsoid fit as good as the recommended one.
   EXPECT_LT(f["held_out_ratio"].get<double>(), 1.1);
 
-  const RunResult text = run_magbench(dir, "recommend --trials 3 --units G --firmware px4 " + shell_quoted(kAccMagGauss));
+  const RunResult text =
+      run_magbench(dir, "recommend --trials 3 --units G --firmware px4 " + shell_quoted(kAccMagGauss));
   ASSERT_EQ(text.exit_code, 0) << text.err;
   EXPECT_TRUE(contains(text.out, "firmware: px4 gets a held-out spread of")) << text.out;
 }
@@ -68,8 +69,8 @@ TEST(FirmwareCompare, WithoutAFieldEachEmulationReportsTheFirmwaresOwnCalibratio
                         json::array({offdiag[1], offdiag[2], diag[2]})});
   };
   for (const char* method : {"ardupilot", "px4", "motioncal"}) {
-    const RunResult r = run_magbench(dir, std::string("calibrate --quiet --no-accel --units G --method ") + method + " " +
-                                              shell_quoted(kAccMagGauss));
+    const RunResult r = run_magbench(dir, std::string("calibrate --quiet --no-accel --units G --method ") + method +
+                                              " " + shell_quoted(kAccMagGauss));
     ASSERT_EQ(r.exit_code, 0) << method << "\n" << r.err;
     const json out = json::parse(r.out), f = json::parse(r.out)["firmware"];
     json offset, matrix;

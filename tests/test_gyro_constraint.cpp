@@ -19,10 +19,14 @@ namespace {
 Scenario imu_scenario(const std::string& pattern, double tilt_deg, std::uint64_t seed) {
   nlohmann::json doc = nlohmann::json::parse(R"({
     "field": {"magnitude": 50.0, "inclination_deg": 60.0},
-    "sensor": {"scale_factors": [1.08, 0.95, 1.03], "nonorthogonality_deg": [1.5, -1.0, 2.0], "hard_iron": [12.0, -8.0, 20.0]},
+    "sensor": {"scale_factors": [1.08, 0.95, 1.03], "nonorthogonality_deg": [1.5, -1.0, 2.0],
+      "hard_iron": [12.0, -8.0, 20.0]},
     "noise": {"sigma": 0.05},
-    "imu": {"accel_noise": 0.02, "gyro_noise": 0.002, "gyro_bias": [0.01, -0.005, 0.02], "misalignment_deg": [4.0, -6.0, 8.0]}})");
-  doc["sampling"] = {{"pattern", pattern}, {"samples", 3000}, {"sample_rate_hz", 50.0},
+    "imu": {"accel_noise": 0.02, "gyro_noise": 0.002, "gyro_bias": [0.01, -0.005, 0.02],
+      "misalignment_deg": [4.0, -6.0, 8.0]}})");
+  doc["sampling"] = {{"pattern", pattern},
+                     {"samples", 3000},
+                     {"sample_rate_hz", 50.0},
                      {"angular_rate_dps", pattern == "tumble" ? 90.0 : 20.0}};
   if (pattern == "yaw_tilt") doc["sampling"]["tilt_wobble_deg"] = tilt_deg;
   Scenario s = scenario_from_json(doc, "gyro");
@@ -64,7 +68,8 @@ std::pair<double, double> rotation_errors(const std::string& pattern, double til
     const Scenario s = imu_scenario(pattern, tilt, 300 + t);
     const Recording rec = simulate(s);
     int pairs_without = -1, pairs_with = -1;
-    const Scores a = align(rec, s.field_norm(), false, &pairs_without), b = align(rec, s.field_norm(), true, &pairs_with);
+    const Scores a = align(rec, s.field_norm(), false, &pairs_without),
+                 b = align(rec, s.field_norm(), true, &pairs_with);
     EXPECT_EQ(pairs_without, 0);
     EXPECT_GT(pairs_with, 2900);  // consecutive static pairs (a tumble turns faster than 3 rad/s at times)
     // The rates about the tilt axes are determined well; the yaw rate's bias less (the field turns about the
@@ -110,18 +115,23 @@ TEST(GyroConstraint, CalibrateUsesItWithGyroAndTimeAndRefusesItWithout) {
   ScratchDir dir;
   nlohmann::json scenario = nlohmann::json::parse(R"({"seed": 302,
     "field": {"magnitude": 50.0, "inclination_deg": 60.0},
-    "sensor": {"scale_factors": [1.08, 0.95, 1.03], "nonorthogonality_deg": [1.5, -1.0, 2.0], "hard_iron": [12.0, -8.0, 20.0]},
+    "sensor": {"scale_factors": [1.08, 0.95, 1.03], "nonorthogonality_deg": [1.5, -1.0, 2.0],
+      "hard_iron": [12.0, -8.0, 20.0]},
     "noise": {"sigma": 0.05},
-    "sampling": {"pattern": "yaw_tilt", "samples": 3000, "sample_rate_hz": 50.0, "angular_rate_dps": 20.0, "tilt_wobble_deg": 5.0},
-    "imu": {"accel_noise": 0.02, "gyro_noise": 0.002, "gyro_bias": [0.01, -0.005, 0.02], "misalignment_deg": [4.0, -6.0, 8.0]}})");
+    "sampling": {"pattern": "yaw_tilt", "samples": 3000, "sample_rate_hz": 50.0, "angular_rate_dps": 20.0,
+      "tilt_wobble_deg": 5.0},
+    "imu": {"accel_noise": 0.02, "gyro_noise": 0.002, "gyro_bias": [0.01, -0.005, 0.02],
+      "misalignment_deg": [4.0, -6.0, 8.0]}})");
   write_text(dir / "s.json", scenario.dump());
   const std::string csv = shell_quoted(dir / "imu.csv"), truth = shell_quoted(dir / "truth.json");
-  ASSERT_EQ(run_magbench(dir, "simulate " + shell_quoted(dir / "s.json") + " -o " + csv + " --truth " + truth).exit_code, 0);
+  ASSERT_EQ(
+      run_magbench(dir, "simulate " + shell_quoted(dir / "s.json") + " -o " + csv + " --truth " + truth).exit_code, 0);
   double rotation[2] = {0.0, 0.0};
   for (const bool constraint : {false, true}) {
     const std::string out = shell_quoted(dir / (constraint ? "with.json" : "without.json"));
-    const RunResult cal = run_magbench(dir, std::string("calibrate --method ml --field 50 -q --gyro gx,gy,gz --time t ") +
-                                                (constraint ? "--gyro-constraint " : "") + csv + " -o " + out);
+    const RunResult cal =
+        run_magbench(dir, std::string("calibrate --method ml --field 50 -q --gyro gx,gy,gz --time t ") +
+                              (constraint ? "--gyro-constraint " : "") + csv + " -o " + out);
     ASSERT_EQ(cal.exit_code, 0) << cal.err;
     const nlohmann::json doc = nlohmann::json::parse(read_text(dir / (constraint ? "with.json" : "without.json")));
     EXPECT_EQ(doc["alignment"].contains("gyro_constraint"), constraint);
@@ -136,12 +146,14 @@ TEST(GyroConstraint, CalibrateUsesItWithGyroAndTimeAndRefusesItWithout) {
     rotation[constraint ? 1 : 0] = nlohmann::json::parse(eval.out)["body_frame"]["rotation_error_deg"].get<double>();
   }
   EXPECT_LT(rotation[1], 0.7 * rotation[0]) << rotation[0] << " -> " << rotation[1];
-  for (const std::string& args : {std::string("--gyro gx,gy,gz "), std::string("--time t "), std::string("--no-accel --gyro gx,gy,gz --time t ")}) {
-    const RunResult refused =
-        run_magbench(dir, "calibrate --method ml -q --gyro-constraint " + args + csv + " -o " + shell_quoted(dir / "no.json"));
+  for (const std::string& args : {std::string("--gyro gx,gy,gz "), std::string("--time t "),
+                                  std::string("--no-accel --gyro gx,gy,gz --time t ")}) {
+    const RunResult refused = run_magbench(
+        dir, "calibrate --method ml -q --gyro-constraint " + args + csv + " -o " + shell_quoted(dir / "no.json"));
     EXPECT_EQ(refused.exit_code, 2) << args;
     EXPECT_TRUE(refused.out.empty());
-    EXPECT_NE(refused.err.find("--gyro-constraint is a constraint of the alignment: give --gyro and --time"), std::string::npos)
+    EXPECT_NE(refused.err.find("--gyro-constraint is a constraint of the alignment: give --gyro and --time"),
+              std::string::npos)
         << refused.err;
     EXPECT_FALSE(std::filesystem::exists(dir / "no.json"));
   }

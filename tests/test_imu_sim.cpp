@@ -30,8 +30,10 @@ TEST(ImuSim, AddingAnImuKeepsTheMagnetometerReadingsRotatedByTheMisalignment) {
   document["imu"]["misalignment_deg"] = {3.0, -7.0, 12.0};
   const Recording rotated = simulate(scenario_from_json(document, "imu"));
   const Matrix3 m = *rotated.truth.alignment;
-  const Matrix3 expected = (Eigen::AngleAxisd(deg_to_rad(12.0), Vector3::UnitZ()) * Eigen::AngleAxisd(deg_to_rad(-7.0), Vector3::UnitY()) *
-                            Eigen::AngleAxisd(deg_to_rad(3.0), Vector3::UnitX())).toRotationMatrix();
+  const Matrix3 expected =
+      (Eigen::AngleAxisd(deg_to_rad(12.0), Vector3::UnitZ()) * Eigen::AngleAxisd(deg_to_rad(-7.0), Vector3::UnitY()) *
+       Eigen::AngleAxisd(deg_to_rad(3.0), Vector3::UnitX()))
+          .toRotationMatrix();
   EXPECT_LT((m - expected).norm(), 1e-12);
   // raw = C M^T b + o: the body-frame W_b = M C^-1 maps the noise-free readings onto the body-frame field.
   const Calibration<3> body = rotated.truth.body_calibration();
@@ -49,7 +51,8 @@ TEST(ImuSim, AccelerometerMeasuresGravityAndGyroscopeTheRate) {
     EXPECT_NEAR(rec.accel.col(k).norm(), 9.80665, 1e-9);
     // The specific force and the field are both fixed in the world: the angle between them is constant, and
     // each turns in the body by -omega x v over a step.
-    EXPECT_NEAR(rec.accel.col(k).normalized().dot(rec.body_field.col(k).normalized()), -std::sin(deg_to_rad(55.0)), 1e-9);
+    EXPECT_NEAR(rec.accel.col(k).normalized().dot(rec.body_field.col(k).normalized()), -std::sin(deg_to_rad(55.0)),
+                1e-9);
     const Eigen::AngleAxisd step(rec.gyro.col(k).norm() * dt, rec.gyro.col(k).normalized());
     EXPECT_LT((step.inverse() * rec.accel.col(k) - rec.accel.col(k + 1)).norm(), 1e-9);
   }
@@ -62,8 +65,8 @@ TEST(ImuSim, WritesTheImuColumnsAndTheBodyFrameTruth) {
   document["sampling"]["tilt_wobble_deg"] = 20.0;
   document["imu"] = {{"misalignment_deg", {5.0, 0.0, 0.0}}};
   write_text(dir / "s.json", document.dump());
-  const RunResult run = run_magbench(dir, "simulate " + shell_quoted(dir / "s.json") + " -o " + shell_quoted(dir / "s.csv") +
-                                              " --truth " + shell_quoted(dir / "t.json"));
+  const RunResult run = run_magbench(dir, "simulate " + shell_quoted(dir / "s.json") + " -o " +
+                                              shell_quoted(dir / "s.csv") + " --truth " + shell_quoted(dir / "t.json"));
   ASSERT_EQ(run.exit_code, 0) << run.err;
   const std::string csv = read_text(dir / "s.csv");
   EXPECT_EQ(csv.substr(0, csv.find('\n')), "t,mx,my,mz,ax,ay,az,gx,gy,gz");

@@ -38,7 +38,8 @@ TEST(LinearSolvers, RecoverNoiseFreeTruthToTheLastDigits) {
         for (const double field : {0.5, 500.0, 50000.0}) {
           const Recording rec = record(scenario_doc(kind, field, geometry.sampling));
           const SolverSummary<3> s = solver->solve(rec.raw, with_field(field, kind));
-          const std::string where = fmt::format("{} {} {} field {}", solver->name(), fit_kind_name(kind), geometry.name, field);
+          const std::string where =
+              fmt::format("{} {} {} field {}", solver->name(), fit_kind_name(kind), geometry.name, field);
           ASSERT_TRUE(s.converged()) << where << ": " << s.BriefReport();
           EXPECT_LT(relative_offset_error(s.calibration, rec.truth), 1e-9) << where;
           EXPECT_LT(relative_metric_error(s.calibration.metric(), rec.truth.calibration().metric()), 1e-9) << where;
@@ -95,7 +96,9 @@ TEST(LinearSolvers, HardIronTenTimesTheFieldInRawCounts) {
   EXPECT_GE(checked, 7);  // ellipsoid, merayo, als, iterative, twostep, ceres, ml
 }
 
-Matrix3 random_rotation(Random& rng) { return Eigen::AngleAxisd(rng.uniform(0.3, kPi), rng.unit_vector()).toRotationMatrix(); }
+Matrix3 random_rotation(Random& rng) {
+  return Eigen::AngleAxisd(rng.uniform(0.3, kPi), rng.unit_vector()).toRotationMatrix();
+}
 
 TEST(LinearSolvers, RotationInvarianceHoldsWhereClaimed) {
   json doc = scenario_doc(FitKind::kFull, 50.0, {{"samples", 400}});
@@ -125,7 +128,8 @@ TEST(LinearSolvers, RotationInvarianceHoldsWhereClaimed) {
           worst = std::max({worst, (t.calibration.offset - r * s.calibration.offset).norm() / 50.0,
                             relative_metric_error(t.calibration.metric(), r * s.calibration.metric() * r.transpose())});
         }
-        const std::string where = fmt::format("{} {} {}", solver->name(), fit_kind_name(kind), opts.empty() ? "" : opts[0]);
+        const std::string where =
+            fmt::format("{} {} {}", solver->name(), fit_kind_name(kind), opts.empty() ? "" : opts[0]);
         if (solver->rotation_invariant(values, kind)) {
           EXPECT_LT(worst, 1e-9) << where << " claims rotation invariance";
           ++invariant;
@@ -150,7 +154,7 @@ TEST(LinearSolvers, NonEllipsoidDataFailWithTheReason) {
   }
   for (const auto& solver : registered_solvers()) {
     if (solver->working_units() != nullptr) continue;  // a firmware emulation: tests of its own
-    if (solver->name() == "sphere") continue;  // a sphere always exists: a least-squares sphere is its answer
+    if (solver->name() == "sphere") continue;          // a sphere always exists: a least-squares sphere is its answer
     const SolverSummary<3> s = solver->solve(y, SolverOptions{});
     EXPECT_EQ(s.status, SolverStatus::kNumericalFailure) << solver->name() << ": " << s.BriefReport();
     // The reason: the fitted quadric (or the iteration's increment) is indefinite, so no ellipsoid.
@@ -211,8 +215,9 @@ TEST(Iterative, ReportsNonConvergenceAndTheStreamWindowJitters) {
   EXPECT_EQ(capped.history.size(), 1u);
   // A new window of q = 50 samples each iteration re-fits from 50 samples: at 1 % noise it never settles
   // to 1e-3 (ALGORITHMS.md 1.4).
-  const SolverSummary<3> stream =
-      solver.solve(rec.raw, with_field(50.0, FitKind::kFull, {"window=stream", "window_size=50", "tolerance=1e-3", "max_iterations=100"}));
+  const SolverSummary<3> stream = solver.solve(
+      rec.raw,
+      with_field(50.0, FitKind::kFull, {"window=stream", "window_size=50", "tolerance=1e-3", "max_iterations=100"}));
   EXPECT_NE(stream.status, SolverStatus::kConverged) << stream.BriefReport();
   // The literal eq. (7) update in raw counts stalls (ALGORITHMS.md 1.3).
   json raw_counts = scenario_doc(FitKind::kFull, 1.0, {{"samples", 300}}, 1000.0);
@@ -226,11 +231,13 @@ TEST(Iterative, ReportsNonConvergenceAndTheStreamWindowJitters) {
 
 TEST(Ellipsoid, LiSearchOverKLiftsTheAxisRatioLimit) {
   // Axis ratio 3, beyond what k = 4 can represent.
-  json doc = {{"field", {{"magnitude", 1.0}}}, {"sensor", {{"scale_factors", {700.0, 1100.0, 2100.0}}, {"zero_bias", {6000, 250, 3500}}}},
+  json doc = {{"field", {{"magnitude", 1.0}}},
+              {"sensor", {{"scale_factors", {700.0, 1100.0, 2100.0}}, {"zero_bias", {6000, 250, 3500}}}},
               {"sampling", {{"samples", 500}}}};
   const Recording rec = record(doc);
   const Solver& solver = find_solver("ellipsoid");
-  const SolverSummary<3> fixed = solver.solve(rec.raw, with_field(1.0, FitKind::kFull, {"variant=li", "li_search=off"}));
+  const SolverSummary<3> fixed =
+      solver.solve(rec.raw, with_field(1.0, FitKind::kFull, {"variant=li", "li_search=off"}));
   const SolverSummary<3> searched = solver.solve(rec.raw, with_field(1.0, FitKind::kFull, {"variant=li"}));
   ASSERT_TRUE(searched.converged()) << searched.BriefReport();
   EXPECT_LT(relative_metric_error(searched.calibration.metric(), rec.truth.calibration().metric()), 1e-9);
@@ -304,7 +311,8 @@ TEST(LinearSolvers, ReachTheCramerRaoBoundOnTheFullSphere) {
 // full calibration leaves a smaller corrected-magnitude spread than the hard-iron-only sphere.
 TEST(RealRecordings, EverySolverCalibratesThemAndBeatsTheSphere) {
   for (const char* file : {"qmc5883l-tumble/filtered_raw_data.csv", "accmag-tumble/acc_mag_log.csv"}) {
-    const SampleTable table = read_samples(std::string(MAGBENCH_SOURCE_DIR) + "/tests/data/" + file, {{"mx", "my", "mz"}});
+    const SampleTable table =
+        read_samples(std::string(MAGBENCH_SOURCE_DIR) + "/tests/data/" + file, {{"mx", "my", "mz"}});
     const Samples<3> raw = table.values;
     const SolverSummary<3> sphere = find_solver("sphere").solve(raw, SolverOptions{});
     ASSERT_TRUE(sphere.converged()) << file;
@@ -367,7 +375,8 @@ TEST(Moments, AffineMapTransformsTheScatter) {
     const Vector3 u = (y.col(i) - m.centre) / m.scale;
     const auto phi = [](const Vector3& x) {
       QuadricVector<3> p;
-      p << x(0) * x(0), x(1) * x(1), x(2) * x(2), 2 * x(0) * x(1), 2 * x(0) * x(2), 2 * x(1) * x(2), x(0), x(1), x(2), 1.0;
+      p << x(0) * x(0), x(1) * x(1), x(2) * x(2), 2 * x(0) * x(1), 2 * x(0) * x(2), 2 * x(1) * x(2), x(0), x(1), x(2),
+          1.0;
       return p;
     };
     EXPECT_LT((phi(a * u + t) - map * phi(u)).norm(), 1e-13);

@@ -83,8 +83,10 @@ TEST(Memory, PeakBytesPerSampleAreTheReadmesFigures) {
     at_small.push_back(small);
     at_large.push_back(large);
     const double per_sample = (peak_resident_bytes(at_large) - peak_resident_bytes(at_small)) / (kLarge - kSmall);
-    const std::string what = fmt::format("{}", fmt::join(c.args.begin(), c.args.begin() + (c.args[0] == "apply" ? 1 : c.args.size()), " "));
-    std::cout << fmt::format("{}: {:.1f} bytes per sample (README: {:g})\n", what, per_sample, c.readme_bytes_per_sample);
+    const std::string what =
+        fmt::format("{}", fmt::join(c.args.begin(), c.args.begin() + (c.args[0] == "apply" ? 1 : c.args.size()), " "));
+    std::cout << fmt::format("{}: {:.1f} bytes per sample (README: {:g})\n", what, per_sample,
+                             c.readme_bytes_per_sample);
     // Page and allocator granularity move the peak by well under 1 B per sample at half a million samples.
     EXPECT_LT(per_sample, c.readme_bytes_per_sample + 2.0) << what;
     if (c.exact) {

@@ -70,7 +70,8 @@ double value(const SolverSummary<3>& summary, const std::string& key) {
 std::string csv_of(const Samples<3>& samples, double factor = 1.0) {
   std::string text = "x,y,z\n";
   for (Eigen::Index i = 0; i < samples.cols(); ++i) {
-    text += fmt::format("{:.17g},{:.17g},{:.17g}\n", factor * samples(0, i), factor * samples(1, i), factor * samples(2, i));
+    text += fmt::format("{:.17g},{:.17g},{:.17g}\n", factor * samples(0, i), factor * samples(1, i),
+                        factor * samples(2, i));
   }
   return text;
 }
@@ -224,13 +225,14 @@ TEST(MotionCalFit, MatchesTheFirmwareOnAWorkedExample) {
 
 TEST(MotionCalFit, ASimulatedSphereGivesTheTruth) {
   // 50 uT, every error term, no noise: only the 0.1 uT counts (truncated) stand between fit and truth.
-  const Recording rec = simulate(scenario_from_json(
-      {{"units", "uT"},
-       {"field", {{"magnitude", 50.0}}},
-       {"sensor", {{"scale_factors", {1.08, 0.95, 1.03}}, {"nonorthogonality_deg", {1.5, -1.0, 2.0}},
-                   {"hard_iron", {12.0, -8.0, 20.0}}}},
-       {"sampling", {{"samples", 2000}}}},
-      "test"));
+  const Recording rec = simulate(scenario_from_json({{"units", "uT"},
+                                                     {"field", {{"magnitude", 50.0}}},
+                                                     {"sensor",
+                                                      {{"scale_factors", {1.08, 0.95, 1.03}},
+                                                       {"nonorthogonality_deg", {1.5, -1.0, 2.0}},
+                                                       {"hard_iron", {12.0, -8.0, 20.0}}}},
+                                                     {"sampling", {{"samples", 2000}}}},
+                                                    "test"));
   const SolverSummary<3> summary = solve_motioncal(rec.raw);
   ASSERT_TRUE(summary.converged()) << summary.message;
   EXPECT_EQ(word(summary, "solver"), "10-element");

@@ -71,14 +71,17 @@ Vector3 ardupilot_body_ut(const std::string& text, const Vector3& raw_ut) {
 // PX4, as calibration::Magnetometer::Correct does it (Magnetometer.hpp @033e9ce): rotation * (scale * (data -
 // offset)), the rotation get_rot_matrix(CAL_MAG0_ROT). Gauss in, gauss out (1 uT = 0.01 G).
 Vector3 px4_body_ut(const std::string& text, const Vector3& raw_ut) {
-  const Matrix3 p = rotation_matrix(entry(Firmware::kPx4, static_cast<int>(value_after(text, "\nparam set CAL_MAG0_ROT "))));
+  const Matrix3 p =
+      rotation_matrix(entry(Firmware::kPx4, static_cast<int>(value_after(text, "\nparam set CAL_MAG0_ROT "))));
   const Vector3 off = vector_after(text, "\nparam set CAL_MAG0_", "X", "Y", "Z", "OFF ");
   const Matrix3 s = symmetric(vector_after(text, "\nparam set CAL_MAG0_", "X", "Y", "Z", "SCALE "),
                               vector_after(text, "\nparam set CAL_MAG0_", "X", "Y", "Z", "ODIAG "));
   return 100.0 * (p * (s * (raw_ut / 100.0 - off)));
 }
 
-double angle_between_deg(const Vector3& a, const Vector3& b) { return rad_to_deg(std::atan2(a.cross(b).norm(), a.dot(b))); }
+double angle_between_deg(const Vector3& a, const Vector3& b) {
+  return rad_to_deg(std::atan2(a.cross(b).norm(), a.dot(b)));
+}
 
 class MountEmit : public ::testing::Test {
  protected:
@@ -93,14 +96,16 @@ class MountEmit : public ::testing::Test {
                            {"sampling", {{"pattern", "tumble"}, {"samples", 1500}}},
                            {"imu", {{"accel_noise", 0.02}, {"misalignment_deg", {rpy(0), rpy(1), rpy(2)}}}}};
     write_text(dir / "s.json", scenario.dump());
-    const RunResult sim = run_magbench(dir, "simulate " + shell_quoted(dir / "s.json") + " -o " + shell_quoted(dir / "imu.csv"));
+    const RunResult sim =
+        run_magbench(dir, "simulate " + shell_quoted(dir / "s.json") + " -o " + shell_quoted(dir / "imu.csv"));
     ASSERT_EQ(sim.exit_code, 0) << sim.err;
     ReadOptions options;
     options.columns = {"mx", "my", "mz"};
     raw = read_samples((dir / "imu.csv").string(), options).values;
   }
   RunResult calibrate(const std::string& args) {
-    return run_magbench(dir, "calibrate --method ml --field 50 --units uT " + args + " " + shell_quoted(dir / "imu.csv"));
+    return run_magbench(dir,
+                        "calibrate --method ml --field 50 --units uT " + args + " " + shell_quoted(dir / "imu.csv"));
   }
   // calibrate's JSON and its body-frame output W_b (raw - o) per sample.
   void aligned_reference() {
@@ -118,7 +123,8 @@ class MountEmit : public ::testing::Test {
   // header names the body frame.
   void expect_apply_matches_firmware(const std::string& text, const std::string& format) {
     write_text(dir / "cal.txt", text);
-    const RunResult applied = run_magbench(dir, "apply " + shell_quoted(dir / "cal.txt") + " " + shell_quoted(dir / "imu.csv"));
+    const RunResult applied =
+        run_magbench(dir, "apply " + shell_quoted(dir / "cal.txt") + " " + shell_quoted(dir / "imu.csv"));
     ASSERT_EQ(applied.exit_code, 0) << applied.err;
     EXPECT_NE(applied.out.substr(0, applied.out.find('\n')).find("frame: the accelerometer's axes"), std::string::npos)
         << applied.out.substr(0, 300);
@@ -161,7 +167,8 @@ TEST_F(MountEmit, AStandardRotationPlusTwoDegreesIsNamedAndTheFirmwareOutputIsOf
     EXPECT_NE(text.find("Frame: "), std::string::npos) << text;
     EXPECT_NE(text.find("Residual not represented: "), std::string::npos) << text;
     const double residual = doc["mount_orientation"][format]["residual_deg"].get<double>();
-    const Matrix3 e = sensor_to_body * rotation_matrix(entry(ardupilot ? Firmware::kArduPilot : Firmware::kPx4, 17)).transpose();
+    const Matrix3 e =
+        sensor_to_body * rotation_matrix(entry(ardupilot ? Firmware::kArduPilot : Firmware::kPx4, 17)).transpose();
     double largest = 0.0;
     for (Eigen::Index k = 0; k < raw.cols(); ++k) {
       const Vector3 got = ardupilot ? ardupilot_body_ut(text, raw.col(k)) : px4_body_ut(text, raw.col(k));
@@ -187,7 +194,8 @@ TEST_F(MountEmit, AMinus30DegreeMountWarnsIsWrittenAsArduPilotsCustomRotationAnd
     EXPECT_GT(out["mount_orientation"][firmware]["residual_deg"].get<double>(), 14.0) << firmware;
   }
   EXPECT_NE(plain.err.find("warning: the magnetometer is mounted 15."), std::string::npos) << plain.err;
-  EXPECT_NE(plain.err.find("nearest ArduPilot standard rotation (COMPASS_ORIENT = 7, ROTATION_YAW_315)"), std::string::npos)
+  EXPECT_NE(plain.err.find("nearest ArduPilot standard rotation (COMPASS_ORIENT = 7, ROTATION_YAW_315)"),
+            std::string::npos)
       << plain.err;
   EXPECT_NE(plain.err.find("nearest PX4 standard rotation (CAL_MAG0_ROT = 7, ROTATION_YAW_315)"), std::string::npos)
       << plain.err;

@@ -34,7 +34,9 @@ Matrix3 axis_angle(const Vector3& axis, double degrees) {
   return Eigen::AngleAxisd(deg_to_rad(degrees), axis.normalized()).toRotationMatrix();
 }
 
-double angle_between_deg(const Vector3& a, const Vector3& b) { return rad_to_deg(std::atan2(a.cross(b).norm(), a.dot(b))); }
+double angle_between_deg(const Vector3& a, const Vector3& b) {
+  return rad_to_deg(std::atan2(a.cross(b).norm(), a.dot(b)));
+}
 
 TEST(OrientationTables, EnumerationsAreTheFirmwaresWithoutCustomOrMax) {
   // ArduPilot rotations.h @08b63b0 ends with ROTATION_PITCH_7 = 41; ROLL_45 / ROLL_315 follow (42, 43).
@@ -78,8 +80,9 @@ TEST(OrientationTables, NamedEntriesMatchTheFirmwaresOwnMatrices) {
   EXPECT_LT((rotation_matrix(entry(Firmware::kArduPilot, 38)) - ap38).cwiseAbs().maxCoeff(), 1e-6);
   // ArduPilot ROLL_45: quaternion (cos 22.5, sin 22.5, 0, 0), +45 degrees about x.
   const double h = std::sqrt(0.5);
-  EXPECT_LT((rotation_matrix(entry(Firmware::kArduPilot, 42)) - from_columns(ex, Vector3(0, h, h), Vector3(0, -h, h))).norm(),
-            1e-16);
+  EXPECT_LT(
+      (rotation_matrix(entry(Firmware::kArduPilot, 42)) - from_columns(ex, Vector3(0, h, h), Vector3(0, -h, h))).norm(),
+      1e-16);
   // PX4 ROLL_270_YAW_180 (41): rotate_3f "x = -x; tmp = y; y = -z; z = -tmp": (x, y, z) -> (-x, -z, -y).
   EXPECT_EQ(rotation_matrix(entry(Firmware::kPx4, 41)), from_columns(-ex, -ez, -ey));
   // PX4 ROLL_90_YAW_90 (18): rotate_3f @495b129 "tmp = x; x = z; z = y; y = tmp": (x, y, z) -> (z, x, y).
@@ -301,7 +304,8 @@ TEST(OrientationExport, AResidualIsStatedAndIsExactlyTheDirectionErrorLeft) {
     const Matrix3 e = axis_angle(axis, 2.0);
     const Aligned a = aligned(e * rotation_matrix(entry(firmware, 17)));
     const std::string text = export_calibration(a.cal, format, "test", "uT", 1.0, ExportAlignment{a.r});
-    EXPECT_EQ(int_after(text, format == ExportFormat::kArduPilot ? "\nCOMPASS_ORIENT," : "\nparam set CAL_MAG0_ROT "), 17);
+    EXPECT_EQ(int_after(text, format == ExportFormat::kArduPilot ? "\nCOMPASS_ORIENT," : "\nparam set CAL_MAG0_ROT "),
+              17);
     const Vector3 n = axis.normalized();
     EXPECT_NE(text.find(fmt::format("Residual not represented: 2.0000 deg about the body axis ({:.4f}, {:.4f}, {:.4f})",
                                     n(0), n(1), n(2))),
@@ -333,19 +337,23 @@ TEST(OrientationExport, RefusesAMountNoStandardRotationDescribesForPx4AndOtherFo
   }
   ASSERT_TRUE(unrepresentable_mount(ExportFormat::kPx4, a.r).has_value());
   EXPECT_FALSE(unrepresentable_mount(ExportFormat::kArduPilot, a.r).has_value());
-  EXPECT_FALSE(unrepresentable_mount(ExportFormat::kPx4, rotation_from_euler_deg(0, 0, -43)).has_value());  // 2 deg off 315
-  const std::string custom = export_calibration(a.cal, ExportFormat::kArduPilot, "test", "uT", 1.0, ExportAlignment{a.r});
+  EXPECT_FALSE(
+      unrepresentable_mount(ExportFormat::kPx4, rotation_from_euler_deg(0, 0, -43)).has_value());  // 2 deg off 315
+  const std::string custom =
+      export_calibration(a.cal, ExportFormat::kArduPilot, "test", "uT", 1.0, ExportAlignment{a.r});
   EXPECT_NE(custom.find("\nCOMPASS_ORIENT,101\n"), std::string::npos) << custom;
   for (const Vector3& raw : raw_samples()) {  // exact: rotate by from_euler(CUST_ROT1_*), then the symmetric matrix
     const Vector3 want = a.body(raw);
-    const Matrix3 p = rotation_from_euler_deg(value_after(custom, "\nCUST_ROT1_ROLL,"), value_after(custom, "\nCUST_ROT1_PITCH,"),
-                                              value_after(custom, "\nCUST_ROT1_YAW,"));
+    const Matrix3 p =
+        rotation_from_euler_deg(value_after(custom, "\nCUST_ROT1_ROLL,"), value_after(custom, "\nCUST_ROT1_PITCH,"),
+                                value_after(custom, "\nCUST_ROT1_YAW,"));
     const Vector3 ofs(value_after(custom, "\nCOMPASS_OFS_X,"), value_after(custom, "\nCOMPASS_OFS_Y,"),
                       value_after(custom, "\nCOMPASS_OFS_Z,"));
     const Matrix3 m = symmetric_from(custom, "\nCOMPASS_DIA_", "\nCOMPASS_ODI_", ",");
     EXPECT_LT((m * (p * (10.0 * raw) + ofs) / 10.0 - want).norm(), 1e-9 * want.norm());
     // and read back, the body-frame calibration itself
-    const Calibration<3> parsed = std::get<Calibration<3>>(import_calibration(custom, ExportFormat::kArduPilot, "x").calibration);
+    const Calibration<3> parsed =
+        std::get<Calibration<3>>(import_calibration(custom, ExportFormat::kArduPilot, "x").calibration);
     EXPECT_LT((parsed.apply(Samples<3>(10.0 * raw)).col(0) / 10.0 - want).norm(), 1e-9 * want.norm());
   }
   // An orientation number that is no rotation is refused where it stands.
@@ -353,7 +361,8 @@ TEST(OrientationExport, RefusesAMountNoStandardRotationDescribesForPx4AndOtherFo
   bad.replace(bad.find("\nCOMPASS_ORIENT,101"), 19, "\nCOMPASS_ORIENT,77");
   EXPECT_THROW(import_calibration(bad, ExportFormat::kArduPilot, "x"), InputError);
   EXPECT_THROW(export_calibration(a.cal, ExportFormat::kC, "t", "uT", 1.0, ExportAlignment{}), InputError);
-  EXPECT_THROW(export_calibration(a.cal, ExportFormat::kArduPilot, "t", "", 1.0, ExportAlignment{}), InputError);  // no units
+  EXPECT_THROW(export_calibration(a.cal, ExportFormat::kArduPilot, "t", "", 1.0, ExportAlignment{}),
+               InputError);  // no units
   Calibration<3> skew = a.cal;
   skew.compensation_matrix(0, 1) += 0.1;
   EXPECT_THROW(export_calibration(skew, ExportFormat::kPx4, "t", "uT", 1.0, ExportAlignment{}), InputError);

@@ -41,8 +41,8 @@ std::string word(const fs::path& path) { return word(path.string()); }
 
 // `magbench ARGS` run in `dir` (so relative names land there), after the shell words in `before` (variables),
 // with standard output to `stdout_path` (captured when empty).
-RunResult run_in(const ScratchDir& dir, const std::string& before, const std::string& args, const std::string& exe = MAGBENCH_EXE,
-                 const std::string& stdout_path = "") {
+RunResult run_in(const ScratchDir& dir, const std::string& before, const std::string& args,
+                 const std::string& exe = MAGBENCH_EXE, const std::string& stdout_path = "") {
   const fs::path out = dir / ".stdout", err = dir / ".stderr";
   const std::string command = "cd " + word(dir.path()) + " && " + before + " " + word(exe) + " " + args + " >" +
                               (stdout_path.empty() ? word(out) : word(stdout_path)) + " 2>" + word(err);
@@ -140,7 +140,8 @@ TEST(CliOutputs, AnInstalledProgramFindsTheScriptInstalledBesideIt) {
   EXPECT_EQ(alone.exit_code, 4) << alone.err;
   EXPECT_NE(alone.err.find("share/magbench/report.py"), std::string::npos) << alone.err;
   fs::create_directories(dir / "prefix" / "share" / "magbench");
-  fs::copy_file(std::string(MAGBENCH_SOURCE_DIR) + "/scripts/report.py", dir / "prefix" / "share" / "magbench" / "report.py");
+  fs::copy_file(std::string(MAGBENCH_SOURCE_DIR) + "/scripts/report.py",
+                dir / "prefix" / "share" / "magbench" / "report.py");
   const RunResult installed = run_in(dir, "unset MAGBENCH_SCRIPTS;", "inspect raw.csv --plot a", program.string());
   EXPECT_EQ(installed.exit_code, 0) << installed.err;
   EXPECT_TRUE(fs::exists(dir / "a.png"));
@@ -226,28 +227,33 @@ TEST(CliOutputs, ASymlinkIsWrittenThroughToItsTarget) {
 TEST(CliOutputs, AnOutputThatIsAnInputIsRefused) {
   ScratchDir dir;
   simulate_raw(dir);
-  ASSERT_EQ(run_in(dir, "simulate " + word(kScenarios + "default.json") + " --samples 50 --truth truth.json").exit_code, 0);
+  ASSERT_EQ(run_in(dir, "simulate " + word(kScenarios + "default.json") + " --samples 50 --truth truth.json").exit_code,
+            0);
   ASSERT_EQ(run_in(dir, "calibrate raw.csv -o cal.json").exit_code, 0);
   fs::copy_file(kScenarios + "default.json", dir / "scenario.json");
   fs::create_symlink("raw.csv", dir / "raw-link.csv");
-  const std::string raw = read_text(dir / "raw.csv"), cal = read_text(dir / "cal.json"), truth = read_text(dir / "truth.json");
-  for (const std::string args : {"calibrate raw.csv -o ./raw.csv", "calibrate raw.csv -o raw-link.csv",
-                                 "simulate scenario.json -o scenario.json", "simulate scenario.json -o cal.json --truth cal.json",
-                                 "apply cal.json raw.csv -o cal.json", "apply cal.json raw.csv -o raw.csv",
-                                 "inspect raw.csv -o raw.csv", "inspect raw.csv --plot raw", "evaluate cal.json truth.json -o truth.json",
-                                 "recommend --trials 1 raw.csv -o raw.csv", "calibrate raw.csv --plot cal -o cal.csv"}) {
+  const std::string raw = read_text(dir / "raw.csv"), cal = read_text(dir / "cal.json"),
+                    truth = read_text(dir / "truth.json");
+  for (const std::string args :
+       {"calibrate raw.csv -o ./raw.csv", "calibrate raw.csv -o raw-link.csv",
+        "simulate scenario.json -o scenario.json", "simulate scenario.json -o cal.json --truth cal.json",
+        "apply cal.json raw.csv -o cal.json", "apply cal.json raw.csv -o raw.csv", "inspect raw.csv -o raw.csv",
+        "inspect raw.csv --plot raw", "evaluate cal.json truth.json -o truth.json",
+        "recommend --trials 1 raw.csv -o raw.csv", "calibrate raw.csv --plot cal -o cal.csv"}) {
     SCOPED_TRACE(args);
     const RunResult r = run_in(dir, args);
     EXPECT_EQ(r.exit_code, 2) << r.err;
     EXPECT_EQ(r.out, "");
-    EXPECT_TRUE(r.err.find("is also an input") != std::string::npos || r.err.find("named as two outputs") != std::string::npos)
+    EXPECT_TRUE(r.err.find("is also an input") != std::string::npos ||
+                r.err.find("named as two outputs") != std::string::npos)
         << r.err;
     EXPECT_EQ(read_text(dir / "raw.csv"), raw);
     EXPECT_EQ(read_text(dir / "cal.json"), cal);
     EXPECT_EQ(read_text(dir / "truth.json"), truth);
   }
   EXPECT_EQ(read_text(dir / "scenario.json"), read_text(kScenarios + "default.json"));
-  EXPECT_EQ(names_in(dir.path()), (std::vector<std::string>{"cal.json", "raw-link.csv", "raw.csv", "scenario.json", "truth.json"}));
+  EXPECT_EQ(names_in(dir.path()),
+            (std::vector<std::string>{"cal.json", "raw-link.csv", "raw.csv", "scenario.json", "truth.json"}));
 }
 
 // magbench simulate with its stdout on a pipe nobody reads: it blocks writing the CSV while the truth's
@@ -287,7 +293,8 @@ BlockedSimulate start_blocked_simulate(const ScratchDir& dir) {
   ::close(fds[1]);
   run.read_end = fds[0];
   // Until something appears in the output folder (20 s at most).
-  for (int i = 0; i < 2000 && fs::is_empty(dir / "out"); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  for (int i = 0; i < 2000 && fs::is_empty(dir / "out"); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
   EXPECT_FALSE(fs::is_empty(dir / "out"));
   return run;
 }
@@ -320,7 +327,7 @@ TEST(CliOutputs, TheNextWriteRemovesTheTemporariesOfKilledRuns) {
   simulate_raw(dir);
   const std::string dead = std::to_string(ended_pid()), alive = std::to_string(::getpid());
   for (const std::string& name : {".cal.json.magbench-tmp." + dead, ".cal.json.magbench-tmp." + alive,
-                                 ".other.json.magbench-tmp." + dead, ".cal.json.magbench-tmp.x" + dead}) {
+                                  ".other.json.magbench-tmp." + dead, ".cal.json.magbench-tmp.x" + dead}) {
     write_text(dir / name, "half a file");
   }
   ASSERT_EQ(run_in(dir, "calibrate raw.csv -o cal.json").exit_code, 0);
@@ -334,7 +341,8 @@ TEST(CliOutputs, TheNextWriteRemovesTheTemporariesOfKilledRuns) {
 
 TEST(CliOutputs, ARefusedOutputLeavesNoOtherOutputBehind) {
   ScratchDir dir;
-  const RunResult sim = run_in(dir, "simulate " + word(kScenarios + "default.json") + " --truth t.json -o nodir/raw.csv");
+  const RunResult sim =
+      run_in(dir, "simulate " + word(kScenarios + "default.json") + " --truth t.json -o nodir/raw.csv");
   expect_refused(sim, "nodir/raw.csv: cannot write: the folder 'nodir' does not exist");
   EXPECT_EQ(names_in(dir.path()), std::vector<std::string>{});
 
@@ -348,13 +356,15 @@ TEST(CliOutputs, ARefusedOutputLeavesNoOtherOutputBehind) {
   EXPECT_EQ(names_in(dir / "out"), std::vector<std::string>{"results.json"});
   const RunResult made = run_in(dir, "compare tiny.json -o new/deeper");
   ASSERT_EQ(made.exit_code, 0) << made.err;
-  EXPECT_EQ(names_in(dir / "new" / "deeper"), (std::vector<std::string>{"SUMMARY.md", "results.csv", "results.json", "time.csv"}));
+  EXPECT_EQ(names_in(dir / "new" / "deeper"),
+            (std::vector<std::string>{"SUMMARY.md", "results.csv", "results.json", "time.csv"}));
 }
 
 TEST(CliOutputs, CheckUpdateThatCannotReportKeepsTheBaseline) {
   ScratchDir dir;
   write_text(dir / "tiny.json", kTinyExperiment);
-  const std::string baseline = R"({"experiment": "tiny.json", "trials": 1, "time_samples": 100, "time_repetitions": 1})";
+  const std::string baseline =
+      R"({"experiment": "tiny.json", "trials": 1, "time_samples": 100, "time_repetitions": 1})";
   write_text(dir / "baseline.json", baseline);
   const RunResult r = run_in(dir, "", "check --update baseline.json", MAGBENCH_EXE, "/dev/full");
   EXPECT_EQ(r.exit_code, 2) << r.err;
@@ -388,9 +398,9 @@ TEST(CliOutputs, ADirectoryGivenAsAnInputIsRefusedByName) {
   simulate_raw(dir);
   ASSERT_EQ(run_in(dir, "calibrate raw.csv -o cal.json").exit_code, 0);
   fs::create_directories(dir / "folder");
-  for (const std::string args : {"simulate folder", "evaluate folder cal.json", "evaluate cal.json folder", "apply folder raw.csv",
-                                 "apply cal.json folder", "compare folder", "check folder", "calibrate folder", "inspect folder",
-                                 "recommend folder"}) {
+  for (const std::string args : {"simulate folder", "evaluate folder cal.json", "evaluate cal.json folder",
+                                 "apply folder raw.csv", "apply cal.json folder", "compare folder", "check folder",
+                                 "calibrate folder", "inspect folder", "recommend folder"}) {
     SCOPED_TRACE(args);
     expect_refused(run_in(dir, args), "folder: is a directory; expected a file");
   }
@@ -416,7 +426,8 @@ TEST(CliOutputs, CalibratePlotDrawsTheCalibrationItWrites) {
   const RunResult r = run_in(dir, "calibrate --method ellipsoid raw.csv --plot shipped");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const json cal = json::parse(r.out);
-  for (const char* ext : {".csv", ".png", ".svg"}) EXPECT_GT(fs::file_size(dir / (std::string("shipped") + ext)), 1000u) << ext;
+  for (const char* ext : {".csv", ".png", ".svg"})
+    EXPECT_GT(fs::file_size(dir / (std::string("shipped") + ext)), 1000u) << ext;
   // The CSV holds the raw samples and exactly what the printed calibration makes of them.
   const std::string csv = read_text(dir / "shipped.csv");
   ASSERT_EQ(csv.substr(0, csv.find('\n')), "x,y,z,cx,cy,cz");
@@ -425,17 +436,20 @@ TEST(CliOutputs, CalibratePlotDrawsTheCalibrationItWrites) {
   int count = 0;
   while (std::getline(rows, line)) {
     double v[6];
-    ASSERT_EQ(std::sscanf(line.c_str(), "%lf,%lf,%lf,%lf,%lf,%lf", &v[0], &v[1], &v[2], &v[3], &v[4], &v[5]), 6) << line;
+    ASSERT_EQ(std::sscanf(line.c_str(), "%lf,%lf,%lf,%lf,%lf,%lf", &v[0], &v[1], &v[2], &v[3], &v[4], &v[5]), 6)
+        << line;
     for (int i = 0; i < 3; ++i) {
       double corrected = 0.0;
-      for (int j = 0; j < 3; ++j) corrected += cal["matrix"][i][j].get<double>() * (v[j] - cal["offset"][j].get<double>());
+      for (int j = 0; j < 3; ++j)
+        corrected += cal["matrix"][i][j].get<double>() * (v[j] - cal["offset"][j].get<double>());
       EXPECT_NEAR(v[3 + i], corrected, 1e-9 * cal["field"].get<double>());
     }
     ++count;
   }
   EXPECT_EQ(count, cal["samples"].get<int>());
   const std::string svg = read_text(dir / "shipped.svg");
-  for (const char* title : {"raw X-Y", "corrected Y-Z", "magnitude", "coverage"}) EXPECT_NE(svg.find(title), std::string::npos) << title;
+  for (const char* title : {"raw X-Y", "corrected Y-Z", "magnitude", "coverage"})
+    EXPECT_NE(svg.find(title), std::string::npos) << title;
   // With -o, the calibration and its plot are one set of outputs.
   ASSERT_EQ(run_in(dir, "calibrate --method ellipsoid raw.csv --plot again -o cal.json").exit_code, 0);
   EXPECT_EQ(read_text(dir / "cal.json"), r.out);

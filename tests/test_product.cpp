@@ -12,8 +12,8 @@ namespace {
 
 using nlohmann::json;
 using testing::read_text;
-using testing::RunResult;
 using testing::run_magbench;
+using testing::RunResult;
 using testing::ScratchDir;
 using testing::shell_quoted;
 
@@ -39,8 +39,12 @@ bool any_finding(const json& findings, const std::string& key, const std::string
 TEST(CliProduct, RecommendTriesTheRobustLossThatInspectAdvisesForOutliers) {
   ScratchDir dir;
   const std::string raw = shell_quoted(dir / "raw.csv");
-  ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios + "default.json --set noise.outlier_fraction=0.05 "
-                              "--set noise.outlier_min=5 -o " + raw).exit_code, 0);
+  ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios +
+                                  "default.json --set noise.outlier_fraction=0.05 "
+                                  "--set noise.outlier_min=5 -o " +
+                                  raw)
+                .exit_code,
+            0);
   const json inspect = json::parse(run_magbench(dir, "inspect --json " + raw).out);
   ASSERT_TRUE(any_finding(inspect["findings"], "advice", "--opt loss=huber"));
   const RunResult r = run_magbench(dir, "recommend --json --trials 3 " + raw);
@@ -56,13 +60,15 @@ TEST(CliProduct, RecommendTriesTheRobustLossThatInspectAdvisesForOutliers) {
   // 5 % gross errors: a robust loss fits the samples it did not see best, and is what to ship.
   EXPECT_EQ(rec["recommended"], "ceres");
   ASSERT_EQ(rec["recommended_options"].size(), 1u);
-  EXPECT_NE(rec["command"].get<std::string>().find("--method ceres --opt " + rec["recommended_options"][0].get<std::string>()),
+  EXPECT_NE(rec["command"].get<std::string>().find("--method ceres --opt " +
+                                                   rec["recommended_options"][0].get<std::string>()),
             std::string::npos);
 }
 
 TEST(CliProduct, RecommendPrintsTheCalibrateCommandAndItRuns) {
   ScratchDir dir;
-  const RunResult r = run_magbench(dir, "recommend --json --trials 3 --columns mx,my,mz --scale 100 " + shell_quoted(kAccMag));
+  const RunResult r =
+      run_magbench(dir, "recommend --json --trials 3 --columns mx,my,mz --scale 100 " + shell_quoted(kAccMag));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const json rec = json::parse(r.out);
   const std::string command = rec["command"].get<std::string>();
@@ -73,7 +79,8 @@ TEST(CliProduct, RecommendPrintsTheCalibrateCommandAndItRuns) {
   ASSERT_EQ(cal.exit_code, 0) << cal.err;
   EXPECT_EQ(json::parse(cal.out)["method"], rec["recommended"]);
   // The text form ends with the same command.
-  const RunResult text = run_magbench(dir, "recommend --trials 3 --columns mx,my,mz --scale 100 " + shell_quoted(kAccMag));
+  const RunResult text =
+      run_magbench(dir, "recommend --trials 3 --columns mx,my,mz --scale 100 " + shell_quoted(kAccMag));
   EXPECT_NE(text.out.find("\nnext: " + command + "\n"), std::string::npos) << text.out;
   EXPECT_NE(text.out.find("sim heading"), std::string::npos) << text.out;  // simulated columns say so
 }
@@ -111,8 +118,8 @@ TEST(Recommend, TheRecordingsHeldOutSpreadComesBeforeTheSimulatedHeading) {
     s.offset_rms = offset;
     return s;
   };
-  rec.ranked = {score("sphere", 0.0199, 0.50, 1.0), score("ellipsoid", 0.0166, 0.80, 2.0), score("als", 0.0164, 0.75, 1.5),
-                score("ceres", 0.0164, 0.70, 1.4)};
+  rec.ranked = {score("sphere", 0.0199, 0.50, 1.0), score("ellipsoid", 0.0166, 0.80, 2.0),
+                score("als", 0.0164, 0.75, 1.5), score("ceres", 0.0164, 0.70, 1.4)};
   rank_scores(rec, {});
   EXPECT_EQ(rec.recommended, "als");  // within 10 % of ceres' heading, a single pass
   EXPECT_EQ(rec.ranked.back().method, "sphere");
@@ -156,7 +163,8 @@ TEST(CliProduct, CalibrateSummarisesOnStderrAndKeepsStdoutForTheJson) {
   EXPECT_EQ(json::parse(standard.out)["method"], "als");
   EXPECT_NE(standard.err.find("converged"), std::string::npos) << standard.err;
   EXPECT_EQ(standard.err.find("advice"), std::string::npos) << standard.err;
-  EXPECT_LT(json::parse(standard.out)["residual_rms"].get<double>() / json::parse(standard.out)["field"].get<double>(), 0.03);
+  EXPECT_LT(json::parse(standard.out)["residual_rms"].get<double>() / json::parse(standard.out)["field"].get<double>(),
+            0.03);
   const RunResult quiet = run_magbench(dir, "calibrate --quiet --columns mx,my,mz " + shell_quoted(kQmc));
   EXPECT_EQ(quiet.out, standard.out);
   EXPECT_TRUE(quiet.err.empty()) << quiet.err;
@@ -166,7 +174,9 @@ TEST(CliProduct, InspectSuggestsPlanarForARecordingTurnedAboutOneAxis) {
   ScratchDir dir;
   const std::string raw = shell_quoted(dir / "raw.csv");
   // A level turn with 5 degrees of wobble: not flat enough to be refused as a plane.
-  ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios + "planar_bench.json --set sampling.tilt_wobble_deg=5 -o " + raw).exit_code, 0);
+  ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios + "planar_bench.json --set sampling.tilt_wobble_deg=5 -o " + raw)
+                .exit_code,
+            0);
   const RunResult r = run_magbench(dir, "inspect --json " + raw);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const json report = json::parse(r.out);
@@ -201,8 +211,9 @@ TEST(CliProduct, RecommendPlanarRanksThePlanarSolversAndItsCommandRuns) {
 
 TEST(CliProduct, ComparePrintsProgressLinesToANonTerminal) {
   ScratchDir dir;
-  const RunResult r = run_magbench(dir, "compare " + kSource + "/bench/experiments/regression.json --trials 2 --threads 2 -o " +
-                                            shell_quoted(dir / "out"));
+  const RunResult r =
+      run_magbench(dir, "compare " + kSource + "/bench/experiments/regression.json --trials 2 --threads 2 -o " +
+                            shell_quoted(dir / "out"));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_TRUE(r.out.empty()) << r.out;
   EXPECT_NE(r.err.find("regression: 4/4 trials done in "), std::string::npos) << r.err;

@@ -216,7 +216,7 @@ TEST(Px4Solver, CleanStreamInGaussGivesTheTruth) {
   options.field_norm = truth.field;
   const SolverSummary<3> s = find_solver("px4").solve(clean_stream(truth, 240), options);
   ASSERT_TRUE(s.converged()) << s.message;
-  EXPECT_LT((s.calibration.offset - truth.offset).norm(), 1e-6);  // measured 1.6e-8 G
+  EXPECT_LT((s.calibration.offset - truth.offset).norm(), 1e-6);                         // measured 1.6e-8 G
   EXPECT_LT((s.calibration.compensation_matrix - truth.w).cwiseAbs().maxCoeff(), 1e-5);  // measured 2.9e-8
   ASSERT_TRUE(s.firmware.has_value());
   EXPECT_EQ(s.firmware->firmware, "px4");
@@ -247,7 +247,8 @@ TEST(Px4Solver, TwoSidesFitsTheSphereOnlyAndKeepsTheIdentity) {
   const Matrix3 w = s.calibration.compensation_matrix;
   EXPECT_LT((w - w(0, 0) * Matrix3::Identity()).norm(), 1e-12);  // a scalar multiple of the identity
   const auto words = s.firmware->words;
-  EXPECT_NE(std::find(words.begin(), words.end(), std::pair<std::string, std::string>("ellipsoid_fit", "skipped (sides <= 2)")),
+  EXPECT_NE(std::find(words.begin(), words.end(),
+                      std::pair<std::string, std::string>("ellipsoid_fit", "skipped (sides <= 2)")),
             words.end());
 }
 

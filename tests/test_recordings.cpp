@@ -16,8 +16,8 @@ namespace {
 
 using nlohmann::json;
 using testing::read_text;
-using testing::RunResult;
 using testing::run_magbench;
+using testing::RunResult;
 using testing::ScratchDir;
 using testing::write_text;
 
@@ -39,9 +39,11 @@ Samples<3> three_great_circles() {
   Samples<3> raw(3, 360);
   for (int i = 0; i < 360; ++i) {
     const double a = deg_to_rad(3.0 * (i % 120));
-    const Vector3 d = i < 120 ? Vector3(0, std::cos(a), std::sin(a)) : i < 240 ? Vector3(std::cos(a), 0, std::sin(a))
-                                                                              : Vector3(std::cos(a), std::sin(a), 0);
-    raw.col(i) = 50.0 * d + Vector3(10, -5, 3) + 0.01 * Vector3(std::sin(7.0 * i), std::cos(5.0 * i), std::sin(3.0 * i));
+    const Vector3 d = i < 120   ? Vector3(0, std::cos(a), std::sin(a))
+                      : i < 240 ? Vector3(std::cos(a), 0, std::sin(a))
+                                : Vector3(std::cos(a), std::sin(a), 0);
+    raw.col(i) =
+        50.0 * d + Vector3(10, -5, 3) + 0.01 * Vector3(std::sin(7.0 * i), std::cos(5.0 * i), std::sin(3.0 * i));
   }
   return raw;
 }
@@ -56,7 +58,8 @@ TEST(Inspect, ClassifiesTheMotionOfEachKindOfRecording) {
   EXPECT_EQ(inspect_recording(three_great_circles(), {}).motion, Motion::kGreatCircles);
   // Held still: one orientation, noise only.
   Samples<3> still = Samples<3>::Zero(3, 500);
-  for (int i = 0; i < 500; ++i) still.col(i) = Vector3(20, -30, 41) + 0.05 * Vector3(std::sin(7.0 * i), std::cos(5.0 * i), std::sin(3.0 * i));
+  for (int i = 0; i < 500; ++i)
+    still.col(i) = Vector3(20, -30, 41) + 0.05 * Vector3(std::sin(7.0 * i), std::cos(5.0 * i), std::sin(3.0 * i));
   const InspectReport held = inspect_recording(still, {});
   EXPECT_EQ(held.motion, Motion::kStill);
   ASSERT_EQ(held.findings.size(), 1u);
@@ -79,7 +82,8 @@ TEST(Inspect, PartialCoverageIsIllConditionedAndTheAdviceSaysWhichAxisToTurn) {
   const InspectReport full = inspect_recording(simulated("default.json"), {});
   EXPECT_LT(full.condition_number, 100.0);
   EXPECT_TRUE(full.findings.empty());
-  const InspectReport cap = inspect_recording(simulated("default.json", {"sampling.pattern=cap", "sampling.cap_half_angle_deg=20"}), {});
+  const InspectReport cap =
+      inspect_recording(simulated("default.json", {"sampling.pattern=cap", "sampling.cap_half_angle_deg=20"}), {});
   EXPECT_GT(cap.condition_number, 1e4);
   bool axis_advice = false, condition_line = false;
   for (const auto& f : cap.findings) {
@@ -133,11 +137,13 @@ TEST(CliRecordings, InspectClassifiesTheSharedRecordingsAndPlotsThem) {
     EXPECT_EQ(report["motion"], "full tumble") << path;
     EXPECT_EQ(report["outliers"], 0) << path;
   }
-  const RunResult text = run_magbench(dir, "inspect " + shell_quoted(kAccMag) + " --plot " + shell_quoted(dir / "accmag"));
+  const RunResult text =
+      run_magbench(dir, "inspect " + shell_quoted(kAccMag) + " --plot " + shell_quoted(dir / "accmag"));
   ASSERT_EQ(text.exit_code, 0) << text.err;
   EXPECT_NE(text.out.find("motion: full tumble"), std::string::npos) << text.out;
   EXPECT_NE(text.out.find("no problems found"), std::string::npos) << text.out;
-  for (const char* ext : {".csv", ".png", ".svg"}) EXPECT_TRUE(std::filesystem::exists(dir / (std::string("accmag") + ext))) << ext;
+  for (const char* ext : {".csv", ".png", ".svg"})
+    EXPECT_TRUE(std::filesystem::exists(dir / (std::string("accmag") + ext))) << ext;
 }
 
 TEST(CliRecordings, RecommendRanksEverySolverAndPrefersAccurateOnes) {
@@ -166,14 +172,16 @@ TEST(CliRecordings, RecommendRanksEverySolverAndPrefersAccurateOnes) {
   EXPECT_LE(chosen["heading_rms_deg"].get<double>(), 1.1 * best);
   EXPECT_TRUE(find_solver(chosen["method"].get<std::string>()).reads_samples_once());
   for (const auto& row : rec["ranked"]) {
-    if (row["heading_rms_deg"].get<double>() <= 1.1 * best && find_solver(row["method"].get<std::string>()).reads_samples_once()) {
+    if (row["heading_rms_deg"].get<double>() <= 1.1 * best &&
+        find_solver(row["method"].get<std::string>()).reads_samples_once()) {
       EXPECT_GE(row["offset_rms"].get<double>(), chosen["offset_rms"].get<double>()) << row["method"];
     }
   }
   const RunResult text = run_magbench(dir, "recommend --trials 2 --budget-us 0.001 " + shell_quoted(kAccMag));
   EXPECT_EQ(text.exit_code, 1);
   EXPECT_TRUE(text.out.empty()) << text.out;  // exit 1: the ranking and the reason on stderr
-  EXPECT_NE(text.err.find("no recommendation: no solver converged on every fold and trial within 0.001 us"), std::string::npos)
+  EXPECT_NE(text.err.find("no recommendation: no solver converged on every fold and trial within 0.001 us"),
+            std::string::npos)
       << text.err;
 }
 
@@ -182,18 +190,20 @@ TEST(CliRecordings, GatesAndEveryExportApplyToTheSameCorrectedSamples) {
   const std::string cal = shell_quoted(dir / "cal.json");
   // --no-accel: the sensor-frame calibration every format can store (the recording has accelerometer columns,
   // which would align W to them, and ardupilot/px4/motioncal store a symmetric matrix).
-  const RunResult gated =
-      run_magbench(dir, "calibrate --method ellipsoid --no-accel --gates --units G " + shell_quoted(kAccMag) + " -o " + cal);
+  const RunResult gated = run_magbench(
+      dir, "calibrate --method ellipsoid --no-accel --gates --units G " + shell_quoted(kAccMag) + " -o " + cal);
   ASSERT_EQ(gated.exit_code, 0) << gated.err;
   const json out = json::parse(read_text(dir / "cal.json"));
-  for (const char* firmware : {"ardupilot", "px4", "motioncal"}) EXPECT_EQ(out["gates"][firmware]["verdict"], "pass") << firmware;
+  for (const char* firmware : {"ardupilot", "px4", "motioncal"})
+    EXPECT_EQ(out["gates"][firmware]["verdict"], "pass") << firmware;
   EXPECT_NE(gated.err.find("ardupilot  radius"), std::string::npos) << gated.err;
   const RunResult reference = run_magbench(dir, "apply " + cal + " " + shell_quoted(kAccMag));
   ASSERT_EQ(reference.exit_code, 0) << reference.err;
   const SampleTable expected = parse_samples(reference.out, {{"x", "y", "z"}}, "reference");
   for (const char* format : {"c", "ardupilot", "px4", "matlab", "magneto", "motioncal"}) {
     const auto file = dir / (std::string("cal.") + format);
-    ASSERT_EQ(run_magbench(dir, fmt::format("calibrate --method ellipsoid --no-accel --units G --emit {} {} -o {}", format, shell_quoted(kAccMag), shell_quoted(file)))
+    ASSERT_EQ(run_magbench(dir, fmt::format("calibrate --method ellipsoid --no-accel --units G --emit {} {} -o {}",
+                                            format, shell_quoted(kAccMag), shell_quoted(file)))
                   .exit_code,
               0)
         << format;
@@ -211,7 +221,8 @@ TEST(CliRecordings, ReadsNumberedColumnsWhitespaceTextScaleAndRepeats) {
   std::string text = "# time mx my mz (mG)\n";
   for (Eigen::Index i = 0; i < table.values.cols(); ++i) {
     for (int k = 0; k < 3; ++k) {
-      text += fmt::format("{}\t{}  {}  {}\n", i, 1000.0 * table.values(0, i), 1000.0 * table.values(1, i), 1000.0 * table.values(2, i));
+      text += fmt::format("{}\t{}  {}  {}\n", i, 1000.0 * table.values(0, i), 1000.0 * table.values(1, i),
+                          1000.0 * table.values(2, i));
     }
   }
   write_text(dir / "held.txt", text);
@@ -223,13 +234,16 @@ TEST(CliRecordings, ReadsNumberedColumnsWhitespaceTextScaleAndRepeats) {
   EXPECT_EQ(out["input"]["separator"], "whitespace");
   const json direct = json::parse(run_magbench(dir, "calibrate " + shell_quoted(kAccMag)).out);
   EXPECT_NEAR(out["field"].get<double>(), direct["field"].get<double>(), 1e-12);
-  const RunResult kept = run_magbench(dir, "calibrate --keep-repeats --columns 2,3,4 " + shell_quoted(dir / "held.txt"));
+  const RunResult kept =
+      run_magbench(dir, "calibrate --keep-repeats --columns 2,3,4 " + shell_quoted(dir / "held.txt"));
   EXPECT_EQ(json::parse(kept.out)["samples"], 3 * table.values.cols());
 }
 
 TEST(CliRecordings, BadFilesExitTwoWithAMessage) {
   ScratchDir dir;
-  write_text(dir / "binary.csv", std::string("x,y,z\n1,2,3\n\x7f" "ELF\0\0\x01", 20));
+  write_text(dir / "binary.csv", std::string("x,y,z\n1,2,3\n\x7f"
+                                             "ELF\0\0\x01",
+                                             20));
   write_text(dir / "truncated.csv", "x,y,z\n1,2,3\n4,5,6\n7,8");
   std::string same = "x,y,z\n";
   for (int i = 0; i < 500; ++i) same += "12.5,-3,40\n";
@@ -242,14 +256,18 @@ TEST(CliRecordings, BadFilesExitTwoWithAMessage) {
       {"calibrate " + shell_quoted(dir / "binary.csv"), "binary.csv:3: the file is binary"},
       {"inspect " + shell_quoted(dir / "binary.csv"), "binary.csv:3: the file is binary"},
       {"calibrate " + shell_quoted(dir / "truncated.csv"), "truncated.csv:4: 2 fields, but the header on line 1 has 3"},
-      {"apply " + shell_quoted(dir / "truncated.csv") + " " + shell_quoted(dir / "truncated.csv"), "truncated.csv: not a calibration"},
+      {"apply " + shell_quoted(dir / "truncated.csv") + " " + shell_quoted(dir / "truncated.csv"),
+       "truncated.csv: not a calibration"},
       {"inspect " + shell_quoted(dir / "same.csv"), "same.csv: every one of the 500 rows is the same reading"},
-      {"inspect --keep-repeats " + shell_quoted(dir / "same.csv"), "same.csv: every one of the 500 rows is the same reading"},
+      {"inspect --keep-repeats " + shell_quoted(dir / "same.csv"),
+       "same.csv: every one of the 500 rows is the same reading"},
       {"calibrate " + shell_quoted(dir / "same.csv"), "same.csv: "},
       {"recommend " + shell_quoted(dir / "plane.csv"), "plane.csv: the samples lie in a plane"},
       {"calibrate --method ellipsoid " + shell_quoted(dir / "plane.csv"), "plane.csv: samples span a plane"},
-      {"calibrate --emit arduino " + shell_quoted(dir / "plane.csv"), "--emit 'arduino': expected one of json, c, ardupilot"},
-      {"calibrate --gates --units furlongs " + shell_quoted(dir / "plane.csv"), "--units 'furlongs': expected nT, uT, mG or G"},
+      {"calibrate --emit arduino " + shell_quoted(dir / "plane.csv"),
+       "--emit 'arduino': expected one of json, c, ardupilot"},
+      {"calibrate --gates --units furlongs " + shell_quoted(dir / "plane.csv"),
+       "--units 'furlongs': expected nT, uT, mG or G"},
   };
   for (const auto& c : cases) {
     const RunResult r = run_magbench(dir, c.args);

@@ -93,7 +93,8 @@ TEST(RecordingsExperiment, DipSpreadIsTheAngleSpreadOfTheSamplesAtRest) {
   Samples<3> magnetometer(3, 11), accelerometer(3, 11);
   for (int k = 0; k < 11; ++k) {
     const double theta = deg_to_rad(k == 10 ? 90.0 : (k % 2 == 0 ? 60.0 : 62.0)), phi = 0.6 * k;
-    magnetometer.col(k) = 50.0 * Vector3(std::sin(theta) * std::cos(phi), std::sin(theta) * std::sin(phi), std::cos(theta));
+    magnetometer.col(k) =
+        50.0 * Vector3(std::sin(theta) * std::cos(phi), std::sin(theta) * std::sin(phi), std::cos(theta));
     accelerometer.col(k) = Vector3(0.0, 0.0, k == 10 ? 1.2 : 1.0);
   }
   EXPECT_NEAR(heldout_dip_spread_deg(Calibration<3>{}, magnetometer, accelerometer), std::sqrt(10.0 / 9.0), 1e-12);
@@ -108,8 +109,11 @@ RecordingTrials hand_made_trials() {
   t.solvers = {"a", "b", "c", "d"};
   t.folds = 2;
   const auto record = [](bool converged, double spread) {
-    return json{{"converged", converged}, {"iterations", 1}, {"time_s", 0.0},
-                {"spread", converged ? json(spread) : json()}, {"dip", nullptr}};
+    return json{{"converged", converged},
+                {"iterations", 1},
+                {"time_s", 0.0},
+                {"spread", converged ? json(spread) : json()},
+                {"dip", nullptr}};
   };
   // r1: a 1 %, b 2 %, c fails one fold. r2: a 3 %, b 2 % (and 2 %), c 2 %. d fails every fold.
   const json d = record(false, 0);
@@ -192,7 +196,8 @@ void expect_refused(const std::string& experiment_text, const std::string& key) 
   ScratchDir dir;
   write_text(dir / "mine.json", experiment_text);
   write_text(dir / "unit.csv", read_text(kPx4));
-  const auto r = run_magbench(dir, fmt::format("compare {} -o {}", shell_quoted(dir / "mine.json"), shell_quoted(dir / "out")));
+  const auto r =
+      run_magbench(dir, fmt::format("compare {} -o {}", shell_quoted(dir / "mine.json"), shell_quoted(dir / "out")));
   EXPECT_EQ(r.exit_code, 2) << experiment_text << "\n" << r.err;
   EXPECT_TRUE(r.out.empty());
   EXPECT_NE(r.err.find("mine.json"), std::string::npos) << r.err;
@@ -225,11 +230,11 @@ TEST(RecordingsExperiment, SameBytesWhateverTheThreadCountOrSharding) {
   std::size_t end = 0;
   for (int line = 0; line < 3001; ++line) end = accmag.find('\n', end) + 1;
   write_text(dir / "accmag.csv", accmag.substr(0, end));
-  write_text(dir / "mine.json", json{{"recordings", {{{"file", "unit.csv"}, {"units", "G"}},
-                                                     {{"file", "accmag.csv"}, {"units", "G"}}}},
-                                     {"solvers", "all"},
-                                     {"folds", 3}}
-                                    .dump());
+  write_text(dir / "mine.json",
+             json{{"recordings", {{{"file", "unit.csv"}, {"units", "G"}}, {{"file", "accmag.csv"}, {"units", "G"}}}},
+                  {"solvers", "all"},
+                  {"folds", 3}}
+                 .dump());
   const std::string experiment = shell_quoted(dir / "mine.json");
   const std::vector<std::pair<std::string, std::string>> runs = {
       {"--threads 1", "one"}, {"--threads 2", "two"}, {"--shard 1/2", "s1"}, {"--shard 2/2 --threads 2", "s2"}};
@@ -237,8 +242,8 @@ TEST(RecordingsExperiment, SameBytesWhateverTheThreadCountOrSharding) {
     const auto r = run_magbench(dir, fmt::format("compare {} {} -o {}", experiment, flags, shell_quoted(dir / out)));
     ASSERT_EQ(r.exit_code, 0) << flags << ": " << r.err;
   }
-  const auto merged = run_magbench(dir, fmt::format("merge {} {} -o {}", shell_quoted(dir / "s1"), shell_quoted(dir / "s2"),
-                                                   shell_quoted(dir / "merged")));
+  const auto merged = run_magbench(dir, fmt::format("merge {} {} -o {}", shell_quoted(dir / "s1"),
+                                                    shell_quoted(dir / "s2"), shell_quoted(dir / "merged")));
   ASSERT_EQ(merged.exit_code, 0) << merged.err;
   for (const char* file : {"results.csv", "results.json", "SUMMARY.md"}) {
     const std::string one = read_text(dir / "one" / file);
@@ -258,7 +263,8 @@ TEST(RecordingsExperiment, SameBytesWhateverTheThreadCountOrSharding) {
   }
   EXPECT_GE(dips, 8);
   // One shard alone is not the run.
-  const auto partial = run_magbench(dir, fmt::format("merge {} -o {}", shell_quoted(dir / "s1"), shell_quoted(dir / "partial")));
+  const auto partial =
+      run_magbench(dir, fmt::format("merge {} -o {}", shell_quoted(dir / "s1"), shell_quoted(dir / "partial")));
   EXPECT_EQ(partial.exit_code, 2);
   EXPECT_NE(partial.err.find("no shard"), std::string::npos) << partial.err;
 }

@@ -45,7 +45,8 @@ TEST(Ceres, ItsAnswerIsTheMinimumOfTheDocumentedCost) {
   const Recording rec = record(noisy_doc({{"samples", 600}}, 0.5, 4));
   for (const char* residual : {"magnitude", "squared"}) {
     for (const char* weighting : {"on", "off"}) {
-      const std::vector<std::string> opts = {fmt::format("residual={}", residual), fmt::format("weighting={}", weighting)};
+      const std::vector<std::string> opts = {fmt::format("residual={}", residual),
+                                             fmt::format("weighting={}", weighting)};
       const SolverSummary<3> s = find_solver("ceres").solve(rec.raw, with_field(kField, FitKind::kFull, opts));
       ASSERT_TRUE(s.converged()) << s.BriefReport();
       const bool squared = residual == std::string("squared"), weighted = weighting == std::string("on");
@@ -94,7 +95,8 @@ void expect_same_optimum(const SolverSummary<Dim>& a, const SolverSummary<Dim>& 
 
 TEST(Ml, ProjectionAndSchurFormulationsReachTheSameOptimum) {
   const Solver& ml = find_solver("ml");
-  for (const json& sampling : {json{{"samples", 300}}, json{{"pattern", "cap"}, {"samples", 300}, {"cap_half_angle_deg", 60.0}}}) {
+  for (const json& sampling :
+       {json{{"samples", 300}}, json{{"pattern", "cap"}, {"samples", 300}, {"cap_half_angle_deg", 60.0}}}) {
     const Recording rec = record(noisy_doc(sampling, 0.5, 7));
     for (const FitKind kind : {FitKind::kFull, FitKind::kDiagonal}) {
       expect_same_optimum<3>(ml.solve(rec.raw, with_field(kField, kind, {"elimination=projection"})),
@@ -225,12 +227,14 @@ TEST(Refinement, StaysNearTheBoundWhereThePapersIterationFails) {
 // Unweighted, the magnitude residual has no minimum on a cap: the ellipsoid flattens and the residuals go to
 // zero. That must come out as a failure, never as a calibration.
 TEST(Ceres, UnweightedOnACapReportsNoConvergence) {
-  const Recording rec = record(noisy_doc({{"pattern", "cap"}, {"samples", 1000}, {"cap_half_angle_deg", 60.0}}, 0.5, 61));
+  const Recording rec =
+      record(noisy_doc({{"pattern", "cap"}, {"samples", 1000}, {"cap_half_angle_deg", 60.0}}, 0.5, 61));
   SolverOptions options = with_field(kField, FitKind::kFull, {"weighting=off"});
   options.max_iterations = 50;
   const SolverSummary<3> s = find_solver("ceres").solve(rec.raw, options);
   EXPECT_EQ(s.status, SolverStatus::kNoConvergence) << s.BriefReport();
-  EXPECT_LT(s.calibration.residual_rms(rec.raw), 0.1 * 0.5) << "the residuals shrink far below the noise: the degenerate direction";
+  EXPECT_LT(s.calibration.residual_rms(rec.raw), 0.1 * 0.5)
+      << "the residuals shrink far below the noise: the degenerate direction";
   const SolverSummary<3> weighted = find_solver("ceres").solve(rec.raw, with_field(kField, FitKind::kFull));
   EXPECT_TRUE(weighted.converged()) << weighted.BriefReport();
   EXPECT_NEAR(weighted.calibration.residual_rms(rec.raw), 0.5, 0.05);
@@ -248,21 +252,25 @@ TEST(Ceres, RobustLossesResistOutliers) {
     const Recording dirty = record(doc);
     ASSERT_EQ(dirty.outlier_indices.size(), 50u);
     const auto offset_error = [&](const Recording& rec, std::vector<std::string> opts) {
-      const SolverSummary<3> s = find_solver("ceres").solve(rec.raw, with_field(kField, FitKind::kFull, std::move(opts)));
+      const SolverSummary<3> s =
+          find_solver("ceres").solve(rec.raw, with_field(kField, FitKind::kFull, std::move(opts)));
       EXPECT_TRUE(s.converged()) << s.BriefReport();
       return (s.calibration.offset - rec.truth.offset).squaredNorm();
     };
     sums["clean"] += offset_error(clean, {});
     sums["plain"] += offset_error(dirty, {});
-    for (const char* loss : {"huber", "cauchy", "soft_l1"}) sums[loss] += offset_error(dirty, {fmt::format("loss={}", loss)});
+    for (const char* loss : {"huber", "cauchy", "soft_l1"})
+      sums[loss] += offset_error(dirty, {fmt::format("loss={}", loss)});
   }
   const double clean = std::sqrt(sums["clean"] / trials);
-  std::cout << fmt::format("offset RMS error: no outliers {:.4f}; with 5 % outliers: plain {:.4f}, huber {:.4f}, "
-                           "cauchy {:.4f}, soft_l1 {:.4f}\n",
-                           clean, std::sqrt(sums["plain"] / trials), std::sqrt(sums["huber"] / trials),
-                           std::sqrt(sums["cauchy"] / trials), std::sqrt(sums["soft_l1"] / trials));
+  std::cout << fmt::format(
+      "offset RMS error: no outliers {:.4f}; with 5 % outliers: plain {:.4f}, huber {:.4f}, "
+      "cauchy {:.4f}, soft_l1 {:.4f}\n",
+      clean, std::sqrt(sums["plain"] / trials), std::sqrt(sums["huber"] / trials), std::sqrt(sums["cauchy"] / trials),
+      std::sqrt(sums["soft_l1"] / trials));
   EXPECT_GT(std::sqrt(sums["plain"] / trials), 2.0 * clean);
-  for (const char* loss : {"huber", "cauchy", "soft_l1"}) EXPECT_LT(std::sqrt(sums[loss] / trials), 2.0 * clean) << loss;
+  for (const char* loss : {"huber", "cauchy", "soft_l1"})
+    EXPECT_LT(std::sqrt(sums[loss] / trials), 2.0 * clean) << loss;
 }
 
 // From the identity and zero offset (W = g I, the gain putting the RMS magnitude at the field) with a hard
@@ -280,7 +288,8 @@ TEST(Refinement, APoorStartReachesTheSameOptimum) {
     for (const char* solver : {"ceres", "ml"}) {
       const std::string where = fmt::format("{} seed {}", solver, seed);
       const SolverSummary<3> good = find_solver(solver).solve(rec.raw, with_field(kField, FitKind::kFull));
-      const SolverSummary<3> poor = find_solver(solver).solve(rec.raw, with_field(kField, FitKind::kFull, {"init=identity"}));
+      const SolverSummary<3> poor =
+          find_solver(solver).solve(rec.raw, with_field(kField, FitKind::kFull, {"init=identity"}));
       ASSERT_TRUE(good.converged()) << where << ": " << good.BriefReport();
       ASSERT_TRUE(poor.converged()) << where << ": " << poor.BriefReport();
       EXPECT_EQ(poor.refinement->initialisation, "identity");
@@ -319,7 +328,8 @@ TEST(Refinement, ReportedUncertaintiesMatchTheSpread) {
 
 TEST(Refinement, ReportsCeresSummaryAndRefusesBadOptions) {
   const Recording rec = record(noisy_doc({{"samples", 300}}, 0.25, 3));
-  const SolverSummary<3> s = find_solver("ceres").solve(rec.raw, with_field(kField, FitKind::kFull, {"init=ellipsoid", "loss=huber", "loss_scale=0.5"}));
+  const SolverSummary<3> s = find_solver("ceres").solve(
+      rec.raw, with_field(kField, FitKind::kFull, {"init=ellipsoid", "loss=huber", "loss_scale=0.5"}));
   ASSERT_TRUE(s.converged() && s.refinement);
   EXPECT_EQ(s.refinement->termination, "CONVERGENCE");
   EXPECT_EQ(s.refinement->initialisation, "ellipsoid");

@@ -49,7 +49,8 @@ std::string simulated_recording(const ScratchDir& dir) {
 // A small experiment (one cell, sphere, 2 trials of 200 samples), experiment.json.
 std::string small_experiment(const ScratchDir& dir, const std::string& name, const std::string& extra = "") {
   write_text(dir / name, R"({"scenario": {"sampling": {"samples": 200}, "noise": {"sigma": 0.1}},
-                             "solvers": [{"method": "sphere"}], "trials": 2)" + extra + "}");
+                             "solvers": [{"method": "sphere"}], "trials": 2)" +
+                             extra + "}");
   return shell_quoted(dir / name);
 }
 
@@ -101,8 +102,8 @@ TEST(FieldRange, AFieldTheSolversCannotRepresentIsRefusedWithTheRange) {
   const std::string raw = simulated_recording(dir);
   for (const std::string field : {"1e158", "1e300", "1e-100", "1e-300", "0", "-50", "nan", "inf"}) {
     for (const std::string method : {"iterative", "sphere", "twostep"}) {
-      expect_refused(run_magbench(dir, "calibrate --method " + method + " --field " + field + " " + raw), "1e-30 .. 1e+30",
-                     method + " at " + field);
+      expect_refused(run_magbench(dir, "calibrate --method " + method + " --field " + field + " " + raw),
+                     "1e-30 .. 1e+30", method + " at " + field);
     }
   }
   expect_refused(run_magbench(dir, "inspect --field 0 " + raw), "1e-30 .. 1e+30", "inspect --field 0");
@@ -140,21 +141,25 @@ TEST(ScenarioRange, ValuesTheSimulatorCannotRepresentAreRefusedWithTheirPath) {
                  "magnitude 1e155");
   expect_refused(run_magbench(dir, "simulate " + scenario + " --set field.vector=[1e200,0,0]" + out), "field.vector",
                  "vector 1e200");
-  expect_refused(run_magbench(dir, "simulate " + scenario + " --set noise.sigma=1e300" + out), "noise.sigma", "sigma 1e300");
+  expect_refused(run_magbench(dir, "simulate " + scenario + " --set noise.sigma=1e300" + out), "noise.sigma",
+                 "sigma 1e300");
   EXPECT_FALSE(std::filesystem::exists(dir / "raw.csv"));
 }
 
 TEST(Json, ANumberBeyondDoubleIsRefusedWithItsPlace) {
   ScratchDir dir;
   write_text(dir / "scenario.json", "{\n  \"noise\": {\"sigma\": 1e400}\n}\n");
-  expect_refused(run_magbench(dir, "simulate " + shell_quoted(dir / "scenario.json")), "scenario.json:2:22: the number 1e400",
-                 "scenario");
+  expect_refused(run_magbench(dir, "simulate " + shell_quoted(dir / "scenario.json")),
+                 "scenario.json:2:22: the number 1e400", "scenario");
   write_text(dir / "experiment.json", "{\"scenario\": {}, \"solvers\": \"all\", \"trials\": 1e400}");
-  expect_refused(run_magbench(dir, "compare " + shell_quoted(dir / "experiment.json")), "experiment.json:1:46", "experiment");
-  write_text(dir / "cal.json", "{\"offset\": [0, 0, 0], \"matrix\": [[1, 0, 0], [0, 1, 0], [0, 0, -1e999]], \"field\": 1}");
+  expect_refused(run_magbench(dir, "compare " + shell_quoted(dir / "experiment.json")), "experiment.json:1:46",
+                 "experiment");
+  write_text(dir / "cal.json",
+             "{\"offset\": [0, 0, 0], \"matrix\": [[1, 0, 0], [0, 1, 0], [0, 0, -1e999]], \"field\": 1}");
   const std::string raw = simulated_recording(dir);
-  expect_refused(run_magbench(dir, "evaluate " + shell_quoted(dir / "cal.json") + " " + shell_quoted(dir / "truth.json")),
-                 "cal.json:1:63", "calibration");
+  expect_refused(
+      run_magbench(dir, "evaluate " + shell_quoted(dir / "cal.json") + " " + shell_quoted(dir / "truth.json")),
+      "cal.json:1:63", "calibration");
   write_text(dir / "baseline.json", "{\"experiment\": \"e.json\",\n\"tolerance\": -1e400}");
   expect_refused(run_magbench(dir, "check " + shell_quoted(dir / "baseline.json")), "baseline.json:2:14", "baseline");
   std::filesystem::create_directories(dir / "shard");
@@ -170,8 +175,10 @@ TEST(Json, ADuplicateKeyIsRefusedWithItsPlace) {
   expect_refused(run_magbench(dir, "simulate " + shell_quoted(dir / "scenario.json")),
                  "scenario.json:2:26: the key \"sigma\" appears twice", "scenario");
   const std::string raw = simulated_recording(dir);
-  write_text(dir / "cal.json", "{\"offset\": [0, 0, 0], \"matrix\": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], \"field\": 1, \"field\": 2}");
-  expect_refused(run_magbench(dir, "apply " + shell_quoted(dir / "cal.json") + " " + raw), "cal.json:1:80", "calibration");
+  write_text(dir / "cal.json",
+             "{\"offset\": [0, 0, 0], \"matrix\": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], \"field\": 1, \"field\": 2}");
+  expect_refused(run_magbench(dir, "apply " + shell_quoted(dir / "cal.json") + " " + raw), "cal.json:1:80",
+                 "calibration");
 }
 
 TEST(Baseline, WrongTypesAreRefusedWithTheirPlace) {
@@ -184,15 +191,16 @@ TEST(Baseline, WrongTypesAreRefusedWithTheirPlace) {
   expect_refused(run_magbench(dir, "check --update " + shell_quoted(dir / "baseline.json")), "baseline.json:1:45",
                  "trials 2^32 + 1");
   write_text(dir / "baseline.json", "{\"experiment\": \"experiment.json\", \"figures\": [],\n \"time_ratios\": 5}");
-  expect_refused(run_magbench(dir, "check " + shell_quoted(dir / "baseline.json")), "baseline.json:2:17: \"time_ratios\"",
-                 "time_ratios 5");
+  expect_refused(run_magbench(dir, "check " + shell_quoted(dir / "baseline.json")),
+                 "baseline.json:2:17: \"time_ratios\"", "time_ratios 5");
   EXPECT_TRUE(contains(read_text(dir / "baseline.json"), "\"time_ratios\": 5"));  // not rewritten
 }
 
 TEST(Trials, CountsBeyondTheirTypeOrTheMemoryAreRefusedBeforeAnyWork) {
   ScratchDir dir;
   write_text(dir / "beyond.json", R"({"scenario": {}, "solvers": [{"method": "sphere"}], "trials": 4294967297})");
-  expect_refused(run_magbench(dir, "compare " + shell_quoted(dir / "beyond.json")), "1 .. 2147483647", "trials 2^32 + 1");
+  expect_refused(run_magbench(dir, "compare " + shell_quoted(dir / "beyond.json")), "1 .. 2147483647",
+                 "trials 2^32 + 1");
   // 2^31 - 1 trials of every solver: terabytes.
   write_text(dir / "huge.json", R"({"scenario": {}, "solvers": "all", "trials": 2147483647})");
   expect_refused(run_magbench(dir, "compare " + shell_quoted(dir / "huge.json") + " -o " + shell_quoted(dir / "out")),
@@ -205,7 +213,9 @@ TEST(Merge, RefusesShardsOfAnotherRunAShardTwiceAndAnIncompleteSet) {
   const std::string a = small_experiment(dir, "a.json");
   const std::string b = small_experiment(dir, "b.json", ", \"seed\": 77");
   const auto shard = [&](const std::string& experiment, const std::string& slice, const std::string& name) {
-    ASSERT_EQ(run_magbench(dir, "compare " + experiment + " --shard " + slice + " -o " + shell_quoted(dir / name)).exit_code, 0);
+    ASSERT_EQ(
+        run_magbench(dir, "compare " + experiment + " --shard " + slice + " -o " + shell_quoted(dir / name)).exit_code,
+        0);
   };
   shard(a, "1/2", "a1");
   shard(a, "2/2", "a2");
@@ -240,8 +250,9 @@ TEST(Merge, RefusesMalformedTrialRecords) {
   const auto refused_with = [&](const std::string& name, json doctored) {
     std::filesystem::create_directories(dir / name);
     write_text(dir / name / "trials.json", doctored.dump());
-    expect_refused(run_magbench(dir, "merge " + shell_quoted(dir / name) + " -o " + shell_quoted(dir / (name + "_out"))),
-                   "not a trials file", name);
+    expect_refused(
+        run_magbench(dir, "merge " + shell_quoted(dir / name) + " -o " + shell_quoted(dir / (name + "_out"))),
+        "not a trials file", name);
     EXPECT_FALSE(std::filesystem::exists(dir / (name + "_out"))) << name;
   };
   json number_item = shard;
@@ -256,7 +267,8 @@ TEST(Merge, RefusesMalformedTrialRecords) {
   json bad_bound = shard;
   bad_bound["items"][0]["bound"] = "none";
   refused_with("bad_bound", bad_bound);
-  ASSERT_EQ(run_magbench(dir, "merge " + shell_quoted(dir / "whole") + " -o " + shell_quoted(dir / "out")).exit_code, 0);
+  ASSERT_EQ(run_magbench(dir, "merge " + shell_quoted(dir / "whole") + " -o " + shell_quoted(dir / "out")).exit_code,
+            0);
 }
 
 // A --set value goes into the scenario, the truth file and messages as JSON text: bytes that are not UTF-8
@@ -265,7 +277,7 @@ TEST(ScenarioRange, ASetAssignmentThatIsNotUtf8IsRefused) {
   ScratchDir dir;
   write_text(dir / "empty.json", "{}");
   expect_refused(run_magbench(dir, "simulate " + shell_quoted(dir / "empty.json") +
-                                      " --set \"$(printf 'sampling.samples=4\\377\\376')\""),
+                                       " --set \"$(printf 'sampling.samples=4\\377\\376')\""),
                  "not valid UTF-8", "--set with 0xff");
 }
 
@@ -275,7 +287,8 @@ TEST(Json, ADocumentThatIsNotAnObjectIsRefused) {
   ScratchDir dir;
   write_text(dir / "number.json", "230\n");
   const std::string number = shell_quoted(dir / "number.json");
-  expect_refused(run_magbench(dir, "simulate " + number + " --set sampling.samples=50"), "not a JSON object", "--set on 230");
+  expect_refused(run_magbench(dir, "simulate " + number + " --set sampling.samples=50"), "not a JSON object",
+                 "--set on 230");
   expect_refused(run_magbench(dir, "check " + number), "expected a baseline object", "check 230");
 }
 
@@ -286,7 +299,8 @@ TEST(NumericFlags, NanAndInfinityAreRefusedEverywhere) {
   write_text(dir / "cal.json", read_text(dir / "truth.json"));
   expect_refused(run_magbench(dir, "recommend --budget-us nan " + raw), "--budget-us", "budget nan");
   expect_refused(run_magbench(dir, "recommend --budget-us inf " + raw), "--budget-us", "budget inf");
-  expect_refused(run_magbench(dir, "evaluate --noise nan " + shell_quoted(dir / "cal.json") + " " + truth), "--noise", "noise nan");
+  expect_refused(run_magbench(dir, "evaluate --noise nan " + shell_quoted(dir / "cal.json") + " " + truth), "--noise",
+                 "noise nan");
   expect_refused(run_magbench(dir, "calibrate --scale inf " + raw), "--scale", "scale inf");
   expect_refused(run_magbench(dir, "calibrate --scale nan " + raw), "--scale", "scale nan");
   expect_refused(run_magbench(dir, "inspect --field -inf " + raw), "--field", "field -inf");
@@ -339,7 +353,9 @@ TEST(Planar, NonPlanarDataAreNamedAndAPlanarFitOfThemIsWarnedAbout) {
   EXPECT_FALSE(contains(inspected.out, "no problems found")) << inspected.out;
   // A level turn is not warned about.
   write_text(dir / "level.json", R"({"noise": {"sigma": 0.2}, "sampling": {"pattern": "planar", "samples": 300}})");
-  ASSERT_EQ(run_magbench(dir, "simulate " + shell_quoted(dir / "level.json") + " -o " + shell_quoted(dir / "level.csv")).exit_code, 0);
+  ASSERT_EQ(run_magbench(dir, "simulate " + shell_quoted(dir / "level.json") + " -o " + shell_quoted(dir / "level.csv"))
+                .exit_code,
+            0);
   const RunResult level = run_magbench(dir, "calibrate --planar --method ellipsoid " + shell_quoted(dir / "level.csv"));
   ASSERT_EQ(level.exit_code, 0) << level.err;
   EXPECT_FALSE(contains(level.err, "not planar")) << level.err;
@@ -348,21 +364,25 @@ TEST(Planar, NonPlanarDataAreNamedAndAPlanarFitOfThemIsWarnedAbout) {
 TEST(Planar, APlanarCalibrationIsNotScoredAgainstA3DTruth) {
   ScratchDir dir;
   const std::string raw = simulated_recording(dir);
-  const RunResult calibrated = run_magbench(dir, "calibrate --planar --method ellipsoid " + raw + " -o " + shell_quoted(dir / "cal.json"));
+  const RunResult calibrated =
+      run_magbench(dir, "calibrate --planar --method ellipsoid " + raw + " -o " + shell_quoted(dir / "cal.json"));
   ASSERT_EQ(calibrated.exit_code, 0) << calibrated.err;
-  expect_refused(run_magbench(dir, "evaluate " + shell_quoted(dir / "cal.json") + " " + shell_quoted(dir / "truth.json")),
-                 "truth of a 3-D recording", "planar against 3-D");
+  expect_refused(
+      run_magbench(dir, "evaluate " + shell_quoted(dir / "cal.json") + " " + shell_quoted(dir / "truth.json")),
+      "truth of a 3-D recording", "planar against 3-D");
 }
 
 TEST(Duplicates, RepeatedOptionKeysAndSolverLabelsAreRefused) {
   ScratchDir dir;
   const std::string raw = simulated_recording(dir);
-  expect_refused(run_magbench(dir, "calibrate --method iterative --opt strict=on --opt strict=off " + raw), "given twice",
-                 "--opt twice");
+  expect_refused(run_magbench(dir, "calibrate --method iterative --opt strict=on --opt strict=off " + raw),
+                 "given twice", "--opt twice");
   write_text(dir / "labels.json", R"({"scenario": {}, "solvers": [{"method": "sphere", "label": "x"},
                                                                    {"method": "ellipsoid", "label": "x"}]})");
-  expect_refused(run_magbench(dir, "compare " + shell_quoted(dir / "labels.json")), "the label 'x' is given twice", "labels");
-  write_text(dir / "options.json", R"({"scenario": {}, "solvers": [{"method": "iterative", "options": ["strict=on", "strict=off"]}]})");
+  expect_refused(run_magbench(dir, "compare " + shell_quoted(dir / "labels.json")), "the label 'x' is given twice",
+                 "labels");
+  write_text(dir / "options.json",
+             R"({"scenario": {}, "solvers": [{"method": "iterative", "options": ["strict=on", "strict=off"]}]})");
   expect_refused(run_magbench(dir, "compare " + shell_quoted(dir / "options.json")), "given twice", "options twice");
 }
 

@@ -66,8 +66,8 @@ TEST(Simulator, CapStaysInsideItsHalfAngle) {
   const int n = 20000;
   const double half = 45.0;
   const Vector3 axis = Vector3(1.0, 1.0, 0.0).normalized();
-  const Recording rec = simulate(
-      scenario({{"sampling", {{"pattern", "cap"}, {"samples", n}, {"cap_half_angle_deg", half}, {"cap_axis", {1, 1, 0}}}}}));
+  const Recording rec = simulate(scenario(
+      {{"sampling", {{"pattern", "cap"}, {"samples", n}, {"cap_half_angle_deg", half}, {"cap_axis", {1, 1, 0}}}}}));
   const Samples<3> directions = rec.body_field.colwise().normalized();
   const Eigen::RowVectorXd cosine = axis.transpose() * directions;
   EXPECT_GE(cosine.minCoeff(), std::cos(deg_to_rad(half)) - 1e-12);
@@ -79,8 +79,10 @@ TEST(Simulator, CapStaysInsideItsHalfAngle) {
 }
 
 TEST(Simulator, PlanarRotationKeepsTheVerticalAndObeysTheTwoDimensionalModel) {
-  const Scenario s = scenario({{"sensor", {{"scale_factors", {1.1, 0.9, 1.05}}, {"nonorthogonality_deg", {1, 2, -1.5}}, {"hard_iron", {5, -3, 8}}}},
-                               {"sampling", {{"pattern", "planar"}, {"samples", 2000}}}});
+  const Scenario s = scenario(
+      {{"sensor",
+        {{"scale_factors", {1.1, 0.9, 1.05}}, {"nonorthogonality_deg", {1, 2, -1.5}}, {"hard_iron", {5, -3, 8}}}},
+       {"sampling", {{"pattern", "planar"}, {"samples", 2000}}}});
   const Recording rec = simulate(s);
   EXPECT_LT((rec.body_field.row(2).array() - s.field_vector(2)).abs().maxCoeff(), 1e-12);
   const Calibration<2> planar = rec.truth.planar_calibration();
@@ -111,7 +113,8 @@ TEST(Simulator, TiltWobbleStaysWithinItsBound) {
 TEST(Simulator, TumbleIsSmoothAndEventuallyCoversTheSphere) {
   const double rate_hz = 50.0, rate_dps = 120.0;
   const Scenario s = scenario(
-      {{"sampling", {{"pattern", "tumble"}, {"samples", 20000}, {"sample_rate_hz", rate_hz}, {"angular_rate_dps", rate_dps}}}});
+      {{"sampling",
+        {{"pattern", "tumble"}, {"samples", 20000}, {"sample_rate_hz", rate_hz}, {"angular_rate_dps", rate_dps}}}});
   const Recording rec = simulate(s);
   ASSERT_EQ(rec.time_s.size(), 20000u);
   EXPECT_DOUBLE_EQ(rec.time_s[1] - rec.time_s[0], 1.0 / rate_hz);
@@ -147,8 +150,9 @@ TEST(Simulator, DisturbanceFallsOffAsADipole) {
 
 TEST(Simulator, QuantisationSaturationAndOutliers) {
   const double step = 0.25;
-  const Scenario s = scenario({{"noise", {{"sigma", 0.1}, {"quantisation_step", step}, {"saturation", 40.0}, {"outlier_fraction", 0.05}}},
-                               {"sampling", {{"samples", 2000}}}});
+  const Scenario s = scenario(
+      {{"noise", {{"sigma", 0.1}, {"quantisation_step", step}, {"saturation", 40.0}, {"outlier_fraction", 0.05}}},
+       {"sampling", {{"samples", 2000}}}});
   const Recording rec = simulate(s);
   for (Eigen::Index i = 0; i < rec.raw.cols(); ++i) {
     for (int j = 0; j < 3; ++j) {
@@ -160,12 +164,13 @@ TEST(Simulator, QuantisationSaturationAndOutliers) {
     }
   }
   EXPECT_EQ(rec.outlier_indices.size(), 100u);
-  EXPECT_EQ(s.outlier_min, 1.0);       // 10 sigma
+  EXPECT_EQ(s.outlier_min, 1.0);          // 10 sigma
   EXPECT_DOUBLE_EQ(s.outlier_max, 25.0);  // half the field
 }
 
 TEST(Simulator, SameSeedSameBytesOtherSeedOtherBytes) {
-  const nlohmann::json doc = {{"noise", {{"sigma", 0.05}, {"outlier_fraction", 0.1}}}, {"sampling", {{"pattern", "tumble"}, {"samples", 500}}}};
+  const nlohmann::json doc = {{"noise", {{"sigma", 0.05}, {"outlier_fraction", 0.1}}},
+                              {"sampling", {{"pattern", "tumble"}, {"samples", 500}}}};
   const std::string first = format_csv({"x", "y", "z"}, simulate(scenario(doc)).raw);
   const std::string second = format_csv({"x", "y", "z"}, simulate(scenario(doc)).raw);
   EXPECT_EQ(first, second);
@@ -183,18 +188,23 @@ TEST(Scenario, RejectsUnknownAndBadFields) {
     }
     return std::string("no error");
   };
-  EXPECT_NE(message({{"sensor", {{"hardiron", {1, 2, 3}}}}}).find("s.json: sensor.hardiron: unknown field"), std::string::npos);
+  EXPECT_NE(message({{"sensor", {{"hardiron", {1, 2, 3}}}}}).find("s.json: sensor.hardiron: unknown field"),
+            std::string::npos);
   EXPECT_NE(message({{"noies", {}}}).find("noies: unknown field"), std::string::npos);
-  EXPECT_NE(message({{"sensor", {{"hard_iron", {1, 2}}}}}).find("sensor.hard_iron: expected an array of 3 numbers"), std::string::npos);
-  EXPECT_NE(message({{"sampling", {{"pattern", "spiral"}}}}).find("expected one of uniform, cap, planar, tumble"), std::string::npos);
+  EXPECT_NE(message({{"sensor", {{"hard_iron", {1, 2}}}}}).find("sensor.hard_iron: expected an array of 3 numbers"),
+            std::string::npos);
+  EXPECT_NE(message({{"sampling", {{"pattern", "spiral"}}}}).find("expected one of uniform, cap, planar, tumble"),
+            std::string::npos);
   EXPECT_NE(message({{"noise", {{"sigma", -1}}}}).find("noise.sigma: -1 is out of range"), std::string::npos);
   EXPECT_NE(message({{"sampling", {{"samples", 10.5}}}}).find("expected a whole number"), std::string::npos);
   EXPECT_NE(message({{"field", {{"vector", {1, 0, 0}}, {"magnitude", 2}}}}).find("not both"), std::string::npos);
-  EXPECT_NE(message({{"sensor", {{"soft_iron", {{-1, 0, 0}, {0, 0, 0}, {0, 0, 0}}}}}}).find("singular"), std::string::npos);
+  EXPECT_NE(message({{"sensor", {{"soft_iron", {{-1, 0, 0}, {0, 0, 0}, {0, 0, 0}}}}}}).find("singular"),
+            std::string::npos);
 }
 
 TEST(Scenario, ResolvedFormParsesBackToTheSameScenario) {
-  const Scenario s = scenario({{"sensor", {{"hard_iron", {1, 2, 3}}}}, {"disturbance", {{"object", "B"}, {"distance_cm", 5}}}});
+  const Scenario s =
+      scenario({{"sensor", {{"hard_iron", {1, 2, 3}}}}, {"disturbance", {{"object", "B"}, {"distance_cm", 5}}}});
   const Scenario again = scenario_from_json(scenario_to_json(s), "resolved");
   EXPECT_EQ(scenario_to_json(again), scenario_to_json(s));
 }

@@ -55,9 +55,10 @@ INSTANTIATE_TEST_SUITE_P(Units, SphereRecovers,
 
 TEST(Sphere, RawCountsOfOrderTenThousand) {
   // 1500 counts per field unit and an offset of 1e4 counts, as a cheap sensor reports.
-  const Recording rec = record({{"field", {{"magnitude", 1.0}}},
-                                {"sensor", {{"scale_factors", {1500, 1500, 1500}}, {"zero_bias", {12000, -8000, 9000}}}},
-                                {"sampling", {{"samples", 300}}}});
+  const Recording rec =
+      record({{"field", {{"magnitude", 1.0}}},
+              {"sensor", {{"scale_factors", {1500, 1500, 1500}}, {"zero_bias", {12000, -8000, 9000}}}},
+              {"sampling", {{"samples", 300}}}});
   SolverOptions options;
   options.field_norm = 1.0;
   const SolverSummary<3> s = find_solver("sphere").solve(rec.raw, options);
@@ -74,8 +75,11 @@ TEST(Sphere, OffsetErrorMatchesTheNoiseBound) {
   const double field = 50.0, sigma = 0.05;
   double sum_sq = 0.0;
   for (int t = 0; t < trials; ++t) {
-    const Recording rec = record({{"seed", 100 + t}, {"field", {{"magnitude", field}}}, {"sensor", {{"hard_iron", {10, -20, 5}}}},
-                                  {"noise", {{"sigma", sigma}}}, {"sampling", {{"samples", n}}}});
+    const Recording rec = record({{"seed", 100 + t},
+                                  {"field", {{"magnitude", field}}},
+                                  {"sensor", {{"hard_iron", {10, -20, 5}}}},
+                                  {"noise", {{"sigma", sigma}}},
+                                  {"sampling", {{"samples", n}}}});
     const SolverSummary<3> s = find_solver("sphere").solve(rec.raw, SolverOptions{});
     ASSERT_TRUE(s.converged());
     sum_sq += (s.calibration.offset - rec.truth.offset).squaredNorm();
@@ -85,7 +89,8 @@ TEST(Sphere, OffsetErrorMatchesTheNoiseBound) {
 }
 
 TEST(Sphere, PlanarCircleFit) {
-  const Recording rec = record({{"field", {{"vector", {20.0, 0.0, 45.0}}}}, {"sensor", {{"hard_iron", {7, -4, 3}}}},
+  const Recording rec = record({{"field", {{"vector", {20.0, 0.0, 45.0}}}},
+                                {"sensor", {{"hard_iron", {7, -4, 3}}}},
                                 {"sampling", {{"pattern", "planar"}, {"samples", 100}}}});
   SolverOptions options;
   options.field_norm = 20.0;
@@ -244,10 +249,14 @@ TEST(EverySolver, TheAnswerDoesNotDependOnTheUnit) {
       EXPECT_LT((s.calibration.metric() - base.calibration.metric()).norm(), 1e-9) << where;
       ASSERT_EQ(s.uncertainty.has_value(), base.uncertainty.has_value()) << where;
       if (!s.uncertainty) continue;
-      EXPECT_LT((s.uncertainty->offset / unit - base.uncertainty->offset).norm(), 1e-9 * base.uncertainty->offset.norm()) << where;
-      EXPECT_LT((s.uncertainty->scale_factors - base.uncertainty->scale_factors).norm(), 1e-9 * base.uncertainty->scale_factors.norm())
+      EXPECT_LT((s.uncertainty->offset / unit - base.uncertainty->offset).norm(),
+                1e-9 * base.uncertainty->offset.norm())
           << where;
-      EXPECT_NEAR(s.uncertainty->residual_sigma / unit, base.uncertainty->residual_sigma, 1e-9 * base.uncertainty->residual_sigma)
+      EXPECT_LT((s.uncertainty->scale_factors - base.uncertainty->scale_factors).norm(),
+                1e-9 * base.uncertainty->scale_factors.norm())
+          << where;
+      EXPECT_NEAR(s.uncertainty->residual_sigma / unit, base.uncertainty->residual_sigma,
+                  1e-9 * base.uncertainty->residual_sigma)
           << where;
     }
     // And over every reference field the solvers accept, at the ends of their range, with the readings in
@@ -268,9 +277,11 @@ TEST(EverySolver, TheAnswerDoesNotDependOnTheUnit) {
         EXPECT_LT((s.calibration.offset / unit - given.calibration.offset).norm(), 1e-9 * 50.0) << where;
         EXPECT_NEAR(s.calibration.field_norm / field, 1.0, 1e-12) << where;
         const Matrix3 metric = s.calibration.metric() * (unit * unit / (field * field));
-        EXPECT_LT((metric - given.calibration.metric() / 2500.0).norm(), 1e-9 * given.calibration.metric().norm() / 2500.0)
+        EXPECT_LT((metric - given.calibration.metric() / 2500.0).norm(),
+                  1e-9 * given.calibration.metric().norm() / 2500.0)
             << where;
-        EXPECT_NEAR(s.calibration.residual_rms(raw) / field, given.calibration.residual_rms(rec.raw) / 50.0, 1e-9) << where;
+        EXPECT_NEAR(s.calibration.residual_rms(raw) / field, given.calibration.residual_rms(rec.raw) / 50.0, 1e-9)
+            << where;
       }
     }
   }

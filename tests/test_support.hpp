@@ -62,7 +62,8 @@ struct RunResult {
 inline RunResult run_magbench(const ScratchDir& dir, const std::string& args) {
   const auto out = dir / "stdout.txt";
   const auto err = dir / "stderr.txt";
-  const std::string command = std::string("'") + MAGBENCH_EXE + "' " + args + " >'" + out.string() + "' 2>'" + err.string() + "'";
+  const std::string command =
+      std::string("'") + MAGBENCH_EXE + "' " + args + " >'" + out.string() + "' 2>'" + err.string() + "'";
   const int status = std::system(command.c_str());
   RunResult result;
   result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;

@@ -54,7 +54,8 @@ Tracked track(const Samples<3>& raw, const std::string& method, double half_life
     calibrator.update(raw.col(i));
     if ((i + 1) % every != 0 && i + 1 != raw.cols()) continue;
     out.summary = calibrator.current();
-    if (ramp_filter && out.summary.converged()) filter.set_shape(out.summary.calibration, calibrator.moments().samples());
+    if (ramp_filter && out.summary.converged())
+      filter.set_shape(out.summary.calibration, calibrator.moments().samples());
   }
   out.calibration = ramp_filter ? filter.calibration() : out.summary.calibration;
   return out;
@@ -145,7 +146,7 @@ TEST(TrackStreaming, RenormalisingKeepsTheMomentsOfAFarDriftedStream) {
   constexpr double h = 200.0;
   SolverOptions options = with_field();
   StreamingCalibrator<3> calibrator(find_solver("ellipsoid"), options, h);
-  const Vector3 far(400.0, -300.0, 200.0);  // a drift of 10 fields since the first sample
+  const Vector3 far(400.0, -300.0, 200.0);    // a drift of 10 fields since the first sample
   for (Eigen::Index i = 0; i < 50000; ++i) {  // renormalised at about 42500
     const Eigen::Index k = i % rec.raw.cols();
     calibrator.update(Vector3(rec.raw.col(k) + (i >= 5000 ? far : Vector3::Zero())));
@@ -167,8 +168,8 @@ TEST(TrackStreaming, ARampOfFortyPercentIsFollowedWithinTheIssuesTarget) {
   const double e_batch = offset_error_share(batch.calibration.offset, truth_end);
   std::cerr << fmt::format("ramp 40 %: batch {:.4f}, half-life 250 {:.4f}, ramp filter {:.4f} of the field\n", e_batch,
                            e_forget, e_filter);
-  EXPECT_GT(e_batch, 0.15);      // the batch solve sits near the drift's mean (the issue: ~21 %)
-  EXPECT_LE(e_forget, 0.025);    // the issue's target
+  EXPECT_GT(e_batch, 0.15);       // the batch solve sits near the drift's mean (the issue: ~21 %)
+  EXPECT_LE(e_forget, 0.025);     // the issue's target
   EXPECT_LT(e_filter, e_forget);  // the drift model beats forgetting
 }
 
@@ -245,14 +246,16 @@ TEST(TrackWindows, ALargeWindowFollowsTheIssuesRampWithinItsTarget) {
       stream.update(rec.raw.col(i));
       if ((i + 1) % 100 != 0 || i < 4000) continue;
       const SolverSummary<3> s = stream.current();
-      tail.push_back(s.status == SolverStatus::kNoConvergence ? offset_error_share(s.calibration.offset, truth_offset_at(rec, ramp, i)) : 1e9);
+      tail.push_back(s.status == SolverStatus::kNoConvergence
+                         ? offset_error_share(s.calibration.offset, truth_offset_at(rec, ramp, i))
+                         : 1e9);
     }
     const SolverSummary<3> last = stream.current();
     ASSERT_EQ(last.status, SolverStatus::kNoConvergence) << last.message;  // a noisy window never meets 1e-10
     const double e_last = offset_error_share(last.calibration.offset, truth_offset_at(rec, ramp, rec.raw.cols() - 1));
     std::sort(tail.begin(), tail.end());
-    std::cerr << fmt::format("window {}: last row {:.4f}, second half median {:.4f}, worst {:.4f} of the field\n", q, e_last,
-                             tail[tail.size() / 2], tail.back());
+    std::cerr << fmt::format("window {}: last row {:.4f}, second half median {:.4f}, worst {:.4f} of the field\n", q,
+                             e_last, tail[tail.size() / 2], tail.back());
     if (q == 400) {
       EXPECT_LE(e_last, 0.025);  // the issue's ramp target
       EXPECT_LE(tail[tail.size() / 2], 0.025);
@@ -289,17 +292,20 @@ class TrackCli : public ::testing::Test {
 };
 
 TEST_F(TrackCli, WritesARowEveryKSamplesAndTheLastRowIsCalibrate) {
-  const auto run = run_magbench(dir, "track " + shell_quoted(dir / "rec.csv") + " --method ellipsoid --field 50 --every 250 -o " +
-                                         shell_quoted(dir / "track.csv"));
+  const auto run =
+      run_magbench(dir, "track " + shell_quoted(dir / "rec.csv") + " --method ellipsoid --field 50 --every 250 -o " +
+                            shell_quoted(dir / "track.csv"));
   ASSERT_EQ(run.exit_code, 0) << run.err;
   EXPECT_EQ(run.out, "");
   const auto rows = csv_rows(testing::read_text(dir / "track.csv"));
   ASSERT_EQ(rows.size(), 6u);  // header, 250, 500, 750, 1000, 1050
-  EXPECT_EQ(fmt::format("{}", fmt::join(rows[0], ",")), "sample,converged,o1,o2,o3,w11,w12,w13,w21,w22,w23,w31,w32,w33,field");
+  EXPECT_EQ(fmt::format("{}", fmt::join(rows[0], ",")),
+            "sample,converged,o1,o2,o3,w11,w12,w13,w21,w22,w23,w31,w32,w33,field");
   EXPECT_EQ(rows[1][0], "250");
   EXPECT_EQ(rows[5][0], "1050");
   EXPECT_EQ(rows[5][1], "1");
-  const auto cal = run_magbench(dir, "calibrate " + shell_quoted(dir / "rec.csv") + " --method ellipsoid --field 50 -q");
+  const auto cal =
+      run_magbench(dir, "calibrate " + shell_quoted(dir / "rec.csv") + " --method ellipsoid --field 50 -q");
   ASSERT_EQ(cal.exit_code, 0) << cal.err;
   const nlohmann::json j = nlohmann::json::parse(cal.out);
   for (int k = 0; k < 3; ++k) EXPECT_NEAR(std::stod(rows[5][2 + k]), j["offset"][k].get<double>(), 1e-9 * 50);
@@ -318,9 +324,11 @@ TEST_F(TrackCli, PlanarRowsHaveTheTwoDimensionalHeader) {
 
 TEST_F(TrackCli, RefusesWhatCannotStreamAndBadInputWithExitTwo) {
   testing::write_text(dir / "old.csv", "untouched\n");
-  for (const std::string bad : {"--method ml", "--method ardupilot", "--opt nonsense=1", "--method iterative --opt window=stream --half-life 100", "--half-life 0",
+  for (const std::string bad : {"--method ml", "--method ardupilot", "--opt nonsense=1",
+                                "--method iterative --opt window=stream --half-life 100", "--half-life 0",
                                 "--drift ramp", "--drift wobble --half-life 10", "--every 0", "--columns a,b,c"}) {
-    const auto run = run_magbench(dir, "track " + shell_quoted(dir / "rec.csv") + " " + bad + " -o " + shell_quoted(dir / "old.csv"));
+    const auto run = run_magbench(
+        dir, "track " + shell_quoted(dir / "rec.csv") + " " + bad + " -o " + shell_quoted(dir / "old.csv"));
     EXPECT_EQ(run.exit_code, 2) << bad;
     EXPECT_EQ(run.out, "") << bad;
     EXPECT_NE(run.err, "") << bad;

@@ -1,6 +1,7 @@
 // Issue 15 section 2: the World Magnetic Model compiled into the program reproduces the official test
 // values of WMM2025 and WMM2015 (data/wmm/, rounded to 0.1 nT and 0.01 degree) within 0.2 nT and 0.01
-// degree, and the 100 WMM2025 rows of the geomagnetism package's table; dates become decimal years as NOAA's software makes them; dates, sites and models outside what
+// degree, and the 100 WMM2025 rows of the geomagnetism package's table; dates become decimal years as
+// NOAA's software makes them; dates, sites and models outside what
 // is shipped are refused.
 #include <fmt/format.h>
 #include <gtest/gtest.h>
@@ -53,8 +54,8 @@ std::vector<TestValue> read_test_values(const std::string& name) {
 // Every element of the row within the tolerances; returns the largest field difference in nT.
 double expect_reproduced(const TestValue& t, const WmmModel& model, const std::string& table) {
   const GeomagneticField f = world_magnetic_field({t.lat, t.lon, 1000.0 * t.alt_km}, t.date, model);
-  const std::string where = fmt::format("{}:{} ({} at {}, lat {}, lon {}, {} km)", table, t.line, model.name, t.date, t.lat,
-                                        t.lon, t.alt_km);
+  const std::string where =
+      fmt::format("{}:{} ({} at {}, lat {}, lon {}, {} km)", table, t.line, model.name, t.date, t.lat, t.lon, t.alt_km);
   EXPECT_NEAR(f.north_nT, t.x, kFieldToleranceNt) << where;
   EXPECT_NEAR(f.east_nT, t.y, kFieldToleranceNt) << where;
   EXPECT_NEAR(f.down_nT, t.z, kFieldToleranceNt) << where;
@@ -87,7 +88,8 @@ TEST(Wmm, ReproducesTheOfficialWmm2025TestValues) {
   const std::vector<TestValue> rows = read_test_values("WMM2025_test_values.csv");
   ASSERT_EQ(rows.size(), 12u);
   double worst = 0.0;
-  for (const TestValue& t : rows) worst = std::max(worst, expect_reproduced(t, wmm_model_for(t.date), "WMM2025_test_values.csv"));
+  for (const TestValue& t : rows)
+    worst = std::max(worst, expect_reproduced(t, wmm_model_for(t.date), "WMM2025_test_values.csv"));
   RecordProperty("worst_nT", fmt::format("{:.3f}", worst));
 }
 
@@ -150,7 +152,8 @@ TEST(Wmm, DatesOutsideEveryShippedModelAreRefusedWithTheRanges) {
       wmm_model_for(year);
       ADD_FAILURE() << year << " was accepted";
     } catch (const InputError& e) {
-      EXPECT_NE(std::string(e.what()).find("WMM2015 for 2015.0 .. 2020.0, WMM2025 for 2025.0 .. 2030.0"), std::string::npos)
+      EXPECT_NE(std::string(e.what()).find("WMM2015 for 2015.0 .. 2020.0, WMM2025 for 2025.0 .. 2030.0"),
+                std::string::npos)
           << e.what();
     }
   }
@@ -183,8 +186,11 @@ TEST(Wmm, PolesAreTheLimitOfTheFieldBesideThem) {
 TEST(Wmm, CoefficientFilesAreCheckedWhenParsed) {
   const std::string header = "    2025.0            WMM-2025        2024-11-13\n";
   const std::string end = "999999999999999999999999999999999999999999999999\n";
-  const WmmModel one = parse_wmm_coefficients(header + "  1  0   -29351.8       0.0       12.0       0.0\n"
-                                                       "  1  1    -1410.8    4545.4        9.7     -21.5\n" + end, "t.COF");
+  const WmmModel one = parse_wmm_coefficients(header +
+                                                  "  1  0   -29351.8       0.0       12.0       0.0\n"
+                                                  "  1  1    -1410.8    4545.4        9.7     -21.5\n" +
+                                                  end,
+                                              "t.COF");
   EXPECT_EQ(one.degree, 1);
   EXPECT_EQ(one.name, "WMM2025");
   EXPECT_EQ(one.h[2], 4545.4);

@@ -15,7 +15,9 @@ namespace {
 class MinMaxSolver final : public magbench::Solver {
  public:
   std::string name() const override { return "minmax"; }
-  std::string description() const override { return "centre of each axis' range; each axis scaled to the mean half-range"; }
+  std::string description() const override {
+    return "centre of each axis' range; each axis scaled to the mean half-range";
+  }
   std::vector<magbench::FitKind> fit_kinds() const override { return {magbench::FitKind::kDiagonal}; }
 
  protected:
@@ -47,8 +49,8 @@ int main() {
   }
 
   // Found by name like the built-in ones.
-  const nlohmann::json scenario = {{"sensor", {{"hard_iron", {10.0, -5.0, 3.0}}}}, {"noise", {{"sigma", 0.0}}},
-                                   {"sampling", {{"samples", 2000}}}};
+  const nlohmann::json scenario = {
+      {"sensor", {{"hard_iron", {10.0, -5.0, 3.0}}}}, {"noise", {{"sigma", 0.0}}}, {"sampling", {{"samples", 2000}}}};
   const magbench::Recording recording = magbench::simulate(magbench::scenario_from_json(scenario, "example"));
   magbench::SolverOptions options;
   options.field_norm = recording.truth.field_norm();
@@ -60,8 +62,10 @@ int main() {
   // Ranked beside the built-in solvers by the comparison `magbench compare` runs.
   const nlohmann::json experiment = {
       {"description", "a registered solver beside two of MagBench's"},
-      {"scenario", {{"sensor", {{"hard_iron", {10.0, -5.0, 3.0}}, {"scale_factors", {1.1, 0.9, 1.0}}}}, {"noise", {{"sigma", 0.05}}},
-                    {"sampling", {{"samples", 500}}}}},
+      {"scenario",
+       {{"sensor", {{"hard_iron", {10.0, -5.0, 3.0}}, {"scale_factors", {1.1, 0.9, 1.0}}}},
+        {"noise", {{"sigma", 0.05}}},
+        {"sampling", {{"samples", 500}}}}},
       {"solvers", {{{"method", "minmax"}}, {{"method", "sphere"}}, {{"method", "als"}}}},
       {"trials", 4}};
   const magbench::Experiment e = magbench::experiment_from_json(experiment, "example.json", ".");

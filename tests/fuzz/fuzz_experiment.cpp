@@ -11,8 +11,8 @@
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const std::string text(magbench::fuzz::text_of(data, size));
   magbench::fuzz::accept_or_refuse([&] {
-    const magbench::Experiment e = magbench::experiment_from_json(magbench::parse_json_text(text, "fuzz.json"), "fuzz.json",
-                                                                  MAGBENCH_SOURCE_DIR "/bench/experiments");
+    const magbench::Experiment e = magbench::experiment_from_json(
+        magbench::parse_json_text(text, "fuzz.json"), "fuzz.json", MAGBENCH_SOURCE_DIR "/bench/experiments");
     magbench::fuzz::require(e.trials > 0 && !e.solvers.empty(), "an accepted experiment has trials and solvers");
   });
   return 0;

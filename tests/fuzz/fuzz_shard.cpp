@@ -10,7 +10,8 @@
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const std::string text(magbench::fuzz::text_of(data, size));
   magbench::fuzz::accept_or_refuse([&] {
-    const magbench::TrialResults shard = magbench::trials_from_json(magbench::parse_json_text(text, "a/trials.json"), "a/trials.json");
+    const magbench::TrialResults shard =
+        magbench::trials_from_json(magbench::parse_json_text(text, "a/trials.json"), "a/trials.json");
     const magbench::TrialResults merged = magbench::merge_trials({shard}, {"a/trials.json"});
     bool twice_refused = false;
     try {
