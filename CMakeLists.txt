@@ -86,9 +86,16 @@ add_library(magbench
 add_library(MagBench::magbench ALIAS magbench)
 # PX4's float arithmetic operation by operation: no fused multiply-add (solvers/px4.cpp).
 set_source_files_properties(solvers/px4.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
+# Every header is included as "magbench/<folder>/<file>.hpp", in the tree as after `cmake --install`, so that
+# no generic name (models/types.hpp) reaches a user's include path: in the build tree include/magbench/<folder>
+# is a link to the source folder.
+foreach(folder alignment compare firmware io models quality simulate solvers)
+  file(MAKE_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/include/magbench")
+  file(CREATE_LINK "${CMAKE_CURRENT_SOURCE_DIR}/${folder}" "${CMAKE_CURRENT_BINARY_DIR}/include/magbench/${folder}" SYMBOLIC)
+endforeach()
 target_include_directories(magbench PUBLIC
-  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}>
-  $<INSTALL_INTERFACE:include/magbench>)
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/include>
+  $<INSTALL_INTERFACE:include>)
 target_link_libraries(magbench PUBLIC Eigen3::Eigen Ceres::ceres nlohmann_json::nlohmann_json fmt::fmt Threads::Threads)
 target_compile_options(magbench PRIVATE ${MAGBENCH_WARNINGS})
 # The ArduPilot emulation reproduces the firmware's float arithmetic operation by operation: no fused
@@ -101,6 +108,7 @@ add_executable(magbench_cli cli/main.cpp cli/commands.cpp cli/field_command.cpp 
                cli/recordings_command.cpp cli/track_command.cpp)
 set_target_properties(magbench_cli PROPERTIES OUTPUT_NAME magbench)
 target_link_libraries(magbench_cli PRIVATE magbench CLI11::CLI11)
+target_include_directories(magbench_cli PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}")  # cli/*.hpp
 target_compile_options(magbench_cli PRIVATE ${MAGBENCH_WARNINGS})
 # `--plot` runs scripts/report.py from share/magbench beside the program: ../share/magbench when installed
 # (bin/magbench), share/magbench in the build tree (build/release/magbench), where it is copied at configure time.

@@ -1,4 +1,4 @@
-#include "alignment/estimator.hpp"
+#include "magbench/alignment/estimator.hpp"
 
 #include <ceres/ceres.h>
 #include <ceres/rotation.h>

@@ -21,13 +21,13 @@
 #include <map>
 #include <string>
 
-#include "io/atomic_file.hpp"
-#include "io/csv.hpp"
+#include "magbench/io/atomic_file.hpp"
+#include "magbench/io/csv.hpp"
 
-#include "simulate/simulator.hpp"
-#include "solvers/quadric.hpp"
-#include "solvers/registry.hpp"
-#include "solvers/streaming.hpp"
+#include "magbench/simulate/simulator.hpp"
+#include "magbench/solvers/quadric.hpp"
+#include "magbench/solvers/registry.hpp"
+#include "magbench/solvers/streaming.hpp"
 
 namespace magbench {
 namespace {

@@ -1,7 +1,7 @@
 #include "cli/commands.hpp"
 #include "cli/plot.hpp"
 #include "cli/imu_columns.hpp"
-#include "alignment/estimator.hpp"
+#include "magbench/alignment/estimator.hpp"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -16,24 +16,24 @@
 #include <sstream>
 #include <iostream>
 
-#include "compare/check.hpp"
-#include "compare/experiment.hpp"
-#include "compare/recordings.hpp"
+#include "magbench/compare/check.hpp"
+#include "magbench/compare/experiment.hpp"
+#include "magbench/compare/recordings.hpp"
 #include "cli/recordings_command.hpp"
-#include "compare/online.hpp"
-#include "firmware/exports.hpp"
-#include "firmware/gates.hpp"
-#include "firmware/orientation.hpp"
-#include "io/atomic_file.hpp"
-#include "io/csv.hpp"
-#include "io/json_io.hpp"
-#include "models/body_frame.hpp"
-#include "models/cramer_rao.hpp"
-#include "quality/inspect.hpp"
-#include "simulate/simulator.hpp"
-#include "solvers/buffer.hpp"
-#include "solvers/external.hpp"
-#include "solvers/registry.hpp"
+#include "magbench/compare/online.hpp"
+#include "magbench/firmware/exports.hpp"
+#include "magbench/firmware/gates.hpp"
+#include "magbench/firmware/orientation.hpp"
+#include "magbench/io/atomic_file.hpp"
+#include "magbench/io/csv.hpp"
+#include "magbench/io/json_io.hpp"
+#include "magbench/models/body_frame.hpp"
+#include "magbench/models/cramer_rao.hpp"
+#include "magbench/quality/inspect.hpp"
+#include "magbench/simulate/simulator.hpp"
+#include "magbench/solvers/buffer.hpp"
+#include "magbench/solvers/external.hpp"
+#include "magbench/solvers/registry.hpp"
 
 namespace magbench::cli {
 

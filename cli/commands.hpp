@@ -9,9 +9,9 @@
 
 #include <nlohmann/json.hpp>
 
-#include "io/csv.hpp"
-#include "models/wmm.hpp"
-#include "quality/planarity.hpp"
+#include "magbench/io/csv.hpp"
+#include "magbench/models/wmm.hpp"
+#include "magbench/quality/planarity.hpp"
 
 namespace magbench::cli {
 

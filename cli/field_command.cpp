@@ -6,9 +6,9 @@
 #include <cmath>
 
 #include "cli/commands.hpp"
-#include "models/types.hpp"
-#include "io/atomic_file.hpp"
-#include "models/units.hpp"
+#include "magbench/models/types.hpp"
+#include "magbench/io/atomic_file.hpp"
+#include "magbench/models/units.hpp"
 
 namespace magbench::cli {
 namespace {

@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "alignment/estimator.hpp"
+#include "magbench/alignment/estimator.hpp"
 #include "cli/commands.hpp"
 
 namespace magbench::cli {

@@ -4,11 +4,11 @@
 
 #include "cli/commands.hpp"
 #include "cli/plot.hpp"
-#include "io/atomic_file.hpp"
-#include "io/json_io.hpp"
-#include "models/units.hpp"
-#include "quality/inspect.hpp"
-#include "solvers/buffer.hpp"
+#include "magbench/io/atomic_file.hpp"
+#include "magbench/io/json_io.hpp"
+#include "magbench/models/units.hpp"
+#include "magbench/quality/inspect.hpp"
+#include "magbench/solvers/buffer.hpp"
 
 namespace magbench::cli {
 namespace {

@@ -17,9 +17,9 @@
 
 #include "cli/commands.hpp"
 #include "cli/plot.hpp"
-#include "models/types.hpp"
-#include "simulate/scenario.hpp"
-#include "solvers/solver.hpp"
+#include "magbench/models/types.hpp"
+#include "magbench/simulate/scenario.hpp"
+#include "magbench/solvers/solver.hpp"
 
 namespace {
 

@@ -13,7 +13,7 @@
 #include <filesystem>
 #include <iostream>
 
-#include "io/csv.hpp"
+#include "magbench/io/csv.hpp"
 
 extern char** environ;
 

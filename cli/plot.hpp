@@ -8,7 +8,7 @@
 #include <string>
 #include <vector>
 
-#include "io/atomic_file.hpp"
+#include "magbench/io/atomic_file.hpp"
 
 namespace magbench::cli {
 

@@ -7,12 +7,12 @@
 #include <iostream>
 
 #include "cli/commands.hpp"
-#include "io/atomic_file.hpp"
-#include "models/units.hpp"
-#include "quality/recommend.hpp"
-#include "solvers/buffer.hpp"
-#include "solvers/external.hpp"
-#include "solvers/registry.hpp"
+#include "magbench/io/atomic_file.hpp"
+#include "magbench/models/units.hpp"
+#include "magbench/quality/recommend.hpp"
+#include "magbench/solvers/buffer.hpp"
+#include "magbench/solvers/external.hpp"
+#include "magbench/solvers/registry.hpp"
 
 namespace magbench::cli {
 namespace {

@@ -2,8 +2,8 @@
 
 #include <filesystem>
 
-#include "compare/recordings.hpp"
-#include "io/atomic_file.hpp"
+#include "magbench/compare/recordings.hpp"
+#include "magbench/io/atomic_file.hpp"
 
 namespace magbench::cli {
 namespace {

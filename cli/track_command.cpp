@@ -11,10 +11,10 @@
 #include <type_traits>
 
 #include "cli/commands.hpp"
-#include "io/atomic_file.hpp"
-#include "solvers/iterative.hpp"
-#include "solvers/registry.hpp"
-#include "solvers/streaming.hpp"
+#include "magbench/io/atomic_file.hpp"
+#include "magbench/solvers/iterative.hpp"
+#include "magbench/solvers/registry.hpp"
+#include "magbench/solvers/streaming.hpp"
 
 namespace magbench::cli {
 namespace {

@@ -1,11 +1,11 @@
-#include "compare/body_frame_trials.hpp"
+#include "magbench/compare/body_frame_trials.hpp"
 
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
-#include "alignment/estimator.hpp"
-#include "models/body_frame.hpp"
+#include "magbench/alignment/estimator.hpp"
+#include "magbench/models/body_frame.hpp"
 
 namespace magbench {
 namespace {

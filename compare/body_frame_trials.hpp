@@ -11,8 +11,8 @@
 #include <string>
 #include <vector>
 
-#include "models/calibration.hpp"
-#include "simulate/simulator.hpp"
+#include "magbench/models/calibration.hpp"
+#include "magbench/simulate/simulator.hpp"
 
 namespace magbench {
 

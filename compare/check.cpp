@@ -1,4 +1,4 @@
-#include "compare/check.hpp"
+#include "magbench/compare/check.hpp"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -14,11 +14,11 @@
 #include <set>
 #include <stdexcept>
 
-#include "compare/experiment.hpp"
-#include "io/json_io.hpp"
-#include "simulate/simulator.hpp"
-#include "solvers/quadric.hpp"
-#include "solvers/registry.hpp"
+#include "magbench/compare/experiment.hpp"
+#include "magbench/io/json_io.hpp"
+#include "magbench/simulate/simulator.hpp"
+#include "magbench/solvers/quadric.hpp"
+#include "magbench/solvers/registry.hpp"
 
 namespace magbench {
 namespace {

@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "io/json_io.hpp"
+#include "magbench/io/json_io.hpp"
 
 namespace magbench {
 

@@ -1,4 +1,4 @@
-#include "compare/experiment.hpp"
+#include "magbench/compare/experiment.hpp"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -16,11 +16,11 @@
 #include <optional>
 #include <thread>
 
-#include "io/json_io.hpp"
-#include "models/cramer_rao.hpp"
-#include "simulate/simulator.hpp"
-#include "solvers/external.hpp"
-#include "solvers/registry.hpp"
+#include "magbench/io/json_io.hpp"
+#include "magbench/models/cramer_rao.hpp"
+#include "magbench/simulate/simulator.hpp"
+#include "magbench/solvers/external.hpp"
+#include "magbench/solvers/registry.hpp"
 
 namespace magbench {
 namespace {

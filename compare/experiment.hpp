@@ -11,7 +11,7 @@
 #include <string>
 #include <vector>
 
-#include "compare/body_frame_trials.hpp"
+#include "magbench/compare/body_frame_trials.hpp"
 
 namespace magbench {
 

@@ -1,4 +1,4 @@
-#include "compare/online.hpp"
+#include "magbench/compare/online.hpp"
 
 #include <fmt/format.h>
 
@@ -8,11 +8,11 @@
 #include <filesystem>
 #include <optional>
 
-#include "io/json_io.hpp"
-#include "models/calibration.hpp"
-#include "simulate/simulator.hpp"
-#include "solvers/registry.hpp"
-#include "solvers/streaming.hpp"
+#include "magbench/io/json_io.hpp"
+#include "magbench/models/calibration.hpp"
+#include "magbench/simulate/simulator.hpp"
+#include "magbench/solvers/registry.hpp"
+#include "magbench/solvers/streaming.hpp"
 
 namespace magbench {
 namespace {

@@ -1,6 +1,6 @@
 // Parsing, reading and running a recordings experiment (compare/recordings.hpp, docs/recordings.md); the
 // reduction and the outputs are in compare/recordings_report.cpp.
-#include "compare/recordings.hpp"
+#include "magbench/compare/recordings.hpp"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -18,11 +18,11 @@
 #include <sstream>
 #include <thread>
 
-#include "alignment/estimator.hpp"
-#include "io/csv.hpp"
-#include "io/json_io.hpp"
-#include "models/units.hpp"
-#include "solvers/registry.hpp"
+#include "magbench/alignment/estimator.hpp"
+#include "magbench/io/csv.hpp"
+#include "magbench/io/json_io.hpp"
+#include "magbench/models/units.hpp"
+#include "magbench/solvers/registry.hpp"
 
 namespace magbench {
 namespace {

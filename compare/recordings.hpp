@@ -12,8 +12,8 @@
 #include <string>
 #include <vector>
 
-#include "compare/experiment.hpp"
-#include "models/calibration.hpp"
+#include "magbench/compare/experiment.hpp"
+#include "magbench/models/calibration.hpp"
 
 namespace magbench {
 

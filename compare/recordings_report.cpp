@@ -7,8 +7,8 @@
 #include <limits>
 #include <map>
 
-#include "compare/recordings.hpp"
-#include "models/types.hpp"
+#include "magbench/compare/recordings.hpp"
+#include "magbench/models/types.hpp"
 
 namespace magbench {
 namespace {

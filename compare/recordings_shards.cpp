@@ -4,8 +4,8 @@
 
 #include <map>
 
-#include "compare/recordings.hpp"
-#include "models/types.hpp"
+#include "magbench/compare/recordings.hpp"
+#include "magbench/models/types.hpp"
 
 namespace magbench {
 

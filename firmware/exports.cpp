@@ -1,4 +1,4 @@
-#include "firmware/exports.hpp"
+#include "magbench/firmware/exports.hpp"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -9,8 +9,8 @@
 #include <cmath>
 #include <cstring>
 
-#include "firmware/orientation.hpp"
-#include "io/json_io.hpp"
+#include "magbench/firmware/orientation.hpp"
+#include "magbench/io/json_io.hpp"
 
 namespace magbench {
 namespace {

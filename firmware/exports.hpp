@@ -35,9 +35,9 @@
 #include <variant>
 #include <vector>
 
-#include "io/json_io.hpp"  // AnyCalibration
-#include "models/calibration.hpp"
-#include "models/units.hpp"  // nanotesla_per_unit, convert_units
+#include "magbench/io/json_io.hpp"  // AnyCalibration
+#include "magbench/models/calibration.hpp"
+#include "magbench/models/units.hpp"  // nanotesla_per_unit, convert_units
 
 namespace magbench {
 

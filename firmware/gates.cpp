@@ -1,4 +1,4 @@
-#include "firmware/gates.hpp"
+#include "magbench/firmware/gates.hpp"
 
 #include <fmt/format.h>
 

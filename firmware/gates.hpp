@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "models/calibration.hpp"
+#include "magbench/models/calibration.hpp"
 
 namespace magbench {
 

@@ -1,4 +1,4 @@
-#include "firmware/orientation.hpp"
+#include "magbench/firmware/orientation.hpp"
 
 #include <fmt/format.h>
 

@@ -24,7 +24,7 @@
 #include <string>
 #include <vector>
 
-#include "models/types.hpp"
+#include "magbench/models/types.hpp"
 
 namespace magbench {
 

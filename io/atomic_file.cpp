@@ -1,4 +1,4 @@
-#include "io/atomic_file.hpp"
+#include "magbench/io/atomic_file.hpp"
 
 #include <fcntl.h>
 #include <fmt/format.h>
@@ -16,7 +16,7 @@
 #include <limits>
 #include <optional>
 
-#include "models/types.hpp"
+#include "magbench/models/types.hpp"
 
 namespace magbench {
 namespace {

@@ -1,4 +1,4 @@
-#include "io/csv.hpp"
+#include "magbench/io/csv.hpp"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -10,8 +10,8 @@
 #include <cstring>
 #include <memory>
 
-#include "io/atomic_file.hpp"
-#include "models/types.hpp"
+#include "magbench/io/atomic_file.hpp"
+#include "magbench/models/types.hpp"
 
 namespace magbench {
 namespace {

@@ -1,4 +1,4 @@
-#include "io/json_io.hpp"
+#include "magbench/io/json_io.hpp"
 
 #include <fmt/format.h>
 
@@ -10,9 +10,9 @@
 #include <set>
 #include <string_view>
 
-#include "io/atomic_file.hpp"
-#include "models/error_model.hpp"
-#include "solvers/refinement.hpp"
+#include "magbench/io/atomic_file.hpp"
+#include "magbench/models/error_model.hpp"
+#include "magbench/solvers/refinement.hpp"
 
 namespace magbench {
 namespace {

@@ -7,9 +7,9 @@
 #include <string_view>
 #include <variant>
 
-#include "models/metrics.hpp"
-#include "simulate/simulator.hpp"
-#include "solvers/solver.hpp"
+#include "magbench/models/metrics.hpp"
+#include "magbench/simulate/simulator.hpp"
+#include "magbench/solvers/solver.hpp"
 
 namespace magbench {
 

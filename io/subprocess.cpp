@@ -1,4 +1,4 @@
-#include "io/subprocess.hpp"
+#include "magbench/io/subprocess.hpp"
 
 #include <fcntl.h>
 #include <poll.h>

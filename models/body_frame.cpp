@@ -1,4 +1,4 @@
-#include "models/body_frame.hpp"
+#include "magbench/models/body_frame.hpp"
 
 #include <Eigen/Geometry>
 #include <Eigen/LU>

@@ -2,7 +2,7 @@
 // truth: no best-fit rotation is taken, since a product's compass does not get one.
 #pragma once
 
-#include "models/metrics.hpp"
+#include "magbench/models/metrics.hpp"
 
 namespace magbench {
 

@@ -1,4 +1,4 @@
-#include "models/calibration.hpp"
+#include "magbench/models/calibration.hpp"
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>

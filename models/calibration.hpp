@@ -12,7 +12,7 @@
 #include <cmath>
 #include <string>
 
-#include "models/types.hpp"
+#include "magbench/models/types.hpp"
 
 namespace magbench {
 

@@ -1,11 +1,11 @@
-#include "models/cramer_rao.hpp"
+#include "magbench/models/cramer_rao.hpp"
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <cmath>
 
-#include "models/metrics.hpp"
+#include "magbench/models/metrics.hpp"
 
 namespace magbench {
 namespace {

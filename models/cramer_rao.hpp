@@ -3,7 +3,7 @@
 // by their Schur complement, for Gaussian noise of standard deviation sigma per axis in the sensor frame.
 #pragma once
 
-#include "models/calibration.hpp"
+#include "magbench/models/calibration.hpp"
 
 namespace magbench {
 

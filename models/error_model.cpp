@@ -1,4 +1,4 @@
-#include "models/error_model.hpp"
+#include "magbench/models/error_model.hpp"
 
 #include <algorithm>
 #include <cmath>

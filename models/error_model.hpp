@@ -3,7 +3,7 @@
 //       = C B + b + v,   C = S N (I + C_si),   b = C B_hi + b_s.
 #pragma once
 
-#include "models/types.hpp"
+#include "magbench/models/types.hpp"
 
 namespace magbench {
 

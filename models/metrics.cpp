@@ -1,4 +1,4 @@
-#include "models/metrics.hpp"
+#include "magbench/models/metrics.hpp"
 
 #include <Eigen/LU>
 #include <Eigen/SVD>

@@ -4,7 +4,7 @@
 
 #include <optional>
 
-#include "models/calibration.hpp"
+#include "magbench/models/calibration.hpp"
 
 namespace magbench {
 

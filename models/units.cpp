@@ -1,8 +1,8 @@
-#include "models/units.hpp"
+#include "magbench/models/units.hpp"
 
 #include <fmt/format.h>
 
-#include "models/types.hpp"  // InputError
+#include "magbench/models/types.hpp"  // InputError
 
 namespace magbench {
 

@@ -1,7 +1,7 @@
 // The World Magnetic Model's synthesis (docs/field.md): the equations of the WMM2015 technical report
 // (Chulliat et al. 2015, section 1.2, equations 7-19), in colatitude with recursions that never divide by
 // sin(colatitude), so that the poles need no special case.
-#include "models/wmm.hpp"
+#include "magbench/models/wmm.hpp"
 
 #include <fmt/format.h>
 
@@ -9,7 +9,7 @@
 #include <chrono>
 #include <cmath>
 
-#include "models/types.hpp"
+#include "magbench/models/types.hpp"
 
 namespace magbench {
 

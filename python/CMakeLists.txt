@@ -12,6 +12,7 @@ set_target_properties(magbench PROPERTIES POSITION_INDEPENDENT_CODE ON)
 set(MAGBENCH_PYTHON_PACKAGE_DIR "${PROJECT_BINARY_DIR}/python/magbench")
 pybind11_add_module(_magbench MODULE magbench_module.cpp)
 target_link_libraries(_magbench PRIVATE magbench)
+target_include_directories(_magbench PRIVATE "${PROJECT_SOURCE_DIR}")  # tests/*.hpp, cli/*.hpp
 target_compile_options(_magbench PRIVATE ${MAGBENCH_WARNINGS})
 set_target_properties(_magbench PROPERTIES LIBRARY_OUTPUT_DIRECTORY "${MAGBENCH_PYTHON_PACKAGE_DIR}")
 

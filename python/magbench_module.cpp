@@ -15,14 +15,14 @@
 #include <variant>
 #include <vector>
 
-#include "io/csv.hpp"
-#include "io/json_io.hpp"
-#include "models/metrics.hpp"
-#include "models/units.hpp"
-#include "simulate/scenario.hpp"
-#include "simulate/simulator.hpp"
-#include "solvers/buffer.hpp"
-#include "solvers/registry.hpp"
+#include "magbench/io/csv.hpp"
+#include "magbench/io/json_io.hpp"
+#include "magbench/models/metrics.hpp"
+#include "magbench/models/units.hpp"
+#include "magbench/simulate/scenario.hpp"
+#include "magbench/simulate/simulator.hpp"
+#include "magbench/solvers/buffer.hpp"
+#include "magbench/solvers/registry.hpp"
 
 namespace py = pybind11;
 

@@ -1,4 +1,4 @@
-#include "quality/inspect.hpp"
+#include "magbench/quality/inspect.hpp"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -7,10 +7,10 @@
 #include <algorithm>
 #include <cmath>
 
-#include "firmware/gates.hpp"
-#include "models/cramer_rao.hpp"
-#include "models/metrics.hpp"
-#include "solvers/registry.hpp"
+#include "magbench/firmware/gates.hpp"
+#include "magbench/models/cramer_rao.hpp"
+#include "magbench/models/metrics.hpp"
+#include "magbench/solvers/registry.hpp"
 
 namespace magbench {
 namespace {

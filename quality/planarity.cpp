@@ -1,4 +1,4 @@
-#include "quality/planarity.hpp"
+#include "magbench/quality/planarity.hpp"
 
 #include <fmt/format.h>
 

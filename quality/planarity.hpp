@@ -4,8 +4,8 @@
 
 #include <optional>
 
-#include "models/types.hpp"
-#include "quality/inspect.hpp"
+#include "magbench/models/types.hpp"
+#include "magbench/quality/inspect.hpp"
 
 namespace magbench {
 

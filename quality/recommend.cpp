@@ -1,4 +1,4 @@
-#include "quality/recommend.hpp"
+#include "magbench/quality/recommend.hpp"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -8,9 +8,9 @@
 #include <algorithm>
 #include <cmath>
 
-#include "models/metrics.hpp"
-#include "simulate/random.hpp"
-#include "solvers/registry.hpp"
+#include "magbench/models/metrics.hpp"
+#include "magbench/simulate/random.hpp"
+#include "magbench/solvers/registry.hpp"
 
 namespace magbench {
 namespace {

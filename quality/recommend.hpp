@@ -10,8 +10,8 @@
 #include <string>
 #include <vector>
 
-#include "models/calibration.hpp"
-#include "quality/inspect.hpp"
+#include "magbench/models/calibration.hpp"
+#include "magbench/quality/inspect.hpp"
 
 namespace magbench {
 

@@ -1,4 +1,4 @@
-#include "simulate/random.hpp"
+#include "magbench/simulate/random.hpp"
 
 #include <algorithm>
 #include <cmath>

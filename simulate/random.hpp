@@ -6,7 +6,7 @@
 #include <array>
 #include <cstdint>
 
-#include "models/types.hpp"
+#include "magbench/models/types.hpp"
 
 namespace magbench {
 

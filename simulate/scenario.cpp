@@ -1,7 +1,7 @@
-#include "simulate/scenario.hpp"
+#include "magbench/simulate/scenario.hpp"
 
-#include "io/json_io.hpp"
-#include "solvers/solver.hpp"
+#include "magbench/io/json_io.hpp"
+#include "magbench/solvers/solver.hpp"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>

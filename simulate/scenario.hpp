@@ -7,7 +7,7 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
-#include "models/error_model.hpp"
+#include "magbench/models/error_model.hpp"
 
 namespace magbench {
 

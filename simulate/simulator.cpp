@@ -1,11 +1,11 @@
-#include "simulate/simulator.hpp"
+#include "magbench/simulate/simulator.hpp"
 
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <numeric>
 
-#include "simulate/random.hpp"
+#include "magbench/simulate/random.hpp"
 
 namespace magbench {
 namespace {

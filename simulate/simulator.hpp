@@ -3,8 +3,8 @@
 
 #include <vector>
 
-#include "models/metrics.hpp"
-#include "simulate/scenario.hpp"
+#include "magbench/models/metrics.hpp"
+#include "magbench/simulate/scenario.hpp"
 
 namespace magbench {
 

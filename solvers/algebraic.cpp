@@ -1,4 +1,4 @@
-#include "solvers/algebraic.hpp"
+#include "magbench/solvers/algebraic.hpp"
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>

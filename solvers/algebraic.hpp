@@ -4,8 +4,8 @@
 
 #include <Eigen/Core>
 
-#include "solvers/quadric.hpp"
-#include "solvers/solver.hpp"
+#include "magbench/solvers/quadric.hpp"
+#include "magbench/solvers/solver.hpp"
 
 namespace magbench {
 

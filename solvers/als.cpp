@@ -1,10 +1,10 @@
-#include "solvers/als.hpp"
+#include "magbench/solvers/als.hpp"
 
 #include <Eigen/Eigenvalues>
 #include <cmath>
 #include <limits>
 
-#include "solvers/algebraic.hpp"
+#include "magbench/solvers/algebraic.hpp"
 
 namespace magbench {
 namespace {

@@ -4,7 +4,7 @@
 // adjusted matrix becomes singular. Works on the same one-pass moments as the other linear fits.
 #pragma once
 
-#include "solvers/solver.hpp"
+#include "magbench/solvers/solver.hpp"
 
 namespace magbench {
 

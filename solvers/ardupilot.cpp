@@ -1,4 +1,4 @@
-#include "solvers/ardupilot.hpp"
+#include "magbench/solvers/ardupilot.hpp"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>

@@ -6,9 +6,9 @@
 
 #include <vector>
 
-#include "models/types.hpp"
-#include "solvers/ardupilot_fit.hpp"
-#include "solvers/solver.hpp"
+#include "magbench/models/types.hpp"
+#include "magbench/solvers/ardupilot_fit.hpp"
+#include "magbench/solvers/solver.hpp"
 
 namespace magbench {
 

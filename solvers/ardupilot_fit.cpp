@@ -3,7 +3,7 @@
 // matrix_alg.cpp @6c082e8). Every float expression keeps the firmware's association, because the
 // sample selection downstream depends on the last bit of the radius; this file is compiled with
 // -ffp-contract=off so that no multiply-add is fused.
-#include "solvers/ardupilot_fit.hpp"
+#include "magbench/solvers/ardupilot_fit.hpp"
 
 #include <fmt/format.h>
 

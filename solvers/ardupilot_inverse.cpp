@@ -6,7 +6,7 @@
 #include <utility>
 #include <vector>
 
-#include "solvers/ardupilot_fit.hpp"
+#include "magbench/solvers/ardupilot_fit.hpp"
 
 namespace magbench::ardupilot {
 namespace {

@@ -1,13 +1,13 @@
-#include "solvers/buffer.hpp"
+#include "magbench/solvers/buffer.hpp"
 
 #include <fmt/format.h>
 
 #include <algorithm>
 #include <numeric>
 
-#include "models/units.hpp"
-#include "solvers/ardupilot.hpp"
-#include "solvers/motioncal.hpp"
+#include "magbench/models/units.hpp"
+#include "magbench/solvers/ardupilot.hpp"
+#include "magbench/solvers/motioncal.hpp"
 
 namespace magbench {
 namespace {

@@ -10,9 +10,9 @@
 #include <string>
 #include <vector>
 
-#include "models/types.hpp"
-#include "solvers/options.hpp"
-#include "solvers/quadric.hpp"
+#include "magbench/models/types.hpp"
+#include "magbench/solvers/options.hpp"
+#include "magbench/solvers/quadric.hpp"
 
 namespace magbench {
 

@@ -1,4 +1,4 @@
-#include "solvers/ellipsoid.hpp"
+#include "magbench/solvers/ellipsoid.hpp"
 
 #include <fmt/format.h>
 
@@ -6,7 +6,7 @@
 #include <Eigen/Eigenvalues>
 #include <cmath>
 
-#include "solvers/algebraic.hpp"
+#include "magbench/solvers/algebraic.hpp"
 
 namespace magbench {
 namespace {

@@ -8,7 +8,7 @@
 // With --planar, svd and pylvanainen are the conic least squares with the same constraints.
 #pragma once
 
-#include "solvers/solver.hpp"
+#include "magbench/solvers/solver.hpp"
 
 namespace magbench {
 

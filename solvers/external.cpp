@@ -1,4 +1,4 @@
-#include "solvers/external.hpp"
+#include "magbench/solvers/external.hpp"
 
 #include <fmt/format.h>
 #include <unistd.h>
@@ -9,8 +9,8 @@
 #include <filesystem>
 #include <string_view>
 
-#include "io/json_io.hpp"
-#include "io/subprocess.hpp"
+#include "magbench/io/json_io.hpp"
+#include "magbench/io/subprocess.hpp"
 
 namespace magbench {
 namespace {

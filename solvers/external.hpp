@@ -8,7 +8,7 @@
 
 #include <string>
 
-#include "solvers/solver.hpp"
+#include "magbench/solvers/solver.hpp"
 
 namespace magbench {
 

@@ -1,4 +1,4 @@
-#include "solvers/iterative.hpp"
+#include "magbench/solvers/iterative.hpp"
 
 #include <fmt/format.h>
 
@@ -11,8 +11,8 @@
 #include <cmath>
 #include <optional>
 
-#include "solvers/algebraic.hpp"
-#include "solvers/buffer.hpp"
+#include "magbench/solvers/algebraic.hpp"
+#include "magbench/solvers/buffer.hpp"
 
 namespace magbench {
 namespace {

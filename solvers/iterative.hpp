@@ -15,7 +15,7 @@
 //                               implementation, kept as the test oracle
 #pragma once
 
-#include "solvers/solver.hpp"
+#include "magbench/solvers/solver.hpp"
 
 namespace magbench {
 

@@ -1,6 +1,6 @@
-#include "solvers/merayo.hpp"
+#include "magbench/solvers/merayo.hpp"
 
-#include "solvers/algebraic.hpp"
+#include "magbench/solvers/algebraic.hpp"
 
 namespace magbench {
 namespace {

@@ -3,7 +3,7 @@
 // fitted metric gives the gains and non-orthogonality angles (the "instrument" field of the output).
 #pragma once
 
-#include "solvers/solver.hpp"
+#include "magbench/solvers/solver.hpp"
 
 namespace magbench {
 

@@ -1,4 +1,4 @@
-#include "solvers/ml.hpp"
+#include "magbench/solvers/ml.hpp"
 
 #include <ceres/ceres.h>
 
@@ -8,7 +8,7 @@
 #include <deque>
 #include <type_traits>
 
-#include "solvers/normal_equations.hpp"
+#include "magbench/solvers/normal_equations.hpp"
 
 namespace magbench {
 namespace {

@@ -7,7 +7,7 @@
 // SphereManifold and eliminated by DENSE_SCHUR as in bundle adjustment; it reaches the same optimum.
 #pragma once
 
-#include "solvers/refinement.hpp"
+#include "magbench/solvers/refinement.hpp"
 
 namespace magbench {
 

@@ -1,7 +1,7 @@
 // Reimplemented from PaulStoffregen/MotionCal @c24740cd8f8a2ccd5f8aa06be8965ff52b7ee920: rawdata.c (raw_data,
 // add_magcal_data, choose_discard_magcal), quality.c (sphere_region, quality_surface_gap_error), visualize.c
 // (display_callback's loop over the buffer), serialdata.c (ascii_parse's int16 store). See motioncal.hpp.
-#include "solvers/motioncal.hpp"
+#include "magbench/solvers/motioncal.hpp"
 
 #include <fmt/format.h>
 

@@ -11,8 +11,8 @@
 #include <string>
 #include <vector>
 
-#include "solvers/motioncal_magcal.hpp"
-#include "solvers/solver.hpp"
+#include "magbench/solvers/motioncal_magcal.hpp"
+#include "magbench/solvers/solver.hpp"
 
 namespace magbench {
 

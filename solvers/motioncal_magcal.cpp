@@ -2,7 +2,7 @@
 // (see motioncal_magcal.hpp). Where the C source calls fabs on a float the argument is promoted to double and
 // the arithmetic that follows is double until the assignment to float; the code below spells those
 // promotions out (to_double) so that the roundings are C's.
-#include "solvers/motioncal_magcal.hpp"
+#include "magbench/solvers/motioncal_magcal.hpp"
 
 #include <cmath>
 

@@ -1,8 +1,8 @@
-#include "solvers/nonlinear.hpp"
+#include "magbench/solvers/nonlinear.hpp"
 
 #include <cmath>
 
-#include "solvers/normal_equations.hpp"
+#include "magbench/solvers/normal_equations.hpp"
 
 namespace magbench {
 namespace {

@@ -8,7 +8,7 @@
 // 9 x 9 normal equations are solved densely: Ceres' per-block machinery would cost more than the residuals.
 #pragma once
 
-#include "solvers/refinement.hpp"
+#include "magbench/solvers/refinement.hpp"
 
 namespace magbench {
 

@@ -17,7 +17,7 @@
 #include <memory>
 #include <vector>
 
-#include "solvers/refinement.hpp"
+#include "magbench/solvers/refinement.hpp"
 
 namespace magbench {
 

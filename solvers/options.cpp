@@ -1,4 +1,4 @@
-#include "solvers/options.hpp"
+#include "magbench/solvers/options.hpp"
 
 #include <fmt/format.h>
 
@@ -9,7 +9,7 @@
 #include <cmath>
 #include <stdexcept>
 
-#include "models/types.hpp"
+#include "magbench/models/types.hpp"
 
 namespace magbench {
 namespace {

@@ -1,4 +1,4 @@
-#include "solvers/px4.hpp"
+#include "magbench/solvers/px4.hpp"
 
 #include <fmt/format.h>
 

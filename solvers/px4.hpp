@@ -19,7 +19,7 @@
 #include <array>
 #include <string>
 
-#include "solvers/solver.hpp"
+#include "magbench/solvers/solver.hpp"
 
 namespace magbench {
 namespace px4 {

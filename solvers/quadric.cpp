@@ -1,4 +1,4 @@
-#include "solvers/quadric.hpp"
+#include "magbench/solvers/quadric.hpp"
 
 #include <fmt/format.h>
 

@@ -12,7 +12,7 @@
 #include <array>
 #include <string>
 
-#include "models/calibration.hpp"
+#include "magbench/models/calibration.hpp"
 
 namespace magbench {
 

@@ -1,4 +1,4 @@
-#include "solvers/refinement.hpp"
+#include "magbench/solvers/refinement.hpp"
 
 #include <ceres/ceres.h>
 #include <fmt/format.h>
@@ -7,8 +7,8 @@
 #include <cmath>
 #include <stdexcept>
 
-#include "models/error_model.hpp"
-#include "solvers/registry.hpp"
+#include "magbench/models/error_model.hpp"
+#include "magbench/solvers/registry.hpp"
 
 namespace magbench {
 

@@ -13,7 +13,7 @@
 #include <string>
 #include <vector>
 
-#include "solvers/solver.hpp"
+#include "magbench/solvers/solver.hpp"
 
 namespace ceres {
 class LossFunction;

@@ -1,4 +1,4 @@
-#include "solvers/registry.hpp"
+#include "magbench/solvers/registry.hpp"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -7,18 +7,18 @@
 #include <mutex>
 #include <stdexcept>
 
-#include "solvers/als.hpp"
-#include "solvers/ardupilot.hpp"
-#include "solvers/ellipsoid.hpp"
-#include "solvers/external.hpp"
-#include "solvers/iterative.hpp"
-#include "solvers/merayo.hpp"
-#include "solvers/ml.hpp"
-#include "solvers/motioncal.hpp"
-#include "solvers/nonlinear.hpp"
-#include "solvers/px4.hpp"
-#include "solvers/sphere.hpp"
-#include "solvers/twostep.hpp"
+#include "magbench/solvers/als.hpp"
+#include "magbench/solvers/ardupilot.hpp"
+#include "magbench/solvers/ellipsoid.hpp"
+#include "magbench/solvers/external.hpp"
+#include "magbench/solvers/iterative.hpp"
+#include "magbench/solvers/merayo.hpp"
+#include "magbench/solvers/ml.hpp"
+#include "magbench/solvers/motioncal.hpp"
+#include "magbench/solvers/nonlinear.hpp"
+#include "magbench/solvers/px4.hpp"
+#include "magbench/solvers/sphere.hpp"
+#include "magbench/solvers/twostep.hpp"
 
 namespace magbench {
 

@@ -6,7 +6,7 @@
 #include <string>
 #include <vector>
 
-#include "solvers/solver.hpp"
+#include "magbench/solvers/solver.hpp"
 
 namespace magbench {
 

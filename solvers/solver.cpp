@@ -1,4 +1,4 @@
-#include "solvers/solver.hpp"
+#include "magbench/solvers/solver.hpp"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -10,8 +10,8 @@
 #include <climits>
 #include <cmath>
 
-#include "models/units.hpp"
-#include "solvers/buffer.hpp"
+#include "magbench/models/units.hpp"
+#include "magbench/solvers/buffer.hpp"
 
 namespace magbench {
 

@@ -7,9 +7,9 @@
 #include <string>
 #include <vector>
 
-#include "models/calibration.hpp"
-#include "solvers/options.hpp"
-#include "solvers/quadric.hpp"
+#include "magbench/models/calibration.hpp"
+#include "magbench/solvers/options.hpp"
+#include "magbench/solvers/quadric.hpp"
 
 namespace magbench {
 

@@ -1,8 +1,8 @@
-#include "solvers/sphere.hpp"
+#include "magbench/solvers/sphere.hpp"
 
 #include <Eigen/Cholesky>
 
-#include "solvers/quadric.hpp"
+#include "magbench/solvers/quadric.hpp"
 #include <cmath>
 
 namespace magbench {

@@ -1,7 +1,7 @@
 // Hard-iron-only calibration: a sphere (3-D) or circle (2-D) fitted by linear least squares.
 #pragma once
 
-#include "solvers/solver.hpp"
+#include "magbench/solvers/solver.hpp"
 
 namespace magbench {
 

@@ -1,4 +1,4 @@
-#include "solvers/streaming.hpp"
+#include "magbench/solvers/streaming.hpp"
 
 #include <fmt/format.h>
 
@@ -6,7 +6,7 @@
 #include <algorithm>
 #include <cmath>
 
-#include "solvers/buffer.hpp"
+#include "magbench/solvers/buffer.hpp"
 
 namespace magbench {
 namespace {

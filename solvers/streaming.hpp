@@ -13,7 +13,7 @@
 #include <array>
 #include <string>
 
-#include "solvers/solver.hpp"
+#include "magbench/solvers/solver.hpp"
 
 namespace magbench {
 

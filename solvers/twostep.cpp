@@ -1,4 +1,4 @@
-#include "solvers/twostep.hpp"
+#include "magbench/solvers/twostep.hpp"
 
 #include <fmt/format.h>
 
@@ -7,7 +7,7 @@
 #include <Eigen/LU>
 #include <cmath>
 
-#include "solvers/algebraic.hpp"
+#include "magbench/solvers/algebraic.hpp"
 
 namespace magbench {
 namespace {

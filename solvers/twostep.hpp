@@ -6,7 +6,7 @@
 // are sums of monomials of degree <= 4: every iteration runs on the one-pass moments.
 #pragma once
 
-#include "solvers/solver.hpp"
+#include "magbench/solvers/solver.hpp"
 
 namespace magbench {
 

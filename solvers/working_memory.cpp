@@ -4,16 +4,16 @@
 // docs/embedded.md gives the same formulas; n = 10 is the quadric's size (solvers/quadric.hpp).
 #include <fmt/format.h>
 
-#include "solvers/als.hpp"
-#include "solvers/ardupilot.hpp"
-#include "solvers/ellipsoid.hpp"
-#include "solvers/iterative.hpp"
-#include "solvers/merayo.hpp"
-#include "solvers/motioncal.hpp"
-#include "solvers/px4.hpp"
-#include "solvers/refinement.hpp"
-#include "solvers/sphere.hpp"
-#include "solvers/twostep.hpp"
+#include "magbench/solvers/als.hpp"
+#include "magbench/solvers/ardupilot.hpp"
+#include "magbench/solvers/ellipsoid.hpp"
+#include "magbench/solvers/iterative.hpp"
+#include "magbench/solvers/merayo.hpp"
+#include "magbench/solvers/motioncal.hpp"
+#include "magbench/solvers/px4.hpp"
+#include "magbench/solvers/refinement.hpp"
+#include "magbench/solvers/sphere.hpp"
+#include "magbench/solvers/twostep.hpp"
 
 namespace magbench {
 namespace {

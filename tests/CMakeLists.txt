@@ -37,6 +37,7 @@ add_executable(magbench_tests
   test_external.cpp
 )
 target_link_libraries(magbench_tests PRIVATE magbench GTest::gtest GTest::gtest_main)
+target_include_directories(magbench_tests PRIVATE "${PROJECT_SOURCE_DIR}")  # tests/*.hpp, cli/*.hpp
 target_compile_options(magbench_tests PRIVATE ${MAGBENCH_WARNINGS})
 target_compile_definitions(magbench_tests PRIVATE
   MAGBENCH_EXE="$<TARGET_FILE:magbench_cli>"

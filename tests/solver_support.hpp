@@ -7,8 +7,8 @@
 #include <string>
 #include <vector>
 
-#include "simulate/simulator.hpp"
-#include "solvers/solver.hpp"
+#include "magbench/simulate/simulator.hpp"
+#include "magbench/solvers/solver.hpp"
 
 namespace magbench {
 

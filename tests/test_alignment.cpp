@@ -6,12 +6,12 @@
 #include <cmath>
 #include <nlohmann/json.hpp>
 
-#include "alignment/estimator.hpp"
-#include "io/csv.hpp"
-#include "models/body_frame.hpp"
-#include "models/cramer_rao.hpp"
-#include "simulate/simulator.hpp"
-#include "solvers/registry.hpp"
+#include "magbench/alignment/estimator.hpp"
+#include "magbench/io/csv.hpp"
+#include "magbench/models/body_frame.hpp"
+#include "magbench/models/cramer_rao.hpp"
+#include "magbench/simulate/simulator.hpp"
+#include "magbench/solvers/registry.hpp"
 #include "test_support.hpp"
 
 namespace magbench {

@@ -5,7 +5,7 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
-#include "compare/experiment.hpp"
+#include "magbench/compare/experiment.hpp"
 
 namespace magbench {
 namespace {

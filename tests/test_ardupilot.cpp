@@ -9,10 +9,10 @@
 #include <cstdint>
 #include <set>
 
-#include "models/metrics.hpp"
-#include "simulate/simulator.hpp"
-#include "solvers/ardupilot.hpp"
-#include "solvers/registry.hpp"
+#include "magbench/models/metrics.hpp"
+#include "magbench/simulate/simulator.hpp"
+#include "magbench/solvers/ardupilot.hpp"
+#include "magbench/solvers/registry.hpp"
 #include "test_support.hpp"
 
 namespace magbench {

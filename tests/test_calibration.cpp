@@ -3,7 +3,7 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 
-#include "models/calibration.hpp"
+#include "magbench/models/calibration.hpp"
 
 namespace magbench {
 namespace {

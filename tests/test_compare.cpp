@@ -3,9 +3,9 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
-#include "compare/check.hpp"
-#include "compare/experiment.hpp"
-#include "models/types.hpp"
+#include "magbench/compare/check.hpp"
+#include "magbench/compare/experiment.hpp"
+#include "magbench/models/types.hpp"
 #include "test_support.hpp"
 
 namespace magbench {

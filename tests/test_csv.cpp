@@ -2,8 +2,8 @@
 
 #include <fmt/format.h>
 
-#include "io/csv.hpp"
-#include "models/types.hpp"
+#include "magbench/io/csv.hpp"
+#include "magbench/models/types.hpp"
 #include "test_support.hpp"
 
 namespace magbench {

@@ -12,10 +12,10 @@
 #include <fmt/format.h>
 
 #include "solver_support.hpp"
-#include "solvers/ardupilot.hpp"
-#include "solvers/buffer.hpp"
-#include "solvers/motioncal.hpp"
-#include "solvers/registry.hpp"
+#include "magbench/solvers/ardupilot.hpp"
+#include "magbench/solvers/buffer.hpp"
+#include "magbench/solvers/motioncal.hpp"
+#include "magbench/solvers/registry.hpp"
 #include "test_support.hpp"
 
 namespace magbench {

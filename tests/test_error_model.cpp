@@ -2,7 +2,7 @@
 
 #include <cmath>
 
-#include "models/error_model.hpp"
+#include "magbench/models/error_model.hpp"
 
 namespace magbench {
 namespace {

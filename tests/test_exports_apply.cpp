@@ -9,9 +9,9 @@
 #include <nlohmann/json.hpp>
 #include <type_traits>
 
-#include "firmware/exports.hpp"
-#include "io/csv.hpp"
-#include "models/calibration.hpp"
+#include "magbench/firmware/exports.hpp"
+#include "magbench/io/csv.hpp"
+#include "magbench/models/calibration.hpp"
 #include "test_support.hpp"
 
 namespace magbench {

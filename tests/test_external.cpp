@@ -14,10 +14,10 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
-#include "simulate/simulator.hpp"
-#include "solvers/external.hpp"
-#include "solvers/registry.hpp"
-#include "solvers/sphere.hpp"
+#include "magbench/simulate/simulator.hpp"
+#include "magbench/solvers/external.hpp"
+#include "magbench/solvers/registry.hpp"
+#include "magbench/solvers/sphere.hpp"
 #include "test_support.hpp"
 
 namespace magbench {

@@ -11,7 +11,7 @@
 #include <string>
 #include <vector>
 
-#include "models/wmm.hpp"
+#include "magbench/models/wmm.hpp"
 #include "test_support.hpp"
 
 namespace magbench {

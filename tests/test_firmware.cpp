@@ -1,10 +1,10 @@
 #include <gtest/gtest.h>
 
-#include "firmware/exports.hpp"
-#include "firmware/gates.hpp"
-#include "io/json_io.hpp"
-#include "simulate/simulator.hpp"
-#include "solvers/registry.hpp"
+#include "magbench/firmware/exports.hpp"
+#include "magbench/firmware/gates.hpp"
+#include "magbench/io/json_io.hpp"
+#include "magbench/simulate/simulator.hpp"
+#include "magbench/solvers/registry.hpp"
 
 namespace magbench {
 namespace {

@@ -7,10 +7,10 @@
 #include <iostream>
 #include <nlohmann/json.hpp>
 
-#include "alignment/estimator.hpp"
-#include "models/body_frame.hpp"
-#include "simulate/simulator.hpp"
-#include "solvers/registry.hpp"
+#include "magbench/alignment/estimator.hpp"
+#include "magbench/models/body_frame.hpp"
+#include "magbench/simulate/simulator.hpp"
+#include "magbench/solvers/registry.hpp"
 #include "test_support.hpp"
 
 namespace magbench {

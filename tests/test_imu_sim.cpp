@@ -4,8 +4,8 @@
 #include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
 
-#include "io/json_io.hpp"
-#include "simulate/simulator.hpp"
+#include "magbench/io/json_io.hpp"
+#include "magbench/simulate/simulator.hpp"
 #include "test_support.hpp"
 
 namespace magbench {

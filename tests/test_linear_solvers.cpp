@@ -8,11 +8,11 @@
 #include <cmath>
 #include <iostream>
 
-#include "io/csv.hpp"
-#include "models/cramer_rao.hpp"
-#include "simulate/random.hpp"
-#include "simulate/simulator.hpp"
-#include "solvers/registry.hpp"
+#include "magbench/io/csv.hpp"
+#include "magbench/models/cramer_rao.hpp"
+#include "magbench/simulate/random.hpp"
+#include "magbench/simulate/simulator.hpp"
+#include "magbench/solvers/registry.hpp"
 #include "tests/solver_support.hpp"
 
 namespace magbench {

@@ -3,8 +3,8 @@
 #include <Eigen/Geometry>
 #include <cmath>
 
-#include "models/metrics.hpp"
-#include "simulate/random.hpp"
+#include "magbench/models/metrics.hpp"
+#include "magbench/simulate/random.hpp"
 
 namespace magbench {
 namespace {

@@ -10,9 +10,9 @@
 #include <numbers>
 #include <string>
 
-#include "simulate/simulator.hpp"
-#include "solvers/motioncal.hpp"
-#include "solvers/registry.hpp"
+#include "magbench/simulate/simulator.hpp"
+#include "magbench/solvers/motioncal.hpp"
+#include "magbench/solvers/registry.hpp"
 #include "test_support.hpp"
 
 namespace magbench {

@@ -9,9 +9,9 @@
 #include <cmath>
 #include <nlohmann/json.hpp>
 
-#include "alignment/estimator.hpp"
-#include "firmware/orientation.hpp"
-#include "io/csv.hpp"
+#include "magbench/alignment/estimator.hpp"
+#include "magbench/firmware/orientation.hpp"
+#include "magbench/io/csv.hpp"
 #include "test_support.hpp"
 
 namespace magbench {

@@ -10,8 +10,8 @@
 #include <set>
 #include <string>
 
-#include "firmware/exports.hpp"
-#include "firmware/orientation.hpp"
+#include "magbench/firmware/exports.hpp"
+#include "magbench/firmware/orientation.hpp"
 
 namespace magbench {
 namespace {

@@ -13,8 +13,8 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
-#include "io/atomic_file.hpp"
-#include "models/types.hpp"
+#include "magbench/io/atomic_file.hpp"
+#include "magbench/models/types.hpp"
 #include "test_support.hpp"
 
 extern char** environ;

@@ -4,7 +4,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "quality/recommend.hpp"
+#include "magbench/quality/recommend.hpp"
 #include "test_support.hpp"
 
 namespace magbench {

@@ -14,8 +14,8 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
-#include "solvers/px4.hpp"
-#include "solvers/registry.hpp"
+#include "magbench/solvers/px4.hpp"
+#include "magbench/solvers/registry.hpp"
 #include "test_support.hpp"
 
 namespace magbench {

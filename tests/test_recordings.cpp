@@ -5,10 +5,10 @@
 
 #include <nlohmann/json.hpp>
 
-#include "io/csv.hpp"
-#include "quality/inspect.hpp"
-#include "simulate/simulator.hpp"
-#include "solvers/registry.hpp"
+#include "magbench/io/csv.hpp"
+#include "magbench/quality/inspect.hpp"
+#include "magbench/simulate/simulator.hpp"
+#include "magbench/solvers/registry.hpp"
 #include "test_support.hpp"
 
 namespace magbench {

@@ -8,8 +8,8 @@
 #include <filesystem>
 #include <vector>
 
-#include "compare/recordings.hpp"
-#include "models/types.hpp"
+#include "magbench/compare/recordings.hpp"
+#include "magbench/models/types.hpp"
 #include "test_support.hpp"
 
 namespace magbench {

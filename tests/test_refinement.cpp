@@ -8,9 +8,9 @@
 #include <iostream>
 #include <map>
 
-#include "models/cramer_rao.hpp"
-#include "solvers/refinement.hpp"
-#include "solvers/registry.hpp"
+#include "magbench/models/cramer_rao.hpp"
+#include "magbench/solvers/refinement.hpp"
+#include "magbench/solvers/registry.hpp"
 #include "tests/solver_support.hpp"
 
 namespace magbench {

@@ -2,9 +2,9 @@
 
 #include <cmath>
 
-#include "io/csv.hpp"
-#include "simulate/random.hpp"
-#include "simulate/simulator.hpp"
+#include "magbench/io/csv.hpp"
+#include "magbench/simulate/random.hpp"
+#include "magbench/simulate/simulator.hpp"
 
 namespace magbench {
 namespace {

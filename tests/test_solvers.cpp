@@ -6,9 +6,9 @@
 #include <functional>
 #include <ostream>
 
-#include "simulate/random.hpp"
-#include "simulate/simulator.hpp"
-#include "solvers/registry.hpp"
+#include "magbench/simulate/random.hpp"
+#include "magbench/simulate/simulator.hpp"
+#include "magbench/solvers/registry.hpp"
 
 namespace magbench {
 namespace {

@@ -7,10 +7,10 @@
 #include <fstream>
 #include <sstream>
 
-#include "simulate/simulator.hpp"
-#include "solvers/iterative.hpp"
-#include "solvers/registry.hpp"
-#include "solvers/streaming.hpp"
+#include "magbench/simulate/simulator.hpp"
+#include "magbench/solvers/iterative.hpp"
+#include "magbench/solvers/registry.hpp"
+#include "magbench/solvers/streaming.hpp"
 #include "test_support.hpp"
 
 namespace magbench {

@@ -12,8 +12,8 @@
 #include <string>
 #include <vector>
 
-#include "models/types.hpp"
-#include "models/wmm.hpp"
+#include "magbench/models/types.hpp"
+#include "magbench/models/wmm.hpp"
 
 namespace magbench {
 namespace {

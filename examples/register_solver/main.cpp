@@ -6,9 +6,9 @@
 #include <memory>
 #include <stdexcept>
 
-#include "compare/experiment.hpp"
-#include "simulate/simulator.hpp"
-#include "solvers/registry.hpp"
+#include "magbench/compare/experiment.hpp"
+#include "magbench/simulate/simulator.hpp"
+#include "magbench/solvers/registry.hpp"
 
 namespace {
 

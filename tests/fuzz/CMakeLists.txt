@@ -15,6 +15,7 @@ endif()
 foreach(target reader scenario experiment calibration baseline shard)
   add_executable(fuzz_${target} fuzz_${target}.cpp)
   target_link_libraries(fuzz_${target} PRIVATE magbench)
+  target_include_directories(fuzz_${target} PRIVATE "${PROJECT_SOURCE_DIR}")  # tests/*.hpp, cli/*.hpp
   target_compile_definitions(fuzz_${target} PRIVATE MAGBENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   target_compile_options(fuzz_${target} PRIVATE ${MAGBENCH_WARNINGS} -fsanitize=fuzzer)
   target_link_options(fuzz_${target} PRIVATE -fsanitize=fuzzer)

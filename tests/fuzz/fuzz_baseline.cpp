@@ -4,8 +4,8 @@
 #include <cstddef>
 #include <cstdint>
 
-#include "compare/check.hpp"
-#include "io/json_io.hpp"
+#include "magbench/compare/check.hpp"
+#include "magbench/io/json_io.hpp"
 #include "tests/fuzz/fuzz_support.hpp"
 
 namespace {

@@ -5,7 +5,7 @@
 #include <cstdint>
 #include <variant>
 
-#include "firmware/exports.hpp"
+#include "magbench/firmware/exports.hpp"
 #include "tests/fuzz/fuzz_support.hpp"
 
 namespace {

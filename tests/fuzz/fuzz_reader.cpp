@@ -6,8 +6,8 @@
 #include <cstdlib>
 #include <string_view>
 
-#include "io/csv.hpp"
-#include "models/types.hpp"
+#include "magbench/io/csv.hpp"
+#include "magbench/models/types.hpp"
 
 namespace {
 

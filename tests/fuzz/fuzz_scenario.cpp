@@ -4,8 +4,8 @@
 #include <cstddef>
 #include <cstdint>
 
-#include "io/json_io.hpp"
-#include "simulate/simulator.hpp"
+#include "magbench/io/json_io.hpp"
+#include "magbench/simulate/simulator.hpp"
 #include "tests/fuzz/fuzz_support.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {

@@ -3,8 +3,8 @@
 #include <cstddef>
 #include <cstdint>
 
-#include "compare/experiment.hpp"
-#include "io/json_io.hpp"
+#include "magbench/compare/experiment.hpp"
+#include "magbench/io/json_io.hpp"
 #include "tests/fuzz/fuzz_support.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {

@@ -10,7 +10,7 @@
 #include <string>
 #include <string_view>
 
-#include "models/types.hpp"
+#include "magbench/models/types.hpp"
 
 namespace magbench::fuzz {
 

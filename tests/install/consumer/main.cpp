@@ -1,8 +1,8 @@
 // Links the installed library and calibrates: exit 0 when the sphere fit recovers the hard iron.
 #include <cstdio>
 
-#include "simulate/simulator.hpp"
-#include "solvers/registry.hpp"
+#include "magbench/simulate/simulator.hpp"
+#include "magbench/solvers/registry.hpp"
 
 int main() {
   const nlohmann::json scenario = {{"sensor", {{"hard_iron", {10.0, -5.0, 3.0}}}}, {"sampling", {{"samples", 200}}}};
