@@ -1,4 +1,5 @@
-// The Cramer-Rao lower bound for the 9 identifiable calibration parameters (ALGORITHMS.md section 8.1):
+// The Cramer-Rao lower bound for the 9 identifiable calibration parameters
+// (docs/algorithms.md#cramer-rao-bound, (A.46)-(A.48)):
 // W upper triangular (6) and the offset (3), with the true directions as nuisance parameters eliminated
 // by their Schur complement, for Gaussian noise of standard deviation sigma per axis in the sensor frame.
 #pragma once

@@ -23,7 +23,7 @@ struct InstrumentParameters {
   Matrix3 matrix() const;
 };
 
-// Decomposes an upper-triangular C with positive diagonal into S and N (ALGORITHMS.md section 9):
+// Decomposes an upper-triangular C with positive diagonal into S and N (docs/algorithms.md (A.7)):
 // s1 = |C_1,:|, gamma = asin(C13 / s1), alpha = atan2(C12, C11), s2 = |C_2,2:3|, beta = atan2(C23, C22),
 // s3 = C33. Throws std::invalid_argument when C is not of that form.
 InstrumentParameters decompose_instrument(const Matrix3& upper_triangular_c);

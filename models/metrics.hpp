@@ -21,8 +21,8 @@ struct Truth {
   double horizontal_field() const { return field_vector.head<2>().norm(); }
   // W = C^{-1}, o = b, field = |B|.
   Calibration<3> calibration() const;
-  // The exact 2-D model of the horizontal channels for rotation about the vertical (ALGORITHMS.md
-  // section 10): y_xy = C2 h + b2, C2 = C[0:2,0:2], b2 = b[0:2] + C[0:2,2] B_v, |h| = B_h.
+  // The exact 2-D model of the horizontal channels for rotation about the vertical
+  // (docs/algorithms.md (A.9)): y_xy = C2 h + b2, C2 = C[0:2,0:2], b2 = b[0:2] + C[0:2,2] B_v, |h| = B_h.
   Calibration<2> planar_calibration() const;
   // W_b = M C^{-1}, o = b; calibration() when there is no alignment.
   Calibration<3> body_calibration() const;

@@ -464,7 +464,7 @@ if rows:
                           f"{worst['offset_over_bound']:.0f} times the noise-only bound. " + robust, ""))
 
 # --- The paper's Tables 1 and 2, beside ours.
-# Wang et al., Tables 1-2 (../shared/docs/PAPER.md): height (cm) -> (mean |Bh|, RMSE), mG, objects A and B.
+# Wang et al., Tables 1-2 (docs/algorithms.md, References): height (cm) -> (mean |Bh|, RMSE), mG, objects A and B.
 PAPER_TABLES = {
     "A": {0: (275.52, 0.2954), 5: (276.64, 0.1711), 10: (276.39, 0.1640), 20: (276.56, 0.1717),
           30: (276.72, 0.1707), 40: (276.82, 0.1554), 50: (276.95, 0.1681), 60: (276.67, 0.1647)},

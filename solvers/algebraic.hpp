@@ -1,5 +1,5 @@
 // Building blocks of the algebraic fits: the coefficient subspace of a fit kind and the constrained
-// minimisations of theta^T S theta that the methods differ by (ALGORITHMS.md section 3).
+// minimisations of theta^T S theta that the methods differ by (docs/algorithms.md (A.15), (A.23)-(A.25)).
 #pragma once
 
 #include <Eigen/Core>

@@ -1,7 +1,8 @@
-// Adjusted least squares (Markovsky, Kukush & Van Huffel 2004; ALGORITHMS.md section 6): the algebraic fit
+// Adjusted least squares (Markovsky, Kukush & Van Huffel 2004; docs/algorithms.md#als): the algebraic fit
 // with every data moment replaced by its unbiased version under Gaussian noise, so the estimate is
 // consistent. The noise sigma is given (--opt sigma=S, raw units) or estimated as the value at which the
 // adjusted matrix becomes singular. Works on the same one-pass moments as the other linear fits.
+// Mathematics: docs/algorithms.md#als, (A.29)-(A.31).
 #pragma once
 
 #include "magbench/solvers/solver.hpp"

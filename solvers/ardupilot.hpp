@@ -2,6 +2,7 @@
 // sample at a time in file order (solvers/ardupilot_fit.hpp; docs/firmware-ardupilot.md). Works in
 // milligauss. Success, failure and the calibration are the firmware's: a stream that ends before the
 // calibrator completes, or a fit the firmware rejects (with retries off), is a failure with its reason.
+// Mathematics: docs/algorithms.md#ardupilot, (A.43); the firmware's steps: docs/firmware-ardupilot.md.
 #pragma once
 
 #include <vector>

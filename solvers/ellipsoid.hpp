@@ -1,4 +1,4 @@
-// Algebraic ellipsoid fits (ALGORITHMS.md sections 3-5), one solver with the variant as an option:
+// Algebraic ellipsoid fits (docs/algorithms.md#ellipsoid), one solver with the variant as an option:
 //   svd          min |D theta| with |theta| = 1 (not rotation invariant: |theta| weighs cross terms once)
 //   pylvanainen  trace(A) = 3 (Pylvanainen 2008): rotation and translation invariant   [default]
 //   li           Li & Griffiths 2004 ellipsoid-specific constraint k J - I^2 = 1, with the search over k
@@ -6,6 +6,7 @@
 // The default is pylvanainen: it is Euclidean invariant, so the answer does not depend on the sensor
 // frame or on where the data sit, and, unlike li, it does not pull partial-coverage fits towards spheres.
 // With --planar, svd and pylvanainen are the conic least squares with the same constraints.
+// Mathematics: docs/algorithms.md#ellipsoid, (A.24)-(A.28).
 #pragma once
 
 #include "magbench/solvers/solver.hpp"

@@ -70,7 +70,7 @@ class Iteration {
         // window=stream takes the radius of its first window, which a stream knows when its iteration starts
         // (IterativeWindowStream; the answer does not depend on the unit from the first positive-definite
         // step on, but before it W = I does, and an ill-conditioned window amplifies the rounding).
-        // The literal eq. (7) update is not scale-free (ALGORITHMS.md 1.3): it keeps the paper's units.
+        // The literal eq. (7) update is not scale-free (docs/algorithms.md#iterative): it keeps the paper's units.
         field_(settings.literal_update ? input.options.field_norm.value_or(1.0)
                : unit                  ? *unit
                : settings.stream       ? window_radius<Dim>(input.samples, std::min<Eigen::Index>(settings.window_size,

@@ -1,4 +1,4 @@
-// The seed paper's iterative algorithm (Wang et al., section 2; reconstructed in ALGORITHMS.md section 1).
+// The seed paper's iterative algorithm (Wang et al., section 2; as implemented: docs/algorithms.md#iterative).
 // Each iteration fits a symmetric increment Q and a vector L by linear least squares from the current
 // corrected samples (eqs. 11-15), takes C_inc = V D^{-1/2} V^T from Q = V D V^T (eqs. 16-17), composes
 // it into C and b (eq. 7), and stops when C_inc = I and the offset increment is zero.
@@ -13,6 +13,7 @@
 //   space=moments|samples       window=all runs on the 35 moments of one pass (the increment's normal
 //                               equations are linear in them); samples is the literal per-sample
 //                               implementation, kept as the test oracle
+// Mathematics: docs/algorithms.md#iterative, (A.18)-(A.22).
 #pragma once
 
 #include "magbench/solvers/solver.hpp"

@@ -1,6 +1,7 @@
-// Merayo et al. (2000), scalar calibration by linear least squares (ALGORITHMS.md section 2): the quadric
+// Merayo et al. (2000), scalar calibration by linear least squares (docs/algorithms.md#merayo): the quadric
 // normalised by A11 = 1, so |y1|^2 is regressed on the other monomials; the triangular factor of the
 // fitted metric gives the gains and non-orthogonality angles (the "instrument" field of the output).
+// Mathematics: docs/algorithms.md#merayo, (A.23), with (A.14)-(A.15).
 #pragma once
 
 #include "magbench/solvers/solver.hpp"

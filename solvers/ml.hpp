@@ -1,10 +1,11 @@
-// The exact maximum-likelihood calibration (Vasconcelos et al. 2011, eq. 8; ALGORITHMS.md section 8): an
+// The exact maximum-likelihood calibration (Vasconcelos et al. 2011, eq. 8; docs/algorithms.md#ml): an
 // orthogonal-distance fit of the ellipsoid y = o + C F u to every sample over the 9 instrument parameters
 // (refinement.hpp), noise isotropic in the sensor frame. By default (`--opt elimination=projection`) each
 // sample's direction u_i is not an unknown: it is the sample's closest point on the current ellipsoid
 // (variable projection, ml.cpp), so Ceres sees 9 unknowns and one signed distance per sample, an iteration
 // O(N). `--opt elimination=schur` is the literal 2N + 9 formulation, the directions on Ceres'
 // SphereManifold and eliminated by DENSE_SCHUR as in bundle adjustment; it reaches the same optimum.
+// Mathematics: docs/algorithms.md#ml, (A.40)-(A.42).
 #pragma once
 
 #include "magbench/solvers/refinement.hpp"

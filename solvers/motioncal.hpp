@@ -5,6 +5,7 @@
 // reading MagCal_Run fits the 4-, 7- or 10-element model chosen by the buffer's count and keeps the trial only
 // if its fit-error rules accept it (magcal.c). The maths is solvers/motioncal_magcal.hpp; the firmware, and
 // what is reproduced exactly and what is modelled, are in docs/firmware-motioncal.md.
+// Mathematics: docs/algorithms.md#motioncal, (A.45); the firmware's steps: docs/firmware-motioncal.md.
 #pragma once
 
 #include <cstdint>

@@ -1,4 +1,4 @@
-// Nonlinear least squares on Ceres (ALGORITHMS.md section 9): the magnitude residual |W (y - o)| - F (or
+// Nonlinear least squares on Ceres (docs/algorithms.md#ceres): the magnitude residual |W (y - o)| - F (or
 // the squared one, |W (y - o)|^2 - F^2) over the paper's physical parameters (refinement.hpp: s, alpha,
 // beta, gamma, o, with C = S N), by default divided by its first-order standard deviation |W^T u| for noise
 // in the sensor frame (the Sampson weight: the maximum-likelihood residual to first order), optionally
@@ -6,6 +6,7 @@
 //
 // All N residuals form one Ceres residual block with an analytic Jacobian written in one pass, and the
 // 9 x 9 normal equations are solved densely: Ceres' per-block machinery would cost more than the residuals.
+// Mathematics: docs/algorithms.md#ceres, (A.35)-(A.39).
 #pragma once
 
 #include "magbench/solvers/refinement.hpp"

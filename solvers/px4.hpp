@@ -14,6 +14,7 @@
 //               the fits call through I())
 //   src/lib/sensor_calibration/Magnetometer.cpp/.hpp @e3fd50667d1b (set_offset/set_scale/set_offdiagonal,
 //               Correct(): mag = scale * (raw - offset) in the sensor frame)
+// Mathematics: docs/algorithms.md#px4, (A.44); the firmware's steps: docs/firmware-px4.md.
 #pragma once
 
 #include <array>

@@ -49,7 +49,7 @@ int offdiagonal_index(int j, int l) {
   return -1;
 }
 
-// Coefficients of the Hermite polynomials H_k(t; s2) with E[H_k(t + noise)] = t^k (ALGORITHMS.md 6).
+// Coefficients of the Hermite polynomials H_k(t; s2) with E[H_k(t + noise)] = t^k (docs/algorithms.md (A.29)).
 std::array<std::array<double, 5>, 5> hermite(double s2) {
   return {
       {{1, 0, 0, 0, 0}, {0, 1, 0, 0, 0}, {-s2, 0, 1, 0, 0}, {0, -3 * s2, 0, 1, 0}, {3 * s2 * s2, 0, -6 * s2, 0, 1}}};

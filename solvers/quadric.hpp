@@ -1,4 +1,5 @@
-// Quadric (3-D) and conic (2-D) machinery shared by the single-pass solvers (ALGORITHMS.md sections 0, 3).
+// Quadric (3-D) and conic (2-D) machinery shared by the single-pass solvers
+// (docs/algorithms.md#one-pass-normalised-moments, (A.10)-(A.15); why one pass: docs/design.md).
 //
 // Every algebraic fit minimises a quadratic form in the coefficient vector theta of
 //   f(x) = theta^T phi(x),   phi(x) = [x_j^2 (j), 2 x_j x_l (j < l), x_j (j), 1],
@@ -75,7 +76,7 @@ template <int Dim>
 bool normalised_moments(const Samples<Dim>& samples, Moments<Dim>& moments, Precision precision);
 
 // sum phi(x) phi(x)^T. With noise_variance > 0 (per axis, normalised units), the adjusted matrix of ALS
-// (Markovsky et al. 2004, ALGORITHMS.md section 6): every monomial replaced by its unbiased Hermite form.
+// (Markovsky et al. 2004, docs/algorithms.md (A.29)): every monomial replaced by its unbiased Hermite form.
 template <int Dim>
 QuadricMatrix<Dim> quadric_scatter(const Moments<Dim>& moments, double noise_variance = 0.0);
 
@@ -83,7 +84,7 @@ QuadricMatrix<Dim> quadric_scatter(const Moments<Dim>& moments, double noise_var
 template <int Dim>
 QuadricMatrix<Dim> affine_quadric_map(const Matrix<Dim>& a, const Vector<Dim>& c);
 
-// The common extraction (ALGORITHMS.md section 0): quadric coefficients in normalised coordinates to
+// The common extraction (docs/algorithms.md (A.14)): quadric coefficients in normalised coordinates to
 // the calibration mapping the raw samples onto the unit sphere (field_norm 1). Returns an empty message on
 // success, otherwise why the quadric is not an ellipsoid.
 template <int Dim>

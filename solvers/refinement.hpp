@@ -1,7 +1,7 @@
 // What the two nonlinear solvers on Ceres (ceres, ml) share: the paper's instrument parameter block,
 // the start from a linear solver, the robust loss, and the report and uncertainty read off Ceres.
 //
-// The parameter block (ALGORITHMS.md section 9) is minimal and identifiable: C = S N upper triangular
+// The parameter block (docs/algorithms.md (A.36)) is minimal and identifiable: C = S N upper triangular
 // with a positive diagonal, W = C^{-1},
 //   3-D: theta = (s1, s2, s3, alpha, beta, gamma, o1, o2, o3),  N of eq. (2) of the paper;
 //   2-D: theta = (s1, s2, alpha, o1, o2),  C = diag(s1, s2) [[cos alpha, sin alpha], [0, 1]].

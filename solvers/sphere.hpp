@@ -1,4 +1,5 @@
 // Hard-iron-only calibration: a sphere (3-D) or circle (2-D) fitted by linear least squares.
+// Mathematics: docs/algorithms.md#sphere, (A.16)-(A.17).
 #pragma once
 
 #include "magbench/solvers/solver.hpp"

@@ -1,9 +1,10 @@
-// TWOSTEP (Alonso & Shuster 2002; ALGORITHMS.md section 7), in its robust form for a constant reference
+// TWOSTEP (Alonso & Shuster 2002; docs/algorithms.md#twostep), in its robust form for a constant reference
 // magnitude: the centred first step degenerates there (I + E = 0 fits exactly), so step 2, Gauss-Newton on
 // the squared-magnitude residual |W (y - b)|^2 - r^2 - mu with W symmetric, starts from the
 // trace-normalised ellipsoid fit. mu = sigma^2 tr(W^T W) is the noise bias (sigma from --opt sigma, raw
 // units; 0 by default). The residual is a quadratic in the samples, so the Gauss-Newton normal equations
 // are sums of monomials of degree <= 4: every iteration runs on the one-pass moments.
+// Mathematics: docs/algorithms.md#twostep, (A.32)-(A.34).
 #pragma once
 
 #include "magbench/solvers/solver.hpp"

@@ -184,7 +184,7 @@ TEST(Iterative, ConvergesInTwoUpdatesAndACheckOnNoiseFreeData) {
   const Recording rec = record(scenario_doc(FitKind::kFull, 50.0, {{"samples", 300}}));
   const SolverSummary<3> s = find_solver("iterative").solve(rec.raw, with_field(50.0, FitKind::kFull));
   ASSERT_TRUE(s.converged());
-  // ALGORITHMS.md 1.3: the first update fixes the centre exactly, the second the scale, the third is I.
+  // docs/algorithms.md#iterative: the first update fixes the centre exactly, the second the scale, the third is I.
   ASSERT_EQ(s.history.size(), 3u);
   EXPECT_LT(s.history[2].increment_norm, 1e-10);
   EXPECT_GT(s.history[0].increment_norm, 1e-3);
@@ -214,12 +214,12 @@ TEST(Iterative, ReportsNonConvergenceAndTheStreamWindowJitters) {
   EXPECT_TRUE(contains(capped.message, "no convergence")) << capped.message;
   EXPECT_EQ(capped.history.size(), 1u);
   // A new window of q = 50 samples each iteration re-fits from 50 samples: at 1 % noise it never settles
-  // to 1e-3 (ALGORITHMS.md 1.4).
+  // to 1e-3 (docs/algorithms.md#iterative, window=stream).
   const SolverSummary<3> stream = solver.solve(
       rec.raw,
       with_field(50.0, FitKind::kFull, {"window=stream", "window_size=50", "tolerance=1e-3", "max_iterations=100"}));
   EXPECT_NE(stream.status, SolverStatus::kConverged) << stream.BriefReport();
-  // The literal eq. (7) update in raw counts stalls (ALGORITHMS.md 1.3).
+  // The literal eq. (7) update in raw counts stalls (docs/algorithms.md#iterative).
   json raw_counts = scenario_doc(FitKind::kFull, 1.0, {{"samples", 300}}, 1000.0);
   raw_counts["noise"] = {{"sigma", 5.0}};
   const Recording counts = record(raw_counts);

@@ -69,7 +69,7 @@ TEST(Sphere, RawCountsOfOrderTenThousand) {
 }
 
 TEST(Sphere, OffsetErrorMatchesTheNoiseBound) {
-  // For C = I and uniform directions, RMS |offset error| >= 3 sigma / sqrt(N) (ALGORITHMS.md 8.1);
+  // For C = I and uniform directions, RMS |offset error| >= 3 sigma / sqrt(N) (docs/algorithms.md (A.49));
   // the sphere fit is efficient there. 200 trials: the RMS is known to about 3 %.
   const int n = 1000, trials = 200;
   const double field = 50.0, sigma = 0.05;
