@@ -210,7 +210,11 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
                    const CalibrateArgs& args, const ReferenceField& reference, const ImuData* imu = nullptr) {
   const std::string path = display_name(args.recording.input_path);
   const Samples<Dim> samples = table.values;
-  const SolverSummary<Dim> summary = solver.solve(samples, options);
+  // W in --canonical's form from the solver; an alignment (--accel) starts from the symmetric one, whatever
+  // --canonical says (docs/alignment.md: R rotates the sensor-frame calibration's axes).
+  SolverOptions solve_options = options;
+  if (imu) solve_options.canonical_form = CanonicalForm::kSymmetric;
+  const SolverSummary<Dim> summary = solver.solve(samples, solve_options);
   if (summary.status == SolverStatus::kInvalidInput) {
     std::cerr << fmt::format("magbench calibrate: {}: {}\n", path, summary.message);
     return kExitBadInput;
@@ -225,8 +229,7 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
                              solver.name(), problem);
     return kExitSolverFailed;
   }
-  const CanonicalForm form = args.canonical == "upper" ? CanonicalForm::kUpperTriangular : CanonicalForm::kSymmetric;
-  nlohmann::json out = summary_to_json<Dim>(summary, samples, solver.name(), form);
+  nlohmann::json out = summary_to_json<Dim>(summary, samples, solver.name());
   out["input"] = input_to_json(table, args.recording);
   if (!args.units.empty()) out["units"] = args.units;  // of offset, field and residual_rms; apply converts with it
   // The model's field at --site (the inclination for an alignment's start); "field" is its magnitude in --units.
@@ -241,7 +244,7 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
     // An external program's is its process's wall time, start-up included (docs/external.md).
     out["timing"] = runs_external_process(solver) ? "external_process" : "in_process";
   }
-  Calibration<Dim> shipped = to_canonical(summary.calibration, form);
+  Calibration<Dim> shipped = summary.calibration;
   std::string frame;                  // the axes of the corrected vectors, for the exports' headers
   std::optional<PolarFactors> mount;  // an aligned calibration's W_b = rotation * symmetric
   if constexpr (Dim == 3) {
@@ -379,6 +382,7 @@ int run_calibrate(const CalibrateArgs& args) {
   if (args.fit) options.fit_kind = parse_fit_kind(*args.fit);
   options.method_options = args.options;
   options.data_units = args.units;
+  options.canonical_form = args.canonical == "upper" ? CanonicalForm::kUpperTriangular : CanonicalForm::kSymmetric;
   // Refuse bad options (the embedded ones' combinations too) before reading.
   embedded_settings(OptionValues::parse(solver.accepted_option_specs(), args.options, solver.name()), args.options);
   std::vector<std::string> outputs =

@@ -115,6 +115,9 @@ int run_track(const TrackArgs& args) {
   options.field_norm = args.field;
   if (args.fit) options.fit_kind = parse_fit_kind(*args.fit);
   options.method_options = args.options;
+  // W as solved: the ramp filter's offset is computed with it, as it always was (same bytes), and the
+  // iterative windows give theirs; csv_row writes the symmetric form.
+  options.canonical_form.reset();
   // iterative's window=stream runs on the stream's own windows, which forget all but the newest q samples.
   const bool windows = solver.name() == "iterative" && IterativeWindowStream<3>::applies(options);
   if (windows && args.half_life) {

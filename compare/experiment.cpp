@@ -142,6 +142,7 @@ TrialRecord run_solver(const Solver& solver, const ExperimentSolver& spec, const
   if (field > 0.0) options.field_norm = field;
   options.data_units = units;  // the scenario's: a firmware emulation works in its own units (Solver::working_units)
   options.method_options = spec.options;
+  options.canonical_form.reset();  // W as solved: scored by what W^T W and the offset determine
   const SolverSummary<Dim> s = solver.solve(samples, options);
   TrialRecord r;
   r.time_s = s.wall_time_s;

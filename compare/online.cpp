@@ -183,6 +183,7 @@ std::vector<double> track_errors(const Estimator& est, const DriftedRecording& r
   SolverOptions options;
   options.field_norm = rec.field;
   options.method_options = est.options;
+  options.canonical_form.reset();  // W as solved: only the offset is scored, the ramp filter reads W as solved
   StreamingCalibrator<3> calibrator(find_solver(est.method), options, est.half_life);
   OffsetRampFilter<3> filter(std::max(est.half_life, 1.0));
   std::vector<double> errors;
@@ -277,6 +278,7 @@ OnlineOutputs run_online_experiment(const nlohmann::json& document, const std::s
           SolverOptions options;
           options.field_norm = rec.field;
           options.method_options = est.options;
+          options.canonical_form.reset();  // only the offset is scored
           const auto start = std::chrono::steady_clock::now();
           const SolverSummary<3> s = find_solver(est.method).solve(rec.raw, options);
           timings[k].solve_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -247,6 +247,7 @@ json run_fold(const Solver& solver, const ExperimentSolver& spec, const Recordin
   options.field_norm = recording.field;
   options.data_units = recording.units;
   options.method_options = spec.options;
+  options.canonical_form.reset();  // W as solved: scored by magnitudes and an alignment that starts from it
   const SolverSummary<Dim> s = solver.solve(train_mag, options);
   json record = {{"converged", false},
                  {"iterations", s.iterations},

@@ -8,6 +8,7 @@
 #include <fstream>
 #include <iterator>
 #include <set>
+#include <stdexcept>
 #include <string_view>
 
 #include "magbench/io/atomic_file.hpp"
@@ -75,9 +76,11 @@ double read_positive(const json& doc, const std::string& key, const std::string&
 }  // namespace
 
 template <int Dim>
-json summary_to_json(const SolverSummary<Dim>& summary, const Samples<Dim>& samples, const std::string& method,
-                     CanonicalForm form) {
-  const Calibration<Dim> cal = to_canonical<Dim>(summary.calibration, form);
+json summary_to_json(const SolverSummary<Dim>& summary, const Samples<Dim>& samples, const std::string& method) {
+  if (!summary.canonical_form) {
+    throw std::invalid_argument("summary_to_json: W is in no canonical form (SolverOptions::canonical_form)");
+  }
+  const Calibration<Dim>& cal = summary.calibration;
   json out = {
       {"method", method},
       {"samples", summary.samples},
@@ -86,10 +89,10 @@ json summary_to_json(const SolverSummary<Dim>& summary, const Samples<Dim>& samp
       {"field", cal.field_norm},
       {"converged", summary.converged()},
       {"iterations", summary.iterations},
-      {"residual_rms", summary.converged() ? summary.calibration.residual_rms(samples) : 0.0},
+      {"residual_rms", summary.converged() ? cal.residual_rms(samples) : 0.0},
       {"status", status_name(summary.status)},
       {"fit", fit_kind_name(summary.fit_kind)},
-      {"canonical", form == CanonicalForm::kSymmetric ? "symmetric" : "upper"},
+      {"canonical", canonical_form_name(*summary.canonical_form)},
       {"planar", Dim == 2},
       // The axes W is in: the recording's own (a magnitude-only fit leaves a rotation free); calibrate --accel
       // replaces it with "accelerometer" (cli/imu_columns.cpp), so every output states its frame.
@@ -143,8 +146,8 @@ json summary_to_json(const SolverSummary<Dim>& summary, const Samples<Dim>& samp
   return out;
 }
 
-template json summary_to_json<2>(const SolverSummary<2>&, const Samples<2>&, const std::string&, CanonicalForm);
-template json summary_to_json<3>(const SolverSummary<3>&, const Samples<3>&, const std::string&, CanonicalForm);
+template json summary_to_json<2>(const SolverSummary<2>&, const Samples<2>&, const std::string&);
+template json summary_to_json<3>(const SolverSummary<3>&, const Samples<3>&, const std::string&);
 
 AnyCalibration calibration_from_json(const json& doc, const std::string& source) {
   if (!doc.is_object())

@@ -14,11 +14,12 @@
 namespace magbench {
 
 // {"method", "samples", "offset", "matrix", "field", "converged", "iterations", "residual_rms", "status",
-//  "fit", "canonical", "planar", "instrument"}: matrix is W in the requested canonical form, row-major;
-// residual_rms is what the fit leaves on the samples it was given (one pass over them, here).
+//  "fit", "canonical", "planar", "instrument"}: matrix is the summary's W, row-major, in the canonical form the
+// solve was asked for (SolverOptions::canonical_form; std::invalid_argument for a W in none); residual_rms is
+// what that calibration leaves on the samples it was given (one pass over them, here).
 template <int Dim>
 nlohmann::json summary_to_json(const SolverSummary<Dim>& summary, const Samples<Dim>& samples,
-                               const std::string& method, CanonicalForm form);
+                               const std::string& method);
 
 // A calibration read back from any JSON with "offset", "matrix" and "field" (a calibrate output, or a
 // truth file). Two-entry offsets give a planar calibration. Throws InputError naming the source.

@@ -71,8 +71,7 @@ py::array_t<double> vector_array(const Eigen::MatrixBase<Derived>& v) {
 }
 
 template <int Dim>
-py::dict calibrate_dim(const Solver& solver, const Samples<Dim>& samples, const SolverOptions& options,
-                       CanonicalForm form) {
+py::dict calibrate_dim(const Solver& solver, const Samples<Dim>& samples, const SolverOptions& options) {
   const SolverSummary<Dim> summary = solver.solve(samples, options);
   // As cli/commands.cpp calibrate_with: refused input is bad input (exit 2 there, ValueError here).
   if (summary.status == SolverStatus::kInvalidInput) throw InputError(summary.message);
@@ -87,21 +86,16 @@ py::dict calibrate_dim(const Solver& solver, const Samples<Dim>& samples, const 
           fmt::format("method '{}' gave a calibration that cannot be used: {}", solver.name(), problem));
     }
   }
-  // The form the CLI writes (to_canonical after summary_to_json); a failed fit's last iterate as it is when
-  // it has no canonical form.
-  Calibration<Dim> shipped = summary.calibration;
-  try {
-    shipped = to_canonical(summary.calibration, form);
-  } catch (const std::invalid_argument&) {
-    if (summary.converged()) throw;
-  }
+  // W in the requested form, from the solver (SolverOptions::canonical_form), as the CLI writes it; a failed
+  // fit's last iterate as it is when it has no canonical form.
+  const Calibration<Dim>& shipped = summary.calibration;
   out["offset"] = vector_array(shipped.offset);
   out["matrix"] = matrix_array(shipped.compensation_matrix);
   out["field"] = shipped.field_norm;
   out["iterations"] = summary.iterations;
   out["fit"] = fit_kind_name(summary.fit_kind);
   out["samples"] = summary.samples;
-  out["json"] = summary.converged() ? summary_to_json<Dim>(summary, samples, solver.name(), form).dump(2) : "";
+  out["json"] = summary.converged() ? summary_to_json<Dim>(summary, samples, solver.name()).dump(2) : "";
   if (summary.uncertainty) {
     py::dict u;
     u["offset"] = vector_array(summary.uncertainty->offset);
@@ -141,9 +135,9 @@ py::dict calibrate(const InputArray& rows, const std::string& method, std::optio
   options.method_options = assignments;
   options.data_units = units;
   embedded_settings(OptionValues::parse(solver.accepted_option_specs(), assignments, solver.name()), assignments);
-  const CanonicalForm form = canonical == "upper" ? CanonicalForm::kUpperTriangular : CanonicalForm::kSymmetric;
-  if (two_d) return calibrate_dim<2>(solver, samples_from_rows<2>(rows), options, form);
-  return calibrate_dim<3>(solver, samples_from_rows<3>(rows), options, form);
+  options.canonical_form = canonical == "upper" ? CanonicalForm::kUpperTriangular : CanonicalForm::kSymmetric;
+  if (two_d) return calibrate_dim<2>(solver, samples_from_rows<2>(rows), options);
+  return calibrate_dim<3>(solver, samples_from_rows<3>(rows), options);
 }
 
 py::list methods() {

@@ -80,6 +80,7 @@ std::pair<std::string, SolverSummary<Dim>> preliminary_fit(const Samples<Dim>& r
     SolverOptions options;
     options.field_norm = field;
     options.method_options = opts;
+    options.canonical_form.reset();  // the preliminary fit as its solver computed it
     last = find_solver(method).solve(raw, options);
     if (last.converged()) return {method == std::string("ceres") ? "ceres (huber loss, from ellipsoid)" : method, last};
   }

@@ -106,6 +106,7 @@ SolverScore score(const Candidate& c, const Samples<Dim>& raw, const Recommendat
   solver_options.field_norm = options.field_norm;
   solver_options.method_options = c.options;
   solver_options.data_units = options.data_units;
+  solver_options.canonical_form.reset();  // scored by what W^T W and the offset determine
   solver_options.method_options.insert(solver_options.method_options.end(), options.constraint_options.begin(),
                                        options.constraint_options.end());
   SolverScore s;

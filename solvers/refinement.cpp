@@ -129,6 +129,7 @@ SolverSummary<Dim> initial_calibration(const SolverInput<Dim>& input, Refinement
     const Solver& solver = find_solver(init);
     SolverOptions options = input.options;
     options.method_options.clear();
+    options.canonical_form.reset();  // the start as its solver computed it: no decomposition in between
     const std::vector<FitKind> kinds = solver.fit_kinds();
     if (std::find(kinds.begin(), kinds.end(), input.kind) == kinds.end()) options.fit_kind.reset();
     start = solver.solve(input.samples, options);

@@ -9,6 +9,8 @@
 #include <chrono>
 #include <climits>
 #include <cmath>
+#include <stdexcept>
+#include <string_view>
 
 #include "magbench/models/units.hpp"
 #include "magbench/solvers/buffer.hpp"
@@ -60,6 +62,10 @@ const char* status_name(SolverStatus status) {
   return "?";
 }
 
+const char* canonical_form_name(CanonicalForm form) {
+  return form == CanonicalForm::kSymmetric ? "symmetric" : "upper";
+}
+
 template <int Dim>
 std::string SolverSummary<Dim>::BriefReport() const {
   if (status == SolverStatus::kConverged || status == SolverStatus::kNoConvergence) {
@@ -67,6 +73,71 @@ std::string SolverSummary<Dim>::BriefReport() const {
                        fit_kind_name(fit_kind), iterations, iterations == 1 ? "" : "s", calibration.field_norm);
   }
   return fmt::format("{}: {}", status_name(status), message);
+}
+
+namespace {
+
+// A vector as [a, b, c], a matrix as its rows [[a, b], [c, d]], at full precision (as the JSON output).
+std::string matrix_text(const Eigen::MatrixXd& m) {
+  const auto row_text = [&m](Eigen::Index r) {
+    std::vector<double> row(m.row(r).begin(), m.row(r).end());
+    return fmt::format("[{:.17g}]", fmt::join(row, ", "));
+  };
+  if (m.cols() == 1 && m.rows() > 1) return matrix_text(m.transpose());
+  if (m.rows() == 1) return row_text(0);
+  std::vector<std::string> rows;
+  for (Eigen::Index r = 0; r < m.rows(); ++r) rows.push_back(row_text(r));
+  return fmt::format("[{}]", fmt::join(rows, ", "));
+}
+
+}  // namespace
+
+template <int Dim>
+std::string SolverSummary<Dim>::FullReport() const {
+  std::string out = fmt::format("MagBench solver summary ({}-D)\n", Dim);
+  const auto line = [&out](std::string_view key, const std::string& value) {
+    out += fmt::format("  {:<22} {}\n", key, value);
+  };
+  line("status", status_name(status));
+  if (!message.empty()) line("message", message);
+  line("fit", fit_kind_name(fit_kind));
+  line("samples", std::to_string(samples));
+  line("iterations", std::to_string(iterations));
+  line("wall time (s)", fmt::format("{:.6g}", wall_time_s));
+  line("offset", matrix_text(calibration.offset));
+  line("W", matrix_text(calibration.compensation_matrix));
+  line("W form", canonical_form ? canonical_form_name(*canonical_form) : "as solved");
+  line("field", fmt::format("{:.17g}", calibration.field_norm));
+  line("history", fmt::format("{} record{}", history.size(), history.size() == 1 ? "" : "s"));
+  if (!history.empty()) {
+    line("last increment", fmt::format("{:.6g}", history.back().increment_norm));
+    line("last offset increment", fmt::format("{:.6g}", history.back().offset_increment));
+  }
+  for (const auto& [key, value] : diagnostics) line(fmt::format("diagnostic {}", key), fmt::format("{:.17g}", value));
+  if (refinement) {
+    const RefinementReport& r = *refinement;
+    line("refinement start", r.initialisation);
+    line("termination", r.termination);
+    line("refinement iterations", std::to_string(r.iterations));
+    line("cost", fmt::format("{:.6g} -> {:.6g}", r.initial_cost, r.final_cost));
+    line("loss", r.loss == "none" ? r.loss : fmt::format("{} (scale {:.6g})", r.loss, r.loss_scale));
+    line("ceres", r.brief_report);
+  }
+  if (uncertainty) {
+    const ParameterUncertainty<Dim>& u = *uncertainty;
+    line("sigma offset", matrix_text(u.offset));
+    line("sigma scale factors", matrix_text(u.scale_factors));
+    line("sigma nonorth. (deg)", matrix_text(u.nonorthogonality_deg));
+    line("residual sigma", fmt::format("{:.6g}", u.residual_sigma));
+  }
+  if (firmware) {
+    const FirmwareReport& f = *firmware;
+    line("firmware", f.units.empty() ? f.firmware : fmt::format("{} ({})", f.firmware, f.units));
+    for (const auto& [key, value] : f.values) line(fmt::format("firmware {}", key), matrix_text(value));
+    for (const auto& [key, count] : f.counts) line(fmt::format("firmware {}", key), std::to_string(count));
+    for (const auto& [key, word] : f.words) line(fmt::format("firmware {}", key), word);
+  }
+  return out;
 }
 
 template <int Dim>
@@ -148,12 +219,31 @@ std::string Solver::float_precision_scope() const {
 
 std::optional<WorkingMemory> Solver::working_memory(int, Precision) const { return std::nullopt; }
 
+namespace {
+
+// W in the requested canonical form, the last step of every solve: after the scale and the units, so that
+// the result is the caller's (the CLI's former to_canonical of the summary, bit for bit). A failed fit whose
+// last iterate has no positive-definite W^T W keeps it as it is, with no form.
+template <int Dim>
+SolverSummary<Dim> in_form(SolverSummary<Dim> summary, const std::optional<CanonicalForm>& form) {
+  const bool usable = summary.status == SolverStatus::kConverged || summary.status == SolverStatus::kNoConvergence;
+  if (!form || !usable) return summary;
+  try {
+    summary.calibration = to_canonical(summary.calibration, *form);
+    summary.canonical_form = form;
+  } catch (const std::invalid_argument&) {
+  }
+  return summary;
+}
+
+}  // namespace
+
 SolverSummary<3> Solver::solve(const Samples<3>& samples, const SolverOptions& options) const {
-  return run<3>(samples, options);
+  return in_form(run<3>(samples, options), options.canonical_form);
 }
 
 SolverSummary<2> Solver::solve(const Samples<2>& samples, const SolverOptions& options) const {
-  return run<2>(samples, options);
+  return in_form(run<2>(samples, options), options.canonical_form);
 }
 
 SolverSummary<3> Solver::solve_spatial(const SolverInput<3>&) const {
@@ -329,12 +419,12 @@ std::string Solver::streaming_refusal(const OptionValues&) const {
 
 SolverSummary<3> Solver::solve_moments(const Moments<3>& moments, long long samples,
                                        const SolverOptions& options) const {
-  return run_on_moments<3>(moments, samples, options);
+  return in_form(run_on_moments<3>(moments, samples, options), options.canonical_form);
 }
 
 SolverSummary<2> Solver::solve_moments(const Moments<2>& moments, long long samples,
                                        const SolverOptions& options) const {
-  return run_on_moments<2>(moments, samples, options);
+  return in_form(run_on_moments<2>(moments, samples, options), options.canonical_form);
 }
 
 template <int Dim>

@@ -45,6 +45,12 @@ struct SolverOptions {
   // The units of the samples and of field_norm ("nT", "uT", "mG", "G"; models/units.hpp), "" when unknown.
   // A solver that works in a firmware's units (Solver::working_units) refuses samples without them.
   std::string data_units;
+  // The form of W in the summary (models/calibration.hpp): W^T W, the offset and the field are what the fit
+  // determines, and W is returned as the representative this names, whatever the solver computed (ceres, ml,
+  // als and merayo compute an upper-triangular W, iterative a symmetric one): the symmetric polar factor by
+  // default, as `magbench calibrate` writes it. std::nullopt returns W as the solver computed it, with no
+  // decomposition: for callers that only score what W^T W determines, or start another fit from it.
+  std::optional<CanonicalForm> canonical_form = CanonicalForm::kSymmetric;
 };
 
 enum class SolverStatus {
@@ -54,6 +60,8 @@ enum class SolverStatus {
   kNumericalFailure,  // the fit is not an ellipsoid, a matrix is not positive definite, ...
 };
 const char* status_name(SolverStatus status);
+// "symmetric" or "upper" (models/calibration.hpp), as calibrate's --canonical and its "canonical" key name them.
+const char* canonical_form_name(CanonicalForm form);
 
 // One step of an iterative solver, for convergence plots.
 struct IterationRecord {
@@ -109,9 +117,18 @@ struct SolverSummary {
   std::optional<RefinementReport> refinement;               // solvers on Ceres
   std::optional<ParameterUncertainty<Dim>> uncertainty;     // solvers on Ceres, unless turned off
   std::optional<FirmwareReport> firmware;                   // firmware emulations: what the firmware stores
+  // The form W is in (SolverOptions::canonical_form), or std::nullopt: as the solver computed it, asked for
+  // or because a failed fit's last iterate has no positive-definite W^T W.
+  std::optional<CanonicalForm> canonical_form;
 
   bool converged() const { return status == SolverStatus::kConverged; }
+  // One line: the status, samples, fit, iterations and field, or the status and why.
   std::string BriefReport() const;
+  // Several lines, one per item the summary holds (as Ceres' Solver::Summary::FullReport): the status and
+  // message, fit, samples, iterations, time, the calibration (offset, W and its form, field), the history's
+  // length and last increments, the diagnostics, and the refinement, uncertainty and firmware reports when
+  // present.
+  std::string FullReport() const;
 };
 
 // Refuses what no solver can use: non-finite values, fewer samples than the fit has unknowns, and samples
@@ -185,14 +202,15 @@ class Solver {
 
   // solve() on moments instead of samples, for a solver whose streaming_refusal is empty: the options
   // checked, the moments judged as check_samples judges them (`samples`: how many were summed, for the
-  // fit's minimum), the solve and the scale of W. Bit for bit the batch answer on the same moments.
+  // fit's minimum), the solve, the scale and the form of W. Bit for bit the batch answer on the same moments.
   SolverSummary<3> solve_moments(const Moments<3>& moments, long long samples, const SolverOptions& options) const;
   SolverSummary<2> solve_moments(const Moments<2>& moments, long long samples, const SolverOptions& options) const;
 
-  // Checks the input and options, solves, scales W to the reference field (or unit determinant) and fills
-  // the wall time. Never returns non-finite numbers with a usable status. It reads the samples only as the
-  // solver needs (the single-pass solvers once); what a fit leaves on its data is one more pass, for the
-  // caller who wants it: Calibration::residual_rms.
+  // Checks the input and options, solves, scales W to the reference field (or unit determinant), puts it in
+  // options.canonical_form and fills the wall time (the decomposition not counted). Never returns non-finite
+  // numbers with a usable status. It reads the samples only as the solver needs (the single-pass solvers
+  // once); what a fit leaves on its data is one more pass, for the caller who wants it:
+  // Calibration::residual_rms.
   SolverSummary<3> solve(const Samples<3>& samples, const SolverOptions& options) const;
   SolverSummary<2> solve(const Samples<2>& samples, const SolverOptions& options) const;
 

@@ -33,13 +33,12 @@ Calibrated calibrated(double offset_x = 20.0) {
 TEST(Exports, EveryFormatRoundTripsToTheSameCorrectedSamples) {
   const Calibrated c = calibrated();
   ASSERT_TRUE(c.summary.converged());
-  const Calibration<3> cal = to_canonical(c.summary.calibration, CanonicalForm::kSymmetric);
+  const Calibration<3>& cal = c.summary.calibration;  // symmetric, SolverOptions' default
   const Samples<3> expected = cal.apply(c.raw);
   for (const auto& name : export_format_names()) {
     const ExportFormat format = parse_export_format(name);
-    const std::string text = format == ExportFormat::kJson
-                                 ? summary_to_json<3>(c.summary, c.raw, "ellipsoid", CanonicalForm::kSymmetric).dump(2)
-                                 : export_calibration(cal, format, "test", "uT");
+    const std::string text = format == ExportFormat::kJson ? summary_to_json<3>(c.summary, c.raw, "ellipsoid").dump(2)
+                                                           : export_calibration(cal, format, "test", "uT");
     EXPECT_EQ(detect_export_format(text, name), format) << name;
     const ImportedCalibration imported = import_calibration(text, format, name);
     Calibration<3> back = std::get<Calibration<3>>(imported.calibration);
