@@ -93,6 +93,9 @@ foreach(folder alignment compare firmware io models quality simulate solvers)
   file(MAKE_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/include/magbench")
   file(CREATE_LINK "${CMAKE_CURRENT_SOURCE_DIR}/${folder}" "${CMAKE_CURRENT_BINARY_DIR}/include/magbench/${folder}" SYMBOLIC)
 endforeach()
+# The umbrella of the public API (include/magbench/magbench.hpp, docs/api.md), beside them.
+file(CREATE_LINK "${CMAKE_CURRENT_SOURCE_DIR}/include/magbench/magbench.hpp"
+     "${CMAKE_CURRENT_BINARY_DIR}/include/magbench/magbench.hpp" SYMBOLIC)
 target_include_directories(magbench PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/include>
   $<INSTALL_INTERFACE:include>)
@@ -117,8 +120,25 @@ install(FILES scripts/report.py DESTINATION share/magbench)
 
 install(TARGETS magbench magbench_cli EXPORT MagBenchTargets
   ARCHIVE DESTINATION lib LIBRARY DESTINATION lib RUNTIME DESTINATION bin)
-install(DIRECTORY alignment models simulate solvers io compare firmware quality DESTINATION include/magbench
-  FILES_MATCHING PATTERN "*.hpp")
+# The public API (docs/api.md): these headers and the umbrella include/magbench/magbench.hpp, which includes
+# them all, are installed as <prefix>/include/magbench/<folder>/; the others (each solver's own header, the
+# normal equations, the buffer, subprocesses, ...) are internals, not installed. A public header includes only
+# public ones (ctest Install.PublicHeadersIncludeOnlyPublicHeaders).
+set(MAGBENCH_PUBLIC_HEADERS
+  alignment/estimator.hpp
+  compare/body_frame_trials.hpp compare/experiment.hpp compare/recordings.hpp
+  firmware/exports.hpp firmware/gates.hpp firmware/orientation.hpp
+  io/csv.hpp io/json_io.hpp
+  models/body_frame.hpp models/calibration.hpp models/cramer_rao.hpp models/error_model.hpp models/metrics.hpp
+  models/types.hpp models/units.hpp models/wmm.hpp
+  quality/inspect.hpp quality/planarity.hpp quality/recommend.hpp
+  simulate/scenario.hpp simulate/simulator.hpp
+  solvers/options.hpp solvers/quadric.hpp solvers/registry.hpp solvers/solver.hpp solvers/streaming.hpp)
+foreach(header IN LISTS MAGBENCH_PUBLIC_HEADERS)
+  get_filename_component(folder "${header}" DIRECTORY)
+  install(FILES "${header}" DESTINATION "include/magbench/${folder}")
+endforeach()
+install(FILES include/magbench/magbench.hpp DESTINATION include/magbench)
 install(EXPORT MagBenchTargets NAMESPACE MagBench:: DESTINATION lib/cmake/MagBench)
 # find_package(MagBench) for other CMake projects, after `cmake --install`.
 include(CMakePackageConfigHelpers)

@@ -35,6 +35,7 @@ add_executable(magbench_tests
   test_gyro_constraint.cpp
   test_track.cpp
   test_external.cpp
+  test_solver.cpp
 )
 target_link_libraries(magbench_tests PRIVATE magbench GTest::gtest GTest::gtest_main)
 target_include_directories(magbench_tests PRIVATE "${PROJECT_SOURCE_DIR}")  # tests/*.hpp, cli/*.hpp
@@ -45,16 +46,36 @@ target_compile_definitions(magbench_tests PRIVATE
 add_dependencies(magbench_tests magbench_cli)
 gtest_discover_tests(magbench_tests DISCOVERY_TIMEOUT 60 NO_PRETTY_VALUES)
 
-# The installed package: find_package(MagBench) from another project (tests/install/check_install.cmake).
+# The installed package (tests/install/): Install.Prefix runs `cmake --install` once into a scratch prefix; the
+# others build a project of their own against it with find_package(MagBench) and run it.
+set(MAGBENCH_TEST_PREFIX "${CMAKE_CURRENT_BINARY_DIR}/install_prefix")
+add_test(NAME Install.Prefix
+         COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DPREFIX=${MAGBENCH_TEST_PREFIX}
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/install/install_prefix.cmake)
+set_tests_properties(Install.Prefix PROPERTIES FIXTURES_SETUP MagBenchPrefix)
+add_test(NAME Install.PublicHeadersIncludeOnlyPublicHeaders
+         COMMAND ${CMAKE_COMMAND} -DPREFIX=${MAGBENCH_TEST_PREFIX} -P ${CMAKE_CURRENT_SOURCE_DIR}/install/check_headers.cmake)
+set(install_check_args -DPREFIX=${MAGBENCH_TEST_PREFIX} -DCXX=${CMAKE_CXX_COMPILER} "-DCXX_FLAGS=${CMAKE_CXX_FLAGS}"
+    "-DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS}" -DBUILD_TYPE=${CMAKE_BUILD_TYPE})
+# tests/install/consumer includes only magbench/magbench.hpp: the umbrella compiles where the internals are absent.
 add_test(NAME Install.FindPackageFindsEveryDependency
-         COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DCONSUMER_DIR=${CMAKE_CURRENT_SOURCE_DIR}/install/consumer
-                 -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install_check -DCXX=${CMAKE_CXX_COMPILER}
-                 "-DCXX_FLAGS=${CMAKE_CXX_FLAGS}" "-DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS}" -DBUILD_TYPE=${CMAKE_BUILD_TYPE}
+         COMMAND ${CMAKE_COMMAND} ${install_check_args} -DCHECK_DEPENDENCIES=ON
+                 -DCONSUMER_DIR=${CMAKE_CURRENT_SOURCE_DIR}/install/consumer -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install_check
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/install/check_install.cmake)
-# examples/register_solver against the installed package: a solver of the user's own, registered, found and
-# compared (solvers/registry.hpp: register_solver).
+# examples/register_solver: a solver of the user's own, registered, found and compared (solvers/registry.hpp).
 add_test(NAME Install.RegisterSolverExample
-         COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DCONSUMER_DIR=${PROJECT_SOURCE_DIR}/examples/register_solver
-                 -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/register_solver_check -DEXECUTABLE=register_solver -DCXX=${CMAKE_CXX_COMPILER}
-                 "-DCXX_FLAGS=${CMAKE_CXX_FLAGS}" "-DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS}" -DBUILD_TYPE=${CMAKE_BUILD_TYPE}
+         COMMAND ${CMAKE_COMMAND} ${install_check_args} -DCONSUMER_DIR=${PROJECT_SOURCE_DIR}/examples/register_solver
+                 -DEXECUTABLE=register_solver -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/register_solver_check
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/install/check_install.cmake)
+# examples/calibrate: simulate, calibrate with a named solver, print the reports.
+add_test(NAME Install.CalibrateExample
+         COMMAND ${CMAKE_COMMAND} ${install_check_args} -DCONSUMER_DIR=${PROJECT_SOURCE_DIR}/examples/calibrate
+                 -DEXECUTABLE=calibrate -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/calibrate_check
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/install/check_install.cmake)
+# The README's first ```cpp block, copied as a reader would into a project of its own.
+add_test(NAME Install.ReadmeCppExample
+         COMMAND ${CMAKE_COMMAND} ${install_check_args} -DREADME=${PROJECT_SOURCE_DIR}/README.md -DEXECUTABLE=readme_example
+                 -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/readme_check -P ${CMAKE_CURRENT_SOURCE_DIR}/install/check_install.cmake)
+set_tests_properties(Install.PublicHeadersIncludeOnlyPublicHeaders Install.FindPackageFindsEveryDependency
+                     Install.RegisterSolverExample Install.CalibrateExample Install.ReadmeCppExample
+                     PROPERTIES FIXTURES_REQUIRED MagBenchPrefix)

@@ -1,4 +1,4 @@
-# A project outside MagBench that uses it as the README says: find_package(MagBench) after `cmake --install`.
+# A project outside MagBench that uses it as docs/api.md says: find_package(MagBench) after `cmake --install`.
 cmake_minimum_required(VERSION 3.25)
 project(MagBenchConsumer LANGUAGES CXX)
 set(CMAKE_CXX_STANDARD 20)

@@ -1,8 +1,8 @@
-// Links the installed library and calibrates: exit 0 when the sphere fit recovers the hard iron.
+// Links the installed library through the umbrella header alone (the internals are not installed) and
+// calibrates: exit 0 when the sphere fit recovers the hard iron.
 #include <cstdio>
 
-#include "magbench/simulate/simulator.hpp"
-#include "magbench/solvers/registry.hpp"
+#include "magbench/magbench.hpp"
 
 int main() {
   const nlohmann::json scenario = {{"sensor", {{"hard_iron", {10.0, -5.0, 3.0}}}}, {"sampling", {{"samples", 200}}}};

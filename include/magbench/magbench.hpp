@@ -1,0 +1,43 @@
+// MagBench's public C++ API in one include (docs/api.md): every installed header, and nothing else is
+// installed. Link MagBench::magbench after find_package(MagBench).
+//
+//   #include "magbench/magbench.hpp"
+//   const magbench::SolverSummary<3> summary = magbench::find_solver("als").solve(samples, magbench::SolverOptions{});
+//   std::cout << summary.FullReport();
+#pragma once
+
+// The calibration, its conventions and its scores.
+#include "magbench/models/body_frame.hpp"
+#include "magbench/models/calibration.hpp"
+#include "magbench/models/cramer_rao.hpp"
+#include "magbench/models/error_model.hpp"
+#include "magbench/models/metrics.hpp"
+#include "magbench/models/types.hpp"
+#include "magbench/models/units.hpp"
+#include "magbench/models/wmm.hpp"
+// Simulated recordings.
+#include "magbench/simulate/scenario.hpp"
+#include "magbench/simulate/simulator.hpp"
+// The solvers: the interface, its options, the registry, online calibration.
+#include "magbench/solvers/options.hpp"
+#include "magbench/solvers/quadric.hpp"
+#include "magbench/solvers/registry.hpp"
+#include "magbench/solvers/solver.hpp"
+#include "magbench/solvers/streaming.hpp"
+// Reading recordings and calibration, truth and metrics JSON.
+#include "magbench/io/csv.hpp"
+#include "magbench/io/json_io.hpp"
+// The magnetometer aligned to an accelerometer.
+#include "magbench/alignment/estimator.hpp"
+// Firmware formats, acceptance gates, mount orientations.
+#include "magbench/firmware/exports.hpp"
+#include "magbench/firmware/gates.hpp"
+#include "magbench/firmware/orientation.hpp"
+// Is a recording good enough, and which solver for it.
+#include "magbench/quality/inspect.hpp"
+#include "magbench/quality/planarity.hpp"
+#include "magbench/quality/recommend.hpp"
+// Solvers compared on simulated and real recordings.
+#include "magbench/compare/body_frame_trials.hpp"
+#include "magbench/compare/experiment.hpp"
+#include "magbench/compare/recordings.hpp"
