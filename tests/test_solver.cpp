@@ -166,7 +166,8 @@ TEST(SolverFullReport, HoldsTheFirmwareValuesAndAFailuresMessage) {
     EXPECT_NE(report.find(std::to_string(count)), std::string::npos) << report;
   }
 
-  const SolverSummary<3> refused = find_solver("als").solve(Samples<3>::Zero(3, 2), SolverOptions{});
+  const Samples<3> two = Samples<3>::Zero(3, 2);
+  const SolverSummary<3> refused = find_solver("als").solve(two, SolverOptions{});
   ASSERT_FALSE(refused.message.empty());
   EXPECT_NE(refused.FullReport().find(refused.message), std::string::npos);
   EXPECT_NE(refused.FullReport().find("invalid_input"), std::string::npos);
