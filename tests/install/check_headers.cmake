@@ -3,6 +3,7 @@
 # public header that included it would not compile for a user), the umbrella magbench/magbench.hpp includes
 # every installed header, and the internals named below are absent.
 # Variables: PREFIX (as installed by tests/install/install_prefix.cmake).
+cmake_minimum_required(VERSION 3.25)  # IN_LIST
 set(include_dir "${PREFIX}/include")
 file(GLOB_RECURSE headers RELATIVE "${include_dir}" "${include_dir}/*.hpp" "${include_dir}/*.h")
 if(NOT "magbench/magbench.hpp" IN_LIST headers)
