@@ -2,39 +2,53 @@ find_package(GTest REQUIRED)
 include(GoogleTest)
 
 add_executable(magbench_tests
-  test_error_model.cpp
-  test_calibration.cpp
-  test_metrics.cpp
-  test_simulator.cpp
-  test_solvers.cpp
-  test_linear_solvers.cpp
-  test_refinement.cpp
-  test_compare.cpp
-  test_csv.cpp
-  test_firmware.cpp
-  test_recordings.cpp
-  test_cli.cpp
-  test_product.cpp
-  test_outputs.cpp
-  test_exports_apply.cpp
-  test_refusals.cpp
-  test_memory.cpp
-  test_orientation.cpp
-  test_ardupilot.cpp
-  test_px4.cpp
-  test_motioncal.cpp
-  test_wmm.cpp
-  test_field.cpp
-  test_embedded.cpp
   test_alignment.cpp
-  test_imu_sim.cpp
-  test_firmware_compare.cpp
-  test_recordings_experiment.cpp
-  test_mount_emit.cpp
   test_alignment_experiment.cpp
-  test_gyro_constraint.cpp
-  test_track.cpp
+  test_als.cpp
+  test_ardupilot.cpp
+  test_atomic_file.cpp
+  test_calibration.cpp
+  test_check.cpp
+  test_cli.cpp
+  test_cli_field.cpp
+  test_cli_outputs.cpp
+  test_cli_recommend.cpp
+  test_cli_refusals.cpp
+  test_cramer_rao.cpp
+  test_csv.cpp
+  test_ellipsoid.cpp
+  test_embedded.cpp
+  test_error_model.cpp
+  test_experiment.cpp
+  test_exports_apply.cpp
   test_external.cpp
+  test_firmware.cpp
+  test_firmware_compare.cpp
+  test_gyro_constraint.cpp
+  test_imu_sim.cpp
+  test_iterative.cpp
+  test_memory.cpp
+  test_metrics.cpp
+  test_ml.cpp
+  test_motioncal.cpp
+  test_mount_emit.cpp
+  test_nonlinear.cpp
+  test_options.cpp
+  test_orientation.cpp
+  test_px4.cpp
+  test_quadric.cpp
+  test_random.cpp
+  test_recommend.cpp
+  test_recordings.cpp
+  test_recordings_experiment.cpp
+  test_refinement.cpp
+  test_registry.cpp
+  test_scenario.cpp
+  test_simulator.cpp
+  test_solver.cpp
+  test_sphere.cpp
+  test_track.cpp
+  test_wmm.cpp
 )
 target_link_libraries(magbench_tests PRIVATE magbench GTest::gtest GTest::gtest_main)
 target_include_directories(magbench_tests PRIVATE "${PROJECT_SOURCE_DIR}")  # tests/*.hpp, cli/*.hpp

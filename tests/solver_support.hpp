@@ -9,12 +9,13 @@
 
 #include "magbench/simulate/simulator.hpp"
 #include "magbench/solvers/solver.hpp"
+#include "tests/test_support.hpp"
 
 namespace magbench {
 
 using nlohmann::json;
 
-inline bool contains(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
+using testing::contains;
 
 // A truth of the given fit kind: eye (hard iron only), diag (per-axis gains), full (every error term).
 inline json sensor_of_kind(FitKind kind, double gain) {
@@ -43,6 +44,15 @@ inline json scenario_doc(FitKind kind, double field, const json& sampling, doubl
     for (auto& h : sensor[key]) h = h.get<double>() * field;
   }
   return {{"field", {{"magnitude", field}}}, {"sensor", sensor}, {"sampling", sampling}};
+}
+
+// The field of the noisy scenarios, and a full distortion (scenario_doc) under noise sigma with a seed.
+inline constexpr double kField = 50.0;
+inline json noisy_doc(const json& sampling, double sigma, int seed) {
+  json doc = scenario_doc(FitKind::kFull, kField, sampling);
+  doc["noise"] = {{"sigma", sigma}};
+  doc["seed"] = seed;
+  return doc;
 }
 
 inline SolverOptions with_field(double field, FitKind kind, std::vector<std::string> opts = {}) {

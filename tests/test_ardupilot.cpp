@@ -19,12 +19,11 @@ namespace magbench {
 namespace {
 
 using namespace ardupilot;
+using testing::contains;
 using testing::read_text;
 using testing::run_magbench;
 using testing::ScratchDir;
 using testing::shell_quoted;
-
-bool contains(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
 
 // A clean full-sphere stream in milligauss: field 500 mG, offset (120, -80, 60) mG, scale and axis errors.
 nlohmann::json stream_scenario(int samples, double noise_mG = 1.0, std::uint64_t seed = 5) {

@@ -1,3 +1,4 @@
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <nlohmann/json.hpp>
@@ -8,13 +9,15 @@ namespace magbench {
 namespace {
 
 using nlohmann::json;
+using testing::any_finding;
+using testing::kQmc;
+using testing::kScenarios;
+using testing::kSource;
 using testing::read_text;
 using testing::run_magbench;
 using testing::RunResult;
 using testing::ScratchDir;
 using testing::write_text;
-
-const std::string kScenarios = std::string(MAGBENCH_SOURCE_DIR) + "/simulate/scenarios/";
 
 using testing::shell_quoted;
 
@@ -252,6 +255,82 @@ TEST(Cli, MethodsListsTheRegistry) {
   ASSERT_NE(ml, std::string::npos) << r.out;
   const std::string ml_line = r.out.substr(ml + 1, r.out.find('\n', ml + 1) - ml - 1);
   EXPECT_NE(ml_line.find("variable projection"), std::string::npos) << ml_line;
+}
+
+TEST(Cli, CalibrateSummarisesOnStderrAndKeepsStdoutForTheJson) {
+  ScratchDir dir;
+  const RunResult sphere = run_magbench(dir, "calibrate --method sphere --columns mx,my,mz " + shell_quoted(kQmc));
+  ASSERT_EQ(sphere.exit_code, 0) << sphere.err;
+  EXPECT_TRUE(json::accept(sphere.out)) << sphere.out;  // stdout: the JSON and nothing else
+  EXPECT_NE(sphere.err.find("magbench calibrate: sphere (eye fit), 22742 samples"), std::string::npos) << sphere.err;
+  EXPECT_NE(sphere.err.find("residual spread 16"), std::string::npos) << sphere.err;
+  EXPECT_NE(sphere.err.find("advice: the eye fit leaves"), std::string::npos) << sphere.err;
+  EXPECT_NE(sphere.err.find("--method als"), std::string::npos) << sphere.err;
+  // The default method fits the soft iron too: no advice on the same recording.
+  const RunResult standard = run_magbench(dir, "calibrate --columns mx,my,mz " + shell_quoted(kQmc));
+  ASSERT_EQ(standard.exit_code, 0) << standard.err;
+  EXPECT_EQ(json::parse(standard.out)["method"], "als");
+  EXPECT_NE(standard.err.find("converged"), std::string::npos) << standard.err;
+  EXPECT_EQ(standard.err.find("advice"), std::string::npos) << standard.err;
+  EXPECT_LT(json::parse(standard.out)["residual_rms"].get<double>() / json::parse(standard.out)["field"].get<double>(),
+            0.03);
+  const RunResult quiet = run_magbench(dir, "calibrate --quiet --columns mx,my,mz " + shell_quoted(kQmc));
+  EXPECT_EQ(quiet.out, standard.out);
+  EXPECT_TRUE(quiet.err.empty()) << quiet.err;
+}
+
+TEST(Cli, InspectSuggestsPlanarForARecordingTurnedAboutOneAxis) {
+  ScratchDir dir;
+  const std::string raw = shell_quoted(dir / "raw.csv");
+  // A level turn with 5 degrees of wobble: not flat enough to be refused as a plane.
+  ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios + "planar_bench.json --set sampling.tilt_wobble_deg=5 -o " + raw)
+                .exit_code,
+            0);
+  const RunResult r = run_magbench(dir, "inspect --json " + raw);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json report = json::parse(r.out);
+  EXPECT_EQ(report["motion"], "planar");
+  ASSERT_TRUE(report["one_axis"].is_object()) << report.dump();
+  EXPECT_GT(report["one_axis"]["axis"][2].get<double>(), 0.99);
+  EXPECT_TRUE(any_finding(report["findings"], "advice", "--planar (the X and Y columns)")) << report.dump();
+  // A full tumble and a cap are not turns about one axis.
+  for (const std::string scenario : {"default.json", "cap60.json"}) {
+    ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios + scenario + " -o " + raw).exit_code, 0);
+    const json other = json::parse(run_magbench(dir, "inspect --json " + raw).out);
+    EXPECT_TRUE(other["one_axis"].is_null()) << scenario;
+  }
+}
+
+TEST(Cli, ComparePrintsProgressLinesToANonTerminal) {
+  ScratchDir dir;
+  const RunResult r =
+      run_magbench(dir, "compare " + kSource + "/bench/experiments/regression.json --trials 2 --threads 2 -o " +
+                            shell_quoted(dir / "out"));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(r.out.empty()) << r.out;
+  EXPECT_NE(r.err.find("regression: 4/4 trials done in "), std::string::npos) << r.err;
+  EXPECT_EQ(r.err.find('\r'), std::string::npos);  // lines, not a terminal's rewritten line
+  EXPECT_EQ(r.err.back(), '\n');
+}
+
+TEST(Cli, CompareWritesItsFilesOrExitsTwo) {
+  testing::ScratchDir dir;
+  const std::string experiment = std::string(MAGBENCH_SOURCE_DIR) + "/bench/experiments/bound_ratios.json";
+  const auto run = testing::run_magbench(
+      dir, fmt::format("compare '{}' --trials 2 --threads 2 -o '{}'", experiment, (dir / "out").string()));
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  for (const char* file : {"results.csv", "results.json", "SUMMARY.md", "time.csv"}) {
+    EXPECT_FALSE(testing::read_text(dir / "out" / file).empty()) << file;
+  }
+  const json results = json::parse(testing::read_text(dir / "out" / "results.json"));
+  EXPECT_EQ(results["experiment"], "bound_ratios");
+  EXPECT_FALSE(results["rows"].empty());
+  EXPECT_TRUE(results["rows"][0].contains("offset_over_bound"));
+  testing::write_text(dir / "bad.json", "{\"solvers\": \"all\",\n \"scenario\": 3}");
+  const auto bad = testing::run_magbench(dir, fmt::format("compare '{}'", (dir / "bad.json").string()));
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.err.find("scenario"), std::string::npos) << bad.err;
+  EXPECT_TRUE(bad.out.empty());
 }
 
 }  // namespace

@@ -23,7 +23,6 @@ namespace {
 
 using namespace magbench::testing;
 
-constexpr double kField = 50.0;
 constexpr int kSamples = 2000;
 constexpr double kFloatEpsilon = std::numeric_limits<float>::epsilon();
 

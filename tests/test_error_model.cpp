@@ -7,11 +7,11 @@
 namespace magbench {
 namespace {
 
-TEST(NonOrthogonality, ZeroAnglesGiveIdentity) {
+TEST(ErrorModelNonOrthogonality, ZeroAnglesGiveIdentity) {
   EXPECT_TRUE(nonorthogonality_matrix(0.0, 0.0, 0.0).isApprox(Matrix3::Identity(), 0.0));
 }
 
-TEST(NonOrthogonality, MatchesEquationTwoByHand) {
+TEST(ErrorModelNonOrthogonality, MatchesEquationTwoByHand) {
   // alpha = 30 deg, beta = 60 deg, gamma = 45 deg, worked out with exact values.
   const double r2 = std::sqrt(2.0), r3 = std::sqrt(3.0);
   Matrix3 expected;
@@ -22,7 +22,7 @@ TEST(NonOrthogonality, MatchesEquationTwoByHand) {
   EXPECT_LT((n - expected).cwiseAbs().maxCoeff(), 1e-15);
 }
 
-TEST(NonOrthogonality, RowsAreUnitSensorAxes) {
+TEST(ErrorModelNonOrthogonality, RowsAreUnitSensorAxes) {
   const Matrix3 n = nonorthogonality_matrix(0.02, -0.03, 0.05);
   for (int r = 0; r < 3; ++r) EXPECT_NEAR(n.row(r).norm(), 1.0, 1e-15);
   // Only beta tilts Y' out of OY, within the YOZ plane.
@@ -48,7 +48,7 @@ TEST(ErrorModel, ComposesEquationFive) {
   EXPECT_LT((m.measure(field) - direct).norm(), 1e-12);
 }
 
-TEST(InstrumentParameters, DecompositionRoundTrips) {
+TEST(ErrorModelInstrumentParameters, DecompositionRoundTrips) {
   InstrumentParameters p;
   p.scale_factors = Vector3(1234.0, 987.0, 1500.0);  // raw counts per field unit
   p.alpha_rad = deg_to_rad(1.5);
@@ -61,7 +61,7 @@ TEST(InstrumentParameters, DecompositionRoundTrips) {
   EXPECT_NEAR(q.gamma_rad, p.gamma_rad, 1e-14);
 }
 
-TEST(InstrumentParameters, RefusesWhatIsNotSN) {
+TEST(ErrorModelInstrumentParameters, RefusesWhatIsNotSN) {
   Matrix3 lower = Matrix3::Identity();
   lower(2, 0) = 0.1;
   EXPECT_THROW(decompose_instrument(lower), std::invalid_argument);

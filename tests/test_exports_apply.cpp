@@ -18,14 +18,14 @@ namespace magbench {
 namespace {
 
 using nlohmann::json;
+using testing::expect_refused;
+using testing::kScenarios;
 using testing::read_text;
 using testing::run_magbench;
 using testing::RunResult;
 using testing::ScratchDir;
 using testing::shell_quoted;
 using testing::write_text;
-
-const std::string kScenarios = std::string(MAGBENCH_SOURCE_DIR) + "/simulate/scenarios/";
 
 // The number after `key` in an export's text (the shortest round-trip form, so std::stod gives it exactly).
 double value_after(const std::string& text, const std::string& key) {
@@ -47,12 +47,6 @@ struct Recorded {
   }
   RunResult run(const std::string& args) const { return run_magbench(dir, args); }
 };
-
-void expect_refused(const RunResult& r, const std::string& message, const std::string& args) {
-  EXPECT_EQ(r.exit_code, 2) << args << "\n" << r.err;
-  EXPECT_TRUE(r.out.empty()) << args << "\n" << r.out;
-  EXPECT_NE(r.err.find(message), std::string::npos) << args << "\n" << r.err;
-}
 
 TEST(CliFirmwareUnits, CalibrateRecordsTheUnitsAndExportsConvertThemToTheFirmwareUnits) {
   const Recorded rec;

@@ -17,7 +17,6 @@
 #include "magbench/simulate/simulator.hpp"
 #include "magbench/solvers/external.hpp"
 #include "magbench/solvers/registry.hpp"
-#include "magbench/solvers/sphere.hpp"
 #include "test_support.hpp"
 
 namespace magbench {
@@ -225,13 +224,6 @@ TEST(External, NamesThatCannotRunAreRefused) {
   EXPECT_EQ(resolve_external_method("external:./mine.py", "bench/x"), "external:bench/x/mine.py");
   EXPECT_EQ(resolve_external_method("external:/opt/mine", "bench/x"), "external:/opt/mine");
   EXPECT_EQ(resolve_external_method("als", "bench/x"), "als");
-}
-
-TEST(RegisterSolver, RefusesNamesThatWouldBeAmbiguous) {
-  const std::size_t before = registered_solvers().size();
-  EXPECT_THROW(register_solver(nullptr), std::invalid_argument);
-  EXPECT_THROW(register_solver(std::make_unique<SphereSolver>()), std::invalid_argument);  // "sphere" is taken
-  EXPECT_EQ(registered_solvers().size(), before);
 }
 
 TEST(CliExternal, CalibrateRunsTheExampleAndReportsItsTimeApart) {

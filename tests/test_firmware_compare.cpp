@@ -13,6 +13,7 @@ namespace magbench {
 namespace {
 
 using nlohmann::json;
+using testing::contains;
 using testing::run_magbench;
 using testing::RunResult;
 using testing::ScratchDir;
@@ -20,8 +21,6 @@ using testing::shell_quoted;
 
 // A real recording in gauss (tests/data/PROVENANCE.md): the firmware emulations convert it into their units.
 const std::string kAccMagGauss = std::string(MAGBENCH_SOURCE_DIR) + "/tests/data/accmag-tumble/acc_mag_log.csv";
-
-bool contains(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
 
 TEST(FirmwareCompare, RecommendWithUnitsRanksTheFirmwareAndComparesTheNamedOne) {
   ScratchDir dir;

@@ -15,6 +15,9 @@ namespace magbench {
 namespace {
 
 using nlohmann::json;
+using testing::kAccMag;
+using testing::kQmc;
+using testing::kScenarios;
 using testing::read_text;
 using testing::run_magbench;
 using testing::RunResult;
@@ -22,9 +25,6 @@ using testing::ScratchDir;
 using testing::write_text;
 
 const std::string kData = std::string(MAGBENCH_SOURCE_DIR) + "/tests/data/";
-const std::string kScenarios = std::string(MAGBENCH_SOURCE_DIR) + "/simulate/scenarios/";
-const std::string kQmc = kData + "qmc5883l-tumble/filtered_raw_data.csv";
-const std::string kAccMag = kData + "accmag-tumble/acc_mag_log.csv";
 
 using testing::shell_quoted;
 

@@ -1,6 +1,6 @@
-// The nonlinear solvers on Ceres (issue 4): the optimum of the documented cost, the two ML formulations,
-// efficiency against the Cramer-Rao bound, partial coverage, outliers, a poor start and the reported
-// uncertainties. Statistical tests use fixed seeds and enough trials that a band cannot be met by luck.
+// What the two nonlinear solvers on Ceres share (solvers/refinement.cpp, ceres and ml): efficiency against the
+// Cramer-Rao bound, partial coverage, a poor start, the reported uncertainties and the report.
+// Statistical tests use fixed seeds and enough trials that a band cannot be met by luck.
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
@@ -15,115 +15,6 @@
 
 namespace magbench {
 namespace {
-
-constexpr double kField = 50.0;
-
-json noisy_doc(const json& sampling, double sigma, int seed) {
-  json doc = scenario_doc(FitKind::kFull, kField, sampling);
-  doc["noise"] = {{"sigma", sigma}};
-  doc["seed"] = seed;
-  return doc;
-}
-
-// The cost each ceres option documents, written out here from the formulas (not from the solver):
-// magnitude |x| - F or squared |x|^2 - F^2, x = W (y - o), divided by |W^T d rho/dx| when weighted.
-double documented_cost(const Matrix3& w, const Vector3& o, const Samples<3>& y, bool squared, bool weighted) {
-  double sum = 0.0;
-  for (Eigen::Index i = 0; i < y.cols(); ++i) {
-    const Vector3 x = w * (y.col(i) - o);
-    const double n = x.norm();
-    double r = squared ? n * n - kField * kField : n - kField;
-    if (weighted) r /= (w.transpose() * (squared ? Vector3(2.0 * x) : Vector3(x / n))).norm();
-    sum += r * r;
-  }
-  return sum;
-}
-
-TEST(Ceres, ItsAnswerIsTheMinimumOfTheDocumentedCost) {
-  // The full sphere: on a cap the unweighted residuals have no minimum (a flattening ellipsoid drives them
-  // to zero; ceres reports that as no convergence), which is why the weighting is on by default.
-  const Recording rec = record(noisy_doc({{"samples", 600}}, 0.5, 4));
-  for (const char* residual : {"magnitude", "squared"}) {
-    for (const char* weighting : {"on", "off"}) {
-      const std::vector<std::string> opts = {fmt::format("residual={}", residual),
-                                             fmt::format("weighting={}", weighting)};
-      const SolverSummary<3> s = find_solver("ceres").solve(rec.raw, with_field(kField, FitKind::kFull, opts));
-      ASSERT_TRUE(s.converged()) << s.BriefReport();
-      const bool squared = residual == std::string("squared"), weighted = weighting == std::string("on");
-      const Calibration<3> upper = to_canonical<3>(s.calibration, CanonicalForm::kUpperTriangular);
-      // Along each of the 9 parameters the cost is a parabola about the answer: its vertex must sit at the
-      // answer, to a small share of a step comparable to the statistical uncertainty.
-      for (int k = 0; k < 9; ++k) {
-        const double h = k < 6 ? 1e-4 * upper.compensation_matrix(0, 0) : 1e-3;
-        const auto cost_at = [&](double t) {
-          Matrix3 w = upper.compensation_matrix;
-          Vector3 o = upper.offset;
-          if (k < 6) {
-            w(upper_row<3>(k), upper_col<3>(k)) += t;
-          } else {
-            o(k - 6) += t;
-          }
-          return documented_cost(w, o, rec.raw, squared, weighted);
-        };
-        const double minus = cost_at(-h), centre = cost_at(0.0), plus = cost_at(h);
-        const double vertex = 0.5 * h * (minus - plus) / (plus - 2.0 * centre + minus);
-        EXPECT_LT(std::abs(vertex), 1e-3 * h) << residual << " weighting " << weighting << " parameter " << k;
-      }
-    }
-  }
-}
-
-// Every parameter of the two agrees to a thousandth of its standard deviation: on a cap the cost is so flat
-// along some directions that Ceres' relative cost tolerance stops both within 1e-8 of each other, not 1e-12.
-template <int Dim>
-void expect_same_optimum(const SolverSummary<Dim>& a, const SolverSummary<Dim>& b, const std::string& where) {
-  ASSERT_TRUE(a.converged() && b.converged()) << where << ": " << a.BriefReport() << " / " << b.BriefReport();
-  ASSERT_TRUE(a.uncertainty && b.uncertainty) << where;
-  const ParameterVector<Dim> ta = parameters_of<Dim>(a.calibration), tb = parameters_of<Dim>(b.calibration);
-  const ParameterUncertainty<Dim>& u = *b.uncertainty;
-  ParameterVector<Dim> sd;
-  sd << u.scale_factors, u.nonorthogonality_deg * (kPi / 180.0), u.offset;
-  for (int k = 0; k < kInstrumentParameters<Dim>; ++k) {
-    if (sd(k) == 0.0) {
-      EXPECT_EQ(ta(k), tb(k)) << where << " parameter " << k << " is fixed";  // a diagonal fit's angles
-      continue;
-    }
-    EXPECT_LT(std::abs(ta(k) - tb(k)), 1e-3 * sd(k)) << where << " parameter " << k;
-    EXPECT_NEAR(a.uncertainty->offset.norm() / u.offset.norm(), 1.0, 1e-3) << where;
-  }
-}
-
-TEST(Ml, ProjectionAndSchurFormulationsReachTheSameOptimum) {
-  const Solver& ml = find_solver("ml");
-  for (const json& sampling :
-       {json{{"samples", 300}}, json{{"pattern", "cap"}, {"samples", 300}, {"cap_half_angle_deg", 60.0}}}) {
-    const Recording rec = record(noisy_doc(sampling, 0.5, 7));
-    for (const FitKind kind : {FitKind::kFull, FitKind::kDiagonal}) {
-      expect_same_optimum<3>(ml.solve(rec.raw, with_field(kField, kind, {"elimination=projection"})),
-                             ml.solve(rec.raw, with_field(kField, kind, {"elimination=schur"})),
-                             fmt::format("{} {}", sampling.dump(), fit_kind_name(kind)));
-    }
-  }
-  // Planar: the ellipse version of both.
-  const Samples<2> horizontal = record(noisy_doc({{"pattern", "planar"}, {"samples", 200}}, 0.5, 8)).raw.topRows<2>();
-  expect_same_optimum<2>(ml.solve(horizontal, with_field(30.0, FitKind::kFull, {"elimination=projection"})),
-                         ml.solve(horizontal, with_field(30.0, FitKind::kFull, {"elimination=schur"})), "planar");
-}
-
-// `magbench methods` describes the formulation that runs by default: the description names the default of
-// the elimination option as the method and the other one as the alternative.
-TEST(Ml, DescriptionNamesTheDefaultFormulation) {
-  const Solver& ml = find_solver("ml");
-  std::string default_elimination;
-  for (const OptionSpec& spec : ml.option_specs()) {
-    if (spec.key == "elimination") default_elimination = spec.default_value;
-  }
-  ASSERT_EQ(default_elimination, "projection");
-  const std::string text = ml.description();
-  EXPECT_NE(text.find("variable projection"), std::string::npos) << text;
-  EXPECT_NE(text.find("elimination=schur"), std::string::npos) << text;
-  EXPECT_EQ(text.find("Schur-eliminated"), std::string::npos) << text;
-}
 
 struct Method {
   std::string solver;
@@ -222,55 +113,6 @@ TEST(Refinement, StaysNearTheBoundWhereThePapersIterationFails) {
       EXPECT_LE(r.shape, linear.shape) << name << " " << label << " against als";
     }
   }
-}
-
-// Unweighted, the magnitude residual has no minimum on a cap: the ellipsoid flattens and the residuals go to
-// zero. That must come out as a failure, never as a calibration.
-TEST(Ceres, UnweightedOnACapReportsNoConvergence) {
-  const Recording rec =
-      record(noisy_doc({{"pattern", "cap"}, {"samples", 1000}, {"cap_half_angle_deg", 60.0}}, 0.5, 61));
-  SolverOptions options = with_field(kField, FitKind::kFull, {"weighting=off"});
-  options.max_iterations = 50;
-  const SolverSummary<3> s = find_solver("ceres").solve(rec.raw, options);
-  EXPECT_EQ(s.status, SolverStatus::kNoConvergence) << s.BriefReport();
-  EXPECT_LT(s.calibration.residual_rms(rec.raw), 0.1 * 0.5)
-      << "the residuals shrink far below the noise: the degenerate direction";
-  const SolverSummary<3> weighted = find_solver("ceres").solve(rec.raw, with_field(kField, FitKind::kFull));
-  EXPECT_TRUE(weighted.converged()) << weighted.BriefReport();
-  EXPECT_NEAR(weighted.calibration.residual_rms(rec.raw), 0.5, 0.05);
-}
-
-// 5 % of the samples replaced by gross errors (10 sigma to half the field): a robust loss keeps the offset
-// error within 2x of its outlier-free value; plain least squares does not.
-TEST(Ceres, RobustLossesResistOutliers) {
-  const int trials = 40;
-  std::map<std::string, double> sums;
-  for (int t = 0; t < trials; ++t) {
-    json doc = noisy_doc({{"samples", 1000}}, 0.005 * kField, 70000 + t);
-    const Recording clean = record(doc);
-    doc["noise"]["outlier_fraction"] = 0.05;
-    const Recording dirty = record(doc);
-    ASSERT_EQ(dirty.outlier_indices.size(), 50u);
-    const auto offset_error = [&](const Recording& rec, std::vector<std::string> opts) {
-      const SolverSummary<3> s =
-          find_solver("ceres").solve(rec.raw, with_field(kField, FitKind::kFull, std::move(opts)));
-      EXPECT_TRUE(s.converged()) << s.BriefReport();
-      return (s.calibration.offset - rec.truth.offset).squaredNorm();
-    };
-    sums["clean"] += offset_error(clean, {});
-    sums["plain"] += offset_error(dirty, {});
-    for (const char* loss : {"huber", "cauchy", "soft_l1"})
-      sums[loss] += offset_error(dirty, {fmt::format("loss={}", loss)});
-  }
-  const double clean = std::sqrt(sums["clean"] / trials);
-  std::cout << fmt::format(
-      "offset RMS error: no outliers {:.4f}; with 5 % outliers: plain {:.4f}, huber {:.4f}, "
-      "cauchy {:.4f}, soft_l1 {:.4f}\n",
-      clean, std::sqrt(sums["plain"] / trials), std::sqrt(sums["huber"] / trials), std::sqrt(sums["cauchy"] / trials),
-      std::sqrt(sums["soft_l1"] / trials));
-  EXPECT_GT(std::sqrt(sums["plain"] / trials), 2.0 * clean);
-  for (const char* loss : {"huber", "cauchy", "soft_l1"})
-    EXPECT_LT(std::sqrt(sums[loss] / trials), 2.0 * clean) << loss;
 }
 
 // From the identity and zero offset (W = g I, the gain putting the RMS magnitude at the field) with a hard

@@ -1,3 +1,5 @@
+// The simulator (simulate/simulator.cpp): noise, sampling patterns, tumbles, disturbances, quantisation and
+// saturation, and the same bytes for the same seed.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -10,31 +12,6 @@ namespace magbench {
 namespace {
 
 Scenario scenario(const nlohmann::json& document) { return scenario_from_json(document, "test"); }
-
-TEST(Random, IsDeterministicAndSeedDependent) {
-  Random a(5), b(5), c(6);
-  for (int i = 0; i < 100; ++i) {
-    const std::uint64_t x = a.next_u64();
-    EXPECT_EQ(x, b.next_u64());
-    EXPECT_NE(x, c.next_u64());
-  }
-}
-
-TEST(Random, NormalHasUnitMomentsWithinSamplingError) {
-  Random rng(123);
-  const int n = 200000;
-  double sum = 0.0, sum_sq = 0.0, sum_4 = 0.0;
-  for (int i = 0; i < n; ++i) {
-    const double x = rng.normal();
-    sum += x;
-    sum_sq += x * x;
-    sum_4 += x * x * x * x;
-  }
-  // Standard errors: mean 1/sqrt(n), variance sqrt(2/n), fourth moment sqrt(96/n); 5 of them.
-  EXPECT_NEAR(sum / n, 0.0, 5.0 / std::sqrt(n));
-  EXPECT_NEAR(sum_sq / n, 1.0, 5.0 * std::sqrt(2.0 / n));
-  EXPECT_NEAR(sum_4 / n, 3.0, 5.0 * std::sqrt(96.0 / n));
-}
 
 TEST(Simulator, NoiseStandardDeviationMatches) {
   const int n = 20000;
@@ -177,48 +154,6 @@ TEST(Simulator, SameSeedSameBytesOtherSeedOtherBytes) {
   nlohmann::json other = doc;
   other["seed"] = 2;
   EXPECT_NE(first, format_csv({"x", "y", "z"}, simulate(scenario(other)).raw));
-}
-
-TEST(Scenario, RejectsUnknownAndBadFields) {
-  const auto message = [](const nlohmann::json& doc) {
-    try {
-      scenario_from_json(doc, "s.json");
-    } catch (const InputError& e) {
-      return std::string(e.what());
-    }
-    return std::string("no error");
-  };
-  EXPECT_NE(message({{"sensor", {{"hardiron", {1, 2, 3}}}}}).find("s.json: sensor.hardiron: unknown field"),
-            std::string::npos);
-  EXPECT_NE(message({{"noies", {}}}).find("noies: unknown field"), std::string::npos);
-  EXPECT_NE(message({{"sensor", {{"hard_iron", {1, 2}}}}}).find("sensor.hard_iron: expected an array of 3 numbers"),
-            std::string::npos);
-  EXPECT_NE(message({{"sampling", {{"pattern", "spiral"}}}}).find("expected one of uniform, cap, planar, tumble"),
-            std::string::npos);
-  EXPECT_NE(message({{"noise", {{"sigma", -1}}}}).find("noise.sigma: -1 is out of range"), std::string::npos);
-  EXPECT_NE(message({{"sampling", {{"samples", 10.5}}}}).find("expected a whole number"), std::string::npos);
-  EXPECT_NE(message({{"field", {{"vector", {1, 0, 0}}, {"magnitude", 2}}}}).find("not both"), std::string::npos);
-  EXPECT_NE(message({{"sensor", {{"soft_iron", {{-1, 0, 0}, {0, 0, 0}, {0, 0, 0}}}}}}).find("singular"),
-            std::string::npos);
-}
-
-TEST(Scenario, ResolvedFormParsesBackToTheSameScenario) {
-  const Scenario s =
-      scenario({{"sensor", {{"hard_iron", {1, 2, 3}}}}, {"disturbance", {{"object", "B"}, {"distance_cm", 5}}}});
-  const Scenario again = scenario_from_json(scenario_to_json(s), "resolved");
-  EXPECT_EQ(scenario_to_json(again), scenario_to_json(s));
-}
-
-TEST(Scenario, OverridesFollowDottedPaths) {
-  nlohmann::json doc = {{"sampling", {{"samples", 10}}}};
-  apply_override(doc, "sampling.pattern=cap");
-  apply_override(doc, "noise.sigma=0.5");
-  apply_override(doc, "sensor.hard_iron=[1,2,3]");
-  const Scenario s = scenario(doc);
-  EXPECT_EQ(s.pattern, SamplingPattern::kCap);
-  EXPECT_EQ(s.noise_sigma, 0.5);
-  EXPECT_EQ(s.sensor.hard_iron, Vector3(1, 2, 3));
-  EXPECT_THROW(apply_override(doc, "novalue"), InputError);
 }
 
 }  // namespace

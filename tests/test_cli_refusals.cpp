@@ -1,4 +1,4 @@
-// Issue 12's refusals and exit codes: values the program cannot represent, malformed JSON and mixed
+// The command line's refusals and exit codes (issue 12): values the program cannot represent, malformed JSON and mixed
 // inputs are refused (exit 2, one message naming the problem and its place, nothing on stdout, no file
 // written); a failed solver exits 1, a failed regression gate 3 and an internal error 4.
 #include <fmt/format.h>
@@ -15,21 +15,14 @@ namespace magbench {
 namespace {
 
 using nlohmann::json;
+using testing::contains;
+using testing::expect_refused;
 using testing::read_text;
 using testing::run_magbench;
 using testing::RunResult;
 using testing::ScratchDir;
 using testing::shell_quoted;
 using testing::write_text;
-
-bool contains(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
-
-// A refusal as the issue defines it: exit 2, a message, nothing on stdout.
-void expect_refused(const RunResult& r, const std::string& message_part, const std::string& what) {
-  EXPECT_EQ(r.exit_code, 2) << what << "\n" << r.err;
-  EXPECT_TRUE(contains(r.err, message_part)) << what << ": expected '" << message_part << "' in: " << r.err;
-  EXPECT_EQ(r.out, "") << what;
-}
 
 const char* const kSmallScenario =
     R"({"sensor": {"scale_factors": [1.1, 0.95, 1.02], "hard_iron": [12, -8, 20]}, "noise": {"sigma": 0.2},
@@ -54,7 +47,7 @@ std::string small_experiment(const ScratchDir& dir, const std::string& name, con
   return shell_quoted(dir / name);
 }
 
-TEST(ExitCodes, ASolverThatDoesNotConvergeIs1) {
+TEST(CliExitCodes, ASolverThatDoesNotConvergeIs1) {
   ScratchDir dir;
   const std::string raw = simulated_recording(dir);
   const RunResult r = run_magbench(dir, "calibrate --method iterative --opt max_iterations=1 " + raw);
@@ -63,7 +56,7 @@ TEST(ExitCodes, ASolverThatDoesNotConvergeIs1) {
   EXPECT_EQ(r.out, "");
 }
 
-TEST(ExitCodes, AFailedRegressionGateIs3) {
+TEST(CliExitCodes, AFailedRegressionGateIs3) {
   ScratchDir dir;
   small_experiment(dir, "experiment.json");
   write_text(dir / "baseline.json",
@@ -81,7 +74,7 @@ TEST(ExitCodes, AFailedRegressionGateIs3) {
   EXPECT_TRUE(contains(r.out, "check FAILED")) << r.out;
 }
 
-TEST(ExitCodes, AnInternalErrorIs4) {
+TEST(CliExitCodes, AnInternalErrorIs4) {
 #if defined(MAGBENCH_UNDER_ASAN)
   GTEST_SKIP() << "a sanitizer's shadow memory does not fit under the address-space limit";
 #endif
@@ -97,7 +90,7 @@ TEST(ExitCodes, AnInternalErrorIs4) {
   EXPECT_TRUE(contains(read_text(dir / "err.txt"), "internal error")) << read_text(dir / "err.txt");
 }
 
-TEST(FieldRange, AFieldTheSolversCannotRepresentIsRefusedWithTheRange) {
+TEST(CliFieldRange, AFieldTheSolversCannotRepresentIsRefusedWithTheRange) {
   ScratchDir dir;
   const std::string raw = simulated_recording(dir);
   for (const std::string field : {"1e158", "1e300", "1e-100", "1e-300", "0", "-50", "nan", "inf"}) {
@@ -110,7 +103,7 @@ TEST(FieldRange, AFieldTheSolversCannotRepresentIsRefusedWithTheRange) {
   expect_refused(run_magbench(dir, "recommend --field 1e31 " + raw), "1e-30 .. 1e+30", "recommend --field 1e31");
 }
 
-TEST(FieldRange, WithinTheRangeTheFieldOnlyScalesTheCalibration) {
+TEST(CliFieldRange, WithinTheRangeTheFieldOnlyScalesTheCalibration) {
   ScratchDir dir;
   const std::string raw = simulated_recording(dir);
   for (const std::string method : {"iterative", "twostep", "sphere", "ml"}) {
@@ -132,7 +125,7 @@ TEST(FieldRange, WithinTheRangeTheFieldOnlyScalesTheCalibration) {
   }
 }
 
-TEST(ScenarioRange, ValuesTheSimulatorCannotRepresentAreRefusedWithTheirPath) {
+TEST(CliScenarioRange, ValuesTheSimulatorCannotRepresentAreRefusedWithTheirPath) {
   ScratchDir dir;
   write_text(dir / "scenario.json", kSmallScenario);
   const std::string scenario = shell_quoted(dir / "scenario.json");
@@ -146,7 +139,7 @@ TEST(ScenarioRange, ValuesTheSimulatorCannotRepresentAreRefusedWithTheirPath) {
   EXPECT_FALSE(std::filesystem::exists(dir / "raw.csv"));
 }
 
-TEST(Json, ANumberBeyondDoubleIsRefusedWithItsPlace) {
+TEST(CliJson, ANumberBeyondDoubleIsRefusedWithItsPlace) {
   ScratchDir dir;
   write_text(dir / "scenario.json", "{\n  \"noise\": {\"sigma\": 1e400}\n}\n");
   expect_refused(run_magbench(dir, "simulate " + shell_quoted(dir / "scenario.json")),
@@ -169,7 +162,7 @@ TEST(Json, ANumberBeyondDoubleIsRefusedWithItsPlace) {
   EXPECT_FALSE(std::filesystem::exists(dir / "out"));
 }
 
-TEST(Json, ADuplicateKeyIsRefusedWithItsPlace) {
+TEST(CliJson, ADuplicateKeyIsRefusedWithItsPlace) {
   ScratchDir dir;
   write_text(dir / "scenario.json", "{\"seed\": 1,\n \"noise\": {\"sigma\": 0.1, \"sigma\": 5}}");
   expect_refused(run_magbench(dir, "simulate " + shell_quoted(dir / "scenario.json")),
@@ -181,7 +174,7 @@ TEST(Json, ADuplicateKeyIsRefusedWithItsPlace) {
                  "calibration");
 }
 
-TEST(Baseline, WrongTypesAreRefusedWithTheirPlace) {
+TEST(CliBaseline, WrongTypesAreRefusedWithTheirPlace) {
   ScratchDir dir;
   small_experiment(dir, "experiment.json");
   write_text(dir / "baseline.json", "{\"experiment\": \"experiment.json\",\n  \"trials\": \"five\"}");
@@ -196,7 +189,7 @@ TEST(Baseline, WrongTypesAreRefusedWithTheirPlace) {
   EXPECT_TRUE(contains(read_text(dir / "baseline.json"), "\"time_ratios\": 5"));  // not rewritten
 }
 
-TEST(Trials, CountsBeyondTheirTypeOrTheMemoryAreRefusedBeforeAnyWork) {
+TEST(CliTrials, CountsBeyondTheirTypeOrTheMemoryAreRefusedBeforeAnyWork) {
   ScratchDir dir;
   write_text(dir / "beyond.json", R"({"scenario": {}, "solvers": [{"method": "sphere"}], "trials": 4294967297})");
   expect_refused(run_magbench(dir, "compare " + shell_quoted(dir / "beyond.json")), "1 .. 2147483647",
@@ -208,7 +201,7 @@ TEST(Trials, CountsBeyondTheirTypeOrTheMemoryAreRefusedBeforeAnyWork) {
   EXPECT_FALSE(std::filesystem::exists(dir / "out"));
 }
 
-TEST(Merge, RefusesShardsOfAnotherRunAShardTwiceAndAnIncompleteSet) {
+TEST(CliMerge, RefusesShardsOfAnotherRunAShardTwiceAndAnIncompleteSet) {
   ScratchDir dir;
   const std::string a = small_experiment(dir, "a.json");
   const std::string b = small_experiment(dir, "b.json", ", \"seed\": 77");
@@ -240,7 +233,7 @@ TEST(Merge, RefusesShardsOfAnotherRunAShardTwiceAndAnIncompleteSet) {
 
 // A shard whose trial records are not what compare writes is the file's fault (exit 2), not an internal
 // error when merge reduces them (found by fuzz_shard).
-TEST(Merge, RefusesMalformedTrialRecords) {
+TEST(CliMerge, RefusesMalformedTrialRecords) {
   ScratchDir dir;
   const std::string a = small_experiment(dir, "a.json");
   ASSERT_EQ(run_magbench(dir, "compare " + a + " --shard 1/1 -o " + shell_quoted(dir / "whole")).exit_code, 0);
@@ -273,7 +266,7 @@ TEST(Merge, RefusesMalformedTrialRecords) {
 
 // A --set value goes into the scenario, the truth file and messages as JSON text: bytes that are not UTF-8
 // are refused (found by fuzz_scenario; the JSON library threw on them).
-TEST(ScenarioRange, ASetAssignmentThatIsNotUtf8IsRefused) {
+TEST(CliScenarioRange, ASetAssignmentThatIsNotUtf8IsRefused) {
   ScratchDir dir;
   write_text(dir / "empty.json", "{}");
   expect_refused(run_magbench(dir, "simulate " + shell_quoted(dir / "empty.json") +
@@ -283,7 +276,7 @@ TEST(ScenarioRange, ASetAssignmentThatIsNotUtf8IsRefused) {
 
 // A JSON input that is not an object at all (a number) is refused as such: `--set` on it crashed, and the
 // baseline's check threw (found by fuzz_scenario and fuzz_baseline).
-TEST(Json, ADocumentThatIsNotAnObjectIsRefused) {
+TEST(CliJson, ADocumentThatIsNotAnObjectIsRefused) {
   ScratchDir dir;
   write_text(dir / "number.json", "230\n");
   const std::string number = shell_quoted(dir / "number.json");
@@ -292,7 +285,7 @@ TEST(Json, ADocumentThatIsNotAnObjectIsRefused) {
   expect_refused(run_magbench(dir, "check " + number), "expected a baseline object", "check 230");
 }
 
-TEST(NumericFlags, NanAndInfinityAreRefusedEverywhere) {
+TEST(CliNumericFlags, NanAndInfinityAreRefusedEverywhere) {
   ScratchDir dir;
   const std::string raw = simulated_recording(dir);
   const std::string truth = shell_quoted(dir / "truth.json");
@@ -322,7 +315,7 @@ TEST(Recommend, NothingOnStdoutWithoutARecommendation) {
   EXPECT_EQ(run_magbench(dir, "recommend --json --trials 2 --budget-us 1e-9 " + raw).out, "");
 }
 
-TEST(Seeds, WholeNumbersInTheStatedRangeParsedExactly) {
+TEST(CliSeeds, WholeNumbersInTheStatedRangeParsedExactly) {
   ScratchDir dir;
   write_text(dir / "scenario.json", kSmallScenario);
   const std::string scenario = shell_quoted(dir / "scenario.json");
@@ -342,7 +335,7 @@ TEST(Seeds, WholeNumbersInTheStatedRangeParsedExactly) {
                  "experiment seed 2^53");
 }
 
-TEST(Planar, NonPlanarDataAreNamedAndAPlanarFitOfThemIsWarnedAbout) {
+TEST(CliPlanar, NonPlanarDataAreNamedAndAPlanarFitOfThemIsWarnedAbout) {
   ScratchDir dir;
   const std::string raw = simulated_recording(dir);  // uniform 3-D directions
   const RunResult calibrated = run_magbench(dir, "calibrate --planar --method ellipsoid " + raw);
@@ -361,7 +354,7 @@ TEST(Planar, NonPlanarDataAreNamedAndAPlanarFitOfThemIsWarnedAbout) {
   EXPECT_FALSE(contains(level.err, "not planar")) << level.err;
 }
 
-TEST(Planar, APlanarCalibrationIsNotScoredAgainstA3DTruth) {
+TEST(CliPlanar, APlanarCalibrationIsNotScoredAgainstA3DTruth) {
   ScratchDir dir;
   const std::string raw = simulated_recording(dir);
   const RunResult calibrated =
@@ -372,7 +365,7 @@ TEST(Planar, APlanarCalibrationIsNotScoredAgainstA3DTruth) {
       "truth of a 3-D recording", "planar against 3-D");
 }
 
-TEST(Duplicates, RepeatedOptionKeysAndSolverLabelsAreRefused) {
+TEST(CliDuplicates, RepeatedOptionKeysAndSolverLabelsAreRefused) {
   ScratchDir dir;
   const std::string raw = simulated_recording(dir);
   expect_refused(run_magbench(dir, "calibrate --method iterative --opt strict=on --opt strict=off " + raw),

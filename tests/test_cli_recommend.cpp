@@ -1,26 +1,25 @@
-// The product path (issue 12, items 18-20 and 22): recommend and inspect agree, recommend's ranking uses the
-// recording and says what to run next, calibrate summarises on stderr, the planar path, compare's progress.
+// recommend through the program (issue 12, items 18-20 and 22): it agrees with inspect, its ranking uses the
+// recording, and it says what to run next, in 3-D and planar.
 #include <gtest/gtest.h>
 
 #include <nlohmann/json.hpp>
 
-#include "magbench/quality/recommend.hpp"
 #include "test_support.hpp"
 
 namespace magbench {
 namespace {
 
 using nlohmann::json;
+using testing::any_finding;
+using testing::kAccMag;
+using testing::kQmc;
+using testing::kScenarios;
+using testing::kSource;
 using testing::read_text;
 using testing::run_magbench;
 using testing::RunResult;
 using testing::ScratchDir;
 using testing::shell_quoted;
-
-const std::string kSource = MAGBENCH_SOURCE_DIR;
-const std::string kScenarios = kSource + "/simulate/scenarios/";
-const std::string kQmc = kSource + "/tests/data/qmc5883l-tumble/filtered_raw_data.csv";
-const std::string kAccMag = kSource + "/tests/data/accmag-tumble/acc_mag_log.csv";
 
 // Runs a command line that starts with "magbench " (as recommend prints it) with the built program.
 RunResult run_printed_command(const ScratchDir& dir, const std::string& command) {
@@ -29,14 +28,7 @@ RunResult run_printed_command(const ScratchDir& dir, const std::string& command)
   return run_magbench(dir, command.substr(prefix.size()));
 }
 
-bool any_finding(const json& findings, const std::string& key, const std::string& text) {
-  for (const auto& f : findings) {
-    if (f[key].get<std::string>().find(text) != std::string::npos) return true;
-  }
-  return false;
-}
-
-TEST(CliProduct, RecommendTriesTheRobustLossThatInspectAdvisesForOutliers) {
+TEST(CliRecommend, TriesTheRobustLossThatInspectAdvisesForOutliers) {
   ScratchDir dir;
   const std::string raw = shell_quoted(dir / "raw.csv");
   ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios +
@@ -65,7 +57,7 @@ TEST(CliProduct, RecommendTriesTheRobustLossThatInspectAdvisesForOutliers) {
             std::string::npos);
 }
 
-TEST(CliProduct, RecommendPrintsTheCalibrateCommandAndItRuns) {
+TEST(CliRecommend, PrintsTheCalibrateCommandAndItRuns) {
   ScratchDir dir;
   const RunResult r =
       run_magbench(dir, "recommend --json --trials 3 --columns mx,my,mz --scale 100 " + shell_quoted(kAccMag));
@@ -85,7 +77,7 @@ TEST(CliProduct, RecommendPrintsTheCalibrateCommandAndItRuns) {
   EXPECT_NE(text.out.find("sim heading"), std::string::npos) << text.out;  // simulated columns say so
 }
 
-TEST(CliProduct, RecommendRanksWithTheRecordingsHeldOutSpread) {
+TEST(CliRecommend, RanksWithTheRecordingsHeldOutSpread) {
   ScratchDir dir;
   const RunResult r = run_magbench(dir, "recommend --json --trials 3 --columns mx,my,mz " + shell_quoted(kQmc));
   ASSERT_EQ(r.exit_code, 0) << r.err;
@@ -105,33 +97,7 @@ TEST(CliProduct, RecommendRanksWithTheRecordingsHeldOutSpread) {
   EXPECT_FALSE(rec["ranked"].back()["fits_recording"].get<bool>());
 }
 
-// The issue's MPU9250 recording: the sphere had the smallest simulated heading error but the worst held-out
-// spread (1.99 % against 1.64 %); ranked by simulated heading alone it was recommended.
-TEST(Recommend, TheRecordingsHeldOutSpreadComesBeforeTheSimulatedHeading) {
-  Recommendation rec;
-  const auto score = [](const char* method, double held_out, double heading, double offset) {
-    SolverScore s;
-    s.method = method;
-    s.converged = true;
-    s.held_out_spread = held_out;
-    s.heading_rms_deg = heading;
-    s.offset_rms = offset;
-    return s;
-  };
-  rec.ranked = {score("sphere", 0.0199, 0.50, 1.0), score("ellipsoid", 0.0166, 0.80, 2.0),
-                score("als", 0.0164, 0.75, 1.5), score("ceres", 0.0164, 0.70, 1.4)};
-  rank_scores(rec, {});
-  EXPECT_EQ(rec.recommended, "als");  // within 10 % of ceres' heading, a single pass
-  EXPECT_EQ(rec.ranked.back().method, "sphere");
-  EXPECT_FALSE(rec.ranked.back().fits_recording);
-  EXPECT_TRUE(rec.ranked.front().fits_recording);
-  // Where the sphere fits the recording as well (hard iron only), its heading decides for it.
-  rec.ranked = {score("sphere", 0.0165, 0.50, 1.0), score("als", 0.0164, 0.75, 1.5)};
-  rank_scores(rec, {});
-  EXPECT_EQ(rec.recommended, "sphere");
-}
-
-TEST(CliProduct, InspectAndRecommendFlagANoisyRecording) {
+TEST(CliRecommend, FlagsANoisyRecordingAsInspectDoes) {
   ScratchDir dir;
   const std::string raw = shell_quoted(dir / "raw.csv");
   // 2 uT per axis of a 50 uT field: 4 %, an in-flight log's figure.
@@ -148,51 +114,7 @@ TEST(CliProduct, InspectAndRecommendFlagANoisyRecording) {
   }
 }
 
-TEST(CliProduct, CalibrateSummarisesOnStderrAndKeepsStdoutForTheJson) {
-  ScratchDir dir;
-  const RunResult sphere = run_magbench(dir, "calibrate --method sphere --columns mx,my,mz " + shell_quoted(kQmc));
-  ASSERT_EQ(sphere.exit_code, 0) << sphere.err;
-  EXPECT_TRUE(json::accept(sphere.out)) << sphere.out;  // stdout: the JSON and nothing else
-  EXPECT_NE(sphere.err.find("magbench calibrate: sphere (eye fit), 22742 samples"), std::string::npos) << sphere.err;
-  EXPECT_NE(sphere.err.find("residual spread 16"), std::string::npos) << sphere.err;
-  EXPECT_NE(sphere.err.find("advice: the eye fit leaves"), std::string::npos) << sphere.err;
-  EXPECT_NE(sphere.err.find("--method als"), std::string::npos) << sphere.err;
-  // The default method fits the soft iron too: no advice on the same recording.
-  const RunResult standard = run_magbench(dir, "calibrate --columns mx,my,mz " + shell_quoted(kQmc));
-  ASSERT_EQ(standard.exit_code, 0) << standard.err;
-  EXPECT_EQ(json::parse(standard.out)["method"], "als");
-  EXPECT_NE(standard.err.find("converged"), std::string::npos) << standard.err;
-  EXPECT_EQ(standard.err.find("advice"), std::string::npos) << standard.err;
-  EXPECT_LT(json::parse(standard.out)["residual_rms"].get<double>() / json::parse(standard.out)["field"].get<double>(),
-            0.03);
-  const RunResult quiet = run_magbench(dir, "calibrate --quiet --columns mx,my,mz " + shell_quoted(kQmc));
-  EXPECT_EQ(quiet.out, standard.out);
-  EXPECT_TRUE(quiet.err.empty()) << quiet.err;
-}
-
-TEST(CliProduct, InspectSuggestsPlanarForARecordingTurnedAboutOneAxis) {
-  ScratchDir dir;
-  const std::string raw = shell_quoted(dir / "raw.csv");
-  // A level turn with 5 degrees of wobble: not flat enough to be refused as a plane.
-  ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios + "planar_bench.json --set sampling.tilt_wobble_deg=5 -o " + raw)
-                .exit_code,
-            0);
-  const RunResult r = run_magbench(dir, "inspect --json " + raw);
-  ASSERT_EQ(r.exit_code, 0) << r.err;
-  const json report = json::parse(r.out);
-  EXPECT_EQ(report["motion"], "planar");
-  ASSERT_TRUE(report["one_axis"].is_object()) << report.dump();
-  EXPECT_GT(report["one_axis"]["axis"][2].get<double>(), 0.99);
-  EXPECT_TRUE(any_finding(report["findings"], "advice", "--planar (the X and Y columns)")) << report.dump();
-  // A full tumble and a cap are not turns about one axis.
-  for (const std::string scenario : {"default.json", "cap60.json"}) {
-    ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios + scenario + " -o " + raw).exit_code, 0);
-    const json other = json::parse(run_magbench(dir, "inspect --json " + raw).out);
-    EXPECT_TRUE(other["one_axis"].is_null()) << scenario;
-  }
-}
-
-TEST(CliProduct, RecommendPlanarRanksThePlanarSolversAndItsCommandRuns) {
+TEST(CliRecommend, PlanarRanksThePlanarSolversAndItsCommandRuns) {
   ScratchDir dir;
   const std::string raw = shell_quoted(dir / "raw.csv");
   ASSERT_EQ(run_magbench(dir, "simulate " + kScenarios + "planar_bench.json -o " + raw).exit_code, 0);
@@ -207,18 +129,6 @@ TEST(CliProduct, RecommendPlanarRanksThePlanarSolversAndItsCommandRuns) {
   const RunResult cal = run_printed_command(dir, command);
   ASSERT_EQ(cal.exit_code, 0) << cal.err;
   EXPECT_TRUE(json::parse(cal.out)["planar"].get<bool>());
-}
-
-TEST(CliProduct, ComparePrintsProgressLinesToANonTerminal) {
-  ScratchDir dir;
-  const RunResult r =
-      run_magbench(dir, "compare " + kSource + "/bench/experiments/regression.json --trials 2 --threads 2 -o " +
-                            shell_quoted(dir / "out"));
-  ASSERT_EQ(r.exit_code, 0) << r.err;
-  EXPECT_TRUE(r.out.empty()) << r.out;
-  EXPECT_NE(r.err.find("regression: 4/4 trials done in "), std::string::npos) << r.err;
-  EXPECT_EQ(r.err.find('\r'), std::string::npos);  // lines, not a terminal's rewritten line
-  EXPECT_EQ(r.err.back(), '\n');
 }
 
 }  // namespace

@@ -13,8 +13,6 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
-#include "magbench/io/atomic_file.hpp"
-#include "magbench/models/types.hpp"
 #include "test_support.hpp"
 
 extern char** environ;
@@ -24,12 +22,13 @@ namespace {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
+using testing::expect_refused;
+using testing::kScenarios;
+using testing::names_in;
 using testing::read_text;
 using testing::RunResult;
 using testing::ScratchDir;
 using testing::write_text;
-
-const std::string kScenarios = std::string(MAGBENCH_SOURCE_DIR) + "/simulate/scenarios/";
 
 // Any text as one shell word.
 std::string word(const std::string& text) {
@@ -57,23 +56,8 @@ RunResult run_in(const ScratchDir& dir, const std::string& before, const std::st
 }
 RunResult run_in(const ScratchDir& dir, const std::string& args) { return run_in(dir, "", args); }
 
-std::vector<std::string> names_in(const fs::path& dir) {
-  std::vector<std::string> names;
-  for (const auto& entry : fs::directory_iterator(dir)) names.push_back(entry.path().filename().string());
-  std::sort(names.begin(), names.end());
-  return names;
-}
-
 void simulate_raw(const ScratchDir& dir, const std::string& name = "raw.csv") {
   ASSERT_EQ(run_in(dir, "simulate " + word(kScenarios + "default.json") + " --samples 400 -o " + name).exit_code, 0);
-}
-
-// A refusal: exit 2, one message naming the problem, nothing on stdout.
-void expect_refused(const RunResult& r, const std::string& message) {
-  EXPECT_EQ(r.exit_code, 2) << r.err;
-  EXPECT_EQ(r.out, "");
-  EXPECT_NE(r.err.find(message), std::string::npos) << r.err;
-  EXPECT_EQ(r.err.find("internal error"), std::string::npos) << r.err;
 }
 
 mode_t mode_of(const fs::path& path) {
@@ -374,21 +358,6 @@ TEST(CliOutputs, CheckUpdateThatCannotReportKeepsTheBaseline) {
   const RunResult ok = run_in(dir, "check --update baseline.json");
   ASSERT_EQ(ok.exit_code, 0) << ok.err;
   EXPECT_TRUE(json::parse(read_text(dir / "baseline.json")).contains("figures"));
-}
-
-TEST(OutputSet, AFailureBeforeTheRenamesLeavesEveryOldFile) {
-  ScratchDir dir;
-  write_text(dir / "a.txt", "old a");
-  write_text(dir / "b.txt", "old b");
-  OutputSet outputs;
-  outputs.add((dir / "a.txt").string(), "new a");
-  outputs.add((dir / "b.txt").string(), "new b");
-  outputs.add((dir / "gone" / "c.txt").string(), "new c");
-  outputs.add_directory((dir / "made" / "here").string());
-  EXPECT_THROW(outputs.commit(), InputError);
-  EXPECT_EQ(read_text(dir / "a.txt"), "old a");
-  EXPECT_EQ(read_text(dir / "b.txt"), "old b");
-  EXPECT_EQ(names_in(dir.path()), (std::vector<std::string>{"a.txt", "b.txt"}));  // no temporaries, no folders
 }
 
 // --- 9: directories as inputs, files as output folders.

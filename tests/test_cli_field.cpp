@@ -18,19 +18,13 @@ namespace magbench {
 namespace {
 
 using nlohmann::json;
+using testing::contains;
+using testing::expect_refused;
 using testing::run_magbench;
 using testing::RunResult;
 using testing::ScratchDir;
 using testing::shell_quoted;
 using testing::write_text;
-
-bool contains(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
-
-void expect_refused(const RunResult& r, const std::string& message_part, const std::string& what) {
-  EXPECT_EQ(r.exit_code, 2) << what << "\n" << r.err;
-  EXPECT_TRUE(contains(r.err, message_part)) << what << ": expected '" << message_part << "' in: " << r.err;
-  EXPECT_EQ(r.out, "") << what;
-}
 
 // Row `line` (1 = the header) of a test table, as numbers: date,alt,lat,lon,x,y,z,h,f,incl,decl.
 std::vector<double> test_row(const std::string& table, int line) {
@@ -62,7 +56,7 @@ void expect_field_json(const json& j, const std::vector<double>& row, const std:
   EXPECT_NEAR(j.value("declination_deg", 0.0), row[10], 0.01);
 }
 
-TEST(FieldCli, JsonIsTheOfficialTestValue) {
+TEST(CliField, JsonIsTheOfficialTestValue) {
   ScratchDir dir;
   // WMM2025_test_values.csv line 4: 2025.0, 0 km, 80 S, 240 E (a longitude beyond 180).
   const std::vector<double> row = test_row("WMM2025_test_values.csv", 4);
@@ -81,7 +75,7 @@ TEST(FieldCli, JsonIsTheOfficialTestValue) {
   EXPECT_EQ(j["site"].value("height_m", 0.0), 100000.0);
 }
 
-TEST(FieldCli, TextIsATableOfTheSameField) {
+TEST(CliField, TextIsATableOfTheSameField) {
   ScratchDir dir;
   const RunResult r = run_magbench(dir, "field --site 80,0 --date 2025-01-01");
   ASSERT_EQ(r.exit_code, 0) << r.err;
@@ -90,7 +84,7 @@ TEST(FieldCli, TextIsATableOfTheSameField) {
   EXPECT_TRUE(contains(r.out, "83.21 degrees")) << r.out;
 }
 
-TEST(FieldCli, BadSitesAreRefused) {
+TEST(CliField, BadSitesAreRefused) {
   ScratchDir dir;
   for (const char* site : {"91,0", "-90.5,0", "10", "1,2,3,4", "a,2", "10,360", "10,-181", "1,,2", "1,2,", "nan,2",
                            "10,20,1e7", "10,20,-5000", "10;20"}) {
@@ -99,7 +93,7 @@ TEST(FieldCli, BadSitesAreRefused) {
   expect_refused(run_magbench(dir, "field --date 2026-01-01"), "--site", "no --site");
 }
 
-TEST(FieldCli, BadDatesAndDatesOutsideEveryModelAreRefusedWithTheRanges) {
+TEST(CliField, BadDatesAndDatesOutsideEveryModelAreRefusedWithTheRanges) {
   ScratchDir dir;
   for (const char* date : {"2025-02-30", "2026-13-01", "2026-1-1", "01/02/2026", "tomorrow", "2026-01-01T12"}) {
     expect_refused(run_magbench(dir, fmt::format("field --site 10,20 --date '{}'", date)), "--date", date);
@@ -114,7 +108,7 @@ TEST(FieldCli, BadDatesAndDatesOutsideEveryModelAreRefusedWithTheRanges) {
 }
 
 // Without --date the field is today's (UTC): the model covering today, or the refusal with the ranges.
-TEST(FieldCli, TheDefaultDateIsTodayUtc) {
+TEST(CliField, TheDefaultDateIsTodayUtc) {
   ScratchDir dir;
   const CalendarDate today = today_utc();
   const RunResult r = run_magbench(dir, "field --site 10,20 --json");
@@ -143,7 +137,7 @@ std::string recording_in_microtesla(const ScratchDir& dir) {
 
 const char* const kSite = "--site 45.5,-73.6 --date 2026-06-01";
 
-TEST(SiteCli, SiteNeedsUnitsAndExcludesField) {
+TEST(CliSite, SiteNeedsUnitsAndExcludesField) {
   ScratchDir dir;
   const std::string raw = recording_in_microtesla(dir);
   for (const char* command : {"calibrate", "inspect", "recommend --trials 1"}) {
@@ -162,7 +156,7 @@ TEST(SiteCli, SiteNeedsUnitsAndExcludesField) {
 }
 
 // calibrate --site S --units uT gives the calibration of --field with the model's total in microtesla.
-TEST(SiteCli, CalibrateWithASiteIsCalibrateWithTheModelsField) {
+TEST(CliSite, CalibrateWithASiteIsCalibrateWithTheModelsField) {
   ScratchDir dir;
   const std::string raw = recording_in_microtesla(dir);
   const RunResult field = run_magbench(dir, fmt::format("field {} --json", kSite));
@@ -195,7 +189,7 @@ TEST(SiteCli, CalibrateWithASiteIsCalibrateWithTheModelsField) {
 
 const char* const kMismatch = "a units mistake, or iron nearby";
 
-TEST(SiteCli, InspectWarnsWhenTheUnitsAreWrongBy1000) {
+TEST(CliSite, InspectWarnsWhenTheUnitsAreWrongBy1000) {
   ScratchDir dir;
   const std::string raw = recording_in_microtesla(dir);
   // Right units: the radius (gains 0.95 .. 1.06) is within 15 % of the model's field; no warning.
@@ -225,7 +219,7 @@ TEST(SiteCli, InspectWarnsWhenTheUnitsAreWrongBy1000) {
 }
 
 // recommend takes --site too, and its next command repeats it with the date resolved.
-TEST(SiteCli, RecommendsACalibrateCommandWithTheSite) {
+TEST(CliSite, RecommendsACalibrateCommandWithTheSite) {
   ScratchDir dir;
   const std::string raw = recording_in_microtesla(dir);
   const RunResult r = run_magbench(dir, fmt::format("recommend --trials 2 {} --units uT {}", kSite, raw));

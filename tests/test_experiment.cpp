@@ -1,9 +1,9 @@
-// The Monte-Carlo comparison runner: deterministic whatever the thread count, exact on noise-free data,
-// ratios to the Cramer-Rao bound near 1 for efficient solvers, and clear refusals of bad experiments.
+// The Monte-Carlo comparison runner (compare/experiment.cpp): deterministic whatever the thread count,
+// exact on noise-free data, ratios to the Cramer-Rao bound near 1 for efficient solvers, and clear refusals
+// of bad experiments.
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
-#include "magbench/compare/check.hpp"
 #include "magbench/compare/experiment.hpp"
 #include "magbench/models/types.hpp"
 #include "test_support.hpp"
@@ -12,25 +12,9 @@ namespace magbench {
 namespace {
 
 using nlohmann::json;
+using testing::experiment_doc;
 
-json read_json_file_for_test(const std::string& path) { return json::parse(testing::read_text(path)); }
-
-json experiment_doc(double sigma, int trials) {
-  return {{"description", "test"},
-          {"scenario",
-           {{"field", {{"magnitude", 50.0}}},
-            {"sensor",
-             {{"scale_factors", {1.08, 0.95, 1.03}},
-              {"nonorthogonality_deg", {1.5, -1.0, 2.0}},
-              {"hard_iron", {12.0, -8.0, 20.0}}}},
-            {"noise", {{"sigma", sigma}}},
-            {"sampling", {{"samples", 500}}}}},
-          {"grid", {{{"path", "sampling.pattern"}, {"values", {"uniform", "cap"}}}}},
-          {"solvers", "all"},
-          {"trials", trials}};
-}
-
-TEST(Compare, TheSameBytesWhateverTheThreadCount) {
+TEST(Experiment, TheSameBytesWhateverTheThreadCount) {
   const Experiment e = experiment_from_json(experiment_doc(0.5, 6), "test.json", ".");
   const auto one = run_comparison(e, {0, 1, 1, 1});
   const auto two = run_comparison(e, {0, 2, 1, 1});
@@ -46,7 +30,7 @@ TEST(Compare, TheSameBytesWhateverTheThreadCount) {
 }
 
 // Shards run disjoint slices of the trials; merged, they give the unsharded bytes. Through the program too.
-TEST(Compare, ShardsMergeIntoTheUnshardedBytes) {
+TEST(Experiment, ShardsMergeIntoTheUnshardedBytes) {
   const Experiment e = experiment_from_json(experiment_doc(0.5, 5), "test.json", ".");
   const auto whole = run_comparison(e, {0, 2, 1, 1});
   std::vector<TrialResults> shards;
@@ -89,7 +73,7 @@ TEST(Compare, ShardsMergeIntoTheUnshardedBytes) {
   EXPECT_NE(partial.err.find("missing"), std::string::npos) << partial.err;
 }
 
-TEST(Compare, NoiseFreeDataAreRecoveredAndHaveNoBound) {
+TEST(Experiment, NoiseFreeDataAreRecoveredAndHaveNoBound) {
   const Experiment e = experiment_from_json(experiment_doc(0.0, 3), "test.json", ".");
   const auto rows = run_comparison(e, {});
   ASSERT_EQ(rows.size(), 2 * e.solvers.size());
@@ -106,7 +90,7 @@ TEST(Compare, NoiseFreeDataAreRecoveredAndHaveNoBound) {
 }
 
 // The bound ratios come out near 1 for the solvers the tests show efficient (100 trials: about +-7 %).
-TEST(Compare, BoundRatiosOfEfficientSolversAreNearOne) {
+TEST(Experiment, BoundRatiosOfEfficientSolversAreNearOne) {
   json doc = experiment_doc(0.05, 100);
   doc["grid"] = json::array();
   doc["solvers"] = {{{"method", "ceres"}}, {{"method", "ml"}}, {{"method", "als"}}};
@@ -121,7 +105,7 @@ TEST(Compare, BoundRatiosOfEfficientSolversAreNearOne) {
   }
 }
 
-TEST(Compare, BadExperimentsAreRefusedWithTheReason) {
+TEST(Experiment, BadExperimentsAreRefusedWithTheReason) {
   const auto refusal = [](const json& doc) {
     try {
       experiment_from_json(doc, "exp.json", ".");
@@ -146,75 +130,6 @@ TEST(Compare, BadExperimentsAreRefusedWithTheReason) {
   doc = experiment_doc(0.1, 2);
   doc.erase("scenario");
   EXPECT_NE(refusal(doc).find("scenario"), std::string::npos) << refusal(doc);
-}
-
-TEST(Compare, CommandWritesItsFilesOrExitsTwo) {
-  testing::ScratchDir dir;
-  const std::string experiment = std::string(MAGBENCH_SOURCE_DIR) + "/bench/experiments/bound_ratios.json";
-  const auto run = testing::run_magbench(
-      dir, fmt::format("compare '{}' --trials 2 --threads 2 -o '{}'", experiment, (dir / "out").string()));
-  ASSERT_EQ(run.exit_code, 0) << run.err;
-  for (const char* file : {"results.csv", "results.json", "SUMMARY.md", "time.csv"}) {
-    EXPECT_FALSE(testing::read_text(dir / "out" / file).empty()) << file;
-  }
-  const json results = json::parse(testing::read_text(dir / "out" / "results.json"));
-  EXPECT_EQ(results["experiment"], "bound_ratios");
-  EXPECT_FALSE(results["rows"].empty());
-  EXPECT_TRUE(results["rows"][0].contains("offset_over_bound"));
-  testing::write_text(dir / "bad.json", "{\"solvers\": \"all\",\n \"scenario\": 3}");
-  const auto bad = testing::run_magbench(dir, fmt::format("compare '{}'", (dir / "bad.json").string()));
-  EXPECT_EQ(bad.exit_code, 2);
-  EXPECT_NE(bad.err.find("scenario"), std::string::npos) << bad.err;
-  EXPECT_TRUE(bad.out.empty());
-}
-
-// The gate: a fresh baseline passes; a solver made worse (its baseline figure better than what the code now
-// gives) or slower (its baseline time ratio a tenth of today's) fails, naming what moved.
-TEST(Check, PassesOnItsOwnBaselineAndNamesWhatGotWorse) {
-  testing::ScratchDir dir;
-  json experiment = experiment_doc(0.25, 2);
-  experiment["solvers"] = {{{"method", "als"}}, {{"method", "ceres"}}};
-  testing::write_text(dir / "gate.json", experiment.dump());
-  const json settings = {{"experiment", "gate.json"}, {"trials", 2}, {"time_samples", 2000}, {"time_repetitions", 3}};
-  const json baseline = make_baseline(settings, "baseline.json", dir.path().string());
-  ASSERT_EQ(baseline["figures"].size(), 4u);
-  const CheckReport same = check_baseline(baseline, "baseline.json", dir.path().string(), false);
-  EXPECT_TRUE(same.passed());
-  // The note counts the figures the rows carry (everything but the cell and the solver's label), not a literal.
-  std::size_t figures = 0;
-  for (const json& row : baseline["figures"]) figures += row.size() - 2;
-  EXPECT_EQ(figures, 4u * 15u);
-  ASSERT_FALSE(same.notes.empty());
-  EXPECT_EQ(same.notes[0].rfind(fmt::format("{} figures of 4 rows", figures), 0), 0u) << same.notes[0];
-
-  // A figure the code no longer gives as a number (null: e.g. a bound that became infinite) is a change.
-  json gone = baseline;
-  gone["figures"][2]["residual_rms"] = nullptr;
-  const CheckReport vanished = check_baseline(gone, "baseline.json", dir.path().string(), false);
-  ASSERT_EQ(vanished.accuracy_changes.size(), 1u);
-  EXPECT_NE(vanished.accuracy_changes[0].find("residual_rms"), std::string::npos) << vanished.accuracy_changes[0];
-
-  json worse = baseline;
-  worse["figures"][1]["offset_rms"] = 0.9 * worse["figures"][1]["offset_rms"].get<double>();
-  const CheckReport accuracy = check_baseline(worse, "baseline.json", dir.path().string(), false);
-  ASSERT_EQ(accuracy.accuracy_changes.size(), 1u);
-  EXPECT_NE(accuracy.accuracy_changes[0].find("ceres offset_rms"), std::string::npos) << accuracy.accuracy_changes[0];
-
-  json slower = baseline;
-  slower["time_ratios"]["als"] = 0.1 * slower["time_ratios"]["als"].get<double>();
-  const CheckReport timing = check_baseline(slower, "baseline.json", dir.path().string(), true);
-  EXPECT_TRUE(timing.accuracy_changes.empty());
-  ASSERT_FALSE(timing.slowdowns.empty());
-  EXPECT_NE(timing.slowdowns[0].find("als"), std::string::npos) << timing.slowdowns[0];
-}
-
-// The committed baseline's figures hold for this build (its time ratios are checked by .ci/run on the
-// Release build, for which they were measured).
-TEST(Check, TheCommittedBaselineHolds) {
-  const std::string path = std::string(MAGBENCH_SOURCE_DIR) + "/results/baseline.json";
-  const CheckReport report =
-      check_baseline(read_json_file_for_test(path), path, std::string(MAGBENCH_SOURCE_DIR) + "/results", false);
-  for (const auto& line : report.accuracy_changes) ADD_FAILURE() << line;
 }
 
 }  // namespace

@@ -1,5 +1,7 @@
-// The single-pass and iterative solvers of issue 3: exact recovery, invariance, numerics, failures and
-// statistical efficiency. Solvers come from the registry; nothing here lists them.
+// Properties every registered solver must have (solvers/registry.cpp): found by name, exact recovery,
+// invariance to rotation where claimed and to the unit, numerics, failures, statistical efficiency and the
+// real recordings. Solvers come from the registry; nothing here lists them (firmware emulations, which
+// depend on absolute values as their firmware does, are skipped and have tests of their own).
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
@@ -7,12 +9,15 @@
 #include <Eigen/LU>
 #include <cmath>
 #include <iostream>
+#include <memory>
+#include <stdexcept>
 
 #include "magbench/io/csv.hpp"
 #include "magbench/models/cramer_rao.hpp"
 #include "magbench/simulate/random.hpp"
 #include "magbench/simulate/simulator.hpp"
 #include "magbench/solvers/registry.hpp"
+#include "magbench/solvers/sphere.hpp"
 #include "tests/solver_support.hpp"
 
 namespace magbench {
@@ -28,7 +33,30 @@ const std::vector<Geometry> kGeometries = {
     {"cap60", {{"pattern", "cap"}, {"samples", 300}, {"cap_half_angle_deg", 60.0}}},
 };
 
-TEST(LinearSolvers, RecoverNoiseFreeTruthToTheLastDigits) {
+TEST(Registry, FindsByNameAndListsTheRestOnAMiss) {
+  ASSERT_FALSE(registered_solvers().empty());
+  for (const auto& solver : registered_solvers()) {
+    EXPECT_EQ(&find_solver(solver->name()), solver.get());
+    EXPECT_FALSE(solver->description().empty());
+    EXPECT_FALSE(solver->fit_kinds().empty());
+  }
+  try {
+    find_solver("no-such-method");
+    FAIL() << "expected an error";
+  } catch (const InputError& e) {
+    EXPECT_TRUE(contains(e.what(), "no method named 'no-such-method'"));
+    EXPECT_TRUE(contains(e.what(), "sphere"));
+  }
+}
+
+TEST(Registry, RegisterSolverRefusesNamesThatWouldBeAmbiguous) {
+  const std::size_t before = registered_solvers().size();
+  EXPECT_THROW(register_solver(nullptr), std::invalid_argument);
+  EXPECT_THROW(register_solver(std::make_unique<SphereSolver>()), std::invalid_argument);  // "sphere" is taken
+  EXPECT_EQ(registered_solvers().size(), before);
+}
+
+TEST(Registry, EverySolverRecoversNoiseFreeTruthToTheLastDigits) {
   int checked = 0;
   for (const auto& solver : registered_solvers()) {
     if (solver->working_units() != nullptr) continue;  // a firmware emulation: tests of its own
@@ -52,7 +80,7 @@ TEST(LinearSolvers, RecoverNoiseFreeTruthToTheLastDigits) {
   EXPECT_GE(checked, 6 * 2 * 3 * 2);
 }
 
-TEST(LinearSolvers, PlanarVersionsRecoverTheRing) {
+TEST(Registry, PlanarVersionsRecoverTheRing) {
   int checked = 0;
   for (const auto& solver : registered_solvers()) {
     if (solver->working_units() != nullptr) continue;  // a firmware emulation: tests of its own
@@ -77,7 +105,7 @@ TEST(LinearSolvers, PlanarVersionsRecoverTheRing) {
   EXPECT_GE(checked, 6 * 3);
 }
 
-TEST(LinearSolvers, HardIronTenTimesTheFieldInRawCounts) {
+TEST(Registry, FullSolversRecoverAHardIronTenTimesTheFieldInRawCounts) {
   // Raw counts of order 1e4: 1500 counts per field unit, hard iron 10x the field.
   json doc = scenario_doc(FitKind::kFull, 1.0, {{"samples", 500}}, 1500.0);
   doc["sensor"]["hard_iron"] = {6.0, -8.0, 0.0};
@@ -100,7 +128,7 @@ Matrix3 random_rotation(Random& rng) {
   return Eigen::AngleAxisd(rng.uniform(0.3, kPi), rng.unit_vector()).toRotationMatrix();
 }
 
-TEST(LinearSolvers, RotationInvarianceHoldsWhereClaimed) {
+TEST(Registry, RotationInvarianceHoldsWhereClaimed) {
   json doc = scenario_doc(FitKind::kFull, 50.0, {{"samples", 400}});
   doc["noise"] = {{"sigma", 0.5}};
   const Recording rec = record(doc);
@@ -144,7 +172,7 @@ TEST(LinearSolvers, RotationInvarianceHoldsWhereClaimed) {
   EXPECT_GT(not_invariant, 0);
 }
 
-TEST(LinearSolvers, NonEllipsoidDataFailWithTheReason) {
+TEST(Registry, NonEllipsoidDataFailWithTheReason) {
   // Points on the hyperboloid x^2 + y^2 - z^2 = 1: no ellipsoid fits them.
   Random rng(3);
   Samples<3> y(3, 400);
@@ -163,114 +191,9 @@ TEST(LinearSolvers, NonEllipsoidDataFailWithTheReason) {
   }
 }
 
-TEST(Iterative, MomentSpaceMatchesTheSampleSpaceOracle) {
-  json doc = scenario_doc(FitKind::kFull, 50.0, {{"samples", 500}});
-  doc["noise"] = {{"sigma", 0.5}};
-  const Recording rec = record(doc);
-  const Solver& solver = find_solver("iterative");
-  for (const FitKind kind : solver.fit_kinds()) {
-    for (const char* update : {"update=consistent", "update=literal"}) {
-      const SolverSummary<3> m = solver.solve(rec.raw, with_field(50.0, kind, {update}));
-      const SolverSummary<3> s = solver.solve(rec.raw, with_field(50.0, kind, {update, "space=samples"}));
-      ASSERT_TRUE(m.converged() && s.converged()) << m.BriefReport() << " / " << s.BriefReport();
-      EXPECT_EQ(m.iterations, s.iterations);
-      EXPECT_LT((m.calibration.offset - s.calibration.offset).norm(), 1e-10 * 50.0);
-      EXPECT_LT((m.calibration.compensation_matrix - s.calibration.compensation_matrix).norm(), 1e-10);
-    }
-  }
-}
-
-TEST(Iterative, ConvergesInTwoUpdatesAndACheckOnNoiseFreeData) {
-  const Recording rec = record(scenario_doc(FitKind::kFull, 50.0, {{"samples", 300}}));
-  const SolverSummary<3> s = find_solver("iterative").solve(rec.raw, with_field(50.0, FitKind::kFull));
-  ASSERT_TRUE(s.converged());
-  // ALGORITHMS.md 1.3: the first update fixes the centre exactly, the second the scale, the third is I.
-  ASSERT_EQ(s.history.size(), 3u);
-  EXPECT_LT(s.history[2].increment_norm, 1e-10);
-  EXPECT_GT(s.history[0].increment_norm, 1e-3);
-}
-
-TEST(Iterative, HardIronBeyondTheFieldNeedsTheCentreStep) {
-  json doc = scenario_doc(FitKind::kFull, 50.0, {{"samples", 300}});
-  doc["sensor"]["hard_iron"] = {80.0, -60.0, 40.0};  // |B_hi| = 2.1 |B|
-  const Recording rec = record(doc);
-  const Solver& solver = find_solver("iterative");
-  const SolverSummary<3> strict = solver.solve(rec.raw, with_field(50.0, FitKind::kFull, {"strict=on"}));
-  EXPECT_EQ(strict.status, SolverStatus::kNumericalFailure);
-  EXPECT_TRUE(contains(strict.message, "not positive definite")) << strict.message;
-  EXPECT_TRUE(contains(strict.message, "hard iron exceeds the field"));
-  const SolverSummary<3> robust = solver.solve(rec.raw, with_field(50.0, FitKind::kFull));
-  ASSERT_TRUE(robust.converged()) << robust.BriefReport();
-  EXPECT_LT(relative_offset_error(robust.calibration, rec.truth), 1e-9);
-}
-
-TEST(Iterative, ReportsNonConvergenceAndTheStreamWindowJitters) {
-  json doc = scenario_doc(FitKind::kFull, 50.0, {{"samples", 1000}});
-  doc["noise"] = {{"sigma", 0.5}};
-  const Recording rec = record(doc);
-  const Solver& solver = find_solver("iterative");
-  const SolverSummary<3> capped = solver.solve(rec.raw, with_field(50.0, FitKind::kFull, {"max_iterations=1"}));
-  EXPECT_EQ(capped.status, SolverStatus::kNoConvergence);
-  EXPECT_TRUE(contains(capped.message, "no convergence")) << capped.message;
-  EXPECT_EQ(capped.history.size(), 1u);
-  // A new window of q = 50 samples each iteration re-fits from 50 samples: at 1 % noise it never settles
-  // to 1e-3 (ALGORITHMS.md 1.4).
-  const SolverSummary<3> stream = solver.solve(
-      rec.raw,
-      with_field(50.0, FitKind::kFull, {"window=stream", "window_size=50", "tolerance=1e-3", "max_iterations=100"}));
-  EXPECT_NE(stream.status, SolverStatus::kConverged) << stream.BriefReport();
-  // The literal eq. (7) update in raw counts stalls (ALGORITHMS.md 1.3).
-  json raw_counts = scenario_doc(FitKind::kFull, 1.0, {{"samples", 300}}, 1000.0);
-  raw_counts["noise"] = {{"sigma", 5.0}};
-  const Recording counts = record(raw_counts);
-  const SolverSummary<3> literal = solver.solve(counts.raw, with_field(1.0, FitKind::kFull, {"update=literal"}));
-  EXPECT_EQ(literal.status, SolverStatus::kNoConvergence) << literal.BriefReport();
-  const SolverSummary<3> consistent = solver.solve(counts.raw, with_field(1.0, FitKind::kFull));
-  EXPECT_TRUE(consistent.converged());
-}
-
-TEST(Ellipsoid, LiSearchOverKLiftsTheAxisRatioLimit) {
-  // Axis ratio 3, beyond what k = 4 can represent.
-  json doc = {{"field", {{"magnitude", 1.0}}},
-              {"sensor", {{"scale_factors", {700.0, 1100.0, 2100.0}}, {"zero_bias", {6000, 250, 3500}}}},
-              {"sampling", {{"samples", 500}}}};
-  const Recording rec = record(doc);
-  const Solver& solver = find_solver("ellipsoid");
-  const SolverSummary<3> fixed =
-      solver.solve(rec.raw, with_field(1.0, FitKind::kFull, {"variant=li", "li_search=off"}));
-  const SolverSummary<3> searched = solver.solve(rec.raw, with_field(1.0, FitKind::kFull, {"variant=li"}));
-  ASSERT_TRUE(searched.converged()) << searched.BriefReport();
-  EXPECT_LT(relative_metric_error(searched.calibration.metric(), rec.truth.calibration().metric()), 1e-9);
-  ASSERT_TRUE(fixed.converged());
-  EXPECT_GT(relative_metric_error(fixed.calibration.metric(), rec.truth.calibration().metric()), 1e-3);
-}
-
-TEST(Als, EstimatesTheNoise) {
-  json doc = scenario_doc(FitKind::kFull, 50.0, {{"samples", 5000}});
-  doc["noise"] = {{"sigma", 0.5}};
-  const Recording rec = record(doc);
-  const SolverSummary<3> s = find_solver("als").solve(rec.raw, with_field(50.0, FitKind::kFull));
-  ASSERT_TRUE(s.converged());
-  ASSERT_FALSE(s.diagnostics.empty());
-  EXPECT_EQ(s.diagnostics[0].first, "noise_sigma");
-  // sd of a variance estimate from 3N residuals is about sqrt(2/(3N)): 1.2 %; allow 5 of them.
-  EXPECT_NEAR(s.diagnostics[0].second, 0.5, 0.5 * 0.06);
-}
-
-TEST(CramerRao, MatchesTheClosedFormForAnIdealSensor) {
-  const Recording rec = record({{"sampling", {{"samples", 20000}}}, {"sensor", {{"hard_iron", {3, 4, 5}}}}});
-  const double sigma = 0.05;
-  const CramerRaoBound bound = cramer_rao_bound(rec.truth.calibration(), rec.raw, sigma);
-  ASSERT_TRUE(bound.valid);
-  // Var(o_j) >= 3 sigma^2 / N for C = I and uniform directions.
-  for (int j = 0; j < 3; ++j) EXPECT_NEAR(bound.covariance(6 + j, 6 + j) / (3.0 * sigma * sigma / 20000), 1.0, 0.05);
-  const Recording planar = record({{"sampling", {{"pattern", "planar"}, {"samples", 500}}}});
-  EXPECT_FALSE(cramer_rao_bound(planar.truth.calibration(), planar.raw, sigma).valid);
-}
-
 // Full sphere, N = 1000, noise 0.1 % of the field: every full solver reaches the Cramer-Rao bound on offset
 // and shape. 400 trials pin each RMS down to about 2 %, so a 10 % band cannot be met by luck.
-TEST(LinearSolvers, ReachTheCramerRaoBoundOnTheFullSphere) {
+TEST(Registry, FullSolversReachTheCramerRaoBoundOnTheFullSphere) {
   const int trials = 400, n = 1000;
   const double field = 50.0, sigma = 0.001 * field;
   std::vector<std::pair<const Solver*, std::array<double, 2>>> sums;
@@ -309,7 +232,7 @@ TEST(LinearSolvers, ReachTheCramerRaoBoundOnTheFullSphere) {
 
 // Real recordings (tests/data, with their provenance and licences): every solver calibrates them, and every
 // full calibration leaves a smaller corrected-magnitude spread than the hard-iron-only sphere.
-TEST(RealRecordings, EverySolverCalibratesThemAndBeatsTheSphere) {
+TEST(Registry, EverySolverCalibratesTheRealRecordingsAndBeatsTheSphere) {
   for (const char* file : {"qmc5883l-tumble/filtered_raw_data.csv", "accmag-tumble/acc_mag_log.csv"}) {
     const SampleTable table =
         read_samples(std::string(MAGBENCH_SOURCE_DIR) + "/tests/data/" + file, {{"mx", "my", "mz"}});
@@ -328,58 +251,64 @@ TEST(RealRecordings, EverySolverCalibratesThemAndBeatsTheSphere) {
   }
 }
 
-}  // namespace
-}  // namespace magbench
-
-namespace magbench {
-namespace {
-
-TEST(Moments, OnePassMatchesDirectSumsAboutTheMean) {
-  // Raw counts far from the origin: the pass about the first sample, recentred, equals direct sums.
-  json doc = scenario_doc(FitKind::kFull, 1.0, {{"samples", 2000}}, 1500.0);
-  doc["noise"] = {{"sigma", 3.0}};
-  const Samples<3> y = record(doc).raw;
-  Moments<3> m;
-  ASSERT_TRUE(normalised_moments<3>(y, m));
-  const Vector3 mean = y.rowwise().mean();
-  const double scale = std::sqrt((y.colwise() - mean).squaredNorm() / y.cols());
-  EXPECT_LT((m.centre - mean).norm(), 1e-12 * mean.norm());
-  EXPECT_NEAR(m.scale, scale, 1e-12 * scale);
-  for (int a = 0; a <= 4; ++a) {
-    for (int b = 0; a + b <= 4; ++b) {
-      for (int c = 0; a + b + c <= 4; ++c) {
-        double direct = 0.0;
-        for (Eigen::Index i = 0; i < y.cols(); ++i) {
-          const Vector3 u = (y.col(i) - mean) / scale;
-          direct += std::pow(u(0), a) * std::pow(u(1), b) * std::pow(u(2), c);
-        }
-        EXPECT_NEAR(m(a, b, c), direct, 1e-9 * y.cols()) << a << b << c;
+// A calibration does not depend on the unit of the readings: tesla (1e-5), microtesla or raw counts of
+// a sensitive chip (1e4) give the same W and iterations, and the offset and field in that unit. Noisy
+// data, so that an iteration has work to do and a tolerance that is absolute somewhere shows.
+TEST(Registry, TheAnswerDoesNotDependOnTheUnit) {
+  const Recording rec = record({{"seed", 12},
+                                {"field", {{"magnitude", 50.0}}},
+                                {"sensor", {{"scale_factors", {1.1, 0.93, 1.02}}, {"hard_iron", {30, -12, 8}}}},
+                                {"noise", {{"sigma", 0.5}}},
+                                {"sampling", {{"samples", 400}}}});
+  for (const auto& solver : registered_solvers()) {
+    if (solver->working_units() != nullptr) continue;  // a firmware emulation: tests of its own
+    const SolverSummary<3> base = solver->solve(rec.raw, SolverOptions{});
+    ASSERT_TRUE(base.converged()) << solver->name() << ": " << base.BriefReport();
+    for (const double unit : {1e-6, 1e-2, 1e3}) {
+      const SolverSummary<3> s = solver->solve(Samples<3>(rec.raw * unit), SolverOptions{});
+      const std::string where = fmt::format("{} at unit {:g}", solver->name(), unit);
+      ASSERT_TRUE(s.converged()) << where << ": " << s.BriefReport();
+      EXPECT_EQ(s.iterations, base.iterations) << where;
+      EXPECT_LT((s.calibration.offset / unit - base.calibration.offset).norm(), 1e-9 * 50.0) << where;
+      EXPECT_NEAR(s.calibration.field_norm / unit, base.calibration.field_norm, 1e-9 * 50.0) << where;
+      EXPECT_LT((s.calibration.metric() - base.calibration.metric()).norm(), 1e-9) << where;
+      ASSERT_EQ(s.uncertainty.has_value(), base.uncertainty.has_value()) << where;
+      if (!s.uncertainty) continue;
+      EXPECT_LT((s.uncertainty->offset / unit - base.uncertainty->offset).norm(),
+                1e-9 * base.uncertainty->offset.norm())
+          << where;
+      EXPECT_LT((s.uncertainty->scale_factors - base.uncertainty->scale_factors).norm(),
+                1e-9 * base.uncertainty->scale_factors.norm())
+          << where;
+      EXPECT_NEAR(s.uncertainty->residual_sigma / unit, base.uncertainty->residual_sigma,
+                  1e-9 * base.uncertainty->residual_sigma)
+          << where;
+    }
+    // And over every reference field the solvers accept, at the ends of their range, with the readings in
+    // those units too: W scales with the field over the unit, nothing else moves.
+    SolverOptions at_50;
+    at_50.field_norm = 50.0;
+    const SolverSummary<3> given = solver->solve(rec.raw, at_50);
+    ASSERT_TRUE(given.converged()) << solver->name() << ": " << given.BriefReport();
+    for (const double unit : {1e-6, 1.0, 1e3}) {
+      for (const double field : {kSmallestField, kLargestField}) {
+        SolverOptions options;
+        options.field_norm = field;
+        const Samples<3> raw = rec.raw * unit;
+        const SolverSummary<3> s = solver->solve(raw, options);
+        const std::string where = fmt::format("{} at unit {:g}, field {:g}", solver->name(), unit, field);
+        ASSERT_TRUE(s.converged()) << where << ": " << s.BriefReport();
+        EXPECT_EQ(s.iterations, given.iterations) << where;
+        EXPECT_LT((s.calibration.offset / unit - given.calibration.offset).norm(), 1e-9 * 50.0) << where;
+        EXPECT_NEAR(s.calibration.field_norm / field, 1.0, 1e-12) << where;
+        const Matrix3 metric = s.calibration.metric() * (unit * unit / (field * field));
+        EXPECT_LT((metric - given.calibration.metric() / 2500.0).norm(),
+                  1e-9 * given.calibration.metric().norm() / 2500.0)
+            << where;
+        EXPECT_NEAR(s.calibration.residual_rms(raw) / field, given.calibration.residual_rms(rec.raw) / 50.0, 1e-9)
+            << where;
       }
     }
-  }
-  Samples<3> bad = y;
-  bad(0, 5) = std::nan("");
-  EXPECT_FALSE(normalised_moments<3>(bad, m));
-}
-
-TEST(Moments, AffineMapTransformsTheScatter) {
-  const Samples<3> y = record(scenario_doc(FitKind::kFull, 50.0, {{"samples", 200}})).raw;
-  Moments<3> m;
-  ASSERT_TRUE(normalised_moments<3>(y, m));
-  Matrix3 a;
-  a << 0.9, 0.1, -0.2, 0.05, 1.1, 0.3, -0.1, 0.2, 0.8;
-  const Vector3 t(0.3, -0.5, 0.2);
-  const QuadricMatrix<3> map = affine_quadric_map<3>(a, t);
-  // phi(a u + t) = map phi(u) for every normalised sample u.
-  for (Eigen::Index i = 0; i < 20; ++i) {
-    const Vector3 u = (y.col(i) - m.centre) / m.scale;
-    const auto phi = [](const Vector3& x) {
-      QuadricVector<3> p;
-      p << x(0) * x(0), x(1) * x(1), x(2) * x(2), 2 * x(0) * x(1), 2 * x(0) * x(2), 2 * x(1) * x(2), x(0), x(1), x(2),
-          1.0;
-      return p;
-    };
-    EXPECT_LT((phi(a * u + t) - map * phi(u)).norm(), 1e-13);
   }
 }
 
