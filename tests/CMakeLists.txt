@@ -28,6 +28,7 @@ add_executable(magbench_tests
   test_imu_sim.cpp
   test_iterative.cpp
   test_memory.cpp
+  test_merayo.cpp
   test_metrics.cpp
   test_ml.cpp
   test_motioncal.cpp
@@ -48,6 +49,7 @@ add_executable(magbench_tests
   test_solver.cpp
   test_sphere.cpp
   test_track.cpp
+  test_twostep.cpp
   test_wmm.cpp
 )
 target_link_libraries(magbench_tests PRIVATE magbench GTest::gtest GTest::gtest_main)

@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "magbench/models/calibration.hpp"
+#include "magbench/models/cramer_rao.hpp"
 #include "magbench/simulate/simulator.hpp"
 #include "magbench/solvers/solver.hpp"
 #include "tests/test_support.hpp"
@@ -70,6 +72,24 @@ inline double relative_offset_error(const Calibration<3>& est, const Truth& trut
 
 inline double relative_metric_error(const Matrix3& est, const Matrix3& truth) {
   return (est - truth).norm() / truth.norm();
+}
+
+// Each of the 9 identifiable parameters (models/cramer_rao.hpp: W upper triangular, W11 W12 W13 W22 W23 W33,
+// then the offset) of `estimate` within `k` standard deviations of the Cramer-Rao bound for noise `sigma` on
+// the recording's own directions: an efficient, unbiased solver misses one with probability 2 Phi(-k) each.
+inline void expect_within_cramer_rao(const Calibration<3>& estimate, const Recording& rec, double sigma, double k) {
+  const Calibration<3> truth = rec.truth.calibration();
+  const Samples<3> noise_free = (rec.truth.distortion_matrix * rec.body_field).colwise() + rec.truth.offset;
+  const CramerRaoBound bound = cramer_rao_bound(truth, noise_free, sigma);
+  ASSERT_TRUE(bound.valid);
+  const Matrix3 w = to_canonical<3>(estimate, CanonicalForm::kUpperTriangular).compensation_matrix;
+  const Matrix3 w_true = to_canonical<3>(truth, CanonicalForm::kUpperTriangular).compensation_matrix;
+  const int rows[6] = {0, 0, 0, 1, 1, 2}, cols[6] = {0, 1, 2, 1, 2, 2};
+  for (int p = 0; p < 9; ++p) {
+    const double error =
+        p < 6 ? w(rows[p], cols[p]) - w_true(rows[p], cols[p]) : estimate.offset(p - 6) - truth.offset(p - 6);
+    EXPECT_LT(std::abs(error), k * std::sqrt(bound.covariance(p, p))) << "parameter " << p;
+  }
 }
 
 }  // namespace magbench
