@@ -58,3 +58,9 @@ add_test(NAME Install.RegisterSolverExample
                  -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/register_solver_check -DEXECUTABLE=register_solver -DCXX=${CMAKE_CXX_COMPILER}
                  "-DCXX_FLAGS=${CMAKE_CXX_FLAGS}" "-DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS}" -DBUILD_TYPE=${CMAKE_BUILD_TYPE}
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/install/check_install.cmake)
+
+# The GNU Parallel sweep recipe of docs/sweeps.md, run as a user runs it: the merged output must hold the
+# unsharded bytes. scripts/setup.sh test installs GNU Parallel; without it the test fails, saying so.
+add_test(NAME SweepParallel.ShardsMergeIntoTheUnshardedBytes COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_sweep_parallel.sh)
+set_tests_properties(SweepParallel.ShardsMergeIntoTheUnshardedBytes
+                     PROPERTIES ENVIRONMENT "MAGBENCH=$<TARGET_FILE:magbench_cli>" TIMEOUT 180)
