@@ -18,8 +18,9 @@ packages=(cmake ninja-build g++ pkg-config
           python3-matplotlib python3-numpy
           pybind11-dev python3-pybind11 python3-dev python3-pytest  # the Python package (python/, docs/python.md)
           clang libclang-rt-14-dev)  # clang: the libFuzzer target CI runs
-# The test command also runs the sweep recipe of docs/sweeps.md through GNU Parallel.
-if [ "$job" = test ]; then packages+=(parallel); fi
+# The test command also runs the sweep recipes (docs/sweeps.md): GNU Parallel, and Slurm on one node with munge.
+# Debian enables munge's service on install; Slurm's services stay off without /etc/slurm/slurm.conf.
+if [ "$job" = test ]; then packages+=(parallel slurm-wlm munge); fi
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -64,3 +64,9 @@ add_test(NAME Install.RegisterSolverExample
 add_test(NAME SweepParallel.ShardsMergeIntoTheUnshardedBytes COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_sweep_parallel.sh)
 set_tests_properties(SweepParallel.ShardsMergeIntoTheUnshardedBytes
                      PROPERTIES ENVIRONMENT "MAGBENCH=$<TARGET_FILE:magbench_cli>" TIMEOUT 180)
+# The Slurm recipe on a one-node cluster that scripts/slurm/check_single_node.sh starts and stops itself (docs/sweeps.md):
+# a job array of shards and the dependent merge give the unsharded bytes. scripts/setup.sh test installs Slurm and
+# munge; without them the check exits 77, which ctest reports as a skip.
+add_test(NAME SlurmArray.ShardsMergeIntoTheUnshardedBytes COMMAND ${PROJECT_SOURCE_DIR}/scripts/slurm/check_single_node.sh)
+set_tests_properties(SlurmArray.ShardsMergeIntoTheUnshardedBytes
+                     PROPERTIES ENVIRONMENT "MAGBENCH=$<TARGET_FILE:magbench_cli>" TIMEOUT 180 SKIP_RETURN_CODE 77)
