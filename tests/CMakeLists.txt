@@ -69,4 +69,4 @@ set_tests_properties(SweepParallel.ShardsMergeIntoTheUnshardedBytes
 # munge; without them the check exits 77, which ctest reports as a skip.
 add_test(NAME SlurmArray.ShardsMergeIntoTheUnshardedBytes COMMAND ${PROJECT_SOURCE_DIR}/scripts/slurm/check_single_node.sh)
 set_tests_properties(SlurmArray.ShardsMergeIntoTheUnshardedBytes
-                     PROPERTIES ENVIRONMENT "MAGBENCH=$<TARGET_FILE:magbench_cli>" TIMEOUT 180 SKIP_RETURN_CODE 77)
+                     PROPERTIES ENVIRONMENT "MAGBENCH=$<TARGET_FILE:magbench_cli>" TIMEOUT 300 SKIP_RETURN_CODE 77)

@@ -26,9 +26,9 @@ for program in munged slurmctld slurmd sbatch scontrol squeue sinfo; do
   fi
 done
 
-# Every wait is bounded, and every daemon runs under timeout(1): even if this script is killed outright (a
-# ctest timeout), no daemon lives longer than daemon_lifetime seconds.
-daemon_lifetime=150
+# Every wait is bounded (10 + 30 + 90 s, and 10 s to stop), and every daemon runs under timeout(1): even if this
+# script is killed outright (a ctest timeout), no daemon lives longer than daemon_lifetime seconds.
+daemon_lifetime=180
 deadline() { echo $((SECONDS + $1)); }
 
 # A short path: munged's socket path must fit in 108 bytes. 0755: munged wants its socket's folder searchable.
@@ -60,6 +60,10 @@ cleanup() {
 }
 trap cleanup EXIT
 trap 'exit 1' INT TERM HUP
+
+# The unsharded run first, before any daemon starts: its time does not count against their lifetime.
+"$MAGBENCH" compare "$experiment" "$@" -o "$scratch/whole" 2> "$scratch/whole.log" ||
+  { echo "check_single_node.sh: the unsharded compare failed: $(cat "$scratch/whole.log")" >&2; exit 2; }
 
 # Ports the kernel gives as free (perl-base is in every Debian system).
 free_port() {
@@ -133,8 +137,6 @@ until [ "$(sinfo -h -n checknode -o %T 2> /dev/null)" = idle ]; do
   sleep 0.3
 done
 
-"$MAGBENCH" compare "$experiment" "$@" -o "$scratch/whole" 2> "$scratch/whole.log" ||
-  { echo "check_single_node.sh: the unsharded compare failed: $(cat "$scratch/whole.log")" >&2; exit 2; }
 ids=$("$here/submit.sh" "$experiment" "$shards" "$scratch/out" "$@")
 read -r array merge <<< "$ids"
 
