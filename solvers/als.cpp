@@ -62,14 +62,13 @@ double estimate_variance(const AdjustedScatter& psi, int& evaluations, SmallVect
 }
 
 template <int Dim>
-SolverSummary<Dim> fit_als(const Moments<Dim>& moments, const OptionValues& values, const OptionSpec& sigma_spec,
-                           FitKind kind) {
+SolverSummary<Dim> fit_als(const Moments<Dim>& moments, const AlsOptions& options, FitKind kind) {
   const SmallMatrix basis = fit_basis<Dim>(kind);
   const AdjustedScatter psi = adjusted_scatter<Dim>(moments, basis);
   double variance = 0.0;
   int evaluations = 0;
   SmallVector beta;
-  if (values.is_special("sigma", sigma_spec)) {
+  if (!options.sigma) {
     variance = estimate_variance(psi, evaluations, beta);
     if (variance < 0.0) {
       SolverSummary<Dim> failed;
@@ -78,7 +77,7 @@ SolverSummary<Dim> fit_als(const Moments<Dim>& moments, const OptionValues& valu
       return failed;
     }
   } else {
-    variance = std::pow(values.real("sigma") / moments.scale, 2);
+    variance = std::pow(*options.sigma / moments.scale, 2);
     beta = smallest_eigenvector(psi.at(variance));
   }
   SolverSummary<Dim> summary = summary_from_quadric<Dim>(basis * beta, moments);
@@ -89,23 +88,18 @@ SolverSummary<Dim> fit_als(const Moments<Dim>& moments, const OptionValues& valu
 
 }  // namespace
 
-std::vector<OptionSpec> AlsSolver::option_specs() const {
-  return {{"sigma",
-           OptionSpec::Kind::kReal,
-           "estimate",
-           "noise standard deviation per axis, raw units",
-           {},
-           0,
-           1e300,
-           "estimate"}};
+OptionTable<AlsOptions> AlsOptions::table() {
+  OptionTable<AlsOptions> table;
+  table.real("sigma", &AlsOptions::sigma, 0, 1e300, "noise standard deviation per axis, raw units", "estimate");
+  return table;
 }
 
 SolverSummary<3> AlsSolver::solve_spatial(const SolverInput<3>& input) const {
-  return fit_als<3>(input.moments, input.values, option_specs().front(), input.kind);
+  return fit_als<3>(input.moments, typed_options<AlsOptions>(input.values, input.options), input.kind);
 }
 
 SolverSummary<2> AlsSolver::solve_planar(const SolverInput<2>& input) const {
-  return fit_als<2>(input.moments, input.values, option_specs().front(), input.kind);
+  return fit_als<2>(input.moments, typed_options<AlsOptions>(input.values, input.options), input.kind);
 }
 
 }  // namespace magbench

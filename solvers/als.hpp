@@ -8,6 +8,18 @@
 
 namespace magbench {
 
+// The options of `als`, typed (docs/options.md; --opt sigma=S|estimate).
+struct AlsOptions {
+  // --opt sigma: the noise standard deviation per axis e of y = y_true + e, e ~ N(0, sigma^2 I), raw units,
+  // by which every moment is adjusted (docs/algorithms.md#als). nullopt ("estimate"): the smallest sigma at
+  // which the adjusted matrix Psi(sigma^2) turns singular.
+  std::optional<double> sigma;
+
+  bool IsValid(std::string* why) const { return table().valid(*this, why); }
+  static OptionTable<AlsOptions> table();
+  bool operator==(const AlsOptions&) const = default;
+};
+
 class AlsSolver final : public Solver {
  public:
   std::string name() const override { return "als"; }
@@ -15,12 +27,12 @@ class AlsSolver final : public Solver {
     return "adjusted least squares (Markovsky et al. 2004): consistent under noise, sigma given or estimated";
   }
   std::vector<FitKind> fit_kinds() const override { return {FitKind::kFull, FitKind::kDiagonal, FitKind::kOffsetOnly}; }
-  std::vector<OptionSpec> option_specs() const override;
+  std::vector<OptionSpec> option_specs() const override { return AlsOptions::table().specs(); }
   bool supports_planar() const override { return true; }
   // With sigma estimated the answer is the null vector of Psi(sigma^2), whatever the normalisation; with
   // sigma given, |theta| = 1 breaks the invariance (except for eye).
   bool rotation_invariant(const OptionValues& values, FitKind kind) const override {
-    return kind == FitKind::kOffsetOnly || (kind == FitKind::kFull && values.text("sigma") == "estimate");
+    return kind == FitKind::kOffsetOnly || (kind == FitKind::kFull && !AlsOptions::table().read(values).sigma);
   }
 
   // Its answer is a function of the moments alone (track streams it; solvers/streaming.hpp).

@@ -72,53 +72,32 @@ std::vector<Eigen::Index> ardupilot_buffer(const Samples<3>& samples_mG, const a
   return run_ardupilot(samples_mG, settings).buffer;
 }
 
-std::vector<OptionSpec> ArduPilotSolver::option_specs() const {
-  return {
-      {"fitness_mG",
-       OptionSpec::Kind::kReal,
-       "16",
-       "COMPASS_CAL_FIT: the RMS residual (mG) the final fit must reach to be accepted (the vehicle applies it to "
-       "its primary external compass and twice it, 32 by default, to internal and secondary ones)",
-       {},
-       0.01,
-       1000.0,
-       ""},
-      {"offset_max_mG",
-       OptionSpec::Kind::kInteger,
-       "1800",
-       "COMPASS_OFFS_MAX: each offset component (mG) must stay below this",
-       {},
-       1.0,
-       32767.0,
-       ""},
-      {"retry",
-       OptionSpec::Kind::kChoice,
-       "on",
-       "restart the calibration on a failed fit and keep reading the stream (MAV_CMD_DO_START_MAG_CAL autoretry, "
-       "as Mission Planner and QGroundControl start it); off: the first failure is final",
-       {"on", "off"},
-       0,
-       0,
-       ""},
-      {"fix_radius",
-       OptionSpec::Kind::kChoice,
-       "off",
-       "on: later firmware's WMM radius check and scale factor, with --field as the expected field (fails as "
-       "BAD_RADIUS beyond a 1.5x correction)",
-       {"off", "on"},
-       0,
-       0,
-       ""},
-  };
+OptionTable<ArduPilotOptions> ArduPilotOptions::table() {
+  using O = ArduPilotOptions;
+  OptionTable<O> table;
+  table
+      .real("fitness_mG", &O::fitness_mG, 0.01, 1000.0,
+            "COMPASS_CAL_FIT: the RMS residual (mG) the final fit must reach to be accepted (the vehicle applies it "
+            "to its primary external compass and twice it, 32 by default, to internal and secondary ones)")
+      .integer("offset_max_mG", &O::offset_max_mG, 1.0, 32767.0,
+               "COMPASS_OFFS_MAX: each offset component (mG) must stay below this")
+      .choice("retry", &O::retry, {"on", "off"},
+              "restart the calibration on a failed fit and keep reading the stream (MAV_CMD_DO_START_MAG_CAL "
+              "autoretry, as Mission Planner and QGroundControl start it); off: the first failure is final")
+      .choice("fix_radius", &O::fix_radius, {"off", "on"},
+              "on: later firmware's WMM radius check and scale factor, with --field as the expected field (fails as "
+              "BAD_RADIUS beyond a 1.5x correction)");
+  return table;
 }
 
 SolverSummary<3> ArduPilotSolver::solve_spatial(const SolverInput<3>& input) const {
   SolverSummary<3> summary;
   ardupilot::Settings settings;
-  settings.fitness_mG = static_cast<float>(input.values.real("fitness_mG"));
-  settings.offset_max_mG = static_cast<std::uint16_t>(input.values.integer("offset_max_mG"));
-  settings.retry = input.values.text("retry") == "on";
-  if (input.values.text("fix_radius") == "on") {
+  const ArduPilotOptions typed = typed_options<ArduPilotOptions>(input.values, input.options);
+  settings.fitness_mG = static_cast<float>(typed.fitness_mG);
+  settings.offset_max_mG = static_cast<std::uint16_t>(typed.offset_max_mG);
+  settings.retry = typed.retry;
+  if (typed.fix_radius) {
     if (!input.options.field_norm) {
       summary.status = SolverStatus::kInvalidInput;
       summary.message = "--opt fix_radius=on needs the expected field: give --field (the WMM intensity there)";

@@ -38,6 +38,25 @@ ArduPilotRun run_ardupilot(const Samples<3>& samples_mG, const ardupilot::Settin
 // order (after a thinning, slots are not in stream order); no index repeats; at most 300 of them.
 std::vector<Eigen::Index> ardupilot_buffer(const Samples<3>& samples_mG, const ardupilot::Settings& settings = {});
 
+// The options of `ardupilot`, typed (docs/options.md): the firmware's parameters and how the ground station
+// starts the calibration. Milligauss, as the firmware.
+struct ArduPilotOptions {
+  // --opt fitness_mG: COMPASS_CAL_FIT, the RMS residual sqrt(mean (|y - ofs| ... - radius)^2) the final fit
+  // must reach to be accepted, mG.
+  double fitness_mG = 16.0;
+  // --opt offset_max_mG: COMPASS_OFFS_MAX, the bound on each offset component, mG.
+  int offset_max_mG = 1800;
+  // --opt retry: restart on a failed fit and keep reading the stream (autoretry), or fail on the first.
+  bool retry = true;
+  // --opt fix_radius: later firmware's check of the fitted radius against the expected field (--field, the
+  // WMM intensity) and its scale factor; fails as BAD_RADIUS beyond a 1.5x correction.
+  bool fix_radius = false;
+
+  bool IsValid(std::string* why) const { return table().valid(*this, why); }
+  static OptionTable<ArduPilotOptions> table();
+  bool operator==(const ArduPilotOptions&) const = default;
+};
+
 class ArduPilotSolver final : public Solver {
  public:
   std::string name() const override { return "ardupilot"; }
@@ -46,7 +65,7 @@ class ArduPilotSolver final : public Solver {
            "the stream in file order; milligauss; fails as the vehicle does";
   }
   std::vector<FitKind> fit_kinds() const override { return {FitKind::kFull}; }
-  std::vector<OptionSpec> option_specs() const override;
+  std::vector<OptionSpec> option_specs() const override { return ArduPilotOptions::table().specs(); }
   bool reads_samples_once() const override { return false; }
   const char* working_units() const override { return "mG"; }
   // Counted from the firmware's own declarations in solvers/working_memory.cpp (docs/embedded.md).

@@ -90,35 +90,45 @@ class SplitMix64 {
 
 }  // namespace
 
-std::vector<OptionSpec> embedded_option_specs() {
-  return {
-      {"precision",
-       OptionSpec::Kind::kChoice,
-       "double",
-       "embedded: float rounds the samples to float and accumulates the moments in float (what stays double: "
-       "`methods --verbose`)",
-       {"double", "float"},
-       0,
-       0,
-       ""},
-      {"buffer",
-       OptionSpec::Kind::kInteger,
-       "all",
-       "embedded: fit only the samples a buffer of this many keeps (all when it holds every sample)",
-       {},
-       1,
-       1e9,
-       "all"},
-      {"buffer_policy",
-       OptionSpec::Kind::kChoice,
-       "first",
-       "embedded: which samples the buffer keeps: the first K, a seeded uniform reservoir, or a firmware's own rule",
-       {"first", "reservoir", "motioncal", "ardupilot"},
-       0,
-       0,
-       ""},
-  };
+OptionTable<EmbeddedOptions> EmbeddedOptions::table() {
+  using O = EmbeddedOptions;
+  OptionTable<O> table;
+  table
+      .choice("precision", &O::precision, {"double", "float"},
+              "embedded: float rounds the samples to float and accumulates the moments in float (what stays double: "
+              "`methods --verbose`)")
+      .integer("buffer", &O::buffer, 1, 1e9,
+               "embedded: fit only the samples a buffer of this many keeps (all when it holds every sample)", "all")
+      .choice("buffer_policy", &O::buffer_policy, {"first", "reservoir", "motioncal", "ardupilot"},
+              "embedded: which samples the buffer keeps: the first K, a seeded uniform reservoir, or a firmware's own "
+              "rule");
+  return table;
 }
+
+namespace {
+
+std::string policy_without_buffer(const std::string& policy) {
+  return fmt::format("--opt buffer_policy={}: a policy selects samples only for a buffer; give --opt buffer=K too",
+                     policy);
+}
+
+}  // namespace
+
+bool EmbeddedOptions::IsValid(std::string* why) const {
+  const OptionTable<EmbeddedOptions> t = table();
+  if (!t.valid(*this, why)) return false;
+  if (!buffer && buffer_policy != BufferPolicy::kFirst) {
+    for (const OptionSpec& spec : t.specs()) {
+      if (spec.key == "buffer_policy" && why != nullptr) {
+        *why = policy_without_buffer(spec.choices[static_cast<std::size_t>(buffer_policy)]);
+      }
+    }
+    return false;
+  }
+  return true;
+}
+
+std::vector<OptionSpec> embedded_option_specs() { return EmbeddedOptions::table().specs(); }
 
 std::vector<std::string> mcu_constraint_options() {
   return {"precision=float", fmt::format("buffer={}", kMcuBufferSamples),
@@ -134,21 +144,17 @@ std::string mcu_constraint_description() {
 }
 
 EmbeddedSettings embedded_settings(const OptionValues& values, const std::vector<std::string>& assignments) {
+  const EmbeddedOptions typed = EmbeddedOptions::table().read(values);
   EmbeddedSettings settings;
-  settings.precision = values.text("precision") == "float" ? Precision::kFloat : Precision::kDouble;
+  settings.precision = typed.precision;
   settings.buffer_policy = values.text("buffer_policy");
   const bool policy_given = std::any_of(assignments.begin(), assignments.end(),
                                         [](const std::string& a) { return a.rfind("buffer_policy=", 0) == 0; });
-  if (values.text("buffer") == "all") {
-    if (policy_given) {
-      throw InputError(
-          fmt::format("--opt buffer_policy={}: a policy selects samples only for a buffer; give "
-                      "--opt buffer=K too",
-                      settings.buffer_policy));
-    }
+  if (!typed.buffer) {
+    if (policy_given) throw InputError(policy_without_buffer(settings.buffer_policy));
     return settings;
   }
-  settings.buffer_samples = values.integer("buffer");
+  settings.buffer_samples = *typed.buffer;
   return settings;
 }
 

@@ -7,6 +7,7 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -25,6 +26,27 @@ inline constexpr std::uint64_t kReservoirSeed = 0x4D616742656E6368ULL;
 // selection, which runs in microtesla and so needs the data's units, which inspect and recommend may not have.
 inline constexpr int kMcuBufferSamples = 650;
 inline constexpr const char* kMcuBufferPolicy = "reservoir";
+
+// The embedded options, typed (docs/options.md). Every solver accepts them: set them beside the solver's
+// own with set_method_options.
+struct EmbeddedOptions {
+  enum class BufferPolicy { kFirst, kReservoir, kMotionCal, kArduPilot };
+
+  // --opt precision: double, or float: the samples rounded to float and the moments accumulated in float
+  // (what stays double: Solver::float_precision_scope).
+  Precision precision = Precision::kDouble;
+  // --opt buffer: fit only the samples a buffer of this many keeps. nullopt ("all"): every sample.
+  std::optional<int> buffer;
+  // --opt buffer_policy: which samples the buffer keeps: the first K, a uniform reservoir (seed
+  // kReservoirSeed), or a firmware's own rule (MotionCal's, in uT; ArduPilot's, in mG: they need the data's
+  // units). A policy other than first needs a buffer.
+  BufferPolicy buffer_policy = BufferPolicy::kFirst;
+
+  // The table's checks, and a policy without a buffer (embedded_settings' message).
+  bool IsValid(std::string* why) const;
+  static OptionTable<EmbeddedOptions> table();
+  bool operator==(const EmbeddedOptions&) const = default;
+};
 
 std::vector<OptionSpec> embedded_option_specs();
 // The --opt assignments of `--mcu`: precision=float, buffer=kMcuBufferSamples, buffer_policy=kMcuBufferPolicy.

@@ -63,20 +63,20 @@ bool specific_fit(const QuadricMatrix<Dim>& s, const SmallMatrix& c, QuadricVect
 }
 
 template <int Dim>
-SolverSummary<Dim> fit_li(const Moments<Dim>& moments, const QuadricMatrix<Dim>& s, const OptionValues& opts) {
+SolverSummary<Dim> fit_li(const Moments<Dim>& moments, const QuadricMatrix<Dim>& s, const EllipsoidOptions& opts) {
   const auto attempt = [&](double k, SolverSummary<Dim>& out) {
     QuadricVector<Dim> theta;
     if (!specific_fit<Dim>(s, specific_constraint<Dim>(k), theta)) return false;
     out = summary_from_quadric<Dim>(theta, moments);
     return out.converged();
   };
-  const double k0 = opts.real("li_k");
+  const double k0 = opts.li_k;
   SolverSummary<Dim> best;
   if (!attempt(k0, best)) {
     return best.message.empty() ? failure<Dim>("the ellipse-specific eigenproblem has no admissible solution") : best;
   }
   double chosen = k0;
-  if (Dim == 3 && opts.text("li_search") == "on") {
+  if (Dim == 3 && opts.li_search) {
     // A larger k admits more elongated ellipsoids (axis ratio up to about sqrt(k/4)... and beyond) but no
     // longer guarantees an ellipsoid: take the largest k in [k0, 1e6] whose fit is still one (bisection
     // on log k).
@@ -103,10 +103,9 @@ SolverSummary<Dim> fit_li(const Moments<Dim>& moments, const QuadricMatrix<Dim>&
 }
 
 template <int Dim>
-SolverSummary<Dim> fit_ellipsoid(const Moments<Dim>& moments, const OptionValues& opts, FitKind kind) {
+SolverSummary<Dim> fit_ellipsoid(const Moments<Dim>& moments, const EllipsoidOptions& opts, FitKind kind) {
   const QuadricMatrix<Dim> s = quadric_scatter<Dim>(moments);
-  const std::string& variant = opts.text("variant");
-  if (variant == "li") {
+  if (opts.variant == EllipsoidOptions::Variant::kLi) {
     if (kind != FitKind::kFull) {
       SolverSummary<Dim> refused;
       refused.message = "variant li fits only 'full': its constraint is on the whole quadratic part";
@@ -114,7 +113,7 @@ SolverSummary<Dim> fit_ellipsoid(const Moments<Dim>& moments, const OptionValues
     }
     return fit_li<Dim>(moments, s, opts);
   }
-  if (variant == "svd") {
+  if (opts.variant == EllipsoidOptions::Variant::kSvd) {
     const SmallMatrix basis = fit_basis<Dim>(kind);
     return summary_from_quadric<Dim>(basis * smallest_eigenvector(basis.transpose() * s * basis), moments);
   }
@@ -123,34 +122,21 @@ SolverSummary<Dim> fit_ellipsoid(const Moments<Dim>& moments, const OptionValues
 
 }  // namespace
 
-std::vector<OptionSpec> EllipsoidSolver::option_specs() const {
-  return {
-      {"variant",
-       OptionSpec::Kind::kChoice,
-       "pylvanainen",
-       "normalisation of the algebraic fit",
-       {"svd", "pylvanainen", "li"},
-       0,
-       0,
-       ""},
-      {"li_k", OptionSpec::Kind::kReal, "4", "li: the constraint's k (4 guarantees an ellipsoid)", {}, 4, 1e6, ""},
-      {"li_search",
-       OptionSpec::Kind::kChoice,
-       "on",
-       "li: raise k to the largest that still gives an ellipsoid",
-       {"on", "off"},
-       0,
-       0,
-       ""},
-  };
+OptionTable<EllipsoidOptions> EllipsoidOptions::table() {
+  using O = EllipsoidOptions;
+  OptionTable<O> table;
+  table.choice("variant", &O::variant, {"svd", "pylvanainen", "li"}, "normalisation of the algebraic fit")
+      .real("li_k", &O::li_k, 4, 1e6, "li: the constraint's k (4 guarantees an ellipsoid)")
+      .choice("li_search", &O::li_search, {"on", "off"}, "li: raise k to the largest that still gives an ellipsoid");
+  return table;
 }
 
 SolverSummary<3> EllipsoidSolver::solve_spatial(const SolverInput<3>& input) const {
-  return fit_ellipsoid<3>(input.moments, input.values, input.kind);
+  return fit_ellipsoid<3>(input.moments, typed_options<EllipsoidOptions>(input.values, input.options), input.kind);
 }
 
 SolverSummary<2> EllipsoidSolver::solve_planar(const SolverInput<2>& input) const {
-  return fit_ellipsoid<2>(input.moments, input.values, input.kind);
+  return fit_ellipsoid<2>(input.moments, typed_options<EllipsoidOptions>(input.values, input.options), input.kind);
 }
 
 }  // namespace magbench

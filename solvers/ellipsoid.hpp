@@ -12,6 +12,22 @@
 
 namespace magbench {
 
+// The options of `ellipsoid`, typed (docs/options.md).
+struct EllipsoidOptions {
+  enum class Variant { kSvd, kPylvanainen, kLi };
+
+  // --opt variant: the normalisation of the algebraic fit min theta^T S theta (the list above).
+  Variant variant = Variant::kPylvanainen;
+  // --opt li_k: li's k in the constraint k J - I^2 = 1 (k = 4 guarantees an ellipsoid), dimensionless.
+  double li_k = 4.0;
+  // --opt li_search: li raises k from li_k to the largest (up to 1e6) that still gives an ellipsoid.
+  bool li_search = true;
+
+  bool IsValid(std::string* why) const { return table().valid(*this, why); }
+  static OptionTable<EllipsoidOptions> table();
+  bool operator==(const EllipsoidOptions&) const = default;
+};
+
 class EllipsoidSolver final : public Solver {
  public:
   std::string name() const override { return "ellipsoid"; }
@@ -19,12 +35,13 @@ class EllipsoidSolver final : public Solver {
     return "algebraic ellipsoid fit: svd, pylvanainen (default) or li (ellipsoid-specific, with the search over k)";
   }
   std::vector<FitKind> fit_kinds() const override { return {FitKind::kFull, FitKind::kDiagonal, FitKind::kOffsetOnly}; }
-  std::vector<OptionSpec> option_specs() const override;
+  std::vector<OptionSpec> option_specs() const override { return EllipsoidOptions::table().specs(); }
   bool supports_planar() const override { return true; }
   // trace(A) and Li's k J - I^2 are invariants of A; |theta| = 1 (svd) is not (it weighs cross terms
   // once), except for eye, where theta = [a, a, a, 0, 0, 0, p, d]. diag is tied to the sensor axes.
   bool rotation_invariant(const OptionValues& values, FitKind kind) const override {
-    return kind == FitKind::kOffsetOnly || (kind == FitKind::kFull && values.text("variant") != "svd");
+    return kind == FitKind::kOffsetOnly || (kind == FitKind::kFull && EllipsoidOptions::table().read(values).variant !=
+                                                                          EllipsoidOptions::Variant::kSvd);
   }
 
   // Its answer is a function of the moments alone (track streams it; solvers/streaming.hpp).

@@ -15,7 +15,6 @@
 namespace magbench {
 namespace {
 
-constexpr double kDefaultTimeoutS = 60.0;
 constexpr std::size_t kKeptStderrChars = 4000;
 
 // The program's standard error for a message: surrounding blank space trimmed, the end kept when it is long
@@ -152,16 +151,15 @@ std::string ExternalSolver::description() const {
   return fmt::format("the program {}, run as an external process (docs/external.md)", program_);
 }
 
-std::vector<OptionSpec> external_option_specs() {
-  return {{"timeout_s",
-           OptionSpec::Kind::kReal,
-           fmt::format("{:g}", kDefaultTimeoutS),
-           "wall-clock limit of one run of the program, seconds: beyond it the program is killed and the solve fails",
-           {},
-           1e-3,
-           1e6,
-           ""}};
+OptionTable<ExternalOptions> ExternalOptions::table() {
+  OptionTable<ExternalOptions> table;
+  table.real("timeout_s", &ExternalOptions::timeout_s, 1e-3, 1e6,
+             "wall-clock limit of one run of the program, seconds: beyond it the program is killed and the solve "
+             "fails");
+  return table;
 }
+
+std::vector<OptionSpec> external_option_specs() { return ExternalOptions::table().specs(); }
 
 std::string ExternalSolver::float_precision_scope() const {
   return "the samples rounded to float before they are written to the program; what the program computes in is its own";
@@ -178,7 +176,7 @@ SolverSummary<Dim> ExternalSolver::run_program(const SolverInput<Dim>& input) co
   }
   if (Dim == 2) arguments.push_back("--planar");
   SubprocessOptions process_options;
-  process_options.timeout_s = input.values.real("timeout_s");
+  process_options.timeout_s = typed_options<ExternalOptions>(input.values, input.options).timeout_s;
   const SubprocessResult run = run_subprocess(program_, arguments, samples_csv<Dim>(input.samples), process_options);
   summary.diagnostics.emplace_back("process_wall_time_s", run.wall_time_s);
   const std::string who = fmt::format("external program {}", program_);

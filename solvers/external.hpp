@@ -14,7 +14,16 @@ namespace magbench {
 
 inline constexpr const char* kExternalPrefix = "external:";
 
-// The options every external solver takes (timeout_s).
+// The options every external solver takes, typed (docs/options.md).
+struct ExternalOptions {
+  // --opt timeout_s: the wall-clock limit of one run of the program, seconds; beyond it the program is
+  // killed and the solve fails.
+  double timeout_s = 60.0;
+
+  bool IsValid(std::string* why) const { return table().valid(*this, why); }
+  static OptionTable<ExternalOptions> table();
+  bool operator==(const ExternalOptions&) const = default;
+};
 std::vector<OptionSpec> external_option_specs();
 
 // Whether a solve runs another program (an ExternalSolver): its wall time is then that process's, its

@@ -223,77 +223,49 @@ class Iteration {
 };
 
 Settings settings_from(const SolverOptions& options, const OptionValues& values) {
+  const IterativeOptions typed = typed_options<IterativeOptions>(values, options);
   Settings s;
-  s.literal_update = values.text("update") == "literal";
-  s.stream = values.text("window") == "stream";
-  s.window_size = values.integer("window_size");
-  s.strict = values.text("strict") == "on";
-  s.sample_space = values.text("space") == "samples";
-  s.max_iterations =
-      values.text("max_iterations") == "default" ? options.max_iterations : values.integer("max_iterations");
-  s.tolerance = values.text("tolerance") == "default" ? options.tolerance : values.real("tolerance");
+  s.literal_update = typed.update == IterativeOptions::Update::kLiteral;
+  s.stream = typed.window == IterativeOptions::Window::kStream;
+  s.window_size = typed.window_size;
+  s.strict = typed.strict;
+  s.sample_space = typed.space == IterativeOptions::Space::kSamples;
+  s.max_iterations = typed.max_iterations.value_or(options.max_iterations);
+  s.tolerance = typed.increment_tolerance.value_or(options.tolerance);
   return s;
 }
 
 }  // namespace
 
-std::vector<OptionSpec> IterativeSolver::option_specs() const {
-  using K = OptionSpec::Kind;
-  return {
-      {"update",
-       K::kChoice,
-       "consistent",
-       "offset update: b += C b_inc (consistent) or b += b_inc (eq. 7 literal)",
-       {"consistent", "literal"},
-       0,
-       0,
-       ""},
-      {"window",
-       K::kChoice,
-       "all",
-       "samples per iteration: all, or a new window of window_size consecutive ones",
-       {"all", "stream"},
-       0,
-       0,
-       ""},
-      {"window_size", K::kInteger, "20", "q, the stream window (the paper: more than 9)", {}, 10, 1e9, ""},
-      {"strict",
-       K::kChoice,
-       "off",
-       "on: fail when Q is not positive definite, as the paper; off: centre-only step",
-       {"off", "on"},
-       0,
-       0,
-       ""},
-      {"space",
-       K::kChoice,
-       "moments",
-       "window=all computed on the one-pass moments, or sample by sample",
-       {"moments", "samples"},
-       0,
-       0,
-       ""},
-      {"max_iterations", K::kInteger, "default", "iteration cap (default: SolverOptions, 200)", {}, 1, 1e9, "default"},
-      {"tolerance",
-       K::kReal,
-       "default",
-       "stop when |C_inc - I|_F and |b_inc|/field are below (default 1e-10)",
-       {},
-       0,
-       1,
-       "default"},
-  };
+OptionTable<IterativeOptions> IterativeOptions::table() {
+  using O = IterativeOptions;
+  OptionTable<O> table;
+  table
+      .choice("update", &O::update, {"consistent", "literal"},
+              "offset update: b += C b_inc (consistent) or b += b_inc (eq. 7 literal)")
+      .choice("window", &O::window, {"all", "stream"},
+              "samples per iteration: all, or a new window of window_size consecutive ones")
+      .integer("window_size", &O::window_size, 10, 1e9, "q, the stream window (the paper: more than 9)")
+      .choice("strict", &O::strict, {"off", "on"},
+              "on: fail when Q is not positive definite, as the paper; off: centre-only step")
+      .choice("space", &O::space, {"moments", "samples"},
+              "window=all computed on the one-pass moments, or sample by sample")
+      .integer("max_iterations", &O::max_iterations, 1, 1e9, "iteration cap (default: SolverOptions, 200)", "default")
+      .real("tolerance", &O::increment_tolerance, 0, 1,
+            "stop when |C_inc - I|_F and |b_inc|/field are below (default 1e-10)", "default");
+  return table;
 }
 
 std::string IterativeSolver::streaming_refusal(const OptionValues& values) const {
   // window=stream fits iteration k on the k-th window of the recording, cycling over it (its answer depends on
   // which samples came when, and re-reads them), space=samples corrects every sample each iteration: neither
   // is a function of the moments. The default (window=all, space=moments) iterates on the moments only.
-  if (values.text("window") == "stream") {
+  const IterativeOptions typed = IterativeOptions::table().read(values);
+  if (typed.window == IterativeOptions::Window::kStream) {
     return "iterative with window=stream fits each iteration on a window of samples, not on moments: track runs it "
            "on the stream's own windows (IterativeWindowStream), not on moments updated per sample";
   }
-  if (values.text("space") == "samples") {
+  if (typed.space == IterativeOptions::Space::kSamples) {
     return "iterative with space=samples corrects every sample at every iteration: track streams space=moments";
   }
   return {};
@@ -303,8 +275,9 @@ template <int Dim>
 bool IterativeWindowStream<Dim>::applies(const SolverOptions& options) {
   const IterativeSolver solver;
   try {
-    return OptionValues::parse(solver.accepted_option_specs(), options.method_options, solver.name()).text("window") ==
-           "stream";
+    const OptionValues values =
+        OptionValues::parse(solver.accepted_option_specs(), options.method_options, solver.name());
+    return IterativeOptions::table().read(values).window == IterativeOptions::Window::kStream;
   } catch (const InputError&) {
     return false;  // the moments' path reports the bad option
   }
@@ -321,8 +294,9 @@ IterativeWindowStream<Dim>::IterativeWindowStream(SolverOptions options) : optio
         "stream");
   }
   kind_ = options_.fit_kind.value_or(solver.fit_kinds().front());
-  window_size_ = values_.integer("window_size");
-  if (values_.text("max_iterations") != "default") max_iterations_ = values_.integer("max_iterations");
+  const IterativeOptions typed = IterativeOptions::table().read(values_);
+  window_size_ = typed.window_size;
+  if (typed.max_iterations) max_iterations_ = *typed.max_iterations;
   window_.resize(Dim, window_size_);
 }
 

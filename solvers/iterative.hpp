@@ -19,6 +19,40 @@
 
 namespace magbench {
 
+// The options of `iterative`, typed (docs/options.md): the readings the paper leaves open, and its stopping
+// test. F below is the iteration's unit of length: the data's RMS radius (the first window's for
+// window=stream), or the reference field with update=literal.
+struct IterativeOptions {
+  enum class Update { kConsistent, kLiteral };
+  enum class Window { kAll, kStream };
+  enum class Space { kMoments, kSamples };
+
+  // --opt update: the offset step of eq. (7), b += C_prev b_inc (consistent: the exact composition of the
+  // increments) or b += b_inc (literal: as printed; not scale-free).
+  Update update = Update::kConsistent;
+  // --opt window: every sample at every iteration (all), or iteration k on the k-th window of window_size
+  // consecutive samples, cycling over the recording (stream).
+  Window window = Window::kAll;
+  // --opt window_size: q, the samples of one stream window (>= 10: the increment has 9 unknowns, the paper
+  // asks for more than 9).
+  int window_size = 20;
+  // --opt strict: when the increment matrix Q is not positive definite (the centre guess outside the data
+  // ellipsoid), fail as the paper's algorithm would (true) or take a centre-only step and go on (false).
+  bool strict = false;
+  // --opt space: window=all on the one-pass moments (the increment's normal equations are linear in them),
+  // or sample by sample (the literal implementation, the test oracle).
+  Space space = Space::kMoments;
+  // --opt max_iterations: the iteration cap. nullopt ("default"): SolverOptions::max_iterations (200).
+  std::optional<int> max_iterations;
+  // --opt tolerance: stop when |C_inc - I|_F < increment_tolerance and |b_inc| / F < increment_tolerance
+  // (dimensionless; step 10). nullopt ("default"): SolverOptions::tolerance (1e-10).
+  std::optional<double> increment_tolerance;
+
+  bool IsValid(std::string* why) const { return table().valid(*this, why); }
+  static OptionTable<IterativeOptions> table();
+  bool operator==(const IterativeOptions&) const = default;
+};
+
 class IterativeSolver final : public Solver {
  public:
   std::string name() const override { return "iterative"; }
@@ -26,7 +60,7 @@ class IterativeSolver final : public Solver {
     return "Wang et al.: the seed paper's iterative algorithm (eqs. 6-17), options for its ambiguous readings";
   }
   std::vector<FitKind> fit_kinds() const override { return {FitKind::kFull, FitKind::kDiagonal, FitKind::kOffsetOnly}; }
-  std::vector<OptionSpec> option_specs() const override;
+  std::vector<OptionSpec> option_specs() const override { return IterativeOptions::table().specs(); }
   bool supports_planar() const override { return true; }
   // The increment's least squares spans all quadratics (full) or multiples of I (eye): both are
   // rotation invariant function spaces. diag is tied to the sensor axes.

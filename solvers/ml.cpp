@@ -220,26 +220,25 @@ SolverSummary<Dim> fit_schur(const SolverInput<Dim>& input) {
 
 }  // namespace
 
-std::vector<OptionSpec> MaximumLikelihoodSolver::option_specs() const {
-  std::vector<OptionSpec> specs = refinement_option_specs(name(), "als");
-  specs.push_back({"elimination",
-                   OptionSpec::Kind::kChoice,
-                   "projection",
-                   "how the directions go: projection (each at its closest point, Schur-projected normal equations "
-                   "in one pass) or schur (2N + 9 unknowns on SphereManifold, Ceres' DENSE_SCHUR); the same optimum",
-                   {"projection", "schur"},
-                   0,
-                   0,
-                   ""});
-  return specs;
+OptionTable<MlOptions> MlOptions::table() {
+  OptionTable<MlOptions> table;
+  add_refinement_options(table, refinement_starts(MaximumLikelihoodSolver().name()))
+      .choice("elimination", &MlOptions::elimination, {"projection", "schur"},
+              "how the directions go: projection (each at its closest point, Schur-projected normal equations in "
+              "one pass) or schur (2N + 9 unknowns on SphereManifold, Ceres' DENSE_SCHUR); the same optimum");
+  return table;
 }
 
 SolverSummary<3> MaximumLikelihoodSolver::solve_spatial(const SolverInput<3>& input) const {
-  return input.values.text("elimination") == "schur" ? fit_schur<3>(input) : fit_projection<3>(input);
+  return typed_options<MlOptions>(input.values, input.options).elimination == MlOptions::Elimination::kSchur
+             ? fit_schur<3>(input)
+             : fit_projection<3>(input);
 }
 
 SolverSummary<2> MaximumLikelihoodSolver::solve_planar(const SolverInput<2>& input) const {
-  return input.values.text("elimination") == "schur" ? fit_schur<2>(input) : fit_projection<2>(input);
+  return typed_options<MlOptions>(input.values, input.options).elimination == MlOptions::Elimination::kSchur
+             ? fit_schur<2>(input)
+             : fit_projection<2>(input);
 }
 
 }  // namespace magbench

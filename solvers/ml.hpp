@@ -11,6 +11,21 @@
 
 namespace magbench {
 
+// The options of `ml`, typed (docs/options.md): the refinement's (RefinementOptions: start, loss,
+// uncertainty, the stopping test) and how the per-sample directions are eliminated.
+struct MlOptions : RefinementOptions {
+  enum class Elimination { kProjection, kSchur };
+
+  // --opt elimination: each direction u_i at the sample's closest point on the current ellipsoid
+  // (projection: 9 unknowns, one signed distance per sample), or the literal 2N + 9 unknowns with the
+  // directions on Ceres' SphereManifold, eliminated by DENSE_SCHUR (schur). The same optimum.
+  Elimination elimination = Elimination::kProjection;
+
+  bool IsValid(std::string* why) const { return table().valid(*this, why); }
+  static OptionTable<MlOptions> table();
+  bool operator==(const MlOptions&) const = default;
+};
+
 class MaximumLikelihoodSolver final : public RefinementSolver {
  public:
   std::string name() const override { return "ml"; }
@@ -19,7 +34,7 @@ class MaximumLikelihoodSolver final : public RefinementSolver {
            "direction its closest point on the ellipsoid (variable projection; --opt elimination=schur for the "
            "2N + 9 Schur form), uncertainties";
   }
-  std::vector<OptionSpec> option_specs() const override;
+  std::vector<OptionSpec> option_specs() const override { return MlOptions::table().specs(); }
 
  protected:
   SolverSummary<3> solve_spatial(const SolverInput<3>& input) const override;

@@ -306,35 +306,26 @@ std::vector<Eigen::Index> motioncal_buffer(const Samples<3>& samples, int capaci
   return held;
 }
 
-std::vector<OptionSpec> MotionCalSolver::option_specs() const {
-  return {
-      {"counts",
-       OptionSpec::Kind::kChoice,
-       "truncate",
-       "how a reading in uT becomes MotionCal's int16 count of 0.1 uT: truncate (the sender sketches' int(uT*10)) "
-       "or nearest",
-       {"truncate", "nearest"},
-       0,
-       0,
-       ""},
-      {"display_every",
-       OptionSpec::Kind::kInteger,
-       "1",
-       "readings between two redraws of the GUI; the buffer's replacement rule reads the coverage (gap error) of "
-       "the last redraw",
-       {},
-       1,
-       1e6,
-       ""},
-  };
+OptionTable<MotionCalOptions> MotionCalOptions::table() {
+  using O = MotionCalOptions;
+  OptionTable<O> table;
+  table
+      .choice("counts", &O::counts, {"truncate", "nearest"},
+              "how a reading in uT becomes MotionCal's int16 count of 0.1 uT: truncate (the sender sketches' "
+              "int(uT*10)) or nearest")
+      .integer("display_every", &O::display_every, 1, 1e6,
+               "readings between two redraws of the GUI; the buffer's replacement rule reads the coverage (gap "
+               "error) of the last redraw");
+  return table;
 }
 
 SolverSummary<3> MotionCalSolver::solve_spatial(const SolverInput<3>& input) const {
   motioncal::StreamOptions options;
   options.forced_solver = forced_solver_of(input.options.fit_kind);
-  options.display_every = input.values.integer("display_every");
-  options.rounding = input.values.text("counts") == "nearest" ? motioncal::CountRounding::kNearest
-                                                              : motioncal::CountRounding::kTruncate;
+  const MotionCalOptions typed = typed_options<MotionCalOptions>(input.values, input.options);
+  options.display_every = typed.display_every;
+  options.rounding = typed.counts == MotionCalOptions::Counts::kNearest ? motioncal::CountRounding::kNearest
+                                                                        : motioncal::CountRounding::kTruncate;
   motioncal::Stream stream(options);
   int wrapped = 0;
   for (Eigen::Index i = 0; i < input.samples.cols(); ++i) {

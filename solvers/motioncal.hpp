@@ -107,6 +107,22 @@ class Stream {
 // InputError for a capacity out of range or a non-finite sample.
 std::vector<Eigen::Index> motioncal_buffer(const Samples<3>& samples, int capacity = motioncal::kBufferSize);
 
+// The options of `motioncal`, typed (docs/options.md): what the sender and the GUI decide. Microtesla.
+struct MotionCalOptions {
+  enum class Counts { kTruncate, kNearest };
+
+  // --opt counts: how a reading in uT becomes MotionCal's int16 count of 0.1 uT: truncate (the sender
+  // sketches' int(uT * 10)) or nearest.
+  Counts counts = Counts::kTruncate;
+  // --opt display_every: readings between two redraws of the GUI; the buffer's replacement rule reads the
+  // coverage (gap error) of the last redraw.
+  int display_every = 1;
+
+  bool IsValid(std::string* why) const { return table().valid(*this, why); }
+  static OptionTable<MotionCalOptions> table();
+  bool operator==(const MotionCalOptions&) const = default;
+};
+
 class MotionCalSolver final : public Solver {
  public:
   std::string name() const override { return "motioncal"; }
@@ -117,7 +133,7 @@ class MotionCalSolver final : public Solver {
   // Its own choice by count ends on the 10-element fit whenever the buffer reaches 150 samples: full first.
   // Without --fit MotionCal chooses (firmware word "choice": "automatic"); --fit forces one solver throughout.
   std::vector<FitKind> fit_kinds() const override { return {FitKind::kFull, FitKind::kDiagonal, FitKind::kOffsetOnly}; }
-  std::vector<OptionSpec> option_specs() const override;
+  std::vector<OptionSpec> option_specs() const override { return MotionCalOptions::table().specs(); }
   bool reads_samples_once() const override { return false; }
   const char* working_units() const override { return "uT"; }
   // Counted from the firmware's own declarations in solvers/working_memory.cpp (docs/embedded.md).

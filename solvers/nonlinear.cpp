@@ -86,32 +86,22 @@ struct MagnitudeModel {
 template <int Dim>
 SolverSummary<Dim> refine(const SolverInput<Dim>& input) {
   MagnitudeModel<Dim> model;
-  model.squared = input.values.text("residual") == "squared";
-  model.weighted = input.values.text("weighting") == "on";
+  const CeresOptions typed = typed_options<CeresOptions>(input.values, input.options);
+  model.squared = typed.residual == CeresOptions::Residual::kSquared;
+  model.weighted = typed.weighting;
   return refine_samples<Dim>(input, model);
 }
 
 }  // namespace
 
-std::vector<OptionSpec> NonlinearLeastSquaresSolver::option_specs() const {
-  std::vector<OptionSpec> specs = refinement_option_specs(name(), "als");
-  specs.push_back({"residual",
-                   OptionSpec::Kind::kChoice,
-                   "magnitude",
-                   "|W (y - o)| - F, or squared: |W (y - o)|^2 - F^2",
-                   {"magnitude", "squared"},
-                   0,
-                   0,
-                   ""});
-  specs.push_back({"weighting",
-                   OptionSpec::Kind::kChoice,
-                   "on",
-                   "divide each residual by its first-order standard deviation |W^T u| (sensor-frame noise)",
-                   {"on", "off"},
-                   0,
-                   0,
-                   ""});
-  return specs;
+OptionTable<CeresOptions> CeresOptions::table() {
+  OptionTable<CeresOptions> table;
+  add_refinement_options(table, refinement_starts(NonlinearLeastSquaresSolver().name()))
+      .choice("residual", &CeresOptions::residual, {"magnitude", "squared"},
+              "|W (y - o)| - F, or squared: |W (y - o)|^2 - F^2")
+      .choice("weighting", &CeresOptions::weighting, {"on", "off"},
+              "divide each residual by its first-order standard deviation |W^T u| (sensor-frame noise)");
+  return table;
 }
 
 SolverSummary<3> NonlinearLeastSquaresSolver::solve_spatial(const SolverInput<3>& input) const {

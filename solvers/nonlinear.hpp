@@ -12,6 +12,22 @@
 
 namespace magbench {
 
+// The options of `ceres`, typed (docs/options.md): the refinement's (RefinementOptions: start, loss,
+// uncertainty, the stopping test) and the residual.
+struct CeresOptions : RefinementOptions {
+  enum class Residual { kMagnitude, kSquared };
+
+  // --opt residual: r = |W (y - o)| - F (magnitude), or |W (y - o)|^2 - F^2 (squared), field units.
+  Residual residual = Residual::kMagnitude;
+  // --opt weighting: divide each residual by its first-order standard deviation |W^T u| (u = W (y - o) /
+  // |W (y - o)|), for isotropic noise in the sensor frame (the Sampson weight).
+  bool weighting = true;
+
+  bool IsValid(std::string* why) const { return table().valid(*this, why); }
+  static OptionTable<CeresOptions> table();
+  bool operator==(const CeresOptions&) const = default;
+};
+
 class NonlinearLeastSquaresSolver final : public RefinementSolver {
  public:
   std::string name() const override { return "ceres"; }
@@ -19,7 +35,7 @@ class NonlinearLeastSquaresSolver final : public RefinementSolver {
     return "nonlinear least squares on Ceres over s, alpha, beta, gamma, o: Sampson-weighted magnitude residual, "
            "robust losses, uncertainties";
   }
-  std::vector<OptionSpec> option_specs() const override;
+  std::vector<OptionSpec> option_specs() const override { return CeresOptions::table().specs(); }
 
  protected:
   SolverSummary<3> solve_spatial(const SolverInput<3>& input) const override;

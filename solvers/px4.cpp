@@ -305,36 +305,20 @@ CheckReport check_calibration_result(const SphereParams& p) {
 
 }  // namespace px4
 
-std::vector<OptionSpec> Px4Solver::option_specs() const {
-  return {
-      {"initial_radius",
-       OptionSpec::Kind::kReal,
-       "0.2",
-       "radius the sphere fit starts from, gauss: PX4's MAG_SPHERE_RADIUS_DEFAULT 0.2, or the World Magnetic Model's "
-       "field strength PX4 uses when it has a GPS fix",
-       {},
-       0.001,
-       10.0,
-       ""},
-      {"sides",
-       OptionSpec::Kind::kInteger,
-       "6",
-       "sides in CAL_MAG_SIDES: 6 stores offset, scales and off-diagonals; 3-5 fit the ellipsoid but keep the "
-       "existing (here identity) scale matrix and store the offset only; 1-2 fit the sphere only",
-       {},
-       1,
-       6,
-       ""},
-      {"deadband",
-       OptionSpec::Kind::kChoice,
-       "off",
-       "on: store a value only as Magnetometer::set_offset/set_scale/set_offdiagonal do, when it differs from the "
-       "existing calibration (here a fresh one: offset 0, identity) by more than 0.005 G / 0.01 / 0.01",
-       {"off", "on"},
-       0,
-       0,
-       ""},
-  };
+OptionTable<Px4Options> Px4Options::table() {
+  using O = Px4Options;
+  OptionTable<O> table;
+  table
+      .real("initial_radius", &O::initial_radius, 0.001, 10.0,
+            "radius the sphere fit starts from, gauss: PX4's MAG_SPHERE_RADIUS_DEFAULT 0.2, or the World Magnetic "
+            "Model's field strength PX4 uses when it has a GPS fix")
+      .integer("sides", &O::sides, 1, 6,
+               "sides in CAL_MAG_SIDES: 6 stores offset, scales and off-diagonals; 3-5 fit the ellipsoid but keep the "
+               "existing (here identity) scale matrix and store the offset only; 1-2 fit the sphere only")
+      .choice("deadband", &O::deadband, {"off", "on"},
+              "on: store a value only as Magnetometer::set_offset/set_scale/set_offdiagonal do, when it differs from "
+              "the existing calibration (here a fresh one: offset 0, identity) by more than 0.005 G / 0.01 / 0.01");
+  return table;
 }
 
 SolverSummary<3> Px4Solver::solve_spatial(const SolverInput<3>& input) const {
@@ -355,11 +339,12 @@ SolverSummary<3> Px4Solver::solve_spatial(const SolverInput<3>& input) const {
     y[i] = static_cast<float>(input.samples(1, i));
     z[i] = static_cast<float>(input.samples(2, i));
   }
-  const int sides = input.values.integer("sides");
+  const Px4Options typed = typed_options<Px4Options>(input.values, input.options);
+  const int sides = typed.sides;
   // mag_calibrate_all: offset 0, identity scale, radius get_sphere_radius(); the ellipsoid fit starts from the
   // sphere fit's result and only after a successful sphere fit, unless calibration_sides <= 2.
   px4::SphereParams params;
-  params.radius = static_cast<float>(input.values.real("initial_radius"));
+  params.radius = static_cast<float>(typed.initial_radius);
   const px4::FitReport sphere = px4::lm_mag_fit(x.data(), y.data(), z.data(), n, params, false);
   px4::FitReport ellipsoid;
   const bool ellipsoid_runs = sphere.ok && sides > 2;
@@ -395,7 +380,7 @@ SolverSummary<3> Px4Solver::solve_spatial(const SolverInput<3>& input) const {
   // What mag_calibrate_all stores (Magnetometer::set_offset, set_scale, set_offdiagonal) over a fresh
   // calibration: offset 0, identity. With fewer than 6 sides PX4 appends to the existing calibration: offset
   // = existing + fitted / existing scale diagonal, the scale matrix unchanged.
-  const bool deadband = input.values.text("deadband") == "on";
+  const bool deadband = typed.deadband;
   const auto norm_squared = [](const std::array<float, 3>& v) { return v[0] * v[0] + v[1] * v[1] + v[2] * v[2]; };
   std::array<float, 3> offset{0.f, 0.f, 0.f}, diag{1.f, 1.f, 1.f}, offdiag{0.f, 0.f, 0.f};
   if (!deadband || norm_squared(params.offset) > 0.005f * 0.005f) offset = params.offset;

@@ -57,6 +57,23 @@ CheckReport check_calibration_result(const SphereParams& params);
 
 }  // namespace px4
 
+// The options of `px4`, typed (docs/options.md): what PX4 reads besides the samples. Gauss, as the firmware.
+struct Px4Options {
+  // --opt initial_radius: the radius the sphere fit starts from, G (MAG_SPHERE_RADIUS_DEFAULT 0.2, or the
+  // World Magnetic Model's field strength with a GPS fix).
+  double initial_radius = 0.2;
+  // --opt sides: CAL_MAG_SIDES' count. 6 stores offset, scales and off-diagonals; 3-5 fit the ellipsoid but
+  // store the offset only; 1-2 fit the sphere only.
+  int sides = 6;
+  // --opt deadband: store a value only when it differs from the existing calibration (offset 0, identity)
+  // by more than 0.005 G / 0.01 / 0.01, as Magnetometer::set_offset/set_scale/set_offdiagonal do.
+  bool deadband = false;
+
+  bool IsValid(std::string* why) const { return table().valid(*this, why); }
+  static OptionTable<Px4Options> table();
+  bool operator==(const Px4Options&) const = default;
+};
+
 class Px4Solver final : public Solver {
  public:
   std::string name() const override { return "px4"; }
@@ -64,7 +81,7 @@ class Px4Solver final : public Solver {
     return "PX4's mag calibration (lm_fit sphere then ellipsoid LM in float, check_calibration_result), in gauss";
   }
   std::vector<FitKind> fit_kinds() const override { return {FitKind::kFull}; }
-  std::vector<OptionSpec> option_specs() const override;
+  std::vector<OptionSpec> option_specs() const override { return Px4Options::table().specs(); }
   bool reads_samples_once() const override { return false; }
   const char* working_units() const override { return "G"; }
   // Counted from the firmware's own declarations in solvers/working_memory.cpp (docs/embedded.md).

@@ -74,50 +74,28 @@ Calibration<Dim> RefinementFrame<Dim>::to_raw(const Calibration<Dim>& normalised
   return r;
 }
 
-std::vector<OptionSpec> refinement_option_specs(const std::string& solver_name, const std::string& default_init) {
+std::vector<std::string> refinement_starts(const std::string& solver_name) {
   std::vector<std::string> starts;
   for (const auto& solver : registered_solvers()) {
     if (solver->name() != solver_name && solver->working_units() == nullptr) starts.push_back(solver->name());
   }
   starts.emplace_back("identity");
-  return {
-      {"init", OptionSpec::Kind::kChoice, default_init,
-       "the start: a registered solver's calibration, or identity: W = g I (g putting the RMS magnitude at the field), "
-       "o = 0",
-       starts, 0, 0, ""},
-      {"loss",
-       OptionSpec::Kind::kChoice,
-       "none",
-       "robust loss on each sample's residual, against outliers",
-       {"none", "huber", "cauchy", "soft_l1"},
-       0,
-       0,
-       ""},
-      {"loss_scale",
-       OptionSpec::Kind::kReal,
-       "auto",
-       "where the robust loss starts to discount, field units (auto: 1.345 x, 2.385 x for cauchy, the robust spread "
-       "of the start's residuals)",
-       {},
-       1e-300,
-       1e300,
-       "auto"},
-      {"uncertainty",
-       OptionSpec::Kind::kChoice,
-       "on",
-       "parameter standard deviations from ceres::Covariance",
-       {"on", "off"},
-       0,
-       0,
-       ""},
-  };
+  return starts;
+}
+
+RefinementOptions refinement_options(const OptionValues& values, const SolverOptions& options) {
+  OptionTable<RefinementOptions> table;
+  add_refinement_options(table, {});  // reading needs no choices
+  RefinementOptions typed = table.read(values);
+  table.read_common(options, typed);
+  return typed;
 }
 
 template <int Dim>
 SolverSummary<Dim> initial_calibration(const SolverInput<Dim>& input, RefinementFrame<Dim>& frame) {
   frame.centre = input.moments.centre;
   frame.scale = input.moments.scale;
-  const std::string& init = input.values.text("init");
+  const std::string init = refinement_options(input.values, input.options).init;
   SolverSummary<Dim> start;
   if (init == "identity") {
     // W = g I and o = 0, the gain g putting the samples' RMS magnitude at the field.
@@ -146,25 +124,26 @@ SolverSummary<Dim> initial_calibration(const SolverInput<Dim>& input, Refinement
 
 std::unique_ptr<ceres::LossFunction> make_loss(const OptionValues& values, const std::vector<double>& start_residuals,
                                                double field_norm, double& loss_scale) {
-  const std::string& loss = values.text("loss");
+  using Loss = RefinementOptions::Loss;
+  const RefinementOptions typed = refinement_options(values, SolverOptions{});
   loss_scale = 0.0;
-  if (loss == "none") return nullptr;
+  if (typed.loss == Loss::kNone) return nullptr;
   double scale = 0.0;  // in units of the field, as the residuals
-  if (values.text("loss_scale") == "auto") {
+  if (!typed.loss_scale) {
     std::vector<double> magnitudes(start_residuals.size());
     std::transform(start_residuals.begin(), start_residuals.end(), magnitudes.begin(),
                    [](double r) { return std::abs(r); });
     const auto middle = magnitudes.begin() + static_cast<std::ptrdiff_t>(magnitudes.size() / 2);
     std::nth_element(magnitudes.begin(), middle, magnitudes.end());
     const double spread = 1.4826 * *middle;  // the standard deviation, for Gaussian residuals
-    scale = (loss == "cauchy" ? 2.385 : 1.345) * spread;
+    scale = (typed.loss == Loss::kCauchy ? 2.385 : 1.345) * spread;
     if (!(scale > 0.0)) scale = 1e-12;  // noise-free start: any outlier is infinitely far out
   } else {
-    scale = values.real("loss_scale") / field_norm;
+    scale = *typed.loss_scale / field_norm;
   }
   loss_scale = scale * field_norm;
-  if (loss == "huber") return std::make_unique<ceres::HuberLoss>(scale);
-  if (loss == "cauchy") return std::make_unique<ceres::CauchyLoss>(scale);
+  if (typed.loss == Loss::kHuber) return std::make_unique<ceres::HuberLoss>(scale);
+  if (typed.loss == Loss::kCauchy) return std::make_unique<ceres::CauchyLoss>(scale);
   return std::make_unique<ceres::SoftLOneLoss>(scale);
 }
 
@@ -232,10 +211,11 @@ SolverSummary<Dim> run_ceres(CeresRun& run, const SolverInput<Dim>& input, const
   }
   ceres::Solver::Options options;
   options.linear_solver_type = run.schur ? ceres::DENSE_SCHUR : ceres::DENSE_NORMAL_CHOLESKY;
-  options.max_num_iterations = input.options.max_iterations;
-  options.function_tolerance = 1e-14;
-  options.gradient_tolerance = 1e-16;
-  options.parameter_tolerance = input.options.tolerance;
+  const RefinementOptions typed = refinement_options(input.values, input.options);
+  options.max_num_iterations = typed.max_iterations;
+  options.function_tolerance = RefinementOptions::kFunctionTolerance;
+  options.gradient_tolerance = RefinementOptions::kGradientTolerance;
+  options.parameter_tolerance = typed.parameter_tolerance;
   options.num_threads = 1;  // the same bytes whatever the machine
   options.logging_type = ceres::SILENT;
   if (run.schur) {
@@ -291,7 +271,7 @@ SolverSummary<Dim> run_ceres(CeresRun& run, const SolverInput<Dim>& input, const
   normalised.compensation_matrix = block.compensation;
   normalised.offset = Eigen::Map<const Vector<Dim>>(run.theta + kShapeParameters<Dim>);
   summary.calibration = frame.to_raw(normalised);
-  if (input.values.text("uncertainty") == "on" && run.residual_dof > 0) {
+  if (typed.uncertainty && run.residual_dof > 0) {
     const double variance = 2.0 * ceres_summary.final_cost / run.residual_dof;
     std::string why;
     const ParameterUncertainty<Dim> u = uncertainty_of<Dim>(*run.problem, run.theta, variance, frame, run.schur, why);

@@ -23,6 +23,61 @@ class Problem;
 
 namespace magbench {
 
+// The options both refinements on Ceres take (CeresOptions, MlOptions; docs/options.md), and their stopping
+// test, which travels as SolverOptions::tolerance and max_iterations (set_method_options sets them). F is
+// the unit of the residuals: the reference field, or the start's fitted radius.
+struct RefinementOptions {
+  enum class Loss { kNone, kHuber, kCauchy, kSoftL1 };
+
+  // --opt init: the start, a registered solver's name (its calibration; not a firmware emulation, not the
+  // refinement itself) or "identity" (W = g I, g putting the RMS magnitude at F, o = 0).
+  std::string init = "als";
+  // --opt loss: the robust loss rho(r^2) on each sample's residual r (Ceres' HuberLoss, CauchyLoss,
+  // SoftLOneLoss), against outliers; none: least squares.
+  Loss loss = Loss::kNone;
+  // --opt loss_scale: where the loss starts to discount, field units. nullopt ("auto"): 1.345 (cauchy:
+  // 2.385) times the robust spread 1.4826 median |r| of the start's residuals.
+  std::optional<double> loss_scale;
+  // --opt uncertainty: the parameters' standard deviations from ceres::Covariance (ParameterUncertainty).
+  bool uncertainty = true;
+  // SolverOptions::tolerance, Ceres' parameter_tolerance: stop when |dx| <= (|x| + tol) tol for the step dx
+  // of the parameters x (the normalised frame's s, angles in radians, o / scale).
+  double parameter_tolerance = kDefaultTolerance;
+  // SolverOptions::max_iterations, Ceres' max_num_iterations.
+  int max_iterations = kDefaultMaxIterations;
+  // Ceres' other two tests, fixed: stop when |d cost| / cost <= kFunctionTolerance, or when
+  // max_i |x_i - Project(Plus(x, -g))_i| <= kGradientTolerance (g the gradient; absolute, hence the frame).
+  static constexpr double kFunctionTolerance = 1e-14;
+  static constexpr double kGradientTolerance = 1e-16;
+
+  bool operator==(const RefinementOptions&) const = default;
+};
+
+// The starts init may name for the refinement `solver_name`: the registered solvers that work in any units,
+// but not itself, then "identity".
+std::vector<std::string> refinement_starts(const std::string& solver_name);
+
+// The refinement fields of a CeresOptions or MlOptions table (`starts`: init's choices).
+template <class T>
+OptionTable<T>& add_refinement_options(OptionTable<T>& table, std::vector<std::string> starts) {
+  table
+      .choice("init", &T::init, std::move(starts),
+              "the start: a registered solver's calibration, or identity: W = g I (g putting the RMS magnitude at "
+              "the field), o = 0")
+      .choice("loss", &T::loss, {"none", "huber", "cauchy", "soft_l1"},
+              "robust loss on each sample's residual, against outliers")
+      .real("loss_scale", &T::loss_scale, 1e-300, 1e300,
+            "where the robust loss starts to discount, field units (auto: 1.345 x, 2.385 x for cauchy, the robust "
+            "spread of the start's residuals)",
+            "auto")
+      .choice("uncertainty", &T::uncertainty, {"on", "off"}, "parameter standard deviations from ceres::Covariance")
+      .common_stopping_test(&T::parameter_tolerance, "parameter_tolerance", &T::max_iterations, "max_iterations");
+  return table;
+}
+
+// The refinement options of a solve (its checked values and the common stopping test).
+RefinementOptions refinement_options(const OptionValues& values, const SolverOptions& options);
+
 template <int Dim>
 inline constexpr int kShapeParameters = Dim*(Dim + 1) / 2;  // scale factors and angles: 6 or 3
 template <int Dim>
@@ -74,9 +129,6 @@ struct RefinementFrame {
   Calibration<Dim> to_normalised(const Calibration<Dim>& raw) const;
   Calibration<Dim> to_raw(const Calibration<Dim>& normalised) const;
 };
-
-// The options both refinements take.
-std::vector<OptionSpec> refinement_option_specs(const std::string& solver_name, const std::string& default_init);
 
 // The start: the calibration of the solver named by --opt init (or the identity with zero offset), in
 // normalised coordinates with W scaled to the frame's field. Fills `frame`. On failure returns a summary

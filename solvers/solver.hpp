@@ -29,14 +29,29 @@ int fit_unknowns(FitKind kind, int dim);
 // anywhere in the band check_samples accepts, 1e-30 .. 1e30) W, W^T W or det W would leave double's range.
 inline constexpr double kSmallestField = 1e-30, kLargestField = 1e30;
 
+// SolverOptions' default stopping test, which the typed options that own it start from.
+inline constexpr int kDefaultMaxIterations = 200;
+inline constexpr double kDefaultTolerance = 1e-10;
+
 struct SolverOptions {
   // Reference field magnitude. Without it W is scaled to unit determinant and the summary's field is the
   // fitted radius (a firmware emulation keeps the firmware's W and radius); with it W is scaled so that the
   // corrected magnitude is this value.
   std::optional<double> field_norm;
   std::optional<FitKind> fit_kind;  // the solver's default (its first fit kind) when unset
-  int max_iterations = 200;
-  double tolerance = 1e-10;
+  // The common stopping test. Each solver reads it as its own test (docs/options.md; the typed options name
+  // each one):
+  //   iterative      IterativeOptions::increment_tolerance (--opt tolerance=default): stop when
+  //                  |C_inc - I|_F < tolerance and |b_inc| / F < tolerance; max_iterations its iteration cap
+  //                  (--opt max_iterations=default)
+  //   twostep        TwoStepOptions::step_tolerance: stop when the Gauss-Newton step changes the residual by
+  //                  less than tolerance (RMS, in units of F^2); max_iterations the Gauss-Newton cap
+  //   ceres, ml      RefinementOptions::parameter_tolerance: Ceres' parameter_tolerance (stop when
+  //                  |dx| <= (|x| + tolerance) tolerance); max_iterations Ceres' max_num_iterations
+  // The other solvers have no iteration of their own that these bound (the firmware emulations keep their
+  // firmware's fixed caps).
+  int max_iterations = kDefaultMaxIterations;
+  double tolerance = kDefaultTolerance;
   // Samples whose smallest spread (singular value of the centred data) is below this share of the largest
   // are refused as lying in a plane or on a line.
   double degeneracy_ratio = 0.02;
@@ -45,7 +60,37 @@ struct SolverOptions {
   // The units of the samples and of field_norm ("nT", "uT", "mG", "G"; models/units.hpp), "" when unknown.
   // A solver that works in a firmware's units (Solver::working_units) refuses samples without them.
   std::string data_units;
+
+  // False, with *why (when not null) the message, for options no solve can use: a reference field that is
+  // not positive or outside kSmallestField .. kLargestField (solve()'s messages), unknown data units (the
+  // --units message), a degeneracy ratio outside [0, 1], a tolerance outside [0, 1] or max_iterations
+  // outside [1, 1e9] (the ranges of iterative's tolerance and max_iterations keys). solve() itself checks
+  // only the field (and the units where it needs them); method_options are each solver's own: its typed
+  // options' IsValid, or solve(), check them.
+  bool IsValid(std::string* why) const;
 };
+
+// A solver's typed options (docs/options.md: IterativeOptions, AlsOptions, EmbeddedOptions, ...) into
+// `options`: every assignment to one of their keys in method_options is replaced by those of `typed` that
+// differ from the defaults, so that calls for the solver's own struct and for EmbeddedOptions combine; a
+// struct that owns the common stopping test (TwoStepOptions, CeresOptions, MlOptions) also sets tolerance
+// and max_iterations.
+template <class Typed>
+void set_method_options(SolverOptions& options, const Typed& typed) {
+  const auto table = Typed::table();
+  table.replace_assignments(options.method_options, typed);
+  table.write_common(typed, options);
+}
+
+// The typed options of a solve: its checked values (OptionValues::parse of method_options against the
+// solver's accepted_option_specs()) and the common stopping test. What a solver's .cpp reads.
+template <class Typed>
+Typed typed_options(const OptionValues& values, const SolverOptions& options) {
+  const auto table = Typed::table();
+  Typed typed = table.read(values);
+  table.read_common(options, typed);
+  return typed;
+}
 
 enum class SolverStatus {
   kConverged,

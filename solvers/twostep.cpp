@@ -22,13 +22,13 @@ Matrix<Dim> symmetric_unit(int j, int l) {
 }
 
 template <int Dim>
-SolverSummary<Dim> fit_twostep(const Moments<Dim>& moments, const SolverOptions& options, const OptionValues& values) {
+SolverSummary<Dim> fit_twostep(const Moments<Dim>& moments, const TwoStepOptions& options) {
   constexpr int n = kQuadricSize<Dim>;
   constexpr int params = Dim * (Dim + 1) / 2 + Dim;
   // Gauss-Newton is equivariant in the field (rho scales as its square): it runs with a field of 1 and
   // Solver::run scales W to the reference, since J^T J holds the fourth power of W (overflow at 1e100).
   const double field = 1.0;
-  const double variance = std::pow(values.real("sigma"), 2);
+  const double variance = std::pow(options.sigma, 2);
   const int max_iterations = options.max_iterations;
 
   const QuadricMatrix<Dim> scatter = quadric_scatter<Dim>(moments);
@@ -84,14 +84,14 @@ SolverSummary<Dim> fit_twostep(const Moments<Dim>& moments, const SolverOptions&
     summary.history.push_back({change, step.template tail<Dim>().norm() / field});
     summary.iterations = k + 1;
     if (!w.allFinite() || !b.allFinite()) break;
-    if (change < options.tolerance) {
+    if (change < options.step_tolerance) {
       summary.status = SolverStatus::kConverged;
       break;
     }
   }
   if (summary.status != SolverStatus::kConverged) {
-    summary.message =
-        fmt::format("Gauss-Newton did not converge to {:.3g} in {} iterations", options.tolerance, summary.iterations);
+    summary.message = fmt::format("Gauss-Newton did not converge to {:.3g} in {} iterations", options.step_tolerance,
+                                  summary.iterations);
   }
   summary.calibration.compensation_matrix = w;
   summary.calibration.offset = b;
@@ -101,23 +101,20 @@ SolverSummary<Dim> fit_twostep(const Moments<Dim>& moments, const SolverOptions&
 
 }  // namespace
 
-std::vector<OptionSpec> TwoStepSolver::option_specs() const {
-  return {{"sigma",
-           OptionSpec::Kind::kReal,
-           "0",
-           "noise sigma per axis (raw units) for the bias term mu",
-           {},
-           0,
-           1e300,
-           ""}};
+OptionTable<TwoStepOptions> TwoStepOptions::table() {
+  using O = TwoStepOptions;
+  OptionTable<O> table;
+  table.real("sigma", &O::sigma, 0, 1e300, "noise sigma per axis (raw units) for the bias term mu")
+      .common_stopping_test(&O::step_tolerance, "step_tolerance", &O::max_iterations, "max_iterations");
+  return table;
 }
 
 SolverSummary<3> TwoStepSolver::solve_spatial(const SolverInput<3>& input) const {
-  return fit_twostep<3>(input.moments, input.options, input.values);
+  return fit_twostep<3>(input.moments, typed_options<TwoStepOptions>(input.values, input.options));
 }
 
 SolverSummary<2> TwoStepSolver::solve_planar(const SolverInput<2>& input) const {
-  return fit_twostep<2>(input.moments, input.options, input.values);
+  return fit_twostep<2>(input.moments, typed_options<TwoStepOptions>(input.values, input.options));
 }
 
 }  // namespace magbench

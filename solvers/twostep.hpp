@@ -10,6 +10,23 @@
 
 namespace magbench {
 
+// The options of `twostep`, typed (docs/options.md). Its stopping test has no --opt key: it travels as
+// SolverOptions::tolerance and max_iterations, which set_method_options sets from it.
+struct TwoStepOptions {
+  // --opt sigma: the noise standard deviation per axis, raw units, of the bias term mu = sigma^2 tr(W^T W)
+  // in the residual |W (y - b)|^2 - r^2 - mu.
+  double sigma = 0.0;
+  // SolverOptions::tolerance: stop when the Gauss-Newton step changes the residual by less than this,
+  // sqrt(step^T J^T J step / N) / r^2 (the RMS change over the samples, in units of the field squared).
+  double step_tolerance = kDefaultTolerance;
+  // SolverOptions::max_iterations: the cap on Gauss-Newton steps.
+  int max_iterations = kDefaultMaxIterations;
+
+  bool IsValid(std::string* why) const { return table().valid(*this, why); }
+  static OptionTable<TwoStepOptions> table();
+  bool operator==(const TwoStepOptions&) const = default;
+};
+
 class TwoStepSolver final : public Solver {
  public:
   std::string name() const override { return "twostep"; }
@@ -17,7 +34,7 @@ class TwoStepSolver final : public Solver {
     return "TWOSTEP (Alonso & Shuster 2002): Gauss-Newton on |W(y-b)|^2 - r^2 from an ellipsoid fit";
   }
   std::vector<FitKind> fit_kinds() const override { return {FitKind::kFull}; }
-  std::vector<OptionSpec> option_specs() const override;
+  std::vector<OptionSpec> option_specs() const override { return TwoStepOptions::table().specs(); }
   bool supports_planar() const override { return true; }
   bool rotation_invariant(const OptionValues&, FitKind) const override { return true; }
 
