@@ -35,6 +35,7 @@ add_executable(magbench_tests
   test_gyro_constraint.cpp
   test_track.cpp
   test_external.cpp
+  test_options.cpp
 )
 target_link_libraries(magbench_tests PRIVATE magbench GTest::gtest GTest::gtest_main)
 target_include_directories(magbench_tests PRIVATE "${PROJECT_SOURCE_DIR}")  # tests/*.hpp, cli/*.hpp
