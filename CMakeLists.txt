@@ -133,7 +133,11 @@ set(MAGBENCH_PUBLIC_HEADERS
   models/types.hpp models/units.hpp models/wmm.hpp
   quality/inspect.hpp quality/planarity.hpp quality/recommend.hpp
   simulate/scenario.hpp simulate/simulator.hpp
-  solvers/options.hpp solvers/quadric.hpp solvers/registry.hpp solvers/solver.hpp solvers/streaming.hpp)
+  solvers/options.hpp solvers/quadric.hpp solvers/registry.hpp solvers/solver.hpp solvers/streaming.hpp
+  # Each solver's header: its typed options (docs/options.md), and what those need.
+  solvers/als.hpp solvers/ardupilot.hpp solvers/ardupilot_fit.hpp solvers/buffer.hpp solvers/ellipsoid.hpp
+  solvers/external.hpp solvers/iterative.hpp solvers/ml.hpp solvers/motioncal.hpp solvers/motioncal_magcal.hpp
+  solvers/nonlinear.hpp solvers/px4.hpp solvers/refinement.hpp solvers/twostep.hpp)
 foreach(header IN LISTS MAGBENCH_PUBLIC_HEADERS)
   get_filename_component(folder "${header}" DIRECTORY)
   install(FILES "${header}" DESTINATION "include/magbench/${folder}")
