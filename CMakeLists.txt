@@ -28,8 +28,14 @@ file(READ data/wmm/WMM2025.COF MAGBENCH_WMM2025_COF)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS data/wmm/WMM2015.COF data/wmm/WMM2025.COF)
 configure_file(models/wmm_data.cpp.in "${CMAKE_CURRENT_BINARY_DIR}/generated/wmm_data.cpp" @ONLY)
 
+# The layers, lowest first: a file includes headers of its own and lower layers only (docs/layering.md, checked
+# by scripts/check_layering.sh): models -> io's readers (atomic_file, csv, json_document, subprocess) -> simulate
+# -> solvers, alignment -> io/json_io (the report) -> firmware, quality -> compare; cli, bench, python on top.
 add_library(magbench
   models/error_model.cpp
+  models/instrument_parameters.cpp
+  models/statistics.cpp
+  models/sphere_regions.cpp
   models/calibration.cpp
   models/metrics.cpp
   models/cramer_rao.cpp
@@ -50,6 +56,7 @@ add_library(magbench
   io/subprocess.cpp
   solvers/sphere.cpp
   solvers/quadric.cpp
+  solvers/moment_kernel.cpp
   solvers/algebraic.cpp
   solvers/merayo.cpp
   solvers/ellipsoid.cpp
@@ -68,6 +75,7 @@ add_library(magbench
   solvers/streaming.cpp
   io/atomic_file.cpp
   io/csv.cpp
+  io/json_document.cpp
   io/json_io.cpp
   firmware/exports.cpp
   firmware/orientation.cpp

@@ -11,6 +11,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "magbench/models/statistics.hpp"
+
 namespace magbench {
 namespace {
 
@@ -20,12 +22,6 @@ Matrix3 polar_rotation(const Matrix3& a) {
   Matrix3 fix = Matrix3::Identity();
   fix(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0.0 ? -1.0 : 1.0;
   return svd.matrixU() * fix * svd.matrixV().transpose();
-}
-
-double median(std::vector<double> values) {
-  const auto middle = values.begin() + static_cast<std::ptrdiff_t>(values.size() / 2);
-  std::nth_element(values.begin(), middle, values.end());
-  return *middle;
 }
 
 double rms(const std::vector<double>& values) {
@@ -224,7 +220,7 @@ AlignmentSummary align_to_accelerometer(const Calibration<3>& calibration, const
   // Static samples only (docs/alignment.md section 4).
   std::vector<double> norms(static_cast<std::size_t>(n));
   for (Eigen::Index k = 0; k < n; ++k) norms[static_cast<std::size_t>(k)] = accelerometer.col(k).norm();
-  const double typical = n > 0 ? median(norms) : 0.0;
+  const double typical = n > 0 ? median_high(norms) : 0.0;
   if (!(typical > 0.0)) {
     out.degenerate = true;
     out.message = "the accelerometer reads zero: it cannot give the vertical";

@@ -1,6 +1,6 @@
 // Timing of every registered solver against the reference kernel, in the same run.
 //
-//   kernel/moments/<N>      one pass accumulating the 35 moments of degree <= 4 (solvers/quadric.hpp)
+//   kernel/moments/<N>      one pass accumulating the 35 moments of degree <= 4 (solvers/moment_kernel.hpp)
 //   calibrate/<solver>/<N>  the solver's whole calibration of N samples (input checks included); solvers that
 //                           pass over the samples every iteration (ceres, ml) up to N = 10^5
 //   track/<solver>/<N>     `magbench track`'s streaming moments (solvers/streaming.hpp, half-life 250): N
@@ -24,8 +24,8 @@
 #include "magbench/io/atomic_file.hpp"
 #include "magbench/io/csv.hpp"
 
-#include "magbench/simulate/simulator.hpp"
-#include "magbench/solvers/quadric.hpp"
+#include "magbench/compare/check.hpp"
+#include "magbench/solvers/moment_kernel.hpp"
 #include "magbench/solvers/registry.hpp"
 #include "magbench/solvers/streaming.hpp"
 
@@ -34,20 +34,11 @@ namespace {
 
 const std::vector<int> kSizes = {100, 1000, 10000, 100000, 1000000};
 
-// The default scenario's sensor at N samples, simulated once per N.
+// The regression gate's timing recording (compare/check.hpp) at N samples, simulated once per N.
 const Samples<3>& samples_of_size(int n) {
   static std::map<int, Samples<3>> cache;
   auto it = cache.find(n);
-  if (it == cache.end()) {
-    nlohmann::json doc = {{"sensor",
-                           {{"scale_factors", {1.08, 0.95, 1.03}},
-                            {"nonorthogonality_deg", {1.5, -1.0, 2.0}},
-                            {"hard_iron", {12.0, -8.0, 20.0}},
-                            {"soft_iron", {{0.03, 0.01, -0.02}, {0.01, -0.02, 0.015}, {-0.02, 0.015, 0.01}}}}},
-                          {"noise", {{"sigma", 0.05}}},
-                          {"sampling", {{"samples", n}}}};
-    it = cache.emplace(n, simulate(scenario_from_json(doc, "bench")).raw).first;
-  }
+  if (it == cache.end()) it = cache.emplace(n, timing_samples(n)).first;
   return it->second;
 }
 
@@ -82,11 +73,8 @@ void register_track(int n) {
 void register_all() {
   for (const int n : kSizes) {
     benchmark::RegisterBenchmark(("kernel/moments/" + std::to_string(n)).c_str(), [n](benchmark::State& state) {
-      const Samples<3>& y = samples_of_size(n);
-      Vector3 centre;
-      double scale = 1.0;
-      centre_and_scale<3>(y, centre, scale);
-      for (auto _ : state) benchmark::DoNotOptimize(accumulate_moments<3>(y, centre, scale));
+      const MomentKernel moments(samples_of_size(n));
+      for (auto _ : state) benchmark::DoNotOptimize(moments.run());
       state.SetItemsProcessed(state.iterations() * n);
     });
     for (const auto& solver : registered_solvers()) {

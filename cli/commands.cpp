@@ -5,6 +5,7 @@
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -29,6 +30,7 @@
 #include "magbench/io/json_io.hpp"
 #include "magbench/models/body_frame.hpp"
 #include "magbench/models/cramer_rao.hpp"
+#include "magbench/models/statistics.hpp"
 #include "magbench/quality/inspect.hpp"
 #include "magbench/simulate/simulator.hpp"
 #include "magbench/solvers/buffer.hpp"
@@ -191,9 +193,7 @@ double uniform_period_s(const ImuData& imu, const std::string& path) {
   const std::vector<double>& t = *imu.time_s;
   std::vector<double> steps;
   for (std::size_t k = 1; k < t.size(); ++k) steps.push_back(t[k] - t[k - 1]);
-  std::vector<double> sorted = steps;
-  std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2), sorted.end());
-  const double median_step = sorted[sorted.size() / 2];
+  const double median_step = median_high(steps);
   for (std::size_t k = 0; k < steps.size(); ++k) {
     if (std::abs(steps[k] - median_step) > 0.05 * median_step) {
       throw InputError(
@@ -226,7 +226,8 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
     return kExitSolverFailed;
   }
   const CanonicalForm form = args.canonical == "upper" ? CanonicalForm::kUpperTriangular : CanonicalForm::kSymmetric;
-  nlohmann::json out = summary_to_json<Dim>(summary, samples, solver.name(), form);
+  const double residual_rms = summary.calibration.residual_rms(samples);  // the one pass over the samples for it
+  nlohmann::json out = summary_to_json<Dim>(summary, residual_rms, solver.name(), form);
   out["input"] = input_to_json(table, args.recording);
   if (!args.units.empty()) out["units"] = args.units;  // of offset, field and residual_rms; apply converts with it
   // The model's field at --site (the inclination for an alignment's start); "field" is its magnitude in --units.
@@ -235,7 +236,7 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
     out["site_field"]["units"] = reference.units;
     out["site_field"]["field_in_units"] = *reference.magnitude;
   }
-  if (!args.quiet) print_calibrate_summary<Dim>(summary, solver, out["residual_rms"].get<double>(), args, reference);
+  if (!args.quiet) print_calibrate_summary<Dim>(summary, solver, residual_rms, args, reference);
   if (args.timing) {
     out["wall_time_s"] = summary.wall_time_s;
     // An external program's is its process's wall time, start-up included (docs/external.md).
@@ -566,8 +567,7 @@ CramerRaoBound bound_for(const nlohmann::json& truth_document, const std::string
                     truth_path));
   }
   const Recording recording = simulate(scenario_from_json(truth_document["scenario"], truth_path + ": scenario"));
-  const Samples<3> noise_free =
-      (recording.truth.distortion_matrix * recording.body_field).colwise() + recording.truth.offset;
+  const Samples<3> noise_free = recording.truth.noise_free_readings(recording.body_field);
   const CramerRaoBound bound = cramer_rao_bound(recording.truth.calibration(), noise_free, sigma);
   if (!bound.valid) {
     throw InputError(
@@ -687,6 +687,39 @@ std::string directory_of(const std::string& path) {
   return dir.empty() ? "." : dir;
 }
 
+// The progress of run_trials on stderr (the library prints nothing): a terminal gets one line rewritten in place
+// every 8 trials, a log (CI) a new line every kLogProgressS and at the end. Called one report at a time.
+class TrialProgressPrinter {
+ public:
+  void report(const TrialProgress& p) {
+    const bool last = p.finished == p.total;
+    const double left = p.elapsed_s / static_cast<double>(p.finished) * static_cast<double>(p.total - p.finished);
+    if (terminal_) {
+      if (p.finished % 8 == 0 || last)
+        fmt::print(stderr, "\r{}: {}/{} trials, {:.0f} s left   ", p.experiment, p.finished, p.total, left);
+      return;
+    }
+    if (p.finished <= last_logged_ || (!last && p.elapsed_s - last_logged_s_ < kLogProgressS)) return;
+    last_logged_s_ = p.elapsed_s;
+    last_logged_ = p.finished;
+    if (last) {
+      fmt::print(stderr, "{}: {}/{} trials done in {:.0f} s\n", p.experiment, p.finished, p.total, p.elapsed_s);
+    } else {
+      fmt::print(stderr, "{}: {}/{} trials, {:.0f} s left\n", p.experiment, p.finished, p.total, left);
+    }
+  }
+  // After the last trial (or a failure): ends the terminal's line.
+  void finish() const {
+    if (terminal_) fmt::print(stderr, "\n");
+  }
+
+ private:
+  static constexpr double kLogProgressS = 5.0;
+  const bool terminal_ = ::isatty(STDERR_FILENO) != 0;
+  double last_logged_s_ = 0.0;
+  std::size_t last_logged_ = 0;
+};
+
 }  // namespace
 
 int run_compare(const CompareArgs& args) {
@@ -717,7 +750,11 @@ int run_compare(const CompareArgs& args) {
   const Experiment experiment =
       over_recordings ? Experiment{}
                       : experiment_from_json(document, args.experiment_path, directory_of(args.experiment_path));
-  ComparisonOptions options{args.trials, args.threads, 1, 1};
+  ComparisonOptions options;
+  options.trials = args.trials;
+  options.threads = args.threads;
+  TrialProgressPrinter printer;
+  options.progress = [&printer](const TrialProgress& progress) { printer.report(progress); };
   if (!args.shard.empty()) {
     int i = 0, n = 0;
     char slash = 0, extra = 0;
@@ -730,7 +767,16 @@ int run_compare(const CompareArgs& args) {
     options.shard_count = n;
   }
   if (over_recordings) return run_compare_recordings(args, document, options.shard, options.shard_count);
-  const TrialResults trials = run_trials(experiment, options);
+  const TrialResults trials = [&] {
+    try {
+      TrialResults results = run_trials(experiment, options);
+      printer.finish();
+      return results;
+    } catch (...) {
+      printer.finish();
+      throw;
+    }
+  }();
   if (!args.shard.empty()) {  // 1/1 too: what merge needs
     OutputSet outputs;
     outputs.add_directory(args.output_dir);

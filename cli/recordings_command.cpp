@@ -30,7 +30,10 @@ void write_outputs(const std::string& dir_name, const RecordingTrials& trials) {
 int run_compare_recordings(const CompareArgs& args, const nlohmann::json& document, int shard, int shard_count) {
   const RecordingsExperiment experiment =
       recordings_experiment_from_json(document, args.experiment_path, directory_of(args.experiment_path));
-  ComparisonOptions options{0, args.threads, shard, shard_count};
+  ComparisonOptions options;
+  options.threads = args.threads;
+  options.shard = shard;
+  options.shard_count = shard_count;
   const RecordingTrials trials = run_recording_trials(experiment, options);
   if (!args.shard.empty()) {
     OutputSet outputs;

@@ -6,6 +6,7 @@
 
 #include "magbench/alignment/estimator.hpp"
 #include "magbench/models/body_frame.hpp"
+#include "magbench/models/statistics.hpp"
 
 namespace magbench {
 namespace {
@@ -14,14 +15,6 @@ double rms_of(const std::vector<double>& values) {
   double sum = 0.0;
   for (const double v : values) sum += v * v;
   return values.empty() ? 0.0 : std::sqrt(sum / static_cast<double>(values.size()));
-}
-
-// The same rank rule as the experiment's other 95th percentiles (compare/experiment.cpp).
-double p95_of(std::vector<double> values) {
-  if (values.empty()) return 0.0;
-  std::sort(values.begin(), values.end());
-  const auto rank = static_cast<std::size_t>(std::ceil(0.95 * static_cast<double>(values.size())));
-  return values[std::max<std::size_t>(rank, 1) - 1];
 }
 
 }  // namespace
@@ -72,11 +65,11 @@ BodyFrameFigures reduce_body_frame(const std::vector<BodyFrameRecord>& converged
     dip.push_back(r.dip_spread_deg);
   }
   f.rotation_rms_deg = rms_of(rotation);
-  f.rotation_p95_deg = p95_of(rotation);
+  f.rotation_p95_deg = percentile95(rotation);
   f.heading_rms_deg = rms_of(heading);
-  f.heading_p95_deg = p95_of(heading);
+  f.heading_p95_deg = percentile95(heading);
   f.unaligned_heading_rms_deg = rms_of(unaligned);
-  f.unaligned_heading_p95_deg = p95_of(unaligned);
+  f.unaligned_heading_p95_deg = percentile95(unaligned);
   f.dip_spread_rms_deg = rms_of(dip);
   return f;
 }

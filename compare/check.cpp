@@ -16,8 +16,9 @@
 
 #include "magbench/compare/experiment.hpp"
 #include "magbench/io/json_io.hpp"
+#include "magbench/models/statistics.hpp"
 #include "magbench/simulate/simulator.hpp"
-#include "magbench/solvers/quadric.hpp"
+#include "magbench/solvers/moment_kernel.hpp"
 #include "magbench/solvers/registry.hpp"
 
 namespace magbench {
@@ -83,7 +84,7 @@ void require_number(const JsonDocument& doc, const std::string& pointer, const j
 json figures_now(const Settings& s, const std::string& base_dir) {
   const std::filesystem::path path = std::filesystem::path(base_dir) / s.experiment_path;
   const Experiment e = experiment_from_json(read_json_file(path.string()), path.string(), path.parent_path().string());
-  return comparison_json(e.name, e.description, run_comparison(e, {s.trials, 0, 1, 1}))["rows"];
+  return comparison_json(e.name, e.description, run_comparison(e, {s.trials, 0, 1, 1, {}}))["rows"];
 }
 
 // CPU time of the calling thread: unlike wall time it does not grow when another process takes the core,
@@ -135,22 +136,23 @@ void validate_baseline(const JsonDocument& doc, bool complete) {
     require_number(doc, "/time_ratios/" + solver, value, 0.0, true);
 }
 
+Samples<3> timing_samples(int count) {
+  const json doc = {{"sensor", {{"scale_factors", {1.08, 0.95, 1.03}}, {"hard_iron", {12.0, -8.0, 20.0}}}},
+                    {"noise", {{"sigma", 0.05}}},
+                    {"sampling", {{"samples", count}}}};
+  return simulate(scenario_from_json(doc, "timing")).raw;
+}
+
 json measure_time_ratios(int samples, int repetitions) {
-  json doc = {{"sensor", {{"scale_factors", {1.08, 0.95, 1.03}}, {"hard_iron", {12.0, -8.0, 20.0}}}},
-              {"noise", {{"sigma", 0.05}}},
-              {"sampling", {{"samples", samples}}}};
-  const Samples<3> y = simulate(scenario_from_json(doc, "timing")).raw;
-  Vector3 centre;
-  double scale = 1.0;
-  centre_and_scale<3>(y, centre, scale);
+  const Samples<3> y = timing_samples(samples);
+  const MomentKernel moments(y);
   std::vector<double> kernel;
   std::vector<std::vector<double>> solver_times(registered_solvers().size());
   for (int r = 0; r < repetitions; ++r) {
     // Each repetition times the kernel, then every solver, so drifts of the machine's speed hit all alike.
     kernel.push_back(seconds_of([&] {
                        for (int k = 0; k < 10; ++k) {
-                         const Moments<3> m = accumulate_moments<3>(y, centre, scale);
-                         if (!(m.count > 0.0)) throw std::logic_error("empty moments");
+                         if (!(moments.run() > 0.0)) throw std::logic_error("empty moments");
                        }
                      }) /
                      10.0);
@@ -159,15 +161,11 @@ json measure_time_ratios(int samples, int repetitions) {
       solver_times[s].push_back(seconds_of([&] { registered_solvers()[s]->solve(y, SolverOptions{}); }));
     }
   }
-  const auto median = [](std::vector<double> v) {
-    std::sort(v.begin(), v.end());
-    return v[v.size() / 2];
-  };
   json ratios = json::object();
-  const double k = median(kernel);
+  const double k = median_high(kernel);
   for (std::size_t s = 0; s < registered_solvers().size(); ++s) {
     if (solver_times[s].empty()) continue;
-    ratios[registered_solvers()[s]->name()] = median(solver_times[s]) / k;
+    ratios[registered_solvers()[s]->name()] = median_high(solver_times[s]) / k;
   }
   return ratios;
 }

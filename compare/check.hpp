@@ -23,8 +23,13 @@ struct CheckReport {
 // `complete`, the figures and time ratios may be absent (check --update writes them).
 void validate_baseline(const JsonDocument& baseline, bool complete);
 
-// Each solver's median calibration time over the median moment-kernel time, at `samples` samples, the
-// cases interleaved and repeated so that a loaded machine slows both alike.
+// The recording every timing is made on, here and in the benchmarks (bench/bench_main.cpp), so that their
+// ratios are of the same work: a scaled sensor with hard iron and noise (sigma 0.05 of a unit field),
+// uniform directions, the default seed.
+Samples<3> timing_samples(int count);
+
+// Each solver's median calibration time over the median moment-kernel time (solvers/moment_kernel.hpp), on
+// timing_samples(samples), the cases interleaved and repeated so that a loaded machine slows both alike.
 nlohmann::json measure_time_ratios(int samples, int repetitions);
 
 // Compares a rerun with the baseline document; `base_dir` resolves its experiment's path. Time ratios are

@@ -2,8 +2,6 @@
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
-#include <unistd.h>
-
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -18,6 +16,7 @@
 
 #include "magbench/io/json_io.hpp"
 #include "magbench/models/cramer_rao.hpp"
+#include "magbench/models/statistics.hpp"
 #include "magbench/simulate/simulator.hpp"
 #include "magbench/solvers/external.hpp"
 #include "magbench/solvers/registry.hpp"
@@ -165,20 +164,6 @@ TrialRecord run_solver(const Solver& solver, const ExperimentSolver& spec, const
     }
   }
   return r;
-}
-
-double percentile95(std::vector<double> values) {
-  if (values.empty()) return 0.0;
-  std::sort(values.begin(), values.end());
-  const auto rank = static_cast<std::size_t>(std::ceil(0.95 * static_cast<double>(values.size())));
-  return values[std::max<std::size_t>(rank, 1) - 1];
-}
-
-double median(std::vector<double> values) {
-  if (values.empty()) return 0.0;
-  std::sort(values.begin(), values.end());
-  const std::size_t n = values.size();
-  return n % 2 == 1 ? values[n / 2] : 0.5 * (values[n / 2 - 1] + values[n / 2]);
 }
 
 double rms(const std::vector<double>& values) {
@@ -351,7 +336,7 @@ TrialResults run_trials(const Experiment& e, const ComparisonOptions& options) {
     const Recording rec = simulate(scenario);
     TrialBound bound;
     if (!e.planar && scenario.noise_sigma > 0.0) {
-      const Samples<3> noise_free = (rec.truth.distortion_matrix * rec.body_field).colwise() + rec.truth.offset;
+      const Samples<3> noise_free = rec.truth.noise_free_readings(rec.body_field);
       const CramerRaoBound b = cramer_rao_bound(rec.truth.calibration(), noise_free, scenario.noise_sigma);
       if (b.valid)
         bound = {true, b.offset_rms * b.offset_rms, b.shape_rms * b.shape_rms, b.magnitude_rms * b.magnitude_rms};
@@ -381,11 +366,6 @@ TrialResults run_trials(const Experiment& e, const ComparisonOptions& options) {
   std::atomic<std::size_t> next{0}, done{0};
   std::mutex mutex;
   std::exception_ptr failure;
-  // A terminal gets one line rewritten in place; a log (CI) a new line every kLogProgressS and at the end.
-  const bool terminal = ::isatty(STDERR_FILENO) != 0;
-  constexpr double kLogProgressS = 5.0;
-  double last_logged_s = 0.0;  // guarded by mutex, as last_logged
-  std::size_t last_logged = 0;
   const auto start = std::chrono::steady_clock::now();
   const auto worker = [&] {
     for (std::size_t k; (k = next.fetch_add(1)) < mine.size();) {
@@ -397,30 +377,16 @@ TrialResults run_trials(const Experiment& e, const ComparisonOptions& options) {
         next = mine.size();
       }
       const std::size_t finished = ++done;
-      const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-      const bool last = finished == mine.size();
-      const double left = elapsed / static_cast<double>(finished) * static_cast<double>(mine.size() - finished);
-      if (terminal && (finished % 8 == 0 || last)) {
+      if (options.progress) {
+        const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         const std::lock_guard<std::mutex> lock(mutex);
-        fmt::print(stderr, "\r{}: {}/{} trials, {:.0f} s left   ", e.name, finished, mine.size(), left);
-      } else if (!terminal) {
-        const std::lock_guard<std::mutex> lock(mutex);
-        if (finished > last_logged && (last || elapsed - last_logged_s >= kLogProgressS)) {
-          last_logged_s = elapsed;
-          last_logged = finished;
-          if (last) {
-            fmt::print(stderr, "{}: {}/{} trials done in {:.0f} s\n", e.name, finished, mine.size(), elapsed);
-          } else {
-            fmt::print(stderr, "{}: {}/{} trials, {:.0f} s left\n", e.name, finished, mine.size(), left);
-          }
-        }
+        options.progress({e.name, finished, mine.size(), elapsed});
       }
     }
   };
   std::vector<std::thread> pool;
   for (int t = 0; t < threads; ++t) pool.emplace_back(worker);
   for (auto& t : pool) t.join();
-  if (terminal) fmt::print(stderr, "\n");
   if (failure) std::rethrow_exception(failure);
   return out;
 }

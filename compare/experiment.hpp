@@ -5,6 +5,8 @@
 // count, because every trial is seeded by its index and the reduction runs in trial order.
 #pragma once
 
+#include <cstddef>
+#include <functional>
 #include <nlohmann/json.hpp>
 
 #include <optional>
@@ -70,11 +72,22 @@ struct ComparisonRow {
   bool external_process = false;
 };
 
+// How far run_trials has got: reported after every trial it finishes.
+struct TrialProgress {
+  std::string experiment;    // the experiment's name
+  std::size_t finished = 0;  // trials finished, of
+  std::size_t total = 0;     // this shard's trials
+  double elapsed_s = 0.0;    // wall time since the trials started
+};
+
 struct ComparisonOptions {
   int trials = 0;   // 0: the experiment's own
   int threads = 0;  // 0: every core
   int shard = 1;    // run only the trials t with t % shard_count == shard - 1
   int shard_count = 1;
+  // Called from the worker threads after each trial, one call at a time; empty: nothing is reported. The
+  // library prints nothing itself (`magbench compare` prints this on stderr: cli/commands.cpp).
+  std::function<void(const TrialProgress&)> progress;
 };
 
 // The raw outcome of the trials (of one shard, or all): what the reduction to rows needs, and what shards

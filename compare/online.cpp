@@ -10,6 +10,7 @@
 
 #include "magbench/io/json_io.hpp"
 #include "magbench/models/calibration.hpp"
+#include "magbench/models/statistics.hpp"
 #include "magbench/simulate/simulator.hpp"
 #include "magbench/solvers/registry.hpp"
 #include "magbench/solvers/streaming.hpp"
@@ -219,11 +220,7 @@ double rms_of(const std::vector<double>& v) {
   return std::sqrt(s / static_cast<double>(v.size()));
 }
 
-double p95_of(std::vector<double> v) {
-  if (v.empty()) return std::nan("");
-  std::sort(v.begin(), v.end());
-  return v[static_cast<std::size_t>(std::ceil(0.95 * static_cast<double>(v.size()))) - 1];
-}
+double p95_of(const std::vector<double>& v) { return v.empty() ? std::nan("") : percentile95(v); }
 
 json number(double x) { return std::isfinite(x) ? json(x) : json(nullptr); }
 std::string csv_number(double x) { return std::isfinite(x) ? fmt::format("{:.6g}", x) : std::string(); }

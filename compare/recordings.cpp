@@ -21,6 +21,7 @@
 #include "magbench/alignment/estimator.hpp"
 #include "magbench/io/csv.hpp"
 #include "magbench/io/json_io.hpp"
+#include "magbench/models/statistics.hpp"
 #include "magbench/models/units.hpp"
 #include "magbench/solvers/registry.hpp"
 
@@ -374,9 +375,7 @@ double heldout_dip_spread_deg(const Calibration<3>& calibration, const Samples<3
   // As the alignment, only samples at rest: |a| within its tolerance (5 %) of the median |a| of the fold.
   std::vector<double> norms;
   for (Eigen::Index k = 0; k < accelerometer.cols(); ++k) norms.push_back(accelerometer.col(k).norm());
-  std::vector<double> sorted = norms;
-  std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2), sorted.end());
-  const double median = sorted[sorted.size() / 2];
+  const double median = median_high(norms);
   std::vector<Eigen::Index> still;
   for (Eigen::Index k = 0; k < accelerometer.cols(); ++k) {
     if (std::abs(norms[static_cast<std::size_t>(k)] - median) <= AlignmentOptions{}.accel_tolerance * median)

@@ -8,19 +8,13 @@
 #include <map>
 
 #include "magbench/compare/recordings.hpp"
+#include "magbench/models/statistics.hpp"
 #include "magbench/models/types.hpp"
 
 namespace magbench {
 namespace {
 
 using nlohmann::json;
-
-double median_of(std::vector<double> values) {
-  if (values.empty()) return 0.0;
-  std::sort(values.begin(), values.end());
-  const std::size_t n = values.size();
-  return n % 2 == 1 ? values[n / 2] : 0.5 * (values[n / 2 - 1] + values[n / 2]);
-}
 
 std::string number(double value) { return fmt::format("{:.6g}", value); }
 
@@ -75,7 +69,7 @@ std::vector<SolverStanding> standings(const RecordingTrials& trials, const std::
       }
     }
     if (s.recordings == 0) continue;  // no recording of its dimension
-    s.median_rank = median_of(ranks);
+    s.median_rank = median(ranks);
     out.push_back(s);
   }
   std::stable_sort(out.begin(), out.end(), [](const auto& a, const auto& b) {
@@ -128,8 +122,8 @@ std::vector<RecordingRow> reduce_recording_trials(const RecordingTrials& trials)
         for (const double v : dips) dip_sum += v;
         row.dip_spread_deg = dip_sum / static_cast<double>(dips.size());
       }
-      row.median_iterations = median_of(iterations);
-      row.median_time_s = median_of(times);
+      row.median_iterations = median(iterations);
+      row.median_time_s = median(times);
       rows.push_back(row);
     }
     std::vector<RecordingRow*> on_recording;

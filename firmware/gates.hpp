@@ -44,9 +44,4 @@ double gauss_per_unit(const std::string& units);
 GateReport evaluate_gates(const Calibration<3>& calibration, const Samples<3>& raw,
                           std::optional<double> gauss_per_data_unit, const GateLimits& limits = {});
 
-// MotionCal's partition of the sphere into 100 regions of equal area: 1 polar cap at each pole above
-// latitude 78.52 deg, 15 regions in each zone down to 42.84 deg, 34 in each zone down to the equator.
-int sphere_region(const Vector3& direction);
-Vector3 sphere_region_centre(int region);  // unit vector at the region's middle latitude and longitude
-
 }  // namespace magbench

@@ -1,12 +1,11 @@
 // JSON forms of calibrations, truths and metrics: the keys scripts depend on.
 #pragma once
 
-#include <map>
 #include <nlohmann/json.hpp>
 #include <string>
-#include <string_view>
 #include <variant>
 
+#include "magbench/io/json_document.hpp"
 #include "magbench/models/metrics.hpp"
 #include "magbench/simulate/simulator.hpp"
 #include "magbench/solvers/solver.hpp"
@@ -15,10 +14,11 @@ namespace magbench {
 
 // {"method", "samples", "offset", "matrix", "field", "converged", "iterations", "residual_rms", "status",
 //  "fit", "canonical", "planar", "instrument"}: matrix is W in the requested canonical form, row-major;
-// residual_rms is what the fit leaves on the samples it was given (one pass over them, here).
+// residual_rms is what the fit leaves on the samples it was given, Calibration::residual_rms, computed by the
+// caller that has the samples (written 0 for a fit that did not converge).
 template <int Dim>
-nlohmann::json summary_to_json(const SolverSummary<Dim>& summary, const Samples<Dim>& samples,
-                               const std::string& method, CanonicalForm form);
+nlohmann::json summary_to_json(const SolverSummary<Dim>& summary, double residual_rms, const std::string& method,
+                               CanonicalForm form);
 
 // A calibration read back from any JSON with "offset", "matrix" and "field" (a calibrate output, or a
 // truth file). Two-entry offsets give a planar calibration. Throws InputError naming the source.
@@ -37,30 +37,5 @@ void check_calibration_fits_truth(const AnyCalibration& calibration, const std::
                                   const nlohmann::json& truth_document, const std::string& truth_source);
 
 nlohmann::json metrics_to_json(const ErrorMetrics& metrics);
-
-// Parses a JSON file or text; throws InputError with the source, line and column of a syntax error, a
-// number beyond double's range (1e400) or a repeated key in an object (which nlohmann would keep the
-// last of without a word).
-nlohmann::json read_json_file(const std::string& path);
-nlohmann::json parse_json_text(const std::string& text, const std::string& source);
-
-// A parsed JSON file that also knows where each of its values starts, for errors found after parsing
-// (a wrong type, a value out of range) to name the file:line:column.
-struct JsonDocument {
-  nlohmann::json value;
-  std::string source;
-  std::string text;
-  std::map<std::string, std::size_t> offsets;  // JSON pointer ("/figures/0/cell") -> byte offset of its value
-  // "source:line:column" of the value at the pointer, or the source alone when it has no such value.
-  std::string where(const std::string& pointer) const;
-};
-JsonDocument read_json_document(const std::string& path);
-JsonDocument parse_json_document(const std::string& text, const std::string& source);
-// A non-negative JSON integer: nlohmann keeps one built in code as signed and one parsed from text as unsigned.
-bool is_whole_number(const nlohmann::json& value);
-// "source:line:column" (1-based) of a byte offset in a text, for an editor to jump to.
-std::string text_location(std::string_view text, std::size_t offset, const std::string& source);
-// The whole file as text; throws InputError when it cannot be opened.
-std::string read_text_file(const std::string& path);
 
 }  // namespace magbench

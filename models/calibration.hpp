@@ -56,6 +56,10 @@ struct Calibration {
 // and keeps about ten digits in W^-1 and four in W^T W (condition 1e12) in double precision. Returns why the
 // calibration cannot be used, or an empty string.
 inline constexpr double kMaxConditionNumber = 1e6;
+// The reference fields a calibration represents (and the solvers and scenarios accept): W scales with the
+// field, and beyond these (with readings anywhere in the band check_samples accepts, 1e-30 .. 1e30) W, W^T W
+// or det W would leave double's range.
+inline constexpr double kSmallestField = 1e-30, kLargestField = 1e30;
 template <int Dim>
 std::string calibration_problem(const Calibration<Dim>& calibration);
 

@@ -83,6 +83,10 @@ Samples<3> fibonacci_sphere(int count) {
   return u;
 }
 
+Samples<3> Truth::noise_free_readings(const Samples<3>& body_field) const {
+  return (distortion_matrix * body_field).colwise() + offset;
+}
+
 Calibration<3> Truth::calibration() const {
   return calibration_from_distortion(distortion_matrix, offset, field_norm());
 }
@@ -112,14 +116,13 @@ ErrorMetrics evaluate_calibration<3>(const Calibration<3>& estimate, const Truth
   const Calibration<3> true_calibration = truth.calibration();
   shape_offset_gain<3>(estimate, true_calibration, metrics);
   const double field = truth.field_norm();
-  const Samples<3> fresh_raw =
-      (truth.distortion_matrix * (field * fibonacci_sphere(kMetricTestDirections))).colwise() + truth.offset;
+  const Samples<3> fresh_raw = truth.noise_free_readings(field * fibonacci_sphere(kMetricTestDirections));
   metrics.magnitude_rms_error = magnitude_rms<3>(estimate, field, fresh_raw);
 
   Samples<3> body(3, kMetricHeadings);
   for (int k = 0; k < kMetricHeadings; ++k)
     body.col(k) = level_body_field(truth.field_vector, 2.0 * kPi * k / kMetricHeadings);
-  const Samples<3> raw = (truth.distortion_matrix * body).colwise() + truth.offset;
+  const Samples<3> raw = truth.noise_free_readings(body);
   const Samples<3> corrected = estimate.apply(raw) * (field / estimate.field_norm);
   heading_errors<3>(corrected, body, metrics);
   return metrics;

@@ -18,6 +18,8 @@ struct Truth {
   std::optional<Matrix3> alignment;
 
   double field_norm() const { return field_vector.norm(); }
+  // The noise-free readings of fields given in the sensor frame, one per column: C B_body + b (eq. 4).
+  Samples<3> noise_free_readings(const Samples<3>& body_field) const;
   double horizontal_field() const { return field_vector.head<2>().norm(); }
   // W = C^{-1}, o = b, field = |B|.
   Calibration<3> calibration() const;

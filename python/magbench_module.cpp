@@ -101,7 +101,10 @@ py::dict calibrate_dim(const Solver& solver, const Samples<Dim>& samples, const 
   out["iterations"] = summary.iterations;
   out["fit"] = fit_kind_name(summary.fit_kind);
   out["samples"] = summary.samples;
-  out["json"] = summary.converged() ? summary_to_json<Dim>(summary, samples, solver.name(), form).dump(2) : "";
+  out["json"] =
+      summary.converged()
+          ? summary_to_json<Dim>(summary, summary.calibration.residual_rms(samples), solver.name(), form).dump(2)
+          : "";
   if (summary.uncertainty) {
     py::dict u;
     u["offset"] = vector_array(summary.uncertainty->offset);

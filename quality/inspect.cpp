@@ -7,9 +7,10 @@
 #include <algorithm>
 #include <cmath>
 
-#include "magbench/firmware/gates.hpp"
 #include "magbench/models/cramer_rao.hpp"
 #include "magbench/models/metrics.hpp"
+#include "magbench/models/sphere_regions.hpp"
+#include "magbench/models/statistics.hpp"
 #include "magbench/solvers/registry.hpp"
 
 namespace magbench {
@@ -27,12 +28,6 @@ constexpr double kAxisAlignedDeg = 10.0;  // a rotation axis this close to a sen
 constexpr int kGapTestDirections = 2000;  // about 4.5 degrees apart
 constexpr Eigen::Index kGapSampleLimit = 20000;
 const char* const kAxis[3] = {"X", "Y", "Z"};
-
-double median(std::vector<double> v) {
-  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  return *mid;
-}
 
 template <int Dim>
 void check_usable(const Samples<Dim>& raw, std::size_t repeated_rows) {
@@ -117,10 +112,7 @@ template <int Dim>
 void noise_and_outliers(const Calibration<Dim>& cal, const Samples<Dim>& raw, InspectReport& r) {
   const Eigen::ArrayXd e = axis_residuals(cal, raw);
   const std::vector<double> values(e.data(), e.data() + e.size());
-  const double centre = median(values);
-  std::vector<double> deviation(values.size());
-  for (std::size_t i = 0; i < values.size(); ++i) deviation[i] = std::abs(values[i] - centre);
-  const double robust_sd = 1.4826 * median(deviation);
+  const double robust_sd = robust_sigma(values, median_high(values));
   r.noise_sigma = robust_sd;
   // Noise-free data have no spread to judge by: only departures beyond rounding count.
   const double floor = 1e-9 * cal.field_norm / cal.compensation_matrix.norm();

@@ -9,6 +9,7 @@
 #include <cmath>
 
 #include "magbench/models/metrics.hpp"
+#include "magbench/models/statistics.hpp"
 #include "magbench/simulate/random.hpp"
 #include "magbench/solvers/registry.hpp"
 
@@ -137,8 +138,7 @@ SolverScore score(const Candidate& c, const Samples<Dim>& raw, const Recommendat
     held_count += held.cols();
   }
   s.held_out_spread = std::sqrt(held_sum / static_cast<double>(held_count));
-  std::nth_element(times.begin(), times.begin() + static_cast<std::ptrdiff_t>(times.size() / 2), times.end());
-  s.time_us = 1e6 * times[times.size() / 2];
+  s.time_us = 1e6 * median_high(times);
   s.within_budget = !options.budget_us || s.time_us <= *options.budget_us;
 
   // The same recordings for every solver: one random stream per trial.

@@ -1,7 +1,7 @@
 #include "magbench/simulate/scenario.hpp"
 
-#include "magbench/io/json_io.hpp"
-#include "magbench/solvers/solver.hpp"
+#include "magbench/io/json_document.hpp"
+#include "magbench/models/calibration.hpp"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>

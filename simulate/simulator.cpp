@@ -149,7 +149,7 @@ Recording simulate(const Scenario& s) {
   rec.truth.offset = sensor.total_offset();
   rec.truth.field_vector = s.field_vector;
 
-  rec.raw = (rec.truth.distortion_matrix * rec.body_field).colwise() + rec.truth.offset;
+  rec.raw = rec.truth.noise_free_readings(rec.body_field);
   if (s.drift_offset > 0.0 && s.samples > 1) {
     const Vector3 step = s.drift_offset * s.drift_direction.normalized();
     for (Eigen::Index i = 0; i < rec.raw.cols(); ++i) {

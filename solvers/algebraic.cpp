@@ -51,10 +51,9 @@ SolverSummary<Dim> trace_normalised_fit(const Moments<Dim>& moments, const Quadr
   const QuadricVector<Dim> trace = join_quadric<Dim>(Matrix<Dim>::Identity(), Vector<Dim>::Zero(), 0.0);
   SmallVector beta;
   if (!constrained_minimum(basis.transpose() * scatter * basis, basis.transpose() * trace, beta)) {
-    SolverSummary<Dim> failed;
-    failed.status = SolverStatus::kNumericalFailure;
-    failed.message = "the trace-normalised least-squares problem is singular: the data do not determine the quadric";
-    return failed;
+    return SolverSummary<Dim>::Failure(
+        SolverStatus::kNumericalFailure,
+        "the trace-normalised least-squares problem is singular: the data do not determine the quadric");
   }
   return summary_from_quadric<Dim>(basis * beta, moments);
 }

@@ -72,10 +72,9 @@ SolverSummary<Dim> fit_als(const Moments<Dim>& moments, const OptionValues& valu
   if (values.is_special("sigma", sigma_spec)) {
     variance = estimate_variance(psi, evaluations, beta);
     if (variance < 0.0) {
-      SolverSummary<Dim> failed;
-      failed.status = SolverStatus::kNumericalFailure;
-      failed.message = "the noise variance cannot be estimated: the adjusted matrix stays positive definite";
-      return failed;
+      return SolverSummary<Dim>::Failure(
+          SolverStatus::kNumericalFailure,
+          "the noise variance cannot be estimated: the adjusted matrix stays positive definite");
     }
   } else {
     variance = std::pow(values.real("sigma") / moments.scale, 2);

@@ -13,14 +13,6 @@ namespace {
 
 constexpr double kLargestK = 1e6;
 
-template <int Dim>
-SolverSummary<Dim> failure(std::string message) {
-  SolverSummary<Dim> s;
-  s.status = SolverStatus::kNumericalFailure;
-  s.message = std::move(message);
-  return s;
-}
-
 // The ellipse/ellipsoid-specific constraint on the quadratic coefficients [A_jj..., A_jl...].
 template <int Dim>
 SmallMatrix specific_constraint(double k) {
@@ -73,7 +65,10 @@ SolverSummary<Dim> fit_li(const Moments<Dim>& moments, const QuadricMatrix<Dim>&
   const double k0 = opts.real("li_k");
   SolverSummary<Dim> best;
   if (!attempt(k0, best)) {
-    return best.message.empty() ? failure<Dim>("the ellipse-specific eigenproblem has no admissible solution") : best;
+    return best.message.empty()
+               ? SolverSummary<Dim>::Failure(SolverStatus::kNumericalFailure,
+                                             "the ellipse-specific eigenproblem has no admissible solution")
+               : best;
   }
   double chosen = k0;
   if (Dim == 3 && opts.text("li_search") == "on") {

@@ -9,7 +9,7 @@
 #include <filesystem>
 #include <string_view>
 
-#include "magbench/io/json_io.hpp"
+#include "magbench/io/json_document.hpp"
 #include "magbench/io/subprocess.hpp"
 
 namespace magbench {

@@ -12,10 +12,9 @@ SolverSummary<Dim> fit_merayo(const Moments<Dim>& moments, FitKind kind) {
   // The first coefficient of every basis is A11: fix it to 1.
   SmallVector beta;
   if (!constrained_minimum(scatter, SmallVector::Unit(basis.cols(), 0), beta)) {
-    SolverSummary<Dim> failed;
-    failed.status = SolverStatus::kNumericalFailure;
-    failed.message = "the least-squares problem with A11 = 1 is singular: the data do not determine the quadric";
-    return failed;
+    return SolverSummary<Dim>::Failure(
+        SolverStatus::kNumericalFailure,
+        "the least-squares problem with A11 = 1 is singular: the data do not determine the quadric");
   }
   return summary_from_quadric<Dim>(basis * beta, moments);
 }

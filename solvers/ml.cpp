@@ -159,15 +159,15 @@ struct DistanceModel {
 };
 
 template <int Dim>
-SolverSummary<Dim> fit_projection(const SolverInput<Dim>& input) {
-  return refine_samples<Dim>(input, DistanceModel<Dim>{});
+SolverSummary<Dim> fit_projection(const SolverInput<Dim>& input, const Solver* start_solver) {
+  return refine_samples<Dim>(input, start_solver, DistanceModel<Dim>{});
 }
 
 // The literal formulation: 2N + 9 unknowns, directions on Ceres' SphereManifold, DENSE_SCHUR.
 template <int Dim>
-SolverSummary<Dim> fit_schur(const SolverInput<Dim>& input) {
+SolverSummary<Dim> fit_schur(const SolverInput<Dim>& input, const Solver* start_solver) {
   RefinementFrame<Dim> frame;
-  SolverSummary<Dim> start = initial_calibration<Dim>(input, frame);
+  SolverSummary<Dim> start = initial_calibration<Dim>(input, start_solver, frame);
   if (!start.converged()) return start;
   ParameterVector<Dim> theta = initial_parameters<Dim>(start.calibration, input.kind);
   const InstrumentBlock<Dim> initial(theta.data());
@@ -221,7 +221,7 @@ SolverSummary<Dim> fit_schur(const SolverInput<Dim>& input) {
 }  // namespace
 
 std::vector<OptionSpec> MaximumLikelihoodSolver::option_specs() const {
-  std::vector<OptionSpec> specs = refinement_option_specs(name(), "als");
+  std::vector<OptionSpec> specs = refinement_option_specs("als");
   specs.push_back({"elimination",
                    OptionSpec::Kind::kChoice,
                    "projection",
@@ -235,11 +235,13 @@ std::vector<OptionSpec> MaximumLikelihoodSolver::option_specs() const {
 }
 
 SolverSummary<3> MaximumLikelihoodSolver::solve_spatial(const SolverInput<3>& input) const {
-  return input.values.text("elimination") == "schur" ? fit_schur<3>(input) : fit_projection<3>(input);
+  const Solver* start = start_solver(input.values);
+  return input.values.text("elimination") == "schur" ? fit_schur<3>(input, start) : fit_projection<3>(input, start);
 }
 
 SolverSummary<2> MaximumLikelihoodSolver::solve_planar(const SolverInput<2>& input) const {
-  return input.values.text("elimination") == "schur" ? fit_schur<2>(input) : fit_projection<2>(input);
+  const Solver* start = start_solver(input.values);
+  return input.values.text("elimination") == "schur" ? fit_schur<2>(input, start) : fit_projection<2>(input, start);
 }
 
 }  // namespace magbench

@@ -13,6 +13,7 @@ namespace magbench {
 
 class MaximumLikelihoodSolver final : public RefinementSolver {
  public:
+  using RefinementSolver::RefinementSolver;
   std::string name() const override { return "ml"; }
   std::string description() const override {
     return "exact maximum likelihood (Vasconcelos et al. 2011): orthogonal-distance fit on Ceres, each sample's "

@@ -84,17 +84,17 @@ struct MagnitudeModel {
 };
 
 template <int Dim>
-SolverSummary<Dim> refine(const SolverInput<Dim>& input) {
+SolverSummary<Dim> refine(const SolverInput<Dim>& input, const Solver* start_solver) {
   MagnitudeModel<Dim> model;
   model.squared = input.values.text("residual") == "squared";
   model.weighted = input.values.text("weighting") == "on";
-  return refine_samples<Dim>(input, model);
+  return refine_samples<Dim>(input, start_solver, model);
 }
 
 }  // namespace
 
 std::vector<OptionSpec> NonlinearLeastSquaresSolver::option_specs() const {
-  std::vector<OptionSpec> specs = refinement_option_specs(name(), "als");
+  std::vector<OptionSpec> specs = refinement_option_specs("als");
   specs.push_back({"residual",
                    OptionSpec::Kind::kChoice,
                    "magnitude",
@@ -115,11 +115,11 @@ std::vector<OptionSpec> NonlinearLeastSquaresSolver::option_specs() const {
 }
 
 SolverSummary<3> NonlinearLeastSquaresSolver::solve_spatial(const SolverInput<3>& input) const {
-  return refine<3>(input);
+  return refine<3>(input, start_solver(input.values));
 }
 
 SolverSummary<2> NonlinearLeastSquaresSolver::solve_planar(const SolverInput<2>& input) const {
-  return refine<2>(input);
+  return refine<2>(input, start_solver(input.values));
 }
 
 }  // namespace magbench

@@ -14,6 +14,7 @@ namespace magbench {
 
 class NonlinearLeastSquaresSolver final : public RefinementSolver {
  public:
+  using RefinementSolver::RefinementSolver;
   std::string name() const override { return "ceres"; }
   std::string description() const override {
     return "nonlinear least squares on Ceres over s, alpha, beta, gamma, o: Sampson-weighted magnitude residual, "

@@ -161,9 +161,9 @@ class NormalEquationsCost final : public ceres::CostFunction {
 // The whole refinement of a per-sample model (with a member `kappa`, set here): the start,
 // the robust loss, Ceres, and the summary.
 template <int Dim, class Model>
-SolverSummary<Dim> refine_samples(const SolverInput<Dim>& input, Model model) {
+SolverSummary<Dim> refine_samples(const SolverInput<Dim>& input, const Solver* start_solver, Model model) {
   RefinementFrame<Dim> frame;
-  SolverSummary<Dim> start = initial_calibration<Dim>(input, frame);
+  SolverSummary<Dim> start = initial_calibration<Dim>(input, start_solver, frame);
   if (!start.converged()) return start;
   ParameterVector<Dim> theta = initial_parameters<Dim>(start.calibration, input.kind);
   model.kappa = start_gain<Dim>(start.calibration);

@@ -338,16 +338,15 @@ std::vector<OptionSpec> Px4Solver::option_specs() const {
 }
 
 SolverSummary<3> Px4Solver::solve_spatial(const SolverInput<3>& input) const {
-  SolverSummary<3> summary;
   const auto n = static_cast<unsigned>(input.samples.cols());
   if (n > 65535u) {
-    summary.status = SolverStatus::kNumericalFailure;
-    summary.message = fmt::format(
-        "{} samples: PX4's lm_fit counts samples in a uint16_t, so above 65535 its loops never "
-        "end on the firmware (PX4 itself collects 240); give at most 65535",
-        n);
-    return summary;
+    return SolverSummary<3>::Failure(SolverStatus::kNumericalFailure,
+                                     fmt::format("{} samples: PX4's lm_fit counts samples in a uint16_t, so above "
+                                                 "65535 its loops never end on the firmware (PX4 itself collects "
+                                                 "240); give at most 65535",
+                                                 n));
   }
+  SolverSummary<3> summary;
   // The collected set, in float as PX4's worker_data.x/y/z hold it.
   std::vector<float> x(n), y(n), z(n);
   for (unsigned i = 0; i < n; ++i) {

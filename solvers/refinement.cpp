@@ -8,7 +8,7 @@
 #include <stdexcept>
 
 #include "magbench/models/error_model.hpp"
-#include "magbench/solvers/registry.hpp"
+#include "magbench/models/statistics.hpp"
 
 namespace magbench {
 
@@ -42,21 +42,6 @@ InstrumentBlock<Dim>::InstrumentBlock(const double* theta) {
 }
 
 template <int Dim>
-ParameterVector<Dim> parameters_of(const Calibration<Dim>& calibration) {
-  const Matrix<Dim> w = compensation_from_metric<Dim>(calibration.metric(), CanonicalForm::kUpperTriangular);
-  Matrix<Dim> c = w.template triangularView<Eigen::Upper>().solve(Matrix<Dim>::Identity());
-  c.template triangularView<Eigen::StrictlyLower>().setZero();
-  ParameterVector<Dim> theta;
-  if constexpr (Dim == 3) {
-    const InstrumentParameters p = decompose_instrument(c);
-    theta << p.scale_factors, p.alpha_rad, p.beta_rad, p.gamma_rad, calibration.offset;
-  } else {
-    theta << c.row(0).norm(), c(1, 1), std::atan2(c(0, 1), c(0, 0)), calibration.offset;
-  }
-  return theta;
-}
-
-template <int Dim>
 Calibration<Dim> RefinementFrame<Dim>::to_normalised(const Calibration<Dim>& raw) const {
   Calibration<Dim> n = raw;
   n.compensation_matrix = raw.compensation_matrix * (scale / raw.field_norm);
@@ -74,10 +59,10 @@ Calibration<Dim> RefinementFrame<Dim>::to_raw(const Calibration<Dim>& normalised
   return r;
 }
 
-std::vector<OptionSpec> refinement_option_specs(const std::string& solver_name, const std::string& default_init) {
+std::vector<OptionSpec> RefinementSolver::refinement_option_specs(const std::string& default_init) const {
   std::vector<std::string> starts;
-  for (const auto& solver : registered_solvers()) {
-    if (solver->name() != solver_name && solver->working_units() == nullptr) starts.push_back(solver->name());
+  for (const auto& solver : starts_()) {
+    if (solver->name() != name() && solver->working_units() == nullptr) starts.push_back(solver->name());
   }
   starts.emplace_back("identity");
   return {
@@ -113,20 +98,30 @@ std::vector<OptionSpec> refinement_option_specs(const std::string& solver_name, 
   };
 }
 
+const Solver* RefinementSolver::start_solver(const OptionValues& values) const {
+  const std::string& init = values.text("init");
+  if (init == "identity") return nullptr;
+  for (const auto& solver : starts_()) {
+    if (solver->name() == init) return solver.get();
+  }
+  throw InputError(fmt::format("--opt init={}: no such solver to start from", init));
+}
+
 template <int Dim>
-SolverSummary<Dim> initial_calibration(const SolverInput<Dim>& input, RefinementFrame<Dim>& frame) {
+SolverSummary<Dim> initial_calibration(const SolverInput<Dim>& input, const Solver* start_solver,
+                                       RefinementFrame<Dim>& frame) {
   frame.centre = input.moments.centre;
   frame.scale = input.moments.scale;
   const std::string& init = input.values.text("init");
   SolverSummary<Dim> start;
-  if (init == "identity") {
+  if (start_solver == nullptr) {
     // W = g I and o = 0, the gain g putting the samples' RMS magnitude at the field.
     const double rms = std::sqrt(input.samples.colwise().squaredNorm().mean());
     start.calibration.field_norm = input.options.field_norm.value_or(rms);
     start.calibration.compensation_matrix = Matrix<Dim>::Identity() * (start.calibration.field_norm / rms);
     start.status = SolverStatus::kConverged;
   } else {
-    const Solver& solver = find_solver(init);
+    const Solver& solver = *start_solver;
     SolverOptions options = input.options;
     options.method_options.clear();
     const std::vector<FitKind> kinds = solver.fit_kinds();
@@ -151,12 +146,7 @@ std::unique_ptr<ceres::LossFunction> make_loss(const OptionValues& values, const
   if (loss == "none") return nullptr;
   double scale = 0.0;  // in units of the field, as the residuals
   if (values.text("loss_scale") == "auto") {
-    std::vector<double> magnitudes(start_residuals.size());
-    std::transform(start_residuals.begin(), start_residuals.end(), magnitudes.begin(),
-                   [](double r) { return std::abs(r); });
-    const auto middle = magnitudes.begin() + static_cast<std::ptrdiff_t>(magnitudes.size() / 2);
-    std::nth_element(magnitudes.begin(), middle, magnitudes.end());
-    const double spread = 1.4826 * *middle;  // the standard deviation, for Gaussian residuals
+    const double spread = robust_sigma(start_residuals, 0.0);  // the standard deviation, for Gaussian residuals
     scale = (loss == "cauchy" ? 2.385 : 1.345) * spread;
     if (!(scale > 0.0)) scale = 1e-12;  // noise-free start: any outlier is infinitely far out
   } else {
@@ -306,12 +296,10 @@ SolverSummary<Dim> run_ceres(CeresRun& run, const SolverInput<Dim>& input, const
 
 template struct InstrumentBlock<2>;
 template struct InstrumentBlock<3>;
-template ParameterVector<2> parameters_of<2>(const Calibration<2>&);
-template ParameterVector<3> parameters_of<3>(const Calibration<3>&);
 template struct RefinementFrame<2>;
 template struct RefinementFrame<3>;
-template SolverSummary<2> initial_calibration<2>(const SolverInput<2>&, RefinementFrame<2>&);
-template SolverSummary<3> initial_calibration<3>(const SolverInput<3>&, RefinementFrame<3>&);
+template SolverSummary<2> initial_calibration<2>(const SolverInput<2>&, const Solver*, RefinementFrame<2>&);
+template SolverSummary<3> initial_calibration<3>(const SolverInput<3>&, const Solver*, RefinementFrame<3>&);
 template double start_gain<2>(const Calibration<2>&);
 template double start_gain<3>(const Calibration<3>&);
 template CeresRun describe_run<2>(const SolverInput<2>&, double*);

@@ -2,17 +2,17 @@
 // the start from a linear solver, the robust loss, and the report and uncertainty read off Ceres.
 //
 // The parameter block (ALGORITHMS.md section 9) is minimal and identifiable: C = S N upper triangular
-// with a positive diagonal, W = C^{-1},
-//   3-D: theta = (s1, s2, s3, alpha, beta, gamma, o1, o2, o3),  N of eq. (2) of the paper;
-//   2-D: theta = (s1, s2, alpha, o1, o2),  C = diag(s1, s2) [[cos alpha, sin alpha], [0, 1]].
+// with a positive diagonal, W = C^{-1}, theta as models/instrument_parameters.hpp defines it.
 // The solvers work in the normalised coordinates of the moment pass, y' = (y - centre) / scale, so that
 // raw counts far from the origin do not ruin the conditioning; there C' = C / scale, o' = (o - centre) / scale.
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
 
+#include "magbench/models/instrument_parameters.hpp"
 #include "magbench/solvers/solver.hpp"
 
 namespace ceres {
@@ -23,12 +23,6 @@ class Problem;
 
 namespace magbench {
 
-template <int Dim>
-inline constexpr int kShapeParameters = Dim*(Dim + 1) / 2;  // scale factors and angles: 6 or 3
-template <int Dim>
-inline constexpr int kInstrumentParameters = kShapeParameters<Dim> + Dim;  // with the offset: 9 or 5
-template <int Dim>
-using ParameterVector = Eigen::Matrix<double, kInstrumentParameters<Dim>, 1>;
 template <int Dim>
 using ShapeJacobian = Eigen::Matrix<double, kShapeParameters<Dim>, kShapeParameters<Dim>>;
 
@@ -57,11 +51,6 @@ struct InstrumentBlock {
   explicit InstrumentBlock(const double* theta);
 };
 
-// theta of a calibration (any W; its upper-triangular canonical form is used). Throws std::invalid_argument
-// when W is singular.
-template <int Dim>
-ParameterVector<Dim> parameters_of(const Calibration<Dim>& calibration);
-
 // The solver's normalised coordinates, y' = (y - centre) / scale, with W' scaled so that the field is 1:
 // residuals, costs and the parameters are numbers of order one whatever the unit of the readings, so that
 // Ceres' tolerances (its gradient tolerance is absolute) stop it at the same optimum in tesla and in counts.
@@ -75,14 +64,11 @@ struct RefinementFrame {
   Calibration<Dim> to_raw(const Calibration<Dim>& normalised) const;
 };
 
-// The options both refinements take.
-std::vector<OptionSpec> refinement_option_specs(const std::string& solver_name, const std::string& default_init);
-
-// The start: the calibration of the solver named by --opt init (or the identity with zero offset), in
-// normalised coordinates with W scaled to the frame's field. Fills `frame`. On failure returns a summary
-// with the reason; on success one with status kConverged.
+// The start: the calibration of `start`, the solver --opt init names (nullptr for init=identity: the identity
+// with zero offset), in normalised coordinates with W scaled to the frame's field. Fills `frame`. On failure
+// returns a summary with the reason; on success one with status kConverged.
 template <int Dim>
-SolverSummary<Dim> initial_calibration(const SolverInput<Dim>& input, RefinementFrame<Dim>& frame);
+SolverSummary<Dim> initial_calibration(const SolverInput<Dim>& input, const Solver* start, RefinementFrame<Dim>& frame);
 
 // The robust loss named by --opt loss (nullptr for "none"), for residuals in units of the field F, at --opt
 // loss_scale (field units) or, for "auto", at the conventional multiple (95 % efficiency) of a robust spread
@@ -125,6 +111,12 @@ SolverSummary<Dim> run_ceres(CeresRun& run, const SolverInput<Dim>& input, const
 // that the full fit's optimum rotates with the data (to the tolerance).
 class RefinementSolver : public Solver {
  public:
+  // The solvers a refinement may start from (--opt init), handed in by whoever makes it and read each time
+  // they are needed: the registry hands in its own list (so that a solver registered later is a start too),
+  // and the refinement looks nothing up by itself.
+  using StartSolvers = std::function<const std::vector<std::unique_ptr<const Solver>>&()>;
+  explicit RefinementSolver(StartSolvers starts) : starts_(std::move(starts)) {}
+
   std::vector<FitKind> fit_kinds() const override { return {FitKind::kFull, FitKind::kDiagonal}; }
   bool supports_planar() const override { return true; }
   bool reads_samples_once() const override { return false; }
@@ -133,6 +125,16 @@ class RefinementSolver : public Solver {
   std::string float_precision_scope() const override;
   // Counted in solvers/working_memory.cpp (docs/embedded.md).
   std::optional<WorkingMemory> working_memory(int buffer_samples, Precision precision) const override;
+
+ protected:
+  // The options both refinements take; init chooses among the starts (firmware emulations and this solver
+  // aside) and identity.
+  std::vector<OptionSpec> refinement_option_specs(const std::string& default_init) const;
+  // The solver --opt init names among the starts, or nullptr for identity.
+  const Solver* start_solver(const OptionValues& values) const;
+
+ private:
+  StartSolvers starts_;
 };
 
 }  // namespace magbench

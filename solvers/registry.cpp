@@ -33,8 +33,9 @@ std::vector<std::unique_ptr<const Solver>>& registry() {
     list.push_back(std::make_unique<EllipsoidSolver>());
     list.push_back(std::make_unique<AlsSolver>());
     list.push_back(std::make_unique<TwoStepSolver>());
-    list.push_back(std::make_unique<NonlinearLeastSquaresSolver>());
-    list.push_back(std::make_unique<MaximumLikelihoodSolver>());
+    // The refinements start from the registry's solvers, read when they are asked (solvers/refinement.hpp).
+    list.push_back(std::make_unique<NonlinearLeastSquaresSolver>(registered_solvers));
+    list.push_back(std::make_unique<MaximumLikelihoodSolver>(registered_solvers));
     list.push_back(std::make_unique<ArduPilotSolver>());
     list.push_back(std::make_unique<Px4Solver>());
     list.push_back(std::make_unique<MotionCalSolver>());

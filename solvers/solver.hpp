@@ -25,10 +25,6 @@ FitKind parse_fit_kind(const std::string& name);
 // Unknowns of the fit in Dim dimensions, the field magnitude counted: also the fewest samples it needs.
 int fit_unknowns(FitKind kind, int dim);
 
-// The reference fields the solvers represent: W scales with the field, and beyond these (with readings
-// anywhere in the band check_samples accepts, 1e-30 .. 1e30) W, W^T W or det W would leave double's range.
-inline constexpr double kSmallestField = 1e-30, kLargestField = 1e30;
-
 struct SolverOptions {
   // Reference field magnitude. Without it W is scaled to unit determinant and the summary's field is the
   // fitted radius (a firmware emulation keeps the firmware's W and radius); with it W is scaled so that the
@@ -112,6 +108,15 @@ struct SolverSummary {
 
   bool converged() const { return status == SolverStatus::kConverged; }
   std::string BriefReport() const;
+
+  // A summary that says only why the solve stopped: the status (not kConverged) and the reason, every other
+  // field at its default (Solver::solve fills the fit kind, sample count and time).
+  static SolverSummary Failure(SolverStatus failed_status, std::string reason) {
+    SolverSummary summary;
+    summary.status = failed_status;
+    summary.message = std::move(reason);
+    return summary;
+  }
 };
 
 // Refuses what no solver can use: non-finite values, fewer samples than the fit has unknowns, and samples

@@ -24,13 +24,12 @@ SolverSummary<Dim> fit_sphere(const Moments<Dim>& m) {
     }
   }
   const double second = scatter.trace();  // sum |z|^2
-  SolverSummary<Dim> summary;
   const Eigen::LLT<Matrix<Dim>> llt(scatter);
   if (llt.info() != Eigen::Success) {
-    summary.status = SolverStatus::kNumericalFailure;
-    summary.message = "the sample scatter matrix is not positive definite";
-    return summary;
+    return SolverSummary<Dim>::Failure(SolverStatus::kNumericalFailure,
+                                       "the sample scatter matrix is not positive definite");
   }
+  SolverSummary<Dim> summary;
   const Vector<Dim> centre = 0.5 * llt.solve(third);
   const double radius_squared = second / m.count + centre.squaredNorm();
   summary.status = SolverStatus::kConverged;

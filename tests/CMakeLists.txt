@@ -9,6 +9,7 @@ add_executable(magbench_tests
   test_solvers.cpp
   test_linear_solvers.cpp
   test_refinement.cpp
+  test_statistics.cpp
   test_compare.cpp
   test_csv.cpp
   test_firmware.cpp

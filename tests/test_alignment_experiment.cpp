@@ -27,7 +27,7 @@ json experiment_doc(bool imu) {
 
 TEST(AlignmentExperiment, ScoresTheBodyFrameWithAndWithoutAlignment) {
   const Experiment e = experiment_from_json(experiment_doc(true), "alignment.json", ".");
-  const std::vector<ComparisonRow> rows = run_comparison(e, {0, 2, 1, 1});
+  const std::vector<ComparisonRow> rows = run_comparison(e, {0, 2, 1, 1, {}});
   ASSERT_EQ(rows.size(), 2u);
   for (const ComparisonRow& r : rows) {
     ASSERT_TRUE(r.body_frame.has_value());
@@ -53,13 +53,13 @@ TEST(AlignmentExperiment, ScoresTheBodyFrameWithAndWithoutAlignment) {
   // Shards carry the body-frame records: merged, the same rows.
   std::vector<TrialResults> shards;
   for (int i = 1; i <= 2; ++i)
-    shards.push_back(trials_from_json(json::parse(trials_to_json(run_trials(e, {0, 1, i, 2})).dump()), "shard"));
+    shards.push_back(trials_from_json(json::parse(trials_to_json(run_trials(e, {0, 1, i, 2, {}})).dump()), "shard"));
   EXPECT_EQ(comparison_csv(reduce_trials(merge_trials(shards, {"a", "b"}))), csv);
 }
 
 TEST(AlignmentExperiment, ExperimentsWithoutAnImuHaveNoBodyFrameColumns) {
   const Experiment e = experiment_from_json(experiment_doc(false), "plain.json", ".");
-  const std::vector<ComparisonRow> rows = run_comparison(e, {0, 1, 1, 1});
+  const std::vector<ComparisonRow> rows = run_comparison(e, {0, 1, 1, 1, {}});
   ASSERT_EQ(rows.size(), 1u);
   EXPECT_FALSE(rows[0].body_frame.has_value());
   const std::string csv = comparison_csv(rows);
@@ -69,7 +69,7 @@ TEST(AlignmentExperiment, ExperimentsWithoutAnImuHaveNoBodyFrameColumns) {
             "residual_rms");
   EXPECT_FALSE(comparison_json("p", "", rows)["rows"][0].contains("body_heading_rms_deg"));
   EXPECT_EQ(comparison_markdown("p", "", rows).find("body frame"), std::string::npos);
-  EXPECT_EQ(trials_to_json(run_trials(e, {0, 1, 1, 1}))["items"][0]["solvers"][0].size(), 8u);
+  EXPECT_EQ(trials_to_json(run_trials(e, {0, 1, 1, 1, {}}))["items"][0]["solvers"][0].size(), 8u);
 }
 
 }  // namespace

@@ -3,6 +3,9 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <numeric>
+
 #include "magbench/compare/check.hpp"
 #include "magbench/compare/experiment.hpp"
 #include "magbench/models/types.hpp"
@@ -32,9 +35,9 @@ json experiment_doc(double sigma, int trials) {
 
 TEST(Compare, TheSameBytesWhateverTheThreadCount) {
   const Experiment e = experiment_from_json(experiment_doc(0.5, 6), "test.json", ".");
-  const auto one = run_comparison(e, {0, 1, 1, 1});
-  const auto two = run_comparison(e, {0, 2, 1, 1});
-  const auto four = run_comparison(e, {0, 4, 1, 1});
+  const auto one = run_comparison(e, {0, 1, 1, 1, {}});
+  const auto two = run_comparison(e, {0, 2, 1, 1, {}});
+  const auto four = run_comparison(e, {0, 4, 1, 1, {}});
   EXPECT_EQ(comparison_csv(one), comparison_csv(two));
   EXPECT_EQ(comparison_csv(one), comparison_csv(four));
   EXPECT_EQ(comparison_json(e.name, e.description, one).dump(), comparison_json(e.name, e.description, four).dump());
@@ -45,13 +48,37 @@ TEST(Compare, TheSameBytesWhateverTheThreadCount) {
   EXPECT_EQ(one.back().cell.front().second, "cap");
 }
 
+// run_trials reports its progress through the callback, once per trial, ending at the total, and prints
+// nothing itself (the CLI prints the progress).
+TEST(Compare, ReportsProgressThroughTheCallbackAndPrintsNothing) {
+  const Experiment e = experiment_from_json(experiment_doc(0.5, 3), "test.json", ".");
+  std::vector<std::size_t> finished;
+  std::size_t total = 0;
+  ComparisonOptions options;
+  options.threads = 2;
+  options.progress = [&](const TrialProgress& p) {
+    EXPECT_EQ(p.experiment, e.name);
+    EXPECT_GE(p.elapsed_s, 0.0);
+    finished.push_back(p.finished);
+    total = p.total;
+  };
+  testing::internal::CaptureStderr();
+  const TrialResults trials = run_trials(e, options);
+  EXPECT_EQ(testing::internal::GetCapturedStderr(), "");
+  EXPECT_EQ(total, trials.items.size());  // one item per (cell, trial): 2 cells x 3 trials
+  std::sort(finished.begin(), finished.end());
+  std::vector<std::size_t> expected(total);
+  std::iota(expected.begin(), expected.end(), std::size_t{1});
+  EXPECT_EQ(finished, expected);
+}
+
 // Shards run disjoint slices of the trials; merged, they give the unsharded bytes. Through the program too.
 TEST(Compare, ShardsMergeIntoTheUnshardedBytes) {
   const Experiment e = experiment_from_json(experiment_doc(0.5, 5), "test.json", ".");
-  const auto whole = run_comparison(e, {0, 2, 1, 1});
+  const auto whole = run_comparison(e, {0, 2, 1, 1, {}});
   std::vector<TrialResults> shards;
   for (int i = 1; i <= 3; ++i)
-    shards.push_back(trials_from_json(json::parse(trials_to_json(run_trials(e, {0, 1, i, 3})).dump()), "shard"));
+    shards.push_back(trials_from_json(json::parse(trials_to_json(run_trials(e, {0, 1, i, 3, {}})).dump()), "shard"));
   const auto merged = reduce_trials(merge_trials(shards, {"a", "b", "c"}));
   EXPECT_EQ(comparison_csv(merged), comparison_csv(whole));
   // Timings differ between runs: the same (cell, solver) rows, each with a measured time.

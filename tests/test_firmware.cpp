@@ -3,6 +3,7 @@
 #include "magbench/firmware/exports.hpp"
 #include "magbench/firmware/gates.hpp"
 #include "magbench/io/json_io.hpp"
+#include "magbench/models/sphere_regions.hpp"
 #include "magbench/simulate/simulator.hpp"
 #include "magbench/solvers/registry.hpp"
 
@@ -38,7 +39,9 @@ TEST(Exports, EveryFormatRoundTripsToTheSameCorrectedSamples) {
   for (const auto& name : export_format_names()) {
     const ExportFormat format = parse_export_format(name);
     const std::string text = format == ExportFormat::kJson
-                                 ? summary_to_json<3>(c.summary, c.raw, "ellipsoid", CanonicalForm::kSymmetric).dump(2)
+                                 ? summary_to_json<3>(c.summary, c.summary.calibration.residual_rms(c.raw), "ellipsoid",
+                                                      CanonicalForm::kSymmetric)
+                                       .dump(2)
                                  : export_calibration(cal, format, "test", "uT");
     EXPECT_EQ(detect_export_format(text, name), format) << name;
     const ImportedCalibration imported = import_calibration(text, format, name);

@@ -37,7 +37,7 @@ TEST(ImuSim, AddingAnImuKeepsTheMagnetometerReadingsRotatedByTheMisalignment) {
   EXPECT_LT((m - expected).norm(), 1e-12);
   // raw = C M^T b + o: the body-frame W_b = M C^-1 maps the noise-free readings onto the body-frame field.
   const Calibration<3> body = rotated.truth.body_calibration();
-  const Samples<3> noise_free = (rotated.truth.distortion_matrix * rotated.body_field).colwise() + rotated.truth.offset;
+  const Samples<3> noise_free = rotated.truth.noise_free_readings(rotated.body_field);
   EXPECT_LT((body.apply(noise_free) - m * rotated.body_field).norm(), 1e-9 * noise_free.norm());
   EXPECT_LT((m * rotated.body_field - without.body_field).norm(), 1e-9 * noise_free.norm());
 }

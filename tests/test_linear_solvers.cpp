@@ -286,7 +286,7 @@ TEST(LinearSolvers, ReachTheCramerRaoBoundOnTheFullSphere) {
     doc["noise"] = {{"sigma", sigma}};
     const Recording rec = record(doc);
     const Calibration<3> truth = rec.truth.calibration();
-    const Samples<3> noise_free = (rec.truth.distortion_matrix * rec.body_field).colwise() + rec.truth.offset;
+    const Samples<3> noise_free = rec.truth.noise_free_readings(rec.body_field);
     const CramerRaoBound bound = cramer_rao_bound(truth, noise_free, sigma);
     bound_offset += bound.offset_rms * bound.offset_rms;
     bound_shape += bound.shape_rms * bound.shape_rms;

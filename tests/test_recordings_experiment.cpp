@@ -48,7 +48,7 @@ double spread_about(const std::vector<Eigen::Vector3d>& points, const Eigen::Vec
 
 std::vector<RecordingRow> run(const json& doc, const std::string& dir, int threads = 1) {
   const RecordingsExperiment e = recordings_experiment_from_json(doc, dir + "/experiment.json", dir);
-  return reduce_recording_trials(run_recording_trials(e, {0, threads, 1, 1}));
+  return reduce_recording_trials(run_recording_trials(e, {0, threads, 1, 1, {}}));
 }
 
 TEST(RecordingsExperiment, TwoFoldsAreTheEvenAndOddRowsAfterRepeatsCollapse) {

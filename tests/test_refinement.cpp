@@ -4,12 +4,15 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <iostream>
 #include <map>
 
 #include "magbench/models/cramer_rao.hpp"
+#include "magbench/solvers/nonlinear.hpp"
 #include "magbench/solvers/refinement.hpp"
+#include "magbench/solvers/sphere.hpp"
 #include "magbench/solvers/registry.hpp"
 #include "tests/solver_support.hpp"
 
@@ -147,7 +150,7 @@ std::map<std::string, BoundRatios> ratios_to_bound(const json& sampling, double 
     doc["field"]["inclination_deg"] = inclination_deg;
     const Recording rec = record(doc);
     const Calibration<3> truth = rec.truth.calibration();
-    const Samples<3> noise_free = (rec.truth.distortion_matrix * rec.body_field).colwise() + rec.truth.offset;
+    const Samples<3> noise_free = rec.truth.noise_free_readings(rec.body_field);
     const CramerRaoBound bound = cramer_rao_bound(truth, noise_free, sigma);
     EXPECT_TRUE(bound.valid);
     bound_offset += bound.offset_rms * bound.offset_rms;
@@ -346,6 +349,34 @@ TEST(Refinement, ReportsCeresSummaryAndRefusesBadOptions) {
     return o;
   }());
   EXPECT_EQ(capped.status, SolverStatus::kNoConvergence) << capped.BriefReport();
+}
+
+// A refinement starts from the solvers it is handed, not from a registry it looks up itself: made with a list
+// of its own, it offers those (and identity) for --opt init, starts from the one named and refuses the others.
+TEST(Refinement, StartsFromTheSolversItIsGiven) {
+  static const std::vector<std::unique_ptr<const Solver>> starts = [] {
+    std::vector<std::unique_ptr<const Solver>> list;
+    list.push_back(std::make_unique<SphereSolver>());
+    return list;
+  }();
+  const NonlinearLeastSquaresSolver ceres([]() -> const std::vector<std::unique_ptr<const Solver>>& { return starts; });
+  const std::vector<OptionSpec> specs = ceres.option_specs();
+  const auto init = std::find_if(specs.begin(), specs.end(), [](const OptionSpec& o) { return o.key == "init"; });
+  ASSERT_NE(init, specs.end());
+  EXPECT_EQ(init->choices, (std::vector<std::string>{"sphere", "identity"}));
+
+  const Recording rec = record(noisy_doc({{"samples", 300}}, 0.25, 3));
+  const SolverOptions from_sphere = with_field(kField, FitKind::kFull, {"init=sphere"});
+  const SolverSummary<3> s = ceres.solve(rec.raw, from_sphere);
+  ASSERT_TRUE(s.converged() && s.refinement) << s.BriefReport();
+  EXPECT_EQ(s.refinement->initialisation, "sphere");
+  // The same start as the registered ceres given init=sphere: the same calibration to the bit.
+  const SolverSummary<3> registered = find_solver("ceres").solve(rec.raw, from_sphere);
+  EXPECT_EQ(s.calibration.compensation_matrix, registered.calibration.compensation_matrix);
+  EXPECT_EQ(s.calibration.offset, registered.calibration.offset);
+  const SolverSummary<3> other = ceres.solve(rec.raw, with_field(kField, FitKind::kFull, {"init=ellipsoid"}));
+  EXPECT_EQ(other.status, SolverStatus::kInvalidInput);
+  EXPECT_TRUE(contains(other.message, "init")) << other.message;
 }
 
 }  // namespace

@@ -41,7 +41,7 @@ TEST(Simulator, NoiseStandardDeviationMatches) {
   const double sigma = 0.2;
   const Scenario s = scenario({{"noise", {{"sigma", sigma}}}, {"sampling", {{"samples", n}}}});
   const Recording rec = simulate(s);
-  const Samples<3> noise = rec.raw - ((rec.truth.distortion_matrix * rec.body_field).colwise() + rec.truth.offset);
+  const Samples<3> noise = rec.raw - rec.truth.noise_free_readings(rec.body_field);
   for (int j = 0; j < 3; ++j) {
     const double sd = std::sqrt(noise.row(j).squaredNorm() / n);
     EXPECT_NEAR(sd, sigma, 5.0 * sigma / std::sqrt(2.0 * n)) << "axis " << j;
