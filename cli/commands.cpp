@@ -692,6 +692,7 @@ std::string directory_of(const std::string& path) {
 class TrialProgressPrinter {
  public:
   void report(const TrialProgress& p) {
+    reported_ = true;
     const bool last = p.finished == p.total;
     const double left = p.elapsed_s / static_cast<double>(p.finished) * static_cast<double>(p.total - p.finished);
     if (terminal_) {
@@ -708,9 +709,12 @@ class TrialProgressPrinter {
       fmt::print(stderr, "{}: {}/{} trials, {:.0f} s left\n", p.experiment, p.finished, p.total, left);
     }
   }
-  // After the last trial (or a failure): ends the terminal's line.
+  // After the trials: ends the terminal's line. After a failure, only when a trial ran (the line was begun).
   void finish() const {
     if (terminal_) fmt::print(stderr, "\n");
+  }
+  void finish_after_failure() const {
+    if (reported_) finish();
   }
 
  private:
@@ -718,6 +722,7 @@ class TrialProgressPrinter {
   const bool terminal_ = ::isatty(STDERR_FILENO) != 0;
   double last_logged_s_ = 0.0;
   std::size_t last_logged_ = 0;
+  bool reported_ = false;
 };
 
 }  // namespace
@@ -773,7 +778,7 @@ int run_compare(const CompareArgs& args) {
       printer.finish();
       return results;
     } catch (...) {
-      printer.finish();
+      printer.finish_after_failure();
       throw;
     }
   }();

@@ -62,9 +62,9 @@ TEST(Compare, ReportsProgressThroughTheCallbackAndPrintsNothing) {
     finished.push_back(p.finished);
     total = p.total;
   };
-  testing::internal::CaptureStderr();
+  ::testing::internal::CaptureStderr();
   const TrialResults trials = run_trials(e, options);
-  EXPECT_EQ(testing::internal::GetCapturedStderr(), "");
+  EXPECT_EQ(::testing::internal::GetCapturedStderr(), "");
   EXPECT_EQ(total, trials.items.size());  // one item per (cell, trial): 2 cells x 3 trials
   std::sort(finished.begin(), finished.end());
   std::vector<std::size_t> expected(total);
