@@ -112,7 +112,8 @@ template <int Dim>
 void noise_and_outliers(const Calibration<Dim>& cal, const Samples<Dim>& raw, InspectReport& r) {
   const Eigen::ArrayXd e = axis_residuals(cal, raw);
   const std::vector<double> values(e.data(), e.data() + e.size());
-  const double robust_sd = robust_sigma(values, median_high(values));
+  const double centre = median_high(values);
+  const double robust_sd = robust_sigma(values, centre);
   r.noise_sigma = robust_sd;
   // Noise-free data have no spread to judge by: only departures beyond rounding count.
   const double floor = 1e-9 * cal.field_norm / cal.compensation_matrix.norm();

@@ -120,9 +120,9 @@ SolverSummary<3> ArduPilotSolver::solve_spatial(const SolverInput<3>& input) con
   settings.retry = input.values.text("retry") == "on";
   if (input.values.text("fix_radius") == "on") {
     if (!input.options.field_norm) {
-      return SolverSummary<3>::Failure(
-          SolverStatus::kInvalidInput,
-          "--opt fix_radius=on needs the expected field: give --field (the WMM intensity there)");
+      summary.status = SolverStatus::kInvalidInput;
+      summary.message = "--opt fix_radius=on needs the expected field: give --field (the WMM intensity there)";
+      return summary;
     }
     settings.expected_radius_mG = static_cast<float>(*input.options.field_norm);
   }
