@@ -159,15 +159,15 @@ struct DistanceModel {
 };
 
 template <int Dim>
-SolverSummary<Dim> fit_projection(const SolverInput<Dim>& input) {
-  return refine_samples<Dim>(input, DistanceModel<Dim>{});
+SolverSummary<Dim> fit_projection(const SolverInput<Dim>& input, const Solver* start_solver) {
+  return refine_samples<Dim>(input, start_solver, DistanceModel<Dim>{});
 }
 
 // The literal formulation: 2N + 9 unknowns, directions on Ceres' SphereManifold, DENSE_SCHUR.
 template <int Dim>
-SolverSummary<Dim> fit_schur(const SolverInput<Dim>& input) {
+SolverSummary<Dim> fit_schur(const SolverInput<Dim>& input, const Solver* start_solver) {
   RefinementFrame<Dim> frame;
-  SolverSummary<Dim> start = initial_calibration<Dim>(input, frame);
+  SolverSummary<Dim> start = initial_calibration<Dim>(input, start_solver, frame);
   if (!start.converged()) return start;
   ParameterVector<Dim> theta = initial_parameters<Dim>(start.calibration, input.kind);
   const InstrumentBlock<Dim> initial(theta.data());
@@ -222,7 +222,7 @@ SolverSummary<Dim> fit_schur(const SolverInput<Dim>& input) {
 
 OptionTable<MlOptions> MlOptions::table() {
   OptionTable<MlOptions> table;
-  add_refinement_options(table, refinement_starts(MaximumLikelihoodSolver().name()))
+  add_refinement_options(table, refinement_starts("ml"))
       .choice("elimination", &MlOptions::elimination, {"projection", "schur"},
               "how the directions go: projection (each at its closest point, Schur-projected normal equations in "
               "one pass) or schur (2N + 9 unknowns on SphereManifold, Ceres' DENSE_SCHUR); the same optimum");
@@ -230,15 +230,17 @@ OptionTable<MlOptions> MlOptions::table() {
 }
 
 SolverSummary<3> MaximumLikelihoodSolver::solve_spatial(const SolverInput<3>& input) const {
+  const Solver* start = start_solver(input.values);
   return typed_options<MlOptions>(input.values, input.options).elimination == MlOptions::Elimination::kSchur
-             ? fit_schur<3>(input)
-             : fit_projection<3>(input);
+             ? fit_schur<3>(input, start)
+             : fit_projection<3>(input, start);
 }
 
 SolverSummary<2> MaximumLikelihoodSolver::solve_planar(const SolverInput<2>& input) const {
+  const Solver* start = start_solver(input.values);
   return typed_options<MlOptions>(input.values, input.options).elimination == MlOptions::Elimination::kSchur
-             ? fit_schur<2>(input)
-             : fit_projection<2>(input);
+             ? fit_schur<2>(input, start)
+             : fit_projection<2>(input, start);
 }
 
 }  // namespace magbench

@@ -29,6 +29,7 @@ struct MlOptions : RefinementOptions {
 
 class MaximumLikelihoodSolver final : public RefinementSolver {
  public:
+  using RefinementSolver::RefinementSolver;
   std::string name() const override { return "ml"; }
   std::string description() const override {
     return "exact maximum likelihood (Vasconcelos et al. 2011): orthogonal-distance fit on Ceres, each sample's "

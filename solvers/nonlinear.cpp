@@ -84,19 +84,19 @@ struct MagnitudeModel {
 };
 
 template <int Dim>
-SolverSummary<Dim> refine(const SolverInput<Dim>& input) {
+SolverSummary<Dim> refine(const SolverInput<Dim>& input, const Solver* start_solver) {
   MagnitudeModel<Dim> model;
   const CeresOptions typed = typed_options<CeresOptions>(input.values, input.options);
   model.squared = typed.residual == CeresOptions::Residual::kSquared;
   model.weighted = typed.weighting;
-  return refine_samples<Dim>(input, model);
+  return refine_samples<Dim>(input, start_solver, model);
 }
 
 }  // namespace
 
 OptionTable<CeresOptions> CeresOptions::table() {
   OptionTable<CeresOptions> table;
-  add_refinement_options(table, refinement_starts(NonlinearLeastSquaresSolver().name()))
+  add_refinement_options(table, refinement_starts("ceres"))
       .choice("residual", &CeresOptions::residual, {"magnitude", "squared"},
               "|W (y - o)| - F, or squared: |W (y - o)|^2 - F^2")
       .choice("weighting", &CeresOptions::weighting, {"on", "off"},
@@ -105,11 +105,11 @@ OptionTable<CeresOptions> CeresOptions::table() {
 }
 
 SolverSummary<3> NonlinearLeastSquaresSolver::solve_spatial(const SolverInput<3>& input) const {
-  return refine<3>(input);
+  return refine<3>(input, start_solver(input.values));
 }
 
 SolverSummary<2> NonlinearLeastSquaresSolver::solve_planar(const SolverInput<2>& input) const {
-  return refine<2>(input);
+  return refine<2>(input, start_solver(input.values));
 }
 
 }  // namespace magbench

@@ -48,6 +48,7 @@ add_executable(magbench_tests
   test_simulator.cpp
   test_solver.cpp
   test_sphere.cpp
+  test_statistics.cpp
   test_track.cpp
   test_twostep.cpp
   test_wmm.cpp
