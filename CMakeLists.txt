@@ -136,12 +136,14 @@ set(MAGBENCH_PUBLIC_HEADERS
   alignment/estimator.hpp
   compare/body_frame_trials.hpp compare/experiment.hpp compare/recordings.hpp
   firmware/exports.hpp firmware/gates.hpp firmware/orientation.hpp
-  io/csv.hpp io/json_io.hpp
+  io/csv.hpp io/json_document.hpp io/json_io.hpp
   models/body_frame.hpp models/calibration.hpp models/cramer_rao.hpp models/error_model.hpp models/metrics.hpp
-  models/types.hpp models/units.hpp models/wmm.hpp
+  models/types.hpp models/units.hpp models/wmm.hpp models/instrument_parameters.hpp models/statistics.hpp
+  models/sphere_regions.hpp
   quality/inspect.hpp quality/planarity.hpp quality/recommend.hpp
   simulate/scenario.hpp simulate/simulator.hpp
   solvers/options.hpp solvers/quadric.hpp solvers/registry.hpp solvers/solver.hpp solvers/streaming.hpp
+  solvers/moment_kernel.hpp
   # Each solver's header: its typed options (docs/options.md), and what those need.
   solvers/als.hpp solvers/ardupilot.hpp solvers/ardupilot_fit.hpp solvers/buffer.hpp solvers/ellipsoid.hpp
   solvers/external.hpp solvers/iterative.hpp solvers/ml.hpp solvers/motioncal.hpp solvers/motioncal_magcal.hpp

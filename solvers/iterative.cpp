@@ -10,6 +10,7 @@
 #include <climits>
 #include <cmath>
 #include <optional>
+#include <stdexcept>
 
 #include "magbench/solvers/algebraic.hpp"
 #include "magbench/solvers/buffer.hpp"
@@ -346,6 +347,15 @@ SolverSummary<Dim> IterativeWindowStream<Dim>::current() const {
     summary.status = SolverStatus::kNumericalFailure;
     summary.message = "the iteration produced a singular or non-finite calibration";
     summary.calibration = Calibration<Dim>{};
+    return summary;
+  }
+  // And in the form Solver::solve returns (SolverOptions::canonical_form), as its last step does.
+  if (options_.canonical_form) {
+    try {
+      summary.calibration = to_canonical(summary.calibration, *options_.canonical_form);
+      summary.canonical_form = options_.canonical_form;
+    } catch (const std::invalid_argument&) {  // no positive-definite W^T W: kept as it is, in no form
+    }
   }
   return summary;
 }

@@ -9,6 +9,7 @@
 #include <type_traits>
 
 #include "magbench/solvers/normal_equations.hpp"
+#include "magbench/solvers/registry.hpp"  // the typed struct's default choices for init: the registry's solvers
 
 namespace magbench {
 namespace {
@@ -220,9 +221,11 @@ SolverSummary<Dim> fit_schur(const SolverInput<Dim>& input, const Solver* start_
 
 }  // namespace
 
-OptionTable<MlOptions> MlOptions::table() {
+OptionTable<MlOptions> MlOptions::table() { return table(refinement_starts(registered_solvers(), "ml")); }
+
+OptionTable<MlOptions> MlOptions::table(std::vector<std::string> starts) {
   OptionTable<MlOptions> table;
-  add_refinement_options(table, refinement_starts("ml"))
+  add_refinement_options(table, std::move(starts))
       .choice("elimination", &MlOptions::elimination, {"projection", "schur"},
               "how the directions go: projection (each at its closest point, Schur-projected normal equations in "
               "one pass) or schur (2N + 9 unknowns on SphereManifold, Ceres' DENSE_SCHUR); the same optimum");

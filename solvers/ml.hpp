@@ -23,7 +23,9 @@ struct MlOptions : RefinementOptions {
   Elimination elimination = Elimination::kProjection;
 
   bool IsValid(std::string* why) const { return table().valid(*this, why); }
+  // init's choices: those of the registered ml (the registry's solvers), or `starts`.
   static OptionTable<MlOptions> table();
+  static OptionTable<MlOptions> table(std::vector<std::string> starts);
   bool operator==(const MlOptions&) const = default;
 };
 
@@ -36,7 +38,7 @@ class MaximumLikelihoodSolver final : public RefinementSolver {
            "direction its closest point on the ellipsoid (variable projection; --opt elimination=schur for the "
            "2N + 9 Schur form), uncertainties";
   }
-  std::vector<OptionSpec> option_specs() const override { return MlOptions::table().specs(); }
+  std::vector<OptionSpec> option_specs() const override { return MlOptions::table(start_names()).specs(); }
 
  protected:
   SolverSummary<3> solve_spatial(const SolverInput<3>& input) const override;

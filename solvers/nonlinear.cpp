@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "magbench/solvers/normal_equations.hpp"
+#include "magbench/solvers/registry.hpp"  // the typed struct's default choices for init: the registry's solvers
 
 namespace magbench {
 namespace {
@@ -94,9 +95,11 @@ SolverSummary<Dim> refine(const SolverInput<Dim>& input, const Solver* start_sol
 
 }  // namespace
 
-OptionTable<CeresOptions> CeresOptions::table() {
+OptionTable<CeresOptions> CeresOptions::table() { return table(refinement_starts(registered_solvers(), "ceres")); }
+
+OptionTable<CeresOptions> CeresOptions::table(std::vector<std::string> starts) {
   OptionTable<CeresOptions> table;
-  add_refinement_options(table, refinement_starts("ceres"))
+  add_refinement_options(table, std::move(starts))
       .choice("residual", &CeresOptions::residual, {"magnitude", "squared"},
               "|W (y - o)| - F, or squared: |W (y - o)|^2 - F^2")
       .choice("weighting", &CeresOptions::weighting, {"on", "off"},

@@ -25,7 +25,9 @@ struct CeresOptions : RefinementOptions {
   bool weighting = true;
 
   bool IsValid(std::string* why) const { return table().valid(*this, why); }
+  // init's choices: those of the registered ceres (the registry's solvers), or `starts`.
   static OptionTable<CeresOptions> table();
+  static OptionTable<CeresOptions> table(std::vector<std::string> starts);
   bool operator==(const CeresOptions&) const = default;
 };
 
@@ -37,7 +39,7 @@ class NonlinearLeastSquaresSolver final : public RefinementSolver {
     return "nonlinear least squares on Ceres over s, alpha, beta, gamma, o: Sampson-weighted magnitude residual, "
            "robust losses, uncertainties";
   }
-  std::vector<OptionSpec> option_specs() const override { return CeresOptions::table().specs(); }
+  std::vector<OptionSpec> option_specs() const override { return CeresOptions::table(start_names()).specs(); }
 
  protected:
   SolverSummary<3> solve_spatial(const SolverInput<3>& input) const override;

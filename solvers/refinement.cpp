@@ -9,7 +9,6 @@
 
 #include "magbench/models/error_model.hpp"
 #include "magbench/models/statistics.hpp"
-#include "magbench/solvers/registry.hpp"
 
 namespace magbench {
 
@@ -60,11 +59,10 @@ Calibration<Dim> RefinementFrame<Dim>::to_raw(const Calibration<Dim>& normalised
   return r;
 }
 
-std::vector<std::string> refinement_starts(const std::string& solver_name) {
+std::vector<std::string> refinement_starts(const std::vector<std::unique_ptr<const Solver>>& solvers,
+                                           const std::string& solver_name) {
   std::vector<std::string> starts;
-  // The typed options' table lists the registry's solvers (what --opt init accepts and `methods --verbose`
-  // prints); the solve itself starts from the solver its maker handed in (RefinementSolver::start_solver).
-  for (const auto& solver : registered_solvers()) {
+  for (const auto& solver : solvers) {
     if (solver->name() != solver_name && solver->working_units() == nullptr) starts.push_back(solver->name());
   }
   starts.emplace_back("identity");

@@ -53,9 +53,10 @@ struct RefinementOptions {
   bool operator==(const RefinementOptions&) const = default;
 };
 
-// The starts init may name for the refinement `solver_name`: the registered solvers that work in any units,
+// The starts init may name for the refinement `solver_name` among `solvers`: those that work in any units,
 // but not itself, then "identity".
-std::vector<std::string> refinement_starts(const std::string& solver_name);
+std::vector<std::string> refinement_starts(const std::vector<std::unique_ptr<const Solver>>& solvers,
+                                           const std::string& solver_name);
 
 // The refinement fields of a CeresOptions or MlOptions table (`starts`: init's choices).
 template <class T>
@@ -182,6 +183,8 @@ class RefinementSolver : public Solver {
   std::optional<WorkingMemory> working_memory(int buffer_samples, Precision precision) const override;
 
  protected:
+  // What --opt init may name: the starts handed in (refinement_starts).
+  std::vector<std::string> start_names() const { return refinement_starts(starts_(), name()); }
   // The solver --opt init names among the starts, or nullptr for identity.
   const Solver* start_solver(const OptionValues& values) const;
 

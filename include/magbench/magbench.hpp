@@ -15,6 +15,9 @@
 #include "magbench/models/types.hpp"
 #include "magbench/models/units.hpp"
 #include "magbench/models/wmm.hpp"
+#include "magbench/models/instrument_parameters.hpp"
+#include "magbench/models/sphere_regions.hpp"
+#include "magbench/models/statistics.hpp"
 // Simulated recordings.
 #include "magbench/simulate/scenario.hpp"
 #include "magbench/simulate/simulator.hpp"
@@ -24,6 +27,7 @@
 #include "magbench/solvers/registry.hpp"
 #include "magbench/solvers/solver.hpp"
 #include "magbench/solvers/streaming.hpp"
+#include "magbench/solvers/moment_kernel.hpp"
 // Each solver's typed options (docs/options.md): IterativeOptions, AlsOptions, CeresOptions, EmbeddedOptions, ...
 #include "magbench/solvers/als.hpp"
 #include "magbench/solvers/ardupilot.hpp"
@@ -41,6 +45,7 @@
 #include "magbench/solvers/twostep.hpp"
 // Reading recordings and calibration, truth and metrics JSON.
 #include "magbench/io/csv.hpp"
+#include "magbench/io/json_document.hpp"
 #include "magbench/io/json_io.hpp"
 // The magnetometer aligned to an accelerometer.
 #include "magbench/alignment/estimator.hpp"

@@ -26,8 +26,8 @@ foreach(header IN LISTS headers)
     string(APPEND problems "\n  magbench/magbench.hpp does not include the installed ${header}")
   endif()
 endforeach()
-foreach(internal solvers/normal_equations.hpp solvers/buffer.hpp solvers/algebraic.hpp solvers/ardupilot_fit.hpp
-                 solvers/refinement.hpp solvers/als.hpp io/subprocess.hpp)
+foreach(internal solvers/normal_equations.hpp solvers/algebraic.hpp solvers/sphere.hpp solvers/merayo.hpp
+                 io/subprocess.hpp io/atomic_file.hpp simulate/random.hpp compare/check.hpp)
   if(EXISTS "${include_dir}/magbench/${internal}")
     string(APPEND problems "\n  the internal ${internal} is installed")
   endif()
