@@ -5,6 +5,7 @@
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
+#include <malloc.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -99,7 +100,12 @@ SampleTable read_recording(const RecordingArgs& args, int dim, bool keep_other_f
   } else {
     options.columns = args.columns;
   }
-  return read_samples(args.input_path, options);
+  SampleTable table = read_samples(args.input_path, options);
+  // The reader's block list is freed by now (24 B per 3-D sample, docs/cli.md's reader figures): hand its
+  // pages back at once, rather than leave them resident under the allocator's later, smaller allocations,
+  // so that a solve's own memory does not stack on top of the reading's.
+  ::malloc_trim(0);
+  return table;
 }
 
 std::optional<Finding> planarity_finding(const RecordingArgs& args) {
