@@ -10,7 +10,6 @@
 #include <climits>
 #include <cmath>
 #include <optional>
-#include <stdexcept>
 
 #include "magbench/solvers/algebraic.hpp"
 #include "magbench/solvers/buffer.hpp"
@@ -349,15 +348,7 @@ SolverSummary<Dim> IterativeWindowStream<Dim>::current() const {
     summary.calibration = Calibration<Dim>{};
     return summary;
   }
-  // And in the form Solver::solve returns (SolverOptions::canonical_form), as its last step does.
-  if (options_.canonical_form) {
-    try {
-      summary.calibration = to_canonical(summary.calibration, *options_.canonical_form);
-      summary.canonical_form = options_.canonical_form;
-    } catch (const std::invalid_argument&) {  // no positive-definite W^T W: kept as it is, in no form
-    }
-  }
-  return summary;
+  return in_canonical_form(std::move(summary), options_.canonical_form);  // as Solver::solve answers
 }
 
 template class IterativeWindowStream<2>;

@@ -91,7 +91,6 @@ SolverSummary<Dim> initial_calibration(const SolverInput<Dim>& input, const Solv
                                        RefinementFrame<Dim>& frame) {
   frame.centre = input.moments.centre;
   frame.scale = input.moments.scale;
-  const std::string init = refinement_options(input.values, input.options).init;
   SolverSummary<Dim> start;
   if (start_solver == nullptr) {
     // W = g I and o = 0, the gain g putting the samples' RMS magnitude at the field.
@@ -109,8 +108,8 @@ SolverSummary<Dim> initial_calibration(const SolverInput<Dim>& input, const Solv
     start = solver.solve(input.samples, options);
     if (!start.converged()) {
       start.status = SolverStatus::kNumericalFailure;
-      start.message =
-          fmt::format("the start from '{}' failed ({}); choose another with --opt init=...", init, start.message);
+      start.message = fmt::format("the start from '{}' failed ({}); choose another with --opt init=...", solver.name(),
+                                  start.message);
       return start;
     }
   }

@@ -219,13 +219,10 @@ std::string Solver::float_precision_scope() const {
 
 std::optional<WorkingMemory> Solver::working_memory(int, Precision) const { return std::nullopt; }
 
-namespace {
-
-// W in the requested canonical form, the last step of every solve: after the scale and the units, so that
-// the result is the caller's (the CLI's former to_canonical of the summary, bit for bit). A failed fit whose
-// last iterate has no positive-definite W^T W keeps it as it is, with no form.
+// After the scale and the units, so that the result is the caller's (the CLI's former to_canonical of the
+// summary, bit for bit).
 template <int Dim>
-SolverSummary<Dim> in_form(SolverSummary<Dim> summary, const std::optional<CanonicalForm>& form) {
+SolverSummary<Dim> in_canonical_form(SolverSummary<Dim> summary, const std::optional<CanonicalForm>& form) {
   const bool usable = summary.status == SolverStatus::kConverged || summary.status == SolverStatus::kNoConvergence;
   if (!form || !usable) return summary;
   try {
@@ -235,15 +232,15 @@ SolverSummary<Dim> in_form(SolverSummary<Dim> summary, const std::optional<Canon
   }
   return summary;
 }
-
-}  // namespace
+template SolverSummary<2> in_canonical_form<2>(SolverSummary<2>, const std::optional<CanonicalForm>&);
+template SolverSummary<3> in_canonical_form<3>(SolverSummary<3>, const std::optional<CanonicalForm>&);
 
 SolverSummary<3> Solver::solve(const Samples<3>& samples, const SolverOptions& options) const {
-  return in_form(run<3>(samples, options), options.canonical_form);
+  return in_canonical_form(run<3>(samples, options), options.canonical_form);
 }
 
 SolverSummary<2> Solver::solve(const Samples<2>& samples, const SolverOptions& options) const {
-  return in_form(run<2>(samples, options), options.canonical_form);
+  return in_canonical_form(run<2>(samples, options), options.canonical_form);
 }
 
 SolverSummary<3> Solver::solve_spatial(const SolverInput<3>&) const {
@@ -419,12 +416,12 @@ std::string Solver::streaming_refusal(const OptionValues&) const {
 
 SolverSummary<3> Solver::solve_moments(const Moments<3>& moments, long long samples,
                                        const SolverOptions& options) const {
-  return in_form(run_on_moments<3>(moments, samples, options), options.canonical_form);
+  return in_canonical_form(run_on_moments<3>(moments, samples, options), options.canonical_form);
 }
 
 SolverSummary<2> Solver::solve_moments(const Moments<2>& moments, long long samples,
                                        const SolverOptions& options) const {
-  return in_form(run_on_moments<2>(moments, samples, options), options.canonical_form);
+  return in_canonical_form(run_on_moments<2>(moments, samples, options), options.canonical_form);
 }
 
 template <int Dim>

@@ -181,6 +181,13 @@ struct SolverSummary {
   }
 };
 
+// The summary with W in `form` (to_canonical, models/calibration.hpp) and canonical_form set: the last step of
+// Solver::solve and solve_moments, and of a stream that answers as they do (IterativeWindowStream). Returned
+// unchanged, in no form, without a form asked for, without a calibration to use (a refused or failed solve),
+// or when W^T W is not positive definite (a failed fit's last iterate).
+template <int Dim>
+SolverSummary<Dim> in_canonical_form(SolverSummary<Dim> summary, const std::optional<CanonicalForm>& form);
+
 // Refuses what no solver can use: non-finite values, fewer samples than the fit has unknowns, and samples
 // on a point, a line or (in 3-D) a plane. On success fills the normalised moments of the samples (the one
 // pass over the data) and returns an empty string; otherwise the problem and what to do.

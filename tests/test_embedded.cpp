@@ -288,7 +288,7 @@ TEST(EmbeddedMemory, FirmwareEmulationsCountTheirFirmwaresBuffers) {
 class EmbeddedCli : public ::testing::Test {
  protected:
   void SetUp() override {
-    const std::string scenario = std::string(MAGBENCH_SOURCE_DIR) + "/simulate/scenarios/default.json";
+    const std::string scenario = testing::kScenarios + "default.json";
     ASSERT_EQ(run_magbench(dir_, "simulate " + shell_quoted(scenario) + " --set sampling.samples=1500 -o " +
                                      shell_quoted(dir_ / "raw.csv"))
                   .exit_code,

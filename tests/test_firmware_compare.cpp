@@ -19,13 +19,14 @@ using testing::RunResult;
 using testing::ScratchDir;
 using testing::shell_quoted;
 
-// A real recording in gauss (tests/data/PROVENANCE.md): the firmware emulations convert it into their units.
-const std::string kAccMagGauss = std::string(MAGBENCH_SOURCE_DIR) + "/tests/data/accmag-tumble/acc_mag_log.csv";
+// testing::kAccMag, a real recording in gauss (tests/data/PROVENANCE.md): the firmware emulations convert it
+// into their units.
+using testing::kAccMag;
 
 TEST(FirmwareCompare, RecommendWithUnitsRanksTheFirmwareAndComparesTheNamedOne) {
   ScratchDir dir;
   const RunResult r =
-      run_magbench(dir, "recommend --json --trials 3 --units G --firmware px4 " + shell_quoted(kAccMagGauss));
+      run_magbench(dir, "recommend --json --trials 3 --units G --firmware px4 " + shell_quoted(kAccMag));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const json out = json::parse(r.out);
   std::set<std::string> ranked;
@@ -52,8 +53,7 @@ TEST(FirmwareCompare, RecommendWithUnitsRanksTheFirmwareAndComparesTheNamedOne) 
   // PX4's fit on every sample of a full tumble is an ellipsoid fit as good as the recommended one.
   EXPECT_LT(f["held_out_ratio"].get<double>(), 1.1);
 
-  const RunResult text =
-      run_magbench(dir, "recommend --trials 3 --units G --firmware px4 " + shell_quoted(kAccMagGauss));
+  const RunResult text = run_magbench(dir, "recommend --trials 3 --units G --firmware px4 " + shell_quoted(kAccMag));
   ASSERT_EQ(text.exit_code, 0) << text.err;
   EXPECT_TRUE(contains(text.out, "firmware: px4 gets a held-out spread of")) << text.out;
 }
@@ -68,8 +68,8 @@ TEST(FirmwareCompare, WithoutAFieldEachEmulationReportsTheFirmwaresOwnCalibratio
                         json::array({offdiag[1], offdiag[2], diag[2]})});
   };
   for (const char* method : {"ardupilot", "px4", "motioncal"}) {
-    const RunResult r = run_magbench(dir, std::string("calibrate --quiet --no-accel --units G --method ") + method +
-                                              " " + shell_quoted(kAccMagGauss));
+    const RunResult r = run_magbench(
+        dir, std::string("calibrate --quiet --no-accel --units G --method ") + method + " " + shell_quoted(kAccMag));
     ASSERT_EQ(r.exit_code, 0) << method << "\n" << r.err;
     const json out = json::parse(r.out), f = json::parse(r.out)["firmware"];
     json offset, matrix;
@@ -101,7 +101,7 @@ TEST(FirmwareCompare, WithoutAFieldEachEmulationReportsTheFirmwaresOwnCalibratio
 
 TEST(FirmwareCompare, WithoutUnitsTheFirmwareIsNotRankedAndCannotBeNamed) {
   ScratchDir dir;
-  const RunResult plain = run_magbench(dir, "recommend --json --trials 2 " + shell_quoted(kAccMagGauss));
+  const RunResult plain = run_magbench(dir, "recommend --json --trials 2 " + shell_quoted(kAccMag));
   ASSERT_EQ(plain.exit_code, 0) << plain.err;
   const json ranking = json::parse(plain.out);  // named: a range-for over a temporary's member would dangle
   for (const json& row : ranking["ranked"]) {
@@ -112,7 +112,7 @@ TEST(FirmwareCompare, WithoutUnitsTheFirmwareIsNotRankedAndCannotBeNamed) {
                                    {"--units G --firmware als", "expected a firmware emulation"},
                                    {"--units G --firmware px4 --planar", "no 2-D form"},
                                    {"--units furlongs", "--units 'furlongs'"}}) {
-    const RunResult r = run_magbench(dir, "recommend " + args + " " + shell_quoted(kAccMagGauss));
+    const RunResult r = run_magbench(dir, "recommend " + args + " " + shell_quoted(kAccMag));
     EXPECT_EQ(r.exit_code, 2) << args << "\n" << r.err;
     EXPECT_TRUE(r.out.empty()) << args;
     EXPECT_TRUE(contains(r.err, part)) << args << "\n" << r.err;

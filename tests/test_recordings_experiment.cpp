@@ -226,7 +226,7 @@ TEST(RecordingsExperiment, SameBytesWhateverTheThreadCountOrSharding) {
   ScratchDir dir;
   write_text(dir / "unit.csv", read_text(kPx4));
   // The first 3000 rows of the tumble with an accelerometer (the suite stays fast; the dip is scored).
-  const std::string accmag = read_text(std::string(MAGBENCH_SOURCE_DIR) + "/tests/data/accmag-tumble/acc_mag_log.csv");
+  const std::string accmag = read_text(testing::kAccMag);
   std::size_t end = 0;
   for (int line = 0; line < 3001; ++line) end = accmag.find('\n', end) + 1;
   write_text(dir / "accmag.csv", accmag.substr(0, end));

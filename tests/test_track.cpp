@@ -26,7 +26,7 @@ constexpr double kField = 50.0;  // uT, the tumble scenario's
 // samples, with the offset drifting by `ramp` (uT) over the recording along x. Its truth at sample i is
 // hard iron + (i / (n - 1) - 1/2) ramp (simulate/simulator.cpp).
 Recording tumble(int samples, double ramp) {
-  std::ifstream in(std::string(MAGBENCH_SOURCE_DIR) + "/simulate/scenarios/tumble.json");
+  std::ifstream in(testing::kScenarios + "tumble.json");
   nlohmann::json doc = nlohmann::json::parse(in);
   doc["sampling"]["samples"] = samples;
   if (ramp > 0.0) doc["drift"] = {{"offset", ramp}, {"direction", {1.0, 0.0, 0.0}}};
