@@ -1,15 +1,18 @@
 // Timing of every registered solver against the reference kernel, in the same run.
 //
+//   BM_Moments/<N>          the reference kernel (bench/reference_moments.cpp, as ../shared/bench/ gives it): the
+//                           same 35 moments in a plain SoA loop; BM_Read/<N> a read-only pass over the same samples
 //   kernel/moments/<N>      one pass accumulating the 35 moments of degree <= 4 (solvers/moment_kernel.hpp)
-//   calibrate/<solver>/<N>  the solver's whole calibration of N samples (input checks included); solvers that
-//                           pass over the samples every iteration (ceres, ml) up to N = 10^5
+//   calibrate/<solver>/<N>  the solver's whole calibration of N samples (input checks included), N = 10^2 .. 10^7;
+//                           solvers that pass over the samples every iteration (ceres, ml) up to N = 10^5
 //   track/<solver>/<N>     `magbench track`'s streaming moments (solvers/streaming.hpp, half-life 250): N
 //                           per-sample updates then one solve; counters update_ns (per sample) and solve_us
 //                           (per solve) beside the total, at N = 10^3 and 10^5
 //   io/read/<rows>          reading a CSV recording of that many rows (t,x,y,z at full precision) from a file,
 //                           in bytes per second (the target is 100 MB/s or more)
 //
-// Ratios calibrate/kernel are what is compared across machines; absolute times are not.
+// Each size's cases run next to each other (reference, kernel, solvers). Ratios to a kernel measured in the same
+// run are what is compared across machines; absolute times are not.
 #include <benchmark/benchmark.h>
 
 #include <fmt/format.h>
@@ -28,11 +31,12 @@
 #include "magbench/solvers/moment_kernel.hpp"
 #include "magbench/solvers/registry.hpp"
 #include "magbench/solvers/streaming.hpp"
+#include "reference_cases.hpp"
 
 namespace magbench {
 namespace {
 
-const std::vector<int> kSizes = {100, 1000, 10000, 100000, 1000000};
+const std::vector<int> kSizes = {100, 1000, 10000, 100000, 1000000, 10000000};
 
 // The regression gate's timing recording (compare/check.hpp) at N samples, simulated once per N.
 const Samples<3>& samples_of_size(int n) {
@@ -72,6 +76,12 @@ void register_track(int n) {
 // apart, not minutes apart on a machine whose load drifts.
 void register_all() {
   for (const int n : kSizes) {
+    for (const ReferenceCase* reference : reference_cases()) {
+      for (const std::int64_t size : reference->sizes) {
+        // Named as the reference names it: BM_Moments/<N>.
+        if (size == n) benchmark::RegisterBenchmark(reference->name.c_str(), reference->function)->Arg(n);
+      }
+    }
     benchmark::RegisterBenchmark(("kernel/moments/" + std::to_string(n)).c_str(), [n](benchmark::State& state) {
       const MomentKernel moments(samples_of_size(n));
       for (auto _ : state) benchmark::DoNotOptimize(moments.run());

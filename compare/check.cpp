@@ -97,13 +97,42 @@ double seconds_of(const std::function<void()>& run) {
   return static_cast<double>(end.tv_sec - start.tv_sec) + 1e-9 * static_cast<double>(end.tv_nsec - start.tv_nsec);
 }
 
+// Each solver of the baseline's `then` ({solver: kernel passes}) against `now`: a solver no longer registered, or
+// one whose ratio grew beyond max_slowdown times the baseline's, is a slowdown.
+void gate_time_ratios(const json& then, const json& now, int samples, double max_slowdown, CheckReport& report) {
+  for (const auto& [solver, value] : then.items()) {
+    if (!now.contains(solver)) {
+      report.slowdowns.push_back(fmt::format("{}: in the baseline but no longer registered", solver));
+      continue;
+    }
+    const double then_ratio = value.get<double>(), now_ratio = now[solver].get<double>();
+    if (now_ratio > max_slowdown * then_ratio) {
+      report.slowdowns.push_back(fmt::format("{}: {:.3g} kernel passes at N = {}, baseline {:.3g} (limit {:.3g})",
+                                             solver, now_ratio, samples, then_ratio, max_slowdown * then_ratio));
+    }
+  }
+}
+
+// The sizes below time_samples at which the fixed cost of a solve (its small algebra, checks and allocations)
+// dominates: gated apart, because at N = 10^4 the pass over the data hides it.
+constexpr int kSmallTimeSamples[] = {100, 1000};
+
+json measure_timings(const Settings& s) {
+  json timings = {{"time_ratios", measure_time_ratios(s.time_samples, s.time_repetitions)}};
+  for (const int samples : kSmallTimeSamples) {
+    timings["small_time_ratios"][std::to_string(samples)] = measure_time_ratios(samples, s.time_repetitions);
+  }
+  return timings;
+}
+
 }  // namespace
 
 void validate_baseline(const JsonDocument& doc, bool complete) {
   const json& b = doc.value;
   if (!b.is_object()) refuse(doc, "", "expected a baseline object (README: regression gate)");
-  static const std::set<std::string> known = {"experiment",   "trials",           "tolerance", "max_slowdown",
-                                              "time_samples", "time_repetitions", "figures",   "time_ratios"};
+  static const std::set<std::string> known = {"experiment",   "trials",       "tolerance",
+                                              "max_slowdown", "time_samples", "time_repetitions",
+                                              "figures",      "time_ratios",  "small_time_ratios"};
   for (const auto& [key, value] : b.items()) {
     if (!known.count(key)) refuse(doc, "/" + key, fmt::format("unknown key; the keys are {}", fmt::join(known, ", ")));
   }
@@ -134,6 +163,19 @@ void validate_baseline(const JsonDocument& doc, bool complete) {
   }
   for (const auto& [solver, value] : b["time_ratios"].items())
     require_number(doc, "/time_ratios/" + solver, value, 0.0, true);
+  if (!b.contains("small_time_ratios")) return;
+  if (!b["small_time_ratios"].is_object()) {
+    refuse(doc, "/small_time_ratios", "expected an object of N: {solver: time ratio} (`magbench check --update`)");
+  }
+  for (const auto& [samples, ratios] : b["small_time_ratios"].items()) {
+    const std::string at = "/small_time_ratios/" + samples;
+    if (std::none_of(std::begin(kSmallTimeSamples), std::end(kSmallTimeSamples),
+                     [&](int n) { return std::to_string(n) == samples; })) {
+      refuse(doc, at, fmt::format("expected one of the sizes {}", fmt::join(kSmallTimeSamples, ", ")));
+    }
+    if (!ratios.is_object()) refuse(doc, at, "expected an object of solver: time ratio");
+    for (const auto& [solver, value] : ratios.items()) require_number(doc, at + "/" + solver, value, 0.0, true);
+  }
 }
 
 Samples<3> timing_samples(int count) {
@@ -146,19 +188,24 @@ Samples<3> timing_samples(int count) {
 json measure_time_ratios(int samples, int repetitions) {
   const Samples<3> y = timing_samples(samples);
   const MomentKernel moments(y);
+  // Below N = 10^4 a solve lasts microseconds: each timing repeats it so that it spans about 10^4 samples' work.
+  const int calls = std::max(1, 10000 / samples);
   std::vector<double> kernel;
   std::vector<std::vector<double>> solver_times(registered_solvers().size());
   for (int r = 0; r < repetitions; ++r) {
     // Each repetition times the kernel, then every solver, so drifts of the machine's speed hit all alike.
     kernel.push_back(seconds_of([&] {
-                       for (int k = 0; k < 10; ++k) {
+                       for (int k = 0; k < 10 * calls; ++k) {
                          if (!(moments.run() > 0.0)) throw std::logic_error("empty moments");
                        }
                      }) /
-                     10.0);
+                     (10.0 * calls));
     for (std::size_t s = 0; s < registered_solvers().size(); ++s) {
       if (registered_solvers()[s]->working_units() != nullptr) continue;  // a firmware emulation: no units here
-      solver_times[s].push_back(seconds_of([&] { registered_solvers()[s]->solve(y, SolverOptions{}); }));
+      solver_times[s].push_back(seconds_of([&] {
+                                  for (int k = 0; k < calls; ++k) registered_solvers()[s]->solve(y, SolverOptions{});
+                                }) /
+                                calls);
     }
   }
   json ratios = json::object();
@@ -171,7 +218,7 @@ json measure_time_ratios(int samples, int repetitions) {
 }
 
 CheckReport compare_with_baseline(const json& baseline, const std::string& source, const json& now,
-                                  const json* ratios) {
+                                  const json* timings) {
   const Settings s = settings_of(baseline, source);
   CheckReport report;
   if (!baseline.contains("figures") || !baseline["figures"].is_array() || !baseline.contains("time_ratios")) {
@@ -216,21 +263,19 @@ CheckReport compare_with_baseline(const json& baseline, const std::string& sourc
   report.notes.push_back(fmt::format("{} figures of {} rows ({} trials per cell) within {:g} relative", figures_checked,
                                      now.size(), s.trials, s.tolerance));
 
-  if (ratios == nullptr) return report;
-  for (const auto& [solver, value] : baseline["time_ratios"].items()) {
-    if (!ratios->contains(solver)) {
-      report.slowdowns.push_back(fmt::format("{}: in the baseline but no longer registered", solver));
-      continue;
-    }
-    const double then_ratio = value.get<double>(), now_ratio = (*ratios)[solver].get<double>();
-    if (now_ratio > s.max_slowdown * then_ratio) {
-      report.slowdowns.push_back(fmt::format("{}: {:.3g} kernel passes at N = {}, baseline {:.3g} (limit {:.3g})",
-                                             solver, now_ratio, s.time_samples, then_ratio,
-                                             s.max_slowdown * then_ratio));
-    }
-  }
+  if (timings == nullptr) return report;
+  gate_time_ratios(baseline["time_ratios"], timings->value("time_ratios", json::object()), s.time_samples,
+                   s.max_slowdown, report);
   report.notes.push_back(fmt::format("{} time ratios at N = {} within {:g}x of the baseline",
                                      baseline["time_ratios"].size(), s.time_samples, s.max_slowdown));
+  if (baseline.contains("small_time_ratios")) {
+    const json now_small = timings->value("small_time_ratios", json::object());
+    for (const auto& [samples, then] : baseline["small_time_ratios"].items()) {
+      gate_time_ratios(then, now_small.value(samples, json::object()), std::stoi(samples), s.max_slowdown, report);
+      report.notes.push_back(
+          fmt::format("{} time ratios at N = {} within {:g}x of the baseline", then.size(), samples, s.max_slowdown));
+    }
+  }
   return report;
 }
 
@@ -242,8 +287,8 @@ CheckReport check_baseline(const json& baseline, const std::string& source, cons
         fmt::format("{}: no \"figures\" or \"time_ratios\": write it with `magbench check --update`", source));
   }
   const json now = figures_now(s, base_dir);
-  const json ratios = check_times ? measure_time_ratios(s.time_samples, s.time_repetitions) : json();
-  return compare_with_baseline(baseline, source, now, check_times ? &ratios : nullptr);
+  const json timings = check_times ? measure_timings(s) : json();
+  return compare_with_baseline(baseline, source, now, check_times ? &timings : nullptr);
 }
 
 json make_baseline(const json& previous, const std::string& source, const std::string& base_dir) {
@@ -252,7 +297,7 @@ json make_baseline(const json& previous, const std::string& source, const std::s
               {"tolerance", s.tolerance},        {"max_slowdown", s.max_slowdown},
               {"time_samples", s.time_samples},  {"time_repetitions", s.time_repetitions}};
   out["figures"] = figures_now(s, base_dir);
-  out["time_ratios"] = measure_time_ratios(s.time_samples, s.time_repetitions);
+  out.update(measure_timings(s));
   return out;
 }
 

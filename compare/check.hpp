@@ -38,12 +38,14 @@ CheckReport check_baseline(const nlohmann::json& baseline, const std::string& so
                            bool check_times = true);
 
 // The reading half of check_baseline, without a rerun: the baseline's settings, its figures against `now`
-// (the "rows" of a comparison) and, when `ratios` is given, its time ratios against those. Throws InputError
-// for a document that is not a baseline.
+// (the "rows" of a comparison) and, when `timings` is given ({"time_ratios": {solver: passes},
+// "small_time_ratios": {"100": {...}, "1000": {...}}}, as measured), its time ratios against those. Throws
+// InputError for a document that is not a baseline.
 CheckReport compare_with_baseline(const nlohmann::json& baseline, const std::string& source, const nlohmann::json& now,
-                                  const nlohmann::json* ratios);
+                                  const nlohmann::json* timings);
 
-// A new baseline from the current code: the experiment's figures and the time ratios.
+// A new baseline from the current code: the experiment's figures and the time ratios (at time_samples, and at
+// N = 100 and 1000 as small_time_ratios).
 nlohmann::json make_baseline(const nlohmann::json& previous, const std::string& source, const std::string& base_dir);
 
 }  // namespace magbench

@@ -75,10 +75,17 @@ for experiment in bench/experiments/*.json; do
 done
 
 if [ "$benchmarks" = yes ]; then
-  "$bench" --benchmark_min_time=0.05 --benchmark_repetitions=5 --benchmark_report_aggregates_only=true --benchmark_format=json --benchmark_out_format=json \
-    --benchmark_out="$root/timing/bench_time.json.tmp" > /dev/null
-  mv "$root/timing/bench_time.json.tmp" "$root/timing/bench_time.json"
-  "$python" scripts/bench_ratios.py "$root/timing/bench_time.json" > "$root/timing/ratios_time.md.tmp"
+  # Three runs of every benchmark: the tables report each ratio's worst run (scripts/bench_ratios.py), so that a
+  # target is met only when every run meets it. bench_time.json is the first run, bench_time_2/_3.json the others.
+  runs=()
+  for run in 1 2 3; do
+    file="$root/timing/bench_time$([ "$run" = 1 ] || echo "_$run").json"
+    "$bench" --benchmark_min_time=0.05 --benchmark_repetitions=5 --benchmark_report_aggregates_only=true --benchmark_format=json --benchmark_out_format=json \
+      --benchmark_out="$file.tmp" > /dev/null
+    mv "$file.tmp" "$file"
+    runs+=("$file")
+  done
+  "$python" scripts/bench_ratios.py "${runs[@]}" > "$root/timing/ratios_time.md.tmp"
   mv "$root/timing/ratios_time.md.tmp" "$root/timing/ratios_time.md"
 fi
 "$python" scripts/report.py "$root" "$raw_dir"

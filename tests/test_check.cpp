@@ -52,6 +52,19 @@ TEST(Check, PassesOnItsOwnBaselineAndNamesWhatGotWorse) {
   EXPECT_TRUE(timing.accuracy_changes.empty());
   ASSERT_FALSE(timing.slowdowns.empty());
   EXPECT_NE(timing.slowdowns[0].find("als"), std::string::npos) << timing.slowdowns[0];
+
+  // The fixed cost is gated apart at N = 100 and 1000: a solver made slower there alone fails, naming the size.
+  ASSERT_TRUE(baseline.contains("small_time_ratios"));
+  for (const char* samples : {"100", "1000"}) {
+    ASSERT_TRUE(baseline["small_time_ratios"].contains(samples)) << samples;
+    EXPECT_GT(baseline["small_time_ratios"][samples].value("als", 0.0), 0.0) << samples;
+  }
+  json slower_small = baseline;
+  slower_small["small_time_ratios"]["100"]["als"] = 0.1 * slower_small["small_time_ratios"]["100"]["als"].get<double>();
+  const CheckReport small = check_baseline(slower_small, "baseline.json", dir.path().string(), true);
+  ASSERT_FALSE(small.slowdowns.empty());
+  EXPECT_NE(small.slowdowns[0].find("als: "), std::string::npos) << small.slowdowns[0];
+  EXPECT_NE(small.slowdowns[0].find("at N = 100,"), std::string::npos) << small.slowdowns[0];
 }
 
 // The committed baseline's figures hold for this build (its time ratios are checked by .ci/run on the

@@ -27,12 +27,14 @@ const nlohmann::json& rerun_rows() {
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const std::string text(magbench::fuzz::text_of(data, size));
-  static const nlohmann::json ratios = {{"sphere", 1.5}, {"ml", 40.0}};
+  static const nlohmann::json timings = {
+      {"time_ratios", {{"sphere", 1.5}, {"ml", 40.0}}},
+      {"small_time_ratios", {{"100", {{"sphere", 5.0}}}, {"1000", {{"sphere", 1.4}}}}}};
   magbench::fuzz::accept_or_refuse([&] {
     // As `check` reads it: the document's types first (with their places), then the comparison.
     const magbench::JsonDocument document = magbench::parse_json_document(text, "fuzz.json");
     magbench::validate_baseline(document, true);
-    magbench::compare_with_baseline(document.value, "fuzz.json", rerun_rows(), &ratios);
+    magbench::compare_with_baseline(document.value, "fuzz.json", rerun_rows(), &timings);
   });
   return 0;
 }
