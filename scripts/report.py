@@ -284,7 +284,8 @@ if bench_path.exists():
     med = {b["run_name"]: b["real_time"] for b in runs["benchmarks"]
            if b.get("run_type") == "aggregate" and b.get("aggregate_name") == "median"}
     for n in ("10000", "100000"):
-        kernel = med.get(f"kernel/moments/{n}")
+        # The reference kernel (bench/reference_moments.cpp) where the run has it, else MagBench's own pass.
+        kernel = med.get(f"BM_Moments/{n}") or med.get(f"kernel/moments/{n}")
         if kernel:
             speed[n] = {name.split("/")[1]: t / kernel for name, t in med.items()
                         if name.startswith("calibrate/") and name.endswith(f"/{n}")}
