@@ -72,6 +72,30 @@ void register_track(int n) {
   }
 }
 
+// calibrate/...: the solver's whole calibration of the N samples of timing_samples with these options.
+void register_calibrate(const std::string& name, const Solver& solver, int n, const SolverOptions& options) {
+  const Solver* s = &solver;
+  benchmark::RegisterBenchmark(name.c_str(), [s, n, options](benchmark::State& state) {
+    const Samples<3>& y = samples_of_size(n);
+    for (auto _ : state) {
+      const SolverSummary<3> summary = s->solve(y, options);
+      if (summary.status == SolverStatus::kInvalidInput) {
+        state.SkipWithError(summary.message.c_str());
+        break;
+      }
+      benchmark::DoNotOptimize(summary.calibration);
+    }
+    state.SetItemsProcessed(state.iterations() * n);
+  });
+}
+
+bool has_option(const Solver& solver, const std::string& key) {
+  for (const OptionSpec& spec : solver.option_specs()) {
+    if (spec.key == key) return true;
+  }
+  return false;
+}
+
 // Each size's kernel is registered next to that size's solvers, so a ratio compares runs made moments
 // apart, not minutes apart on a machine whose load drifts.
 void register_all() {
@@ -90,21 +114,14 @@ void register_all() {
     for (const auto& solver : registered_solvers()) {
       if (!solver->supports_spatial() || (n > 100000 && !solver->reads_samples_once())) continue;
       if (solver->working_units() != nullptr) continue;  // firmware emulations: timed with their units elsewhere
-      const Solver* s = solver.get();
-      benchmark::RegisterBenchmark(("calibrate/" + s->name() + "/" + std::to_string(n)).c_str(),
-                                   [s, n](benchmark::State& state) {
-                                     const Samples<3>& y = samples_of_size(n);
-                                     const SolverOptions options;
-                                     for (auto _ : state) {
-                                       const SolverSummary<3> summary = s->solve(y, options);
-                                       if (summary.status == SolverStatus::kInvalidInput) {
-                                         state.SkipWithError(summary.message.c_str());
-                                         break;
-                                       }
-                                       benchmark::DoNotOptimize(summary.calibration);
-                                     }
-                                     state.SetItemsProcessed(state.iterations() * n);
-                                   });
+      const std::string name = "calibrate/" + solver->name() + "/" + std::to_string(n);
+      register_calibrate(name, *solver, n, SolverOptions{});
+      // A refinement without its default uncertainty: what the covariance adds to the solve.
+      if (has_option(*solver, "uncertainty") && (n == 10000 || n == 100000)) {
+        SolverOptions without;
+        without.method_options = {"uncertainty=off"};
+        register_calibrate(name + "/uncertainty:off", *solver, n, without);
+      }
     }
     if (n == 1000 || n == 100000) register_track(n);
   }
