@@ -66,6 +66,7 @@ add_library(magbench
   solvers/refinement.cpp
   solvers/nonlinear.cpp
   solvers/ml.cpp
+  solvers/robust.cpp
   solvers/ardupilot.cpp
   solvers/ardupilot_fit.cpp
   solvers/ardupilot_inverse.cpp
@@ -147,7 +148,7 @@ set(MAGBENCH_PUBLIC_HEADERS
   # Each solver's header: its typed options (docs/options.md), and what those need.
   solvers/als.hpp solvers/ardupilot.hpp solvers/ardupilot_fit.hpp solvers/buffer.hpp solvers/ellipsoid.hpp
   solvers/external.hpp solvers/iterative.hpp solvers/ml.hpp solvers/motioncal.hpp solvers/motioncal_magcal.hpp
-  solvers/nonlinear.hpp solvers/px4.hpp solvers/refinement.hpp solvers/twostep.hpp)
+  solvers/nonlinear.hpp solvers/px4.hpp solvers/refinement.hpp solvers/robust.hpp solvers/twostep.hpp)
 foreach(header IN LISTS MAGBENCH_PUBLIC_HEADERS)
   get_filename_component(folder "${header}" DIRECTORY)
   install(FILES "${header}" DESTINATION "include/magbench/${folder}")

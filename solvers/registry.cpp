@@ -17,6 +17,7 @@
 #include "magbench/solvers/motioncal.hpp"
 #include "magbench/solvers/nonlinear.hpp"
 #include "magbench/solvers/px4.hpp"
+#include "magbench/solvers/robust.hpp"
 #include "magbench/solvers/sphere.hpp"
 #include "magbench/solvers/twostep.hpp"
 
@@ -36,6 +37,8 @@ std::vector<std::unique_ptr<const Solver>>& registry() {
     // The refinements start from the registry's solvers, read when they are asked (solvers/refinement.hpp).
     list.push_back(std::make_unique<NonlinearLeastSquaresSolver>(registered_solvers));
     list.push_back(std::make_unique<MaximumLikelihoodSolver>(registered_solvers));
+    // Rejection around a repeated fit, then a refinement of the kept samples: both among the registry's solvers.
+    list.push_back(std::make_unique<RobustSolver>(registered_solvers));
     list.push_back(std::make_unique<ArduPilotSolver>());
     list.push_back(std::make_unique<Px4Solver>());
     list.push_back(std::make_unique<MotionCalSolver>());

@@ -42,6 +42,7 @@
 #include "magbench/solvers/nonlinear.hpp"
 #include "magbench/solvers/px4.hpp"
 #include "magbench/solvers/refinement.hpp"
+#include "magbench/solvers/robust.hpp"
 #include "magbench/solvers/twostep.hpp"
 // Reading recordings and calibration, truth and metrics JSON.
 #include "magbench/io/csv.hpp"
