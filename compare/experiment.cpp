@@ -335,12 +335,26 @@ TrialResults run_trials(const Experiment& e, const ComparisonOptions& options) {
     const Scenario scenario =
         scenario_from_json(cell_scenario(e, cell, e.first_seed + static_cast<unsigned long long>(trial)), e.name);
     const Recording rec = simulate(scenario);
-    TrialBound bound;
+    TrialBound bound, inlier_bound;
     if (!e.planar && scenario.noise_sigma > 0.0) {
       const Samples<3> noise_free = rec.truth.noise_free_readings(rec.body_field);
-      const CramerRaoBound b = cramer_rao_bound(rec.truth.calibration(), noise_free, scenario.noise_sigma);
-      if (b.valid)
-        bound = {true, b.offset_rms * b.offset_rms, b.shape_rms * b.shape_rms, b.magnitude_rms * b.magnitude_rms};
+      const auto squared = [](const CramerRaoBound& b) {
+        return b.valid ? TrialBound{true, b.offset_rms * b.offset_rms, b.shape_rms * b.shape_rms,
+                                    b.magnitude_rms * b.magnitude_rms}
+                       : TrialBound{};
+      };
+      bound = squared(cramer_rao_bound(rec.truth.calibration(), noise_free, scenario.noise_sigma));
+      if (!rec.outlier_indices.empty()) {
+        // The bound of the inliers alone (docs/algorithms.md (A.57)): what a fit that found and ignored every
+        // gross error could reach. outlier_indices is sorted.
+        Samples<3> inliers(3, noise_free.cols() - static_cast<Eigen::Index>(rec.outlier_indices.size()));
+        Eigen::Index kept = 0;
+        for (Eigen::Index i = 0; i < noise_free.cols(); ++i) {
+          if (!std::binary_search(rec.outlier_indices.begin(), rec.outlier_indices.end(), static_cast<int>(i)))
+            inliers.col(kept++) = noise_free.col(i);
+        }
+        inlier_bound = squared(cramer_rao_bound(rec.truth.calibration(), inliers, scenario.noise_sigma));
+      }
     }
     json records = json::array();
     for (std::size_t s = 0; s < n_solvers; ++s) {
@@ -357,8 +371,12 @@ TrialResults run_trials(const Experiment& e, const ComparisonOptions& options) {
       }
       records.push_back(record_to_json(r));
     }
-    out.items[item] = {{"bound", bound.valid ? json{bound.offset_sq, bound.shape_sq, bound.magnitude_sq} : json()},
-                       {"solvers", records}};
+    const auto bound_json = [](const TrialBound& b) {
+      return b.valid ? json{b.offset_sq, b.shape_sq, b.magnitude_sq} : json();
+    };
+    out.items[item] = {{"bound", bound_json(bound)}, {"solvers", records}};
+    // Only trials with gross outliers have it: the others' inliers are all their samples.
+    if (inlier_bound.valid) out.items[item]["inlier_bound"] = bound_json(inlier_bound);
   };
 
   // A pool over this shard's items; every result lands in its own slot.
@@ -439,11 +457,14 @@ TrialResults trials_from_json(const json& doc, const std::string& source) {
         throw std::invalid_argument(fmt::format("item {}: expected one record per solver ({})", i, r.solvers.size()));
       }
       for (const json& record : records) record_from_json(record);
-      const json& bound = item.at("bound");
-      if (!bound.is_null() && (!bound.is_array() || bound.size() != 3)) {
-        throw std::invalid_argument(fmt::format("item {}: expected a bound of 3 numbers or null", i));
+      for (const char* key : {"bound", "inlier_bound"}) {
+        if (!item.contains(key) && std::string(key) == "inlier_bound") continue;  // trials without outliers
+        const json& bound = item.at(key);
+        if (!bound.is_null() && (!bound.is_array() || bound.size() != 3)) {
+          throw std::invalid_argument(fmt::format("item {}: expected a {} of 3 numbers or null", i, key));
+        }
+        for (const json& value : bound) value.get<double>();
       }
-      for (const json& value : bound) value.get<double>();
     }
     return r;
   } catch (const std::exception& e) {
@@ -507,6 +528,10 @@ TrialResults merge_trials(const std::vector<TrialResults>& shards, const std::ve
 std::vector<ComparisonRow> reduce_trials(const TrialResults& results) {
   const std::size_t trials = static_cast<std::size_t>(results.trials);
   std::vector<ComparisonRow> rows;
+  // Any trial with gross outliers gives every row the ratios to the inliers' bound (a trial without
+  // outliers: its inliers are all its samples, the same bound).
+  const bool outliers = std::any_of(results.items.begin(), results.items.end(),
+                                    [](const json& item) { return item.is_object() && item.contains("inlier_bound"); });
   // In (cell, solver, trial) order, whatever ran where.
   for (std::size_t c = 0; c < results.cells.size(); ++c) {
     for (std::size_t s = 0; s < results.solvers.size(); ++s) {
@@ -519,7 +544,8 @@ std::vector<ComparisonRow> reduce_trials(const TrialResults& results) {
       std::vector<BodyFrameRecord> body;
       bool imu = false;
       double bound_offset = 0.0, bound_shape = 0.0, bound_magnitude = 0.0;
-      bool bounded = true;
+      double inlier_offset = 0.0, inlier_shape = 0.0, inlier_magnitude = 0.0;
+      bool bounded = true, inlier_bounded = true;
       for (std::size_t t = 0; t < trials; ++t) {
         const json& item = results.items[c * trials + t];
         if (item.is_null())
@@ -544,6 +570,13 @@ std::vector<ComparisonRow> reduce_trials(const TrialResults& results) {
           bound_offset += bound.at(0).get<double>();
           bound_shape += bound.at(1).get<double>();
           bound_magnitude += bound.at(2).get<double>();
+          const json& inlier = item.contains("inlier_bound") ? item.at("inlier_bound") : bound;
+          inlier_bounded = inlier_bounded && !inlier.is_null();
+          if (!inlier.is_null()) {
+            inlier_offset += inlier.at(0).get<double>();
+            inlier_shape += inlier.at(1).get<double>();
+            inlier_magnitude += inlier.at(2).get<double>();
+          }
         }
       }
       row.median_iterations = median(iterations);
@@ -560,7 +593,13 @@ std::vector<ComparisonRow> reduce_trials(const TrialResults& results) {
         row.offset_over_bound = row.offset_rms / std::sqrt(bound_offset / n);
         row.shape_over_bound = row.shape_rms / std::sqrt(bound_shape / n);
         row.magnitude_over_bound = row.magnitude_rms / std::sqrt(bound_magnitude / n);
+        if (outliers && inlier_bounded) {
+          row.offset_over_inlier_bound = row.offset_rms / std::sqrt(inlier_offset / n);
+          row.shape_over_inlier_bound = row.shape_rms / std::sqrt(inlier_shape / n);
+          row.magnitude_over_inlier_bound = row.magnitude_rms / std::sqrt(inlier_magnitude / n);
+        }
       }
+      row.inlier_bound = outliers;
       row.median_time_s = median(times);
       row.residual_rms = rms(residuals);
       if (imu) row.body_frame = reduce_body_frame(body);
@@ -597,6 +636,19 @@ std::vector<double> figures(const ComparisonRow& r) {
           r.shape_over_bound,
           r.magnitude_over_bound,
           r.residual_rms};
+}
+
+// The ratios to the inliers' bound: present when the experiment has gross outliers (ComparisonRow::inlier_bound),
+// after every other column, so that the columns before them keep their places.
+const char* const kInlierFigures[] = {"offset_over_inlier_bound", "shape_over_inlier_bound",
+                                      "magnitude_over_inlier_bound"};
+
+bool any_inlier_bound(const std::vector<ComparisonRow>& rows) {
+  return std::any_of(rows.begin(), rows.end(), [](const ComparisonRow& r) { return r.inlier_bound; });
+}
+
+std::vector<double> inlier_figures(const ComparisonRow& r) {
+  return {r.offset_over_inlier_bound, r.shape_over_inlier_bound, r.magnitude_over_inlier_bound};
 }
 
 // Body-frame columns: present when any row has them (an IMU scenario), zeros for a row without.
@@ -640,6 +692,10 @@ std::string comparison_csv(const std::vector<ComparisonRow>& rows) {
   if (body) {
     for (const std::string& f : body_frame_figure_names()) out += fmt::format(",{}", f);
   }
+  const bool inlier = any_inlier_bound(rows);
+  if (inlier) {
+    for (const char* f : kInlierFigures) out += fmt::format(",{}", f);
+  }
   out += "\n";
   for (const auto& r : rows) {
     for (const auto& [path, value] : r.cell) out += fmt::format("{},", csv_field(cell_value(value)));
@@ -647,6 +703,9 @@ std::string comparison_csv(const std::vector<ComparisonRow>& rows) {
     for (const double v : figures(r)) out += fmt::format(",{}", number(v));
     if (body) {
       for (const double v : body_figures(r)) out += fmt::format(",{}", number(v));
+    }
+    if (inlier) {
+      for (const double v : inlier_figures(r)) out += fmt::format(",{}", number(v));
     }
     out += '\n';
   }
@@ -677,6 +736,10 @@ json comparison_json(const std::string& name, const std::string& description, co
       const std::vector<double> body = body_figures(r);
       for (std::size_t k = 0; k < body.size(); ++k) row[body_frame_figure_names()[k]] = body[k];
     }
+    if (any_inlier_bound(rows)) {
+      const std::vector<double> inlier = inlier_figures(r);
+      for (std::size_t k = 0; k < inlier.size(); ++k) row[kInlierFigures[k]] = inlier[k];
+    }
     list.push_back(row);
   }
   return {{"experiment", name}, {"description", description}, {"rows", list}};
@@ -695,23 +758,37 @@ std::string comparison_markdown(const std::string& name, const std::string& desc
       rule += "---|";
     }
   }
+  // With gross outliers, the ratios to the bound of each trial's inliers alone beside those to all samples'.
+  const bool inlier = any_inlier_bound(rows);
+  if (inlier) {
+    out +=
+        "`/ inlier bound` is the same RMS error over the RMS bound of each trial's inliers alone (the samples "
+        "without a gross error): what a fit that found and ignored every outlier could reach.\n\n";
+  }
   out += fmt::format(
       "{} solver | failures | offset | shape | magnitude | heading (deg) | offset / bound | shape / bound | "
-      "magnitude / bound |\n{}---|---|---|---|---|---|---|---|---|\n",
-      head, rule);
+      "magnitude / bound |{}\n{}---|---|---|---|---|---|---|---|---|{}\n",
+      head, inlier ? " offset / inlier bound | shape / inlier bound | magnitude / inlier bound |" : "", rule,
+      inlier ? "---|---|---|" : "");
   const auto ratio = [](double v) { return v > 0.0 ? fmt::format("{:.3f}", v) : std::string("-"); };
   for (const auto& r : rows) {
     out += '|';
     for (const auto& [path, value] : r.cell) out += fmt::format(" {} |", cell_value(value));
     if (r.failures == r.trials) {
-      out += fmt::format(" {} | {} of {} | - | - | - | - | - | - | - |\n", r.solver, r.failures, r.trials);
+      out += fmt::format(" {} | {} of {} | - | - | - | - | - | - | - |{}\n", r.solver, r.failures, r.trials,
+                         inlier ? " - | - | - |" : "");
       continue;
     }
     out += fmt::format(
-        " {} | {} of {} | {:.3g} ({:.3g}) | {:.3g} ({:.3g}) | {:.3g} ({:.3g}) | {:.3g} ({:.3g}) | {} | {} | {} |\n",
+        " {} | {} of {} | {:.3g} ({:.3g}) | {:.3g} ({:.3g}) | {:.3g} ({:.3g}) | {:.3g} ({:.3g}) | {} | {} | {} |",
         r.solver, r.failures, r.trials, r.offset_rms, r.offset_p95, r.shape_rms, r.shape_p95, r.magnitude_rms,
         r.magnitude_p95, r.heading_rms_deg, r.heading_p95_deg, ratio(r.offset_over_bound), ratio(r.shape_over_bound),
         ratio(r.magnitude_over_bound));
+    if (inlier) {
+      out += fmt::format(" {} | {} | {} |", ratio(r.offset_over_inlier_bound), ratio(r.shape_over_inlier_bound),
+                         ratio(r.magnitude_over_inlier_bound));
+    }
+    out += '\n';
   }
   if (any_body_frame(rows)) {
     out +=

@@ -60,6 +60,11 @@ struct ComparisonRow {
   double heading_rms_deg = 0.0, heading_p95_deg = 0.0;
   // RMS error over the RMS Cramer-Rao bound of the same trials; 0 where no bound applies (no noise, planar).
   double offset_over_bound = 0.0, shape_over_bound = 0.0, magnitude_over_bound = 0.0;
+  // Experiments with gross outliers (noise.outlier_fraction > 0 in some cell): the same RMS errors over the
+  // RMS bound of each trial's inliers alone (all its samples in a trial without outliers); inlier_bound says
+  // the experiment has them (and the outputs their columns). 0 where no bound applies.
+  bool inlier_bound = false;
+  double offset_over_inlier_bound = 0.0, shape_over_inlier_bound = 0.0, magnitude_over_inlier_bound = 0.0;
   // RMS over the trials of each fit's residual on its own samples (what a user sees without a truth; the
   // paper's "RMSE"): about the noise, whatever the calibration error.
   double residual_rms = 0.0;
