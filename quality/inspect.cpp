@@ -141,8 +141,9 @@ void noise_and_outliers(const Calibration<Dim>& cal, const Samples<Dim>& raw, In
         {fmt::format("{} samples ({:.2g} %) lie more than {} robust sd ({:.3g} raw units) off the fitted ellipsoid",
                      r.outliers, 100.0 * static_cast<double>(r.outliers) / static_cast<double>(raw.cols()), kOutlierSds,
                      robust_sd),
-         "check for moving iron, motors or currents near the sensor while recording; calibrate with a robust loss: "
-         "--method ceres --opt loss=huber"});
+         "check for moving iron, motors or currents near the sensor while recording; calibrate with --method robust, "
+         "which finds them and fits the other samples alone (or with a robust loss: --method ceres --opt "
+         "loss=huber)"});
   }
 }
 

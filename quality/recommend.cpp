@@ -206,6 +206,15 @@ void rank_scores(Recommendation& rec, const RecommendOptions& options) {
     if (any_single_pass && !single_pass(s)) continue;
     if (chosen == nullptr || s->offset_rms < chosen->offset_rms) chosen = s;
   }
+  // With outliers, the solver that finds them and fits the other samples alone is chosen among the equals
+  // (docs/algorithms.md#robust): a few simulated trials cannot tell it from a robust loss by their offset
+  // error, but the outliers experiment can (20 % outliers: robust within 1.2x the inliers' bound, the best
+  // loss about 2x it).
+  const bool outliers = rec.quality.outliers > 0;
+  const auto rejects_outliers = [&](const SolverScore* s) { return outliers && s->method == kRobustMethod; };
+  for (const SolverScore* s : equals) {
+    if (rejects_outliers(s) && s->options.empty()) chosen = s;
+  }
   rec.recommended = chosen->method;
   rec.recommended_options = chosen->options;
   const std::string heading =
@@ -218,9 +227,11 @@ void rank_scores(Recommendation& rec, const RecommendOptions& options) {
                 chosen->heading_rms_deg, most_accurate.label(), most_accurate.heading_rms_deg);
   rec.reason = fmt::format(
       "{}: held-out magnitude spread {:.3g} % on the recording (the best {:.3g} %; within 5 % counts "
-      "as equal), {}, {}offset error {:.3g} raw units RMS (the smallest among the equals)",
+      "as equal), {}, {}offset error {:.3g} raw units RMS ({})",
       chosen->label(), 100.0 * chosen->held_out_spread, 100.0 * best_held, heading,
-      any_single_pass ? "a single pass over the data, " : "", chosen->offset_rms);
+      any_single_pass && !rejects_outliers(chosen) ? "a single pass over the data, " : "", chosen->offset_rms,
+      rejects_outliers(chosen) ? "the recording has outliers: robust finds them and fits the other samples alone"
+                               : "the smallest among the equals");
 }
 
 namespace {

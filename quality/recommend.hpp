@@ -19,8 +19,11 @@ namespace magbench {
 inline constexpr const char* kRankingRule =
     "the recording decides first: a solver whose held-out spread is within 5 % of the smallest fits the recording "
     "as well as the best; among those, simulated heading errors within 10 % of the best count as equal, a "
-    "single-pass solver is preferred to an iterative refinement, then the smallest simulated offset error wins; a "
-    "solver that failed on the recording, a fold or a simulated trial, or is over the budget, is not recommended";
+    "single-pass solver is preferred to an iterative refinement, then the smallest simulated offset error wins (on a "
+    "recording with outliers, robust among them wins); a solver that failed on the recording, a fold or a "
+    "simulated trial, or is over the budget, is not recommended";
+// The solver recommended among the equals when inspect finds outliers (solvers/robust.hpp).
+inline constexpr const char* kRobustMethod = "robust";
 inline constexpr double kHeldOutTolerance = 0.05;  // relative, on the held-out spread
 inline constexpr double kHeadingTolerance = 0.10;  // relative, on the simulated heading error
 

@@ -38,6 +38,7 @@ TEST(CliRecommend, TriesTheRobustLossThatInspectAdvisesForOutliers) {
                 .exit_code,
             0);
   const json inspect = json::parse(run_magbench(dir, "inspect --json " + raw).out);
+  ASSERT_TRUE(any_finding(inspect["findings"], "advice", "--method robust"));
   ASSERT_TRUE(any_finding(inspect["findings"], "advice", "--opt loss=huber"));
   const RunResult r = run_magbench(dir, "recommend --json --trials 3 " + raw);
   ASSERT_EQ(r.exit_code, 0) << r.err;
@@ -49,12 +50,10 @@ TEST(CliRecommend, TriesTheRobustLossThatInspectAdvisesForOutliers) {
   }
   EXPECT_TRUE(huber && cauchy) << rec["ranked"].dump();
   EXPECT_TRUE(rec["held_out_excludes_outliers"].get<bool>());
-  // 5 % gross errors: a robust loss fits the samples it did not see best, and is what to ship.
-  EXPECT_EQ(rec["recommended"], "ceres");
-  ASSERT_EQ(rec["recommended_options"].size(), 1u);
-  EXPECT_NE(rec["command"].get<std::string>().find("--method ceres --opt " +
-                                                   rec["recommended_options"][0].get<std::string>()),
-            std::string::npos);
+  // 5 % gross errors: the fit that leaves the outliers out is what to ship, and the command says so.
+  EXPECT_EQ(rec["recommended"], "robust") << rec["reason"];
+  EXPECT_TRUE(rec["recommended_options"].empty());
+  EXPECT_NE(rec["command"].get<std::string>().find("--method robust"), std::string::npos) << rec["command"];
 }
 
 TEST(CliRecommend, PrintsTheCalibrateCommandAndItRuns) {

@@ -33,5 +33,40 @@ TEST(Recommend, TheRecordingsHeldOutSpreadComesBeforeTheSimulatedHeading) {
   EXPECT_EQ(rec.recommended, "sphere");
 }
 
+// When inspect finds outliers, robust is recommended among the equals even where a robust loss had the smaller
+// simulated offset error (a few trials cannot tell them apart; the outliers experiment can); without outliers
+// the offset error decides as before.
+TEST(Recommend, WithOutliersRobustIsChosenAmongTheEquals) {
+  const auto score = [](const char* method, std::vector<std::string> options, double heading, double offset) {
+    SolverScore s;
+    s.method = method;
+    s.options = std::move(options);
+    s.converged = true;
+    s.held_out_spread = 0.0100;
+    s.heading_rms_deg = heading;
+    s.offset_rms = offset;
+    return s;
+  };
+  const std::vector<SolverScore> scores = {score("ceres", {"loss=cauchy"}, 0.100, 0.030),
+                                           score("robust", {}, 0.105, 0.031), score("als", {}, 0.400, 0.200)};
+  Recommendation with_outliers;
+  with_outliers.quality.outliers = 40;
+  with_outliers.ranked = scores;
+  rank_scores(with_outliers, {});
+  EXPECT_EQ(with_outliers.recommended, "robust");
+  EXPECT_TRUE(with_outliers.recommended_options.empty());
+  EXPECT_NE(with_outliers.reason.find("outliers"), std::string::npos) << with_outliers.reason;
+  Recommendation clean;
+  clean.ranked = scores;
+  rank_scores(clean, {});
+  EXPECT_EQ(clean.recommended, "ceres");
+  // Not among the equals (a heading error beyond 10 % of the best): not chosen for having the name.
+  Recommendation far;
+  far.quality.outliers = 40;
+  far.ranked = {score("ceres", {"loss=cauchy"}, 0.100, 0.030), score("robust", {}, 0.150, 0.020)};
+  rank_scores(far, {});
+  EXPECT_EQ(far.recommended, "ceres");
+}
+
 }  // namespace
 }  // namespace magbench
