@@ -345,7 +345,7 @@ TrialResults run_trials(const Experiment& e, const ComparisonOptions& options) {
       };
       bound = squared(cramer_rao_bound(rec.truth.calibration(), noise_free, scenario.noise_sigma));
       if (!rec.outlier_indices.empty()) {
-        // The bound of the inliers alone (docs/algorithms.md (A.57)): what a fit that found and ignored every
+        // The bound of the inliers alone (docs/algorithms.md (A.62)): what a fit that found and ignored every
         // gross error could reach. outlier_indices is sorted.
         Samples<3> inliers(3, noise_free.cols() - static_cast<Eigen::Index>(rec.outlier_indices.size()));
         Eigen::Index kept = 0;

@@ -89,9 +89,8 @@ std::optional<WorkingMemory> RobustSolver::working_memory(int buffer_samples, Pr
   WorkingMemory memory = *refinement;
   const std::size_t per_sample = (1 + 3) * sizeof(double) + sizeof(Eigen::Index);
   memory.solve_bytes += static_cast<std::size_t>(buffer_samples) * per_sample;
-  memory.basis =
-      fmt::format("ceres' (below) and, per sample, a residual, a kept index and the kept copy ({} bytes): {}",
-                  per_sample, refinement->basis);
+  memory.basis = fmt::format("ceres' (below) and {} bytes per sample (a residual, a kept index and the kept copy): {}",
+                             per_sample, refinement->basis);
   return memory;
 }
 
