@@ -43,6 +43,7 @@ add_executable(magbench_tests
   test_recordings.cpp
   test_recordings_experiment.cpp
   test_refinement.cpp
+  test_robust.cpp
   test_registry.cpp
   test_scenario.cpp
   test_simulator.cpp

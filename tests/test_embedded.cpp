@@ -265,7 +265,17 @@ TEST(EmbeddedMemory, EveryPortableSolverReportsItsRam) {
       EXPECT_EQ(solver->working_memory_bytes(100000, Precision::kFloat), in_float->total()) << solver->name();
     } else {
       EXPECT_EQ(in_float->sample_bytes, 650u * 3 * sizeof(float)) << solver->name();
-      EXPECT_EQ(solver->working_memory_bytes(1300, Precision::kFloat) - in_float->total(), 650u * 3 * sizeof(float));
+      const std::size_t growth = solver->working_memory_bytes(1300, Precision::kFloat) - in_float->total();
+      if (contains(in_float->basis, "bytes per sample")) {
+        // State kept per buffered sample besides it (robust's residuals and kept copy): linear in the buffer.
+        EXPECT_GT(growth, 650u * 3 * sizeof(float)) << solver->name();
+        EXPECT_EQ(solver->working_memory_bytes(1950, Precision::kFloat) -
+                      solver->working_memory_bytes(1300, Precision::kFloat),
+                  growth)
+            << solver->name();
+      } else {
+        EXPECT_EQ(growth, 650u * 3 * sizeof(float)) << solver->name();
+      }
     }
   }
 }

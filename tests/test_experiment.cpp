@@ -8,6 +8,8 @@
 #include <numeric>
 
 #include "magbench/compare/experiment.hpp"
+#include "magbench/models/cramer_rao.hpp"
+#include "magbench/simulate/simulator.hpp"
 #include "magbench/models/types.hpp"
 #include "test_support.hpp"
 
@@ -130,6 +132,67 @@ TEST(Experiment, BoundRatiosOfEfficientSolversAreNearOne) {
     EXPECT_NEAR(row.magnitude_over_bound, 1.0, 0.15) << row.solver;
     EXPECT_LE(row.offset_rms, row.offset_p95 * 1.5);
   }
+}
+
+// With gross outliers every row also has its ratios to the bound of each trial's inliers alone, computed here
+// from the same simulated trials; the columns come after every other one, and only where there are outliers.
+TEST(Experiment, OutliersAddTheRatiosToTheInliersBound) {
+  json doc = experiment_doc(0.25, 3);
+  doc["scenario"]["sampling"]["samples"] = 300;
+  doc["grid"] = {{{"path", "noise.outlier_fraction"}, {"values", {0.0, 0.2}}}};
+  doc["solvers"] = {{{"method", "als"}}};
+  doc["seed"] = 40;
+  const Experiment e = experiment_from_json(doc, "test.json", ".");
+  const auto rows = run_comparison(e, {0, 2, 1, 1, {}});
+  ASSERT_EQ(rows.size(), 2u);
+  double all_sq = 0.0, inlier_sq = 0.0;
+  for (int t = 0; t < 3; ++t) {
+    json scenario = doc["scenario"];
+    scenario["noise"]["outlier_fraction"] = 0.2;
+    scenario["seed"] = 40 + t;
+    const Recording rec = simulate(scenario_from_json(scenario, "test"));
+    ASSERT_EQ(rec.outlier_indices.size(), 60u);
+    const Samples<3> noise_free = rec.truth.noise_free_readings(rec.body_field);
+    Samples<3> inliers(3, 240);
+    Eigen::Index k = 0;
+    for (Eigen::Index i = 0; i < 300; ++i) {
+      if (std::find(rec.outlier_indices.begin(), rec.outlier_indices.end(), static_cast<int>(i)) ==
+          rec.outlier_indices.end())
+        inliers.col(k++) = noise_free.col(i);
+    }
+    ASSERT_EQ(k, 240);
+    all_sq += std::pow(cramer_rao_bound(rec.truth.calibration(), noise_free, 0.25).offset_rms, 2);
+    inlier_sq += std::pow(cramer_rao_bound(rec.truth.calibration(), inliers, 0.25).offset_rms, 2);
+  }
+  const ComparisonRow& clean = rows[0];
+  const ComparisonRow& dirty = rows[1];
+  EXPECT_TRUE(clean.inlier_bound && dirty.inlier_bound);
+  EXPECT_EQ(clean.offset_over_inlier_bound, clean.offset_over_bound) << "no outliers: every sample is an inlier";
+  EXPECT_EQ(clean.shape_over_inlier_bound, clean.shape_over_bound);
+  ASSERT_EQ(dirty.failures, 0);
+  EXPECT_NEAR(dirty.offset_over_bound, dirty.offset_rms / std::sqrt(all_sq / 3.0), 1e-12 * dirty.offset_over_bound);
+  EXPECT_NEAR(dirty.offset_over_inlier_bound, dirty.offset_rms / std::sqrt(inlier_sq / 3.0),
+              1e-12 * dirty.offset_over_inlier_bound);
+  EXPECT_LT(dirty.offset_over_inlier_bound, dirty.offset_over_bound) << "fewer samples, a larger bound";
+  EXPECT_LT(dirty.shape_over_inlier_bound, dirty.shape_over_bound);
+  EXPECT_LT(dirty.magnitude_over_inlier_bound, dirty.magnitude_over_bound);
+  // The columns: after every other one, in the CSV, the JSON and the table.
+  const std::string csv = comparison_csv(rows);
+  const std::string header = csv.substr(0, csv.find('\n'));
+  EXPECT_TRUE(
+      header.ends_with(",residual_rms,offset_over_inlier_bound,shape_over_inlier_bound,"
+                       "magnitude_over_inlier_bound"))
+      << header;
+  EXPECT_TRUE(comparison_json(e.name, e.description, rows)["rows"][1].contains("offset_over_inlier_bound"));
+  EXPECT_NE(comparison_markdown(e.name, e.description, rows).find("| offset / inlier bound |"), std::string::npos);
+  // The trials file round-trips it (shards), and an experiment without outliers has no such columns.
+  const TrialResults trials = run_trials(e, {0, 1, 1, 1, {}});
+  EXPECT_EQ(comparison_csv(reduce_trials(trials_from_json(json::parse(trials_to_json(trials).dump()), "t"))), csv);
+  doc["grid"] = {{{"path", "noise.outlier_fraction"}, {"values", {0.0}}}};
+  const auto plain = run_comparison(experiment_from_json(doc, "test.json", "."), {0, 2, 1, 1, {}});
+  EXPECT_FALSE(plain[0].inlier_bound);
+  EXPECT_EQ(comparison_csv(plain).find("inlier"), std::string::npos);
+  EXPECT_EQ(comparison_markdown(e.name, e.description, plain).find("inlier"), std::string::npos);
 }
 
 TEST(Experiment, BadExperimentsAreRefusedWithTheReason) {

@@ -24,6 +24,7 @@
 #include "magbench/solvers/options.hpp"
 #include "magbench/solvers/px4.hpp"
 #include "magbench/solvers/registry.hpp"
+#include "magbench/solvers/robust.hpp"
 #include "magbench/solvers/twostep.hpp"
 #include "tests/solver_support.hpp"
 
@@ -105,10 +106,15 @@ TypedHandle handle() {
 // Every registered solver that has options, by name, with its typed struct.
 const std::map<std::string, TypedHandle>& typed_structs() {
   static const std::map<std::string, TypedHandle> structs = {
-      {"ellipsoid", handle<EllipsoidOptions>()}, {"als", handle<AlsOptions>()},
-      {"iterative", handle<IterativeOptions>()}, {"twostep", handle<TwoStepOptions>()},
-      {"ceres", handle<CeresOptions>()},         {"ml", handle<MlOptions>()},
-      {"ardupilot", handle<ArduPilotOptions>()}, {"px4", handle<Px4Options>()},
+      {"ellipsoid", handle<EllipsoidOptions>()},
+      {"als", handle<AlsOptions>()},
+      {"iterative", handle<IterativeOptions>()},
+      {"twostep", handle<TwoStepOptions>()},
+      {"ceres", handle<CeresOptions>()},
+      {"ml", handle<MlOptions>()},
+      {"robust", handle<RobustOptions>()},
+      {"ardupilot", handle<ArduPilotOptions>()},
+      {"px4", handle<Px4Options>()},
       {"motioncal", handle<MotionCalOptions>()},
   };
   return structs;
