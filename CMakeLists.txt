@@ -56,6 +56,7 @@ add_library(magbench
   io/subprocess.cpp
   solvers/sphere.cpp
   solvers/quadric.cpp
+  solvers/moment_pass.cpp
   solvers/moment_kernel.cpp
   solvers/algebraic.cpp
   solvers/merayo.cpp
@@ -94,6 +95,9 @@ add_library(magbench
 add_library(MagBench::magbench ALIAS magbench)
 # PX4's float arithmetic operation by operation: no fused multiply-add (solvers/px4.cpp).
 set_source_files_properties(solvers/px4.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
+# The moment pass gives the same bits on every instruction set it dispatches to: no variant may fuse a
+# multiply into an add (solvers/moment_pass.cpp).
+set_source_files_properties(solvers/moment_pass.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
 # Every header is included as "magbench/<folder>/<file>.hpp", in the tree as after `cmake --install`, so that
 # no generic name (models/types.hpp) reaches a user's include path: in the build tree include/magbench/<folder>
 # is a link to the source folder.

@@ -91,6 +91,10 @@ bool SolverOptions::IsValid(std::string* why) const {
   }
   if (problem.empty()) problem = tolerance_refusal("tolerance", tolerance);
   if (problem.empty()) problem = max_iterations_refusal("max_iterations", max_iterations);
+  if (problem.empty()) {
+    const OptionSpec spec{"threads", OptionSpec::Kind::kInteger, {}, {}, {}, 1, kMaxThreads, ""};
+    if (std::string bad = check_value(spec, std::to_string(threads)); !bad.empty()) problem = "threads: " + bad;
+  }
   if (!problem.empty() && why != nullptr) *why = problem;
   return problem.empty();
 }

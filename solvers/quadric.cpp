@@ -1,5 +1,7 @@
 #include "magbench/solvers/quadric.hpp"
 
+#include "magbench/solvers/moment_pass.hpp"
+
 #include <fmt/format.h>
 
 #include <Eigen/Cholesky>
@@ -68,19 +70,42 @@ void centre_and_scale(const Samples<Dim>& samples, Vector<Dim>& centre, double& 
   if (!(scale > 0.0)) scale = 1.0;
 }
 
-// The 3-D kernel in the accumulator type Scalar: double, or float as a microcontroller accumulates
-// (precision=float; the sums are then widened exactly to double).
+// Exponents of the 34 sums of the 3-D kernels, in their order (moment_pass.hpp).
+constexpr int kMonomialExponents[kMonomialSums][3] = {
+    {1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {2, 0, 0}, {1, 1, 0}, {1, 0, 1}, {0, 2, 0}, {0, 1, 1}, {0, 0, 2},
+    {3, 0, 0}, {2, 1, 0}, {2, 0, 1}, {1, 2, 0}, {1, 1, 1}, {1, 0, 2}, {0, 3, 0}, {0, 2, 1}, {0, 1, 2},
+    {0, 0, 3}, {4, 0, 0}, {3, 1, 0}, {3, 0, 1}, {2, 2, 0}, {2, 1, 1}, {2, 0, 2}, {1, 3, 0}, {1, 2, 1},
+    {1, 1, 2}, {1, 0, 3}, {0, 4, 0}, {0, 3, 1}, {0, 2, 2}, {0, 1, 3}, {0, 0, 4}};
+
 template <class Scalar>
-Moments<3> accumulate_moments_in(const Samples<3>& samples, const Vector<3>& centre, double scale) {
+Moments<3> moments_from_sums(const Scalar* sums, Eigen::Index count, const Vector<3>& centre, double scale) {
   Moments<3> m;
   m.centre = centre;
   m.scale = scale;
-  m.count = static_cast<double>(samples.cols());
+  m.count = static_cast<double>(count);
+  m.sums[0] = m.count;
+  for (int k = 0; k < kMonomialSums; ++k) {
+    const auto& e = kMonomialExponents[k];
+    m.sums[static_cast<std::size_t>(25 * e[0] + 5 * e[1] + e[2])] = static_cast<double>(sums[k]);
+  }
+  return m;
+}
+
+// The 3-D kernel in double: the vector pass of moment_pass.hpp, in its fixed order on any CPU and thread count.
+Moments<3> accumulate_moments_3d(const Samples<3>& samples, const Vector<3>& centre, double scale, int threads) {
+  const std::array<double, kMonomialSums> sums = sum_monomials(samples, centre, 1.0 / scale, threads);
+  return moments_from_sums(sums.data(), samples.cols(), centre, scale);
+}
+
+// The 3-D kernel with float accumulators, as a microcontroller accumulates (precision=float): one sequential
+// sum per monomial, sample after sample, in float; the sums are then widened exactly to double.
+Moments<3> accumulate_moments_3d_float(const Samples<3>& samples, const Vector<3>& centre, double scale) {
+  using Scalar = float;
   const Scalar inv = Scalar(1) / static_cast<Scalar>(scale);
   const Scalar cx = static_cast<Scalar>(centre(0)), cy = static_cast<Scalar>(centre(1)),
                cz = static_cast<Scalar>(centre(2));
-  // One accumulator per monomial, in registers; no allocation, no branches: the loop vectorises.
-  Scalar s[35] = {};
+  // One accumulator per monomial; no allocation, no branches.
+  Scalar s[kMonomialSums] = {};
   const double* p = samples.data();
   for (Eigen::Index i = 0; i < samples.cols(); ++i) {
     const Scalar x = (static_cast<Scalar>(p[3 * i]) - cx) * inv, y = (static_cast<Scalar>(p[3 * i + 1]) - cy) * inv,
@@ -94,14 +119,7 @@ Moments<3> accumulate_moments_in(const Samples<3>& samples, const Vector<3>& cen
     s[24] += xx * zz, s[25] += xy * yy, s[26] += xy * yz, s[27] += xy * zz, s[28] += xz * zz;
     s[29] += yy * yy, s[30] += yy * yz, s[31] += yy * zz, s[32] += yz * zz, s[33] += zz * zz;
   }
-  static constexpr int exps[34][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {2, 0, 0}, {1, 1, 0}, {1, 0, 1}, {0, 2, 0},
-                                      {0, 1, 1}, {0, 0, 2}, {3, 0, 0}, {2, 1, 0}, {2, 0, 1}, {1, 2, 0}, {1, 1, 1},
-                                      {1, 0, 2}, {0, 3, 0}, {0, 2, 1}, {0, 1, 2}, {0, 0, 3}, {4, 0, 0}, {3, 1, 0},
-                                      {3, 0, 1}, {2, 2, 0}, {2, 1, 1}, {2, 0, 2}, {1, 3, 0}, {1, 2, 1}, {1, 1, 2},
-                                      {1, 0, 3}, {0, 4, 0}, {0, 3, 1}, {0, 2, 2}, {0, 1, 3}, {0, 0, 4}};
-  m.sums[0] = m.count;
-  for (int k = 0; k < 34; ++k) m.sums[static_cast<std::size_t>(25 * exps[k][0] + 5 * exps[k][1] + exps[k][2])] = s[k];
-  return m;
+  return moments_from_sums(s, samples.cols(), centre, scale);
 }
 
 template <class Scalar>
@@ -134,7 +152,7 @@ Moments<2> accumulate_moments_2d_in(const Samples<2>& samples, const Vector<2>& 
 
 template <>
 Moments<3> accumulate_moments<3>(const Samples<3>& samples, const Vector<3>& centre, double scale) {
-  return accumulate_moments_in<double>(samples, centre, scale);
+  return accumulate_moments_3d(samples, centre, scale, 1);
 }
 
 template <>
@@ -144,11 +162,12 @@ Moments<2> accumulate_moments<2>(const Samples<2>& samples, const Vector<2>& cen
 
 template <int Dim>
 Moments<Dim> accumulate_moments(const Samples<Dim>& samples, const Vector<Dim>& centre, double scale,
-                                Precision precision) {
-  if (precision == Precision::kDouble) return accumulate_moments<Dim>(samples, centre, scale);
+                                Precision precision, int threads) {
   if constexpr (Dim == 3) {
-    return accumulate_moments_in<float>(samples, centre, scale);
+    if (precision == Precision::kDouble) return accumulate_moments_3d(samples, centre, scale, threads);
+    return accumulate_moments_3d_float(samples, centre, scale);
   } else {
+    if (precision == Precision::kDouble) return accumulate_moments_2d_in<double>(samples, centre, scale);
     return accumulate_moments_2d_in<float>(samples, centre, scale);
   }
 }
@@ -240,16 +259,16 @@ bool normalised_moments(const Samples<Dim>& samples, Moments<Dim>& moments) {
 }
 
 template <int Dim>
-bool normalised_moments(const Samples<Dim>& samples, Moments<Dim>& moments, Precision precision) {
+bool normalised_moments(const Samples<Dim>& samples, Moments<Dim>& moments, Precision precision, int threads) {
   const Vector<Dim> shift = samples.col(0);
-  const Moments<Dim> raw = accumulate_moments<Dim>(samples, shift, 1.0, precision);
+  const Moments<Dim> raw = accumulate_moments<Dim>(samples, shift, 1.0, precision, threads);
   if (!std::all_of(raw.sums.begin(), raw.sums.end(), [](double x) { return std::isfinite(x); })) {
     if (!samples.allFinite()) return false;
     // Finite samples whose fourth powers overflow: normalise first, in two more passes.
     Vector<Dim> centre;
     double scale = 1.0;
     centre_and_scale<Dim>(samples, centre, scale);
-    moments = accumulate_moments<Dim>(samples, centre, scale, precision);
+    moments = accumulate_moments<Dim>(samples, centre, scale, precision, threads);
     return true;
   }
   if (precision == Precision::kFloat) {
@@ -400,18 +419,18 @@ std::string ellipsoid_from_quadric(const QuadricVector<Dim>& theta, const Moment
   return {};
 }
 
-#define MAGBENCH_INSTANTIATE(D)                                                                      \
-  template void centre_and_scale<D>(const Samples<D>&, Vector<D>&, double&);                         \
-  template Moments<D> recentred<D>(const Moments<D>&, const Vector<D>&, double);                     \
-  template bool normalised_moments<D>(const Samples<D>&, Moments<D>&);                               \
-  template bool normalise_raw_moments<D>(const Moments<D>&, Moments<D>&);                            \
-  template bool normalised_moments<D>(const Samples<D>&, Moments<D>&, Precision);                    \
-  template Moments<D> accumulate_moments<D>(const Samples<D>&, const Vector<D>&, double, Precision); \
-  template QuadricMatrix<D> quadric_scatter<D>(const Moments<D>&, double);                           \
-  template QuadricMatrix<D> affine_quadric_map<D>(const Matrix<D>&, const Vector<D>&);               \
-  template void split_quadric<D>(const QuadricVector<D>&, Matrix<D>&, Vector<D>&, double&);          \
-  template QuadricVector<D> join_quadric<D>(const Matrix<D>&, const Vector<D>&, double);             \
-  template Matrix<D> second_moments<D>(const Moments<D>&);                                           \
+#define MAGBENCH_INSTANTIATE(D)                                                                           \
+  template void centre_and_scale<D>(const Samples<D>&, Vector<D>&, double&);                              \
+  template Moments<D> recentred<D>(const Moments<D>&, const Vector<D>&, double);                          \
+  template bool normalised_moments<D>(const Samples<D>&, Moments<D>&);                                    \
+  template bool normalise_raw_moments<D>(const Moments<D>&, Moments<D>&);                                 \
+  template bool normalised_moments<D>(const Samples<D>&, Moments<D>&, Precision, int);                    \
+  template Moments<D> accumulate_moments<D>(const Samples<D>&, const Vector<D>&, double, Precision, int); \
+  template QuadricMatrix<D> quadric_scatter<D>(const Moments<D>&, double);                                \
+  template QuadricMatrix<D> affine_quadric_map<D>(const Matrix<D>&, const Vector<D>&);                    \
+  template void split_quadric<D>(const QuadricVector<D>&, Matrix<D>&, Vector<D>&, double&);               \
+  template QuadricVector<D> join_quadric<D>(const Matrix<D>&, const Vector<D>&, double);                  \
+  template Matrix<D> second_moments<D>(const Moments<D>&);                                                \
   template std::string ellipsoid_from_quadric<D>(const QuadricVector<D>&, const Moments<D>&, Calibration<D>&);
 MAGBENCH_INSTANTIATE(2)
 MAGBENCH_INSTANTIATE(3)

@@ -49,14 +49,19 @@ const char* precision_name(Precision precision);
 template <int Dim>
 void centre_and_scale(const Samples<Dim>& samples, Vector<Dim>& centre, double& scale);
 
-// The one pass over the data (the reference kernel of the benchmarks in 3-D).
+// The one pass over the data (the reference kernel of the benchmarks in 3-D), on one thread. In 3-D the sums
+// are vector code picked for the CPU at run time, added in an order fixed by the samples alone (chunks of
+// 8192 samples, 8 lanes each; docs/algorithms.md#moment-pass-order), so that they are the same bits on
+// every CPU and with any thread count; in 2-D they are sequential, sample after sample.
 template <int Dim>
 Moments<Dim> accumulate_moments(const Samples<Dim>& samples, const Vector<Dim>& centre, double scale);
-// The same pass with the accumulators (and the normalisation) in `precision`: kFloat sums in float, as an
-// MCU's firmware would, and widens the sums exactly into the double Moments.
+// The same pass with the accumulators (and the normalisation) in `precision`: kFloat sums in float,
+// sequentially, as an MCU's firmware would, and widens the sums exactly into the double Moments. `threads`
+// (>= 1) threads share the 3-D double pass, with the same result as one; the float and 2-D passes run on
+// the caller's thread alone.
 template <int Dim>
 Moments<Dim> accumulate_moments(const Samples<Dim>& samples, const Vector<Dim>& centre, double scale,
-                                Precision precision);
+                                Precision precision, int threads = 1);
 // The same moments about another centre and scale (binomial expansion; no pass over the data).
 template <int Dim>
 Moments<Dim> recentred(const Moments<Dim>& moments, const Vector<Dim>& centre, double scale);
@@ -71,9 +76,10 @@ bool normalised_moments(const Samples<Dim>& samples, Moments<Dim>& moments);
 template <int Dim>
 bool normalise_raw_moments(const Moments<Dim>& raw, Moments<Dim>& moments);
 // With kFloat the pass, the mean, the variance and the recentring run in float (the centre rounded to a
-// float); the sums are stored widened to double.
+// float); the sums are stored widened to double. `threads` as for accumulate_moments: the same moments,
+// bit for bit, with any number.
 template <int Dim>
-bool normalised_moments(const Samples<Dim>& samples, Moments<Dim>& moments, Precision precision);
+bool normalised_moments(const Samples<Dim>& samples, Moments<Dim>& moments, Precision precision, int threads = 1);
 
 // sum phi(x) phi(x)^T. With noise_variance > 0 (per axis, normalised units), the adjusted matrix of ALS
 // (Markovsky et al. 2004, docs/algorithms.md (A.29)): every monomial replaced by its unbiased Hermite form.

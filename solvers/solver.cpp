@@ -142,7 +142,7 @@ std::string SolverSummary<Dim>::FullReport() const {
 
 template <int Dim>
 std::string check_samples(const Samples<Dim>& samples, FitKind kind, double degeneracy_ratio, Moments<Dim>& moments,
-                          Precision precision) {
+                          Precision precision, int threads) {
   static const char* const axis_names[] = {"x", "y", "z"};
   const auto non_finite = [&]() -> std::string {
     for (Eigen::Index i = 0; i < samples.cols(); ++i) {
@@ -164,7 +164,7 @@ std::string check_samples(const Samples<Dim>& samples, FitKind kind, double dege
         samples.cols(), fit_kind_name(kind), needed, needed);
   }
   // The one pass over the data: the moments every solver works from, and the spread judged here.
-  if (!normalised_moments<Dim>(samples, moments, precision)) return non_finite();
+  if (!normalised_moments<Dim>(samples, moments, precision, threads)) return non_finite();
   return check_moments<Dim>(moments, degeneracy_ratio);
 }
 
@@ -353,7 +353,8 @@ SolverSummary<Dim> Solver::run_in_own_units(const Samples<Dim>& samples, const S
     fitted = &constrained;
   }
   Moments<Dim> moments;
-  if (std::string problem = check_samples<Dim>(*fitted, kind, options.degeneracy_ratio, moments, embedded.precision);
+  if (std::string problem =
+          check_samples<Dim>(*fitted, kind, options.degeneracy_ratio, moments, embedded.precision, options.threads);
       !problem.empty()) {
     summary.message = embedded.buffer_samples > 0 ? fmt::format("the buffer keeps {} of the {} samples: {}",
                                                                 fitted->cols(), samples.cols(), problem)
@@ -481,8 +482,8 @@ SolverSummary<Dim> Solver::run_on_moments(const Moments<Dim>& moments, long long
 
 template struct SolverSummary<2>;
 template struct SolverSummary<3>;
-template std::string check_samples<2>(const Samples<2>&, FitKind, double, Moments<2>&, Precision);
-template std::string check_samples<3>(const Samples<3>&, FitKind, double, Moments<3>&, Precision);
+template std::string check_samples<2>(const Samples<2>&, FitKind, double, Moments<2>&, Precision, int);
+template std::string check_samples<3>(const Samples<3>&, FitKind, double, Moments<3>&, Precision, int);
 template std::string check_moments<2>(const Moments<2>&, double);
 template std::string check_moments<3>(const Moments<3>&, double);
 

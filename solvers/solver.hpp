@@ -28,6 +28,8 @@ int fit_unknowns(FitKind kind, int dim);
 // SolverOptions' default stopping test, which the typed options that own it start from.
 inline constexpr int kDefaultMaxIterations = 200;
 inline constexpr double kDefaultTolerance = 1e-10;
+// The most threads SolverOptions::threads accepts.
+inline constexpr int kMaxThreads = 1024;
 
 struct SolverOptions {
   // Reference field magnitude. Without it W is scaled to unit determinant and the summary's field is the
@@ -51,6 +53,11 @@ struct SolverOptions {
   // Samples whose smallest spread (singular value of the centred data) is below this share of the largest
   // are refused as lying in a plane or on a line.
   double degeneracy_ratio = 0.02;
+  // Threads of the one pass over the samples (the moments, check_samples), like Ceres' num_threads: 1 (the
+  // default) runs it on the caller's thread. The samples are cut into fixed chunks whatever the count and
+  // their sums added in chunk order, so the moments, and every calibration made from them, are the same bits
+  // with any number (docs/options.md). The solvers' own work (and Ceres, num_threads = 1) stays on one thread.
+  int threads = 1;
   // Solver-specific "key=value" assignments, checked against the solver's option_specs() by solve().
   std::vector<std::string> method_options;
   // The units of the samples and of field_norm ("nT", "uT", "mG", "G"; models/units.hpp), "" when unknown.
@@ -65,8 +72,9 @@ struct SolverOptions {
 
   // False, with *why (when not null) the message, for options no solve can use: a reference field that is
   // not positive or outside kSmallestField .. kLargestField (solve()'s messages), unknown data units (the
-  // --units message), a degeneracy ratio outside [0, 1], a tolerance outside [0, 1] or max_iterations
-  // outside [1, 1e9] (the ranges of iterative's tolerance and max_iterations keys). solve() itself checks
+  // --units message), a degeneracy ratio outside [0, 1], a tolerance outside [0, 1], max_iterations
+  // outside [1, 1e9] (the ranges of iterative's tolerance and max_iterations keys) or threads outside
+  // [1, kMaxThreads]. solve() itself checks
   // only the field (and the units where it needs them); method_options are each solver's own: its typed
   // options' IsValid, or solve(), check them.
   bool IsValid(std::string* why) const;
@@ -191,10 +199,11 @@ SolverSummary<Dim> in_canonical_form(SolverSummary<Dim> summary, const std::opti
 // Refuses what no solver can use: non-finite values, fewer samples than the fit has unknowns, and samples
 // on a point, a line or (in 3-D) a plane. On success fills the normalised moments of the samples (the one
 // pass over the data) and returns an empty string; otherwise the problem and what to do.
-// With Precision::kFloat the moments are accumulated in float (normalised_moments).
+// With Precision::kFloat the moments are accumulated in float (normalised_moments); `threads` share the pass
+// (SolverOptions::threads: the same moments with any number).
 template <int Dim>
 std::string check_samples(const Samples<Dim>& samples, FitKind kind, double degeneracy_ratio, Moments<Dim>& moments,
-                          Precision precision = Precision::kDouble);
+                          Precision precision = Precision::kDouble, int threads = 1);
 // The part of check_samples that reads only the normalised moments: range, a point, a line, a plane.
 template <int Dim>
 std::string check_moments(const Moments<Dim>& moments, double degeneracy_ratio);

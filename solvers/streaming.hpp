@@ -4,8 +4,9 @@
 // without the lag that forgetting has.
 //
 // StreamingMoments sums the monomials about the first sample in raw units, as normalised_moments does before
-// it normalises, so that without forgetting its moments are those of the batch, and a solver's answer on
-// them the batch answer (Solver::solve_moments). With a half-life h the weight of a sample k samples old is
+// it normalises, so that without forgetting its moments are those of the batch (to round-off: the batch adds
+// the same terms in its fixed chunked order), and a solver's answer on them the batch answer
+// (Solver::solve_moments). With a half-life h the weight of a sample k samples old is
 // lambda^k, lambda = 2^(-1/h): stored as a weight growing by 1/lambda per new sample (one multiply per
 // sample, not one per accumulator), renormalised before it leaves double's range.
 #pragma once
@@ -34,7 +35,7 @@ class StreamingMoments {
     if constexpr (Dim == 3) {
       const double x = d(0), y = d(1), z = d(2);
       const double xx = x * x, yy = y * y, zz = z * z, xy = x * y, xz = x * z, yz = y * z;
-      // The order of accumulate_moments' kernel (solvers/quadric.cpp).
+      // The terms of accumulate_moments' kernel (solvers/moment_pass.hpp), added sequentially.
       const double m[kSums] = {x,       y,       z,       xx,      xy,      xz,      yy,      yz,      zz,
                                xx * x,  xx * y,  xx * z,  xy * y,  xy * z,  xz * z,  yy * y,  yy * z,  yz * z,
                                zz * z,  xx * xx, xx * xy, xx * xz, xx * yy, xx * yz, xx * zz, xy * yy, xy * yz,

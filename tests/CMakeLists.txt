@@ -29,6 +29,7 @@ add_executable(magbench_tests
   test_iterative.cpp
   test_memory.cpp
   test_merayo.cpp
+  test_moment_pass.cpp
   test_metrics.cpp
   test_ml.cpp
   test_motioncal.cpp
