@@ -1,8 +1,10 @@
 // Timing of every registered solver against the reference kernel, in the same run.
 //
 //   kernel/moments/<N>      one pass accumulating the 35 moments of degree <= 4 (solvers/moment_kernel.hpp)
-//   calibrate/<solver>/<N>  the solver's whole calibration of N samples (input checks included); solvers that
-//                           pass over the samples every iteration (ceres, ml) up to N = 10^5
+//   calibrate/<solver>/<N>  the solver's whole calibration of N samples (input checks included) on one thread;
+//                           solvers that pass over the samples every iteration (ceres, ml) up to N = 10^5
+//   calibrate/<solver>/1000000/threads:2
+//                           the single-pass solvers with the moment pass on 2 threads (SolverOptions::threads)
 //   track/<solver>/<N>     `magbench track`'s streaming moments (solvers/streaming.hpp, half-life 250): N
 //                           per-sample updates then one solve; counters update_ns (per sample) and solve_us
 //                           (per solve) beside the total, at N = 10^3 and 10^5
@@ -33,6 +35,9 @@ namespace magbench {
 namespace {
 
 const std::vector<int> kSizes = {100, 1000, 10000, 100000, 1000000};
+// The single-pass solvers are also timed with the moment pass on kThreads threads at this size.
+constexpr int kThreadedSize = 1000000;
+constexpr int kThreads = 2;
 
 // The regression gate's timing recording (compare/check.hpp) at N samples, simulated once per N.
 const Samples<3>& samples_of_size(int n) {
@@ -68,6 +73,27 @@ void register_track(int n) {
   }
 }
 
+// calibrate/<solver>/<N>, and with threads > 1 calibrate/<solver>/<N>/threads:<threads> (SolverOptions::threads).
+void register_calibrate(const Solver& solver, int n, int threads) {
+  const Solver* s = &solver;
+  std::string name = "calibrate/" + s->name() + "/" + std::to_string(n);
+  if (threads > 1) name += "/threads:" + std::to_string(threads);
+  benchmark::RegisterBenchmark(name.c_str(), [s, n, threads](benchmark::State& state) {
+    const Samples<3>& y = samples_of_size(n);
+    SolverOptions options;
+    options.threads = threads;
+    for (auto _ : state) {
+      const SolverSummary<3> summary = s->solve(y, options);
+      if (summary.status == SolverStatus::kInvalidInput) {
+        state.SkipWithError(summary.message.c_str());
+        break;
+      }
+      benchmark::DoNotOptimize(summary.calibration);
+    }
+    state.SetItemsProcessed(state.iterations() * n);
+  });
+}
+
 // Each size's kernel is registered next to that size's solvers, so a ratio compares runs made moments
 // apart, not minutes apart on a machine whose load drifts.
 void register_all() {
@@ -80,21 +106,8 @@ void register_all() {
     for (const auto& solver : registered_solvers()) {
       if (!solver->supports_spatial() || (n > 100000 && !solver->reads_samples_once())) continue;
       if (solver->working_units() != nullptr) continue;  // firmware emulations: timed with their units elsewhere
-      const Solver* s = solver.get();
-      benchmark::RegisterBenchmark(("calibrate/" + s->name() + "/" + std::to_string(n)).c_str(),
-                                   [s, n](benchmark::State& state) {
-                                     const Samples<3>& y = samples_of_size(n);
-                                     const SolverOptions options;
-                                     for (auto _ : state) {
-                                       const SolverSummary<3> summary = s->solve(y, options);
-                                       if (summary.status == SolverStatus::kInvalidInput) {
-                                         state.SkipWithError(summary.message.c_str());
-                                         break;
-                                       }
-                                       benchmark::DoNotOptimize(summary.calibration);
-                                     }
-                                     state.SetItemsProcessed(state.iterations() * n);
-                                   });
+      register_calibrate(*solver, n, 1);
+      if (n == kThreadedSize && solver->reads_samples_once()) register_calibrate(*solver, n, kThreads);
     }
     if (n == 1000 || n == 100000) register_track(n);
   }

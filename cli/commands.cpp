@@ -15,6 +15,7 @@
 #include <iterator>
 #include <optional>
 #include <string_view>
+#include <thread>
 #include <sstream>
 #include <iostream>
 
@@ -220,6 +221,10 @@ int calibrate_with(const Solver& solver, const SampleTable& table, const SolverO
   // --canonical says (docs/alignment.md: R rotates the sensor-frame calibration's axes).
   SolverOptions solve_options = options;
   if (imu) solve_options.canonical_form = CanonicalForm::kSymmetric;
+  // The moment pass's threads: the same bits with any number (SolverOptions::threads), so the default may follow
+  // the machine.
+  const int cores = std::clamp(static_cast<int>(std::thread::hardware_concurrency()), 1, kMaxThreads);
+  solve_options.threads = args.threads.value_or(samples.cols() >= kThreadedSamples ? cores : 1);
   const SolverSummary<Dim> summary = solver.solve(samples, solve_options);
   if (summary.status == SolverStatus::kInvalidInput) {
     std::cerr << fmt::format("magbench calibrate: {}: {}\n", path, summary.message);

@@ -102,7 +102,11 @@ struct CalibrateArgs {
   std::string gyro_units = "rad/s";        // --gyro-units rad/s|deg/s
   bool no_accel = false;                   // --no-accel: do not auto-detect accelerometer columns
   bool gyro_constraint = false;            // --gyro-constraint: the constant-field constraint (needs --gyro, --time)
+  // --threads K: threads of the moment pass (SolverOptions::threads); unset: the machine's cores from
+  // kThreadedSamples samples on, else 1. The output does not depend on it.
+  std::optional<int> threads;
 };
+inline constexpr long long kThreadedSamples = 100000;
 
 struct ApplyArgs {
   std::string calibration_path;  // any --emit format, detected from its content; "-" standard input

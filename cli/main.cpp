@@ -160,6 +160,11 @@ int main(int argc, char** argv) {
   // One value per --opt (and per --set), so a positional file may follow.
   calibrate->add_option("--opt", cal.options, "Solver option key=value (repeatable; see `magbench methods --verbose`)")
       ->allow_extra_args(false);
+  calibrate
+      ->add_option("--threads", cal.threads,
+                   "Threads of the pass over the samples (default: every core from 100000 samples on, else 1); "
+                   "the output does not depend on it")
+      ->check(whole_number_in(1, magbench::kMaxThreads));
   calibrate->add_option("--canonical", cal.canonical, "Form of the matrix: symmetric or upper")
       ->check(CLI::IsMember({"symmetric", "upper"}))
       ->capture_default_str();
