@@ -4,7 +4,12 @@
 //                           same 35 moments in a plain SoA loop; BM_Read/<N> a read-only pass over the same samples
 //   kernel/moments/<N>      one pass accumulating the 35 moments of degree <= 4 (solvers/moment_kernel.hpp)
 //   calibrate/<solver>/<N>  the solver's whole calibration of N samples (input checks included), N = 10^2 .. 10^7;
-//                           solvers that pass over the samples every iteration (ceres, ml) up to N = 10^5
+//                           solvers that pass over the samples every iteration (ceres, ml) up to N = 10^5; one
+//                           thread
+//   calibrate/<solver>/1000000/threads:2
+//                           the single-pass solvers with the moment pass on 2 threads (SolverOptions::threads)
+//   calibrate/<solver>/<N>/uncertainty:off
+//                           a refinement without its default uncertainty, at N = 10^4 and 10^5
 //   track/<solver>/<N>     `magbench track`'s streaming moments (solvers/streaming.hpp, half-life 250): N
 //                           per-sample updates then one solve; counters update_ns (per sample) and solve_us
 //                           (per solve) beside the total, at N = 10^3 and 10^5
@@ -37,6 +42,9 @@ namespace magbench {
 namespace {
 
 const std::vector<int> kSizes = {100, 1000, 10000, 100000, 1000000, 10000000};
+// The single-pass solvers are also timed with the moment pass on kThreads threads at this size.
+constexpr int kThreadedSize = 1000000;
+constexpr int kThreads = 2;
 
 // The regression gate's timing recording (compare/check.hpp) at N samples, simulated once per N.
 const Samples<3>& samples_of_size(int n) {
@@ -116,6 +124,11 @@ void register_all() {
       if (solver->working_units() != nullptr) continue;  // firmware emulations: timed with their units elsewhere
       const std::string name = "calibrate/" + solver->name() + "/" + std::to_string(n);
       register_calibrate(name, *solver, n, SolverOptions{});
+      if (n == kThreadedSize && solver->reads_samples_once()) {
+        SolverOptions threaded;
+        threaded.threads = kThreads;
+        register_calibrate(name + "/threads:" + std::to_string(kThreads), *solver, n, threaded);
+      }
       // A refinement without its default uncertainty: what the covariance adds to the solve.
       if (has_option(*solver, "uncertainty") && (n == 10000 || n == 100000)) {
         SolverOptions without;
