@@ -144,7 +144,7 @@ std::string mcu_constraint_description() {
 }
 
 EmbeddedSettings embedded_settings(const OptionValues& values, const std::vector<std::string>& assignments) {
-  const EmbeddedOptions typed = EmbeddedOptions::table().read(values);
+  const EmbeddedOptions typed = constant_option_table<EmbeddedOptions>().read(values);
   EmbeddedSettings settings;
   settings.precision = typed.precision;
   settings.buffer_policy = values.text("buffer_policy");

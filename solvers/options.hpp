@@ -135,6 +135,15 @@ class OptionTable {
   std::string tolerance_name_, max_iterations_name_;
 };
 
+// T::table() made once, for an options struct whose table depends on nothing at run time (every solver's but
+// the refinements', whose init lists the registry): what a solve reads its options through without building
+// the table's strings and functions again (a solve without --opt allocates nothing).
+template <class T>
+const OptionTable<T>& constant_option_table() {
+  static const OptionTable<T> table = T::table();
+  return table;
+}
+
 // The checks of SolverOptions::IsValid on a stopping test (shared with the typed structs that own one):
 // empty, or "<name>: 'value' is not allowed: expected ..." for a tolerance outside [0, 1] or an iteration
 // cap outside [1, 1e9], the ranges iterative's tolerance and max_iterations keys accept.

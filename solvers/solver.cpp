@@ -206,6 +206,14 @@ std::string check_moments(const Moments<Dim>& moments, double degeneracy_ratio) 
   return {};
 }
 
+const Solver::Declarations& Solver::DeclarationCache::get(const Solver& solver) const {
+  std::call_once(once_, [&] {
+    declarations_.fit_kinds = solver.fit_kinds();
+    declarations_.defaults = OptionValues::parse(solver.accepted_option_specs(), {}, solver.name());
+  });
+  return declarations_;
+}
+
 std::vector<OptionSpec> Solver::accepted_option_specs() const {
   std::vector<OptionSpec> specs = option_specs();
   for (OptionSpec& spec : embedded_option_specs()) specs.push_back(std::move(spec));
@@ -296,7 +304,8 @@ template <int Dim>
 SolverSummary<Dim> Solver::run_in_own_units(const Samples<Dim>& samples, const SolverOptions& options) const {
   const auto start = std::chrono::steady_clock::now();
   SolverSummary<Dim> summary;
-  const std::vector<FitKind> kinds = fit_kinds();
+  const Declarations& declared = declarations_.get(*this);
+  const std::vector<FitKind>& kinds = declared.fit_kinds;
   const FitKind kind = options.fit_kind.value_or(kinds.front());
   summary.fit_kind = kind;
   summary.samples = static_cast<int>(samples.cols());
@@ -323,14 +332,19 @@ SolverSummary<Dim> Solver::run_in_own_units(const Samples<Dim>& samples, const S
         *options.field_norm, kSmallestField, kLargestField);
     return finish(summary);
   }
-  OptionValues values;
+  // Without --opt every key is at its default: the values read once (Declarations), nothing parsed.
+  OptionValues parsed;
+  const OptionValues* values = &declared.defaults;
   EmbeddedSettings embedded;
   // The embedded constraints (solvers/buffer.hpp): the buffer's samples, rounded to float for precision=float.
   Samples<Dim> constrained;
   const Samples<Dim>* fitted = &samples;
   try {
-    values = OptionValues::parse(accepted_option_specs(), options.method_options, name());
-    embedded = embedded_settings(values, options.method_options);
+    if (!options.method_options.empty()) {
+      parsed = OptionValues::parse(accepted_option_specs(), options.method_options, name());
+      values = &parsed;
+    }
+    embedded = embedded_settings(*values, options.method_options);
     if (embedded.buffer_samples > 0) {
       const char* units = working_units();
       constrained = buffered_samples<Dim>(samples, embedded, units != nullptr ? units : options.data_units);
@@ -361,11 +375,12 @@ SolverSummary<Dim> Solver::run_in_own_units(const Samples<Dim>& samples, const S
     return finish(summary);
   }
 
-  SolverSummary<Dim> result = solve_checked<Dim>(SolverInput<Dim>{*fitted, moments, options, values, kind});
+  SolverSummary<Dim> result = solve_checked<Dim>(SolverInput<Dim>{*fitted, moments, options, *values, kind});
   result.samples = summary.samples;  // the input's count; a buffer's is the diagnostic below
   if (embedded.buffer_samples > 0)
     result.diagnostics.emplace_back("buffer_samples_fitted", static_cast<double>(fitted->cols()));
-  return finish(result);
+  finish(result);
+  return result;  // moved, not copied (finish returns a reference)
 }
 
 template <int Dim>
@@ -429,7 +444,8 @@ SolverSummary<Dim> Solver::run_on_moments(const Moments<Dim>& moments, long long
                                           const SolverOptions& options) const {
   const auto start = std::chrono::steady_clock::now();
   SolverSummary<Dim> summary;
-  const std::vector<FitKind> kinds = fit_kinds();
+  const Declarations& declared = declarations_.get(*this);
+  const std::vector<FitKind>& kinds = declared.fit_kinds;
   const FitKind kind = options.fit_kind.value_or(kinds.front());
   summary.fit_kind = kind;
   summary.samples = static_cast<int>(std::min<long long>(samples, INT_MAX));
@@ -437,10 +453,14 @@ SolverSummary<Dim> Solver::run_on_moments(const Moments<Dim>& moments, long long
     s.wall_time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     return s;
   };
-  OptionValues values;
+  OptionValues parsed;
+  const OptionValues* values = &declared.defaults;  // without --opt: nothing parsed (as run_in_own_units)
   try {
-    values = OptionValues::parse(accepted_option_specs(), options.method_options, name());
-    const EmbeddedSettings embedded = embedded_settings(values, options.method_options);
+    if (!options.method_options.empty()) {
+      parsed = OptionValues::parse(accepted_option_specs(), options.method_options, name());
+      values = &parsed;
+    }
+    const EmbeddedSettings embedded = embedded_settings(*values, options.method_options);
     if (embedded.buffer_samples > 0 || embedded.precision != Precision::kDouble) {
       throw InputError(
           "the embedded options (buffer, precision=float) emulate a firmware's batch; they do not apply "
@@ -450,7 +470,7 @@ SolverSummary<Dim> Solver::run_on_moments(const Moments<Dim>& moments, long long
     summary.message = e.what();
     return finish(summary);
   }
-  if (std::string refusal = streaming_refusal(values); !refusal.empty()) {
+  if (std::string refusal = streaming_refusal(*values); !refusal.empty()) {
     summary.message = std::move(refusal);
     return finish(summary);
   }
@@ -474,9 +494,10 @@ SolverSummary<Dim> Solver::run_on_moments(const Moments<Dim>& moments, long long
     return finish(summary);
   }
   const Samples<Dim> none(Dim, 0);  // a streaming solver never reads them (streaming_refusal)
-  SolverSummary<Dim> result = solve_checked<Dim>(SolverInput<Dim>{none, moments, options, values, kind});
+  SolverSummary<Dim> result = solve_checked<Dim>(SolverInput<Dim>{none, moments, options, *values, kind});
   result.samples = summary.samples;
-  return finish(result);
+  finish(result);
+  return result;  // moved, not copied (finish returns a reference)
 }
 
 template struct SolverSummary<2>;

@@ -3,6 +3,7 @@
 // the registry (registry.hpp).
 #pragma once
 
+#include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
@@ -87,11 +88,14 @@ void set_method_options(SolverOptions& options, const Typed& typed) {
 // The typed options of a solve: its checked values (OptionValues::parse of method_options against the
 // solver's accepted_option_specs()) and the common stopping test. What a solver's .cpp reads.
 template <class Typed>
-Typed typed_options(const OptionValues& values, const SolverOptions& options) {
-  const auto table = Typed::table();
+Typed typed_options(const OptionTable<Typed>& table, const OptionValues& values, const SolverOptions& options) {
   Typed typed = table.read(values);
   table.read_common(options, typed);
   return typed;
+}
+template <class Typed>
+Typed typed_options(const OptionValues& values, const SolverOptions& options) {
+  return typed_options<Typed>(Typed::table(), values, options);
 }
 
 enum class SolverStatus {
@@ -223,8 +227,10 @@ class Solver {
 
   virtual std::string name() const = 0;
   virtual std::string description() const = 0;
-  // The fit kinds it implements; the first is its default.
+  // The fit kinds it implements; the first is its default. Fixed for the solver's life: solve() reads them once.
   virtual std::vector<FitKind> fit_kinds() const = 0;
+  // Its options. Their keys and defaults are fixed for the solver's life (solve() reads the defaults once, for
+  // every solve without --opt); what else a spec says (a choice list, a description) may change.
   virtual std::vector<OptionSpec> option_specs() const { return {}; }
   // Its own options followed by the embedded ones every solver accepts (solvers/buffer.hpp: precision,
   // buffer, buffer_policy): what solve() checks --opt against.
@@ -278,6 +284,26 @@ class Solver {
   virtual SolverSummary<2> solve_planar(const SolverInput<2>& input) const;
 
  private:
+  // What a solver declares, read once on its first solve: its fit kinds and the checked values of an empty
+  // --opt list (every key at its default). A solve without --opt reads these instead of parsing, so that it
+  // allocates nothing (tests/test_solve_allocations.cpp). A copied solver reads them again.
+  struct Declarations {
+    std::vector<FitKind> fit_kinds;
+    OptionValues defaults;
+  };
+  class DeclarationCache {
+   public:
+    DeclarationCache() = default;
+    DeclarationCache(const DeclarationCache&) {}
+    DeclarationCache& operator=(const DeclarationCache&) { return *this; }
+    const Declarations& get(const Solver& solver) const;
+
+   private:
+    mutable std::once_flag once_;
+    mutable Declarations declarations_;
+  };
+  DeclarationCache declarations_;
+
   template <int Dim>
   SolverSummary<Dim> run(const Samples<Dim>& samples, const SolverOptions& options) const;
   template <int Dim>
