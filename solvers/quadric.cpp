@@ -195,9 +195,61 @@ Moments<Dim> recentred_in(const Moments<Dim>& m, const Vector<Dim>& centre, doub
   return out;
 }
 
+// recentred in double, one axis at a time. x' = alpha x + beta_j on axis j maps its powers triangularly,
+// x'^a = sum_i binomial(a, i) alpha^i beta_j^(a - i) x^i, and the map of the monomials x^a y^b z^c is the
+// product of the three axes' maps, so it is applied axis by axis: 3 x 35 sums of at most 5 terms instead of
+// the 210 terms of the full expansion (recentred_in, which precision=float keeps, as its firmware would
+// compute). The same sums in another order: the last bits differ from the full expansion's.
+template <int Dim>
+Moments<Dim> recentred_by_axis(const Moments<Dim>& m, const Vector<Dim>& centre, double scale) {
+  static constexpr double binomial[5][5] = {{1}, {1, 1}, {1, 2, 1}, {1, 3, 3, 1}, {1, 4, 6, 4, 1}};
+  const double alpha = m.scale / scale;
+  double alpha_powers[5];
+  alpha_powers[0] = 1.0;
+  for (int e = 1; e < 5; ++e) alpha_powers[e] = alpha_powers[e - 1] * alpha;
+  // axis_map[j][a][i]: the coefficient of x_j^i in x_j'^a.
+  double axis_map[Dim][5][5] = {};
+  for (int j = 0; j < Dim; ++j) {
+    const double beta = (m.centre(j) - centre(j)) / scale;
+    double beta_powers[5];
+    beta_powers[0] = 1.0;
+    for (int e = 1; e < 5; ++e) beta_powers[e] = beta_powers[e - 1] * beta;
+    for (int a = 0; a <= 4; ++a) {
+      for (int i = 0; i <= a; ++i) axis_map[j][a][i] = binomial[a][i] * alpha_powers[i] * beta_powers[a - i];
+    }
+  }
+  constexpr int c_max = Dim == 3 ? 4 : 0;
+  const auto at = [](int a, int b, int c) { return static_cast<std::size_t>(25 * a + 5 * b + c); };
+  std::array<double, 125> in = m.sums, out{};
+  // axis: 0 maps the exponent a, 1 b, 2 c; the others are kept.
+  const auto map_axis = [&](int axis) {
+    out.fill(0.0);
+    for (int a = 0; a <= 4; ++a) {
+      for (int b = 0; a + b <= 4; ++b) {
+        for (int c = 0; a + b + c <= 4 && c <= c_max; ++c) {
+          const int e = axis == 0 ? a : axis == 1 ? b : c;
+          double total = 0.0;
+          for (int i = 0; i <= e; ++i) {
+            total += axis_map[axis][e][i] * in[axis == 0 ? at(i, b, c) : axis == 1 ? at(a, i, c) : at(a, b, i)];
+          }
+          out[at(a, b, c)] = total;
+        }
+      }
+    }
+    in = out;
+  };
+  for (int axis = Dim - 1; axis >= 0; --axis) map_axis(axis);
+  Moments<Dim> result;
+  result.sums = out;
+  result.centre = centre;
+  result.scale = scale;
+  result.count = m.count;
+  return result;
+}
+
 template <int Dim>
 Moments<Dim> recentred(const Moments<Dim>& m, const Vector<Dim>& centre, double scale) {
-  return recentred_in<double, Dim>(m, centre, scale);
+  return recentred_by_axis<Dim>(m, centre, scale);
 }
 
 // precision=float after the float moment pass: the mean, the variance and the recentring in float too.
