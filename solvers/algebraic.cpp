@@ -50,12 +50,12 @@ SolverSummary<Dim> trace_normalised_fit(const Moments<Dim>& moments, const Quadr
   const SmallMatrix basis = fit_basis<Dim>(kind);
   const QuadricVector<Dim> trace = join_quadric<Dim>(Matrix<Dim>::Identity(), Vector<Dim>::Zero(), 0.0);
   SmallVector beta;
-  if (!constrained_minimum(basis.transpose() * scatter * basis, basis.transpose() * trace, beta)) {
+  if (!constrained_minimum(reduced_scatter(basis, scatter), in_basis(basis.transpose(), trace), beta)) {
     return SolverSummary<Dim>::Failure(
         SolverStatus::kNumericalFailure,
         "the trace-normalised least-squares problem is singular: the data do not determine the quadric");
   }
-  return summary_from_quadric<Dim>(basis * beta, moments);
+  return summary_from_quadric<Dim>(in_basis(basis, beta), moments);
 }
 
 template SolverSummary<2> trace_normalised_fit<2>(const Moments<2>&, const QuadricMatrix<2>&, FitKind);

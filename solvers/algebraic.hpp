@@ -14,6 +14,20 @@ namespace magbench {
 template <int Dim>
 SmallMatrix fit_basis(FitKind kind);
 
+// basis^T S basis, the scatter of a fit kind's coefficients, and basis beta, their quadric: without the
+// products (100 multiplications per entry's row and column) for the full fit, whose basis is the identity and
+// leaves the numbers as they are.
+template <class Scatter>
+SmallMatrix reduced_scatter(const SmallMatrix& basis, const Scatter& s) {
+  if (basis.isIdentity(0.0)) return s;
+  return basis.transpose() * s * basis;
+}
+template <class Coefficients>
+SmallVector in_basis(const SmallMatrix& basis, const Coefficients& beta) {
+  if (basis.isIdentity(0.0)) return beta;
+  return basis * beta;
+}
+
 // argmin beta^T S beta subject to c^T beta = 1, through the null space of c^T (S may be singular, as on
 // noise-free data). Returns false when the reduced problem is not positive definite.
 bool constrained_minimum(const SmallMatrix& s, const SmallVector& c, SmallVector& beta);

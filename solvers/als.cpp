@@ -18,7 +18,7 @@ struct AdjustedScatter {
 
 template <int Dim>
 AdjustedScatter adjusted_scatter(const Moments<Dim>& m, const SmallMatrix& basis) {
-  const auto reduced = [&](double s) -> SmallMatrix { return basis.transpose() * quadric_scatter<Dim>(m, s) * basis; };
+  const auto reduced = [&](double s) -> SmallMatrix { return reduced_scatter(basis, quadric_scatter<Dim>(m, s)); };
   const SmallMatrix f0 = reduced(0.0), f1 = reduced(1.0), f2 = reduced(2.0);
   AdjustedScatter a;
   a.p0 = f0;
@@ -27,17 +27,68 @@ AdjustedScatter adjusted_scatter(const Moments<Dim>& m, const SmallMatrix& basis
   return a;
 }
 
+// The smallest eigenvalue of a symmetric A with its unit eigenvector u, and the largest, without a full
+// eigendecomposition where a few solves give them: inverse iteration on A's LDL^T factorisation from u (the
+// previous evaluation's vector) and power iteration from `top` for the largest. Newton's steps below land
+// where the smallest eigenvalue is far below the next (ever closer to the singular point), so that inverse
+// iteration converges in a few solves. The factorisation's inertia (Sylvester's law: as many negative
+// pivots as negative eigenvalues) confirms that the eigenvalue found is the smallest; otherwise, and without
+// convergence, SelfAdjointEigenSolver decides. The same eigenpair to rounding.
+double smallest_eigenpair(const SmallMatrix& a, SmallVector& u, SmallVector& top, double& largest) {
+  const Eigen::Index n = a.rows();
+  const auto decomposed = [&] {
+    const Eigen::SelfAdjointEigenSolver<SmallMatrix> eig(a);
+    u = eig.eigenvectors().col(0);
+    largest = eig.eigenvalues().maxCoeff();
+    return eig.eigenvalues()(0);
+  };
+  const Eigen::LDLT<SmallMatrix> ldlt(a);
+  if (ldlt.info() != Eigen::Success) return decomposed();
+  const Eigen::Index negative = (ldlt.vectorD().array() < 0.0).count();
+  if (negative > 1) return decomposed();
+  if (u.size() != n) u = SmallVector::Constant(n, 1.0 / std::sqrt(static_cast<double>(n)));
+  bool converged = false;
+  for (int step = 0; step < 60 && !converged; ++step) {
+    SmallVector x = ldlt.solve(u);
+    const double norm = x.norm();
+    if (!(norm > 0.0) || !std::isfinite(norm)) return decomposed();
+    x /= norm;
+    if (x.dot(u) < 0.0) x = -x;
+    converged = (x - u).norm() <= 1e-14;
+    u = x;
+  }
+  if (!converged) return decomposed();
+  const double lambda = u.dot(a * u);  // the Rayleigh quotient: its error is the square of u's
+  if ((lambda < 0.0) != (negative == 1)) return decomposed();
+  if (top.size() != n) top = SmallVector::Constant(n, 1.0 / std::sqrt(static_cast<double>(n)));
+  double estimate = 0.0;
+  for (int step = 0; step < 200; ++step) {
+    SmallVector y = a * top;
+    const double quotient = top.dot(y);
+    top = y / y.norm();
+    // The largest only scales the tolerances of estimate_variance: a millionth of it is plenty.
+    if (std::abs(quotient - estimate) <= 1e-6 * std::abs(quotient)) {
+      estimate = quotient;
+      break;
+    }
+    estimate = quotient;
+  }
+  largest = estimate;
+  return lambda;
+}
+
 // The smallest s >= 0 at which lambda_min(Psi(s)) = 0, by Newton steps (the derivative of the smallest
 // eigenvalue is v^T Psi'(s) v) kept inside a bisection bracket. Returns a negative value on failure;
 // v is the null vector of Psi at the returned s (the estimate itself).
 double estimate_variance(const AdjustedScatter& psi, int& evaluations, SmallVector& v) {
   double largest = 0.0;
+  SmallVector top;
   const auto smallest = [&](double s, SmallVector& u) {
     ++evaluations;
-    const Eigen::SelfAdjointEigenSolver<SmallMatrix> eig(psi.at(s));
-    u = eig.eigenvectors().col(0);
-    largest = std::max(largest, eig.eigenvalues().maxCoeff());
-    return eig.eigenvalues()(0);
+    double largest_here = 0.0;
+    const double lambda = smallest_eigenpair(psi.at(s), u, top, largest_here);
+    largest = std::max(largest, largest_here);
+    return lambda;
   };
   const double at_zero = smallest(0.0, v);
   if (at_zero <= 1e-13 * largest) return 0.0;  // the data fit a quadric exactly: no noise
@@ -79,7 +130,8 @@ SolverSummary<Dim> fit_als(const Moments<Dim>& moments, const AlsOptions& option
     variance = std::pow(*options.sigma / moments.scale, 2);
     beta = smallest_eigenvector(psi.at(variance));
   }
-  SolverSummary<Dim> summary = summary_from_quadric<Dim>(basis * beta, moments);
+  SolverSummary<Dim> summary = summary_from_quadric<Dim>(in_basis(basis, beta), moments);
+  summary.diagnostics.reserve(2);  // one allocation for both
   summary.diagnostics.emplace_back("noise_sigma", std::sqrt(variance) * moments.scale);
   if (evaluations > 0) summary.diagnostics.emplace_back("noise_estimate_evaluations", evaluations);
   return summary;
@@ -94,11 +146,13 @@ OptionTable<AlsOptions> AlsOptions::table() {
 }
 
 SolverSummary<3> AlsSolver::solve_spatial(const SolverInput<3>& input) const {
-  return fit_als<3>(input.moments, typed_options<AlsOptions>(input.values, input.options), input.kind);
+  return fit_als<3>(input.moments, typed_options(constant_option_table<AlsOptions>(), input.values, input.options),
+                    input.kind);
 }
 
 SolverSummary<2> AlsSolver::solve_planar(const SolverInput<2>& input) const {
-  return fit_als<2>(input.moments, typed_options<AlsOptions>(input.values, input.options), input.kind);
+  return fit_als<2>(input.moments, typed_options(constant_option_table<AlsOptions>(), input.values, input.options),
+                    input.kind);
 }
 
 }  // namespace magbench

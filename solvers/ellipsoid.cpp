@@ -127,11 +127,13 @@ OptionTable<EllipsoidOptions> EllipsoidOptions::table() {
 }
 
 SolverSummary<3> EllipsoidSolver::solve_spatial(const SolverInput<3>& input) const {
-  return fit_ellipsoid<3>(input.moments, typed_options<EllipsoidOptions>(input.values, input.options), input.kind);
+  return fit_ellipsoid<3>(
+      input.moments, typed_options(constant_option_table<EllipsoidOptions>(), input.values, input.options), input.kind);
 }
 
 SolverSummary<2> EllipsoidSolver::solve_planar(const SolverInput<2>& input) const {
-  return fit_ellipsoid<2>(input.moments, typed_options<EllipsoidOptions>(input.values, input.options), input.kind);
+  return fit_ellipsoid<2>(
+      input.moments, typed_options(constant_option_table<EllipsoidOptions>(), input.values, input.options), input.kind);
 }
 
 }  // namespace magbench

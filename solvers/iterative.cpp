@@ -17,6 +17,9 @@
 namespace magbench {
 namespace {
 
+// Iteration records the summary's history reserves at once: a solve that converges in fewer allocates once.
+constexpr int kReservedRecords = 32;
+
 struct Settings {
   bool literal_update = false;
   bool stream = false;
@@ -93,7 +96,7 @@ class Iteration {
     Vector<Dim> l;
     double unused = 0.0;
     QuadricVector<Dim> theta = QuadricVector<Dim>::Zero();
-    theta.template head<kQuadricSize<Dim> - 1>() = basis_ * x;
+    theta.template head<kQuadricSize<Dim> - 1>() = in_basis(basis_, x);
     split_quadric<Dim>(theta, q, l, unused);
     q = Matrix<Dim>::Identity() - q;
     // The linear unknowns are L itself (design columns 2 x_j).
@@ -158,6 +161,8 @@ class Iteration {
     SolverSummary<Dim> summary;
     Matrix<Dim> c = Matrix<Dim>::Identity();  // step 1: C_0 = I, b_0 = 0, as the paper does
     Vector<Dim> b = Vector<Dim>::Zero();
+    // The history's one allocation, for the iterations of a typical fit (more grow it).
+    summary.history.reserve(static_cast<std::size_t>(std::min(settings_.max_iterations, kReservedRecords)));
     for (int k = 0; k < settings_.max_iterations; ++k) {
       const Step s = step(c, b, k, summary);
       if (s == Step::kFailed) return summary;
@@ -205,9 +210,11 @@ class Iteration {
     doubling.template tail<Dim>().setConstant(2.0);
     const QuadricVector<Dim> target =
         join_quadric<Dim>(Matrix<Dim>::Identity(), Vector<Dim>::Zero(), -1.0);  // |x|^2 - 1
-    const SmallMatrix ata =
-        basis_.transpose() * doubling.asDiagonal() * sx.template topLeftCorner<m, m>() * doubling.asDiagonal() * basis_;
-    const SmallVector ate = basis_.transpose() * doubling.asDiagonal() * (sx.template topRows<m>() * target);
+    const Eigen::Matrix<double, m, m> design_scatter =
+        doubling.asDiagonal() * sx.template topLeftCorner<m, m>() * doubling.asDiagonal();
+    const Eigen::Matrix<double, m, 1> design_target = doubling.asDiagonal() * (sx.template topRows<m>() * target);
+    const SmallMatrix ata = reduced_scatter(basis_, design_scatter);
+    const SmallVector ate = in_basis(basis_.transpose(), design_target);
     const Eigen::LDLT<SmallMatrix> ldlt(ata);
     if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return false;
     x = ldlt.solve(ate);
@@ -223,7 +230,7 @@ class Iteration {
 };
 
 Settings settings_from(const SolverOptions& options, const OptionValues& values) {
-  const IterativeOptions typed = typed_options<IterativeOptions>(values, options);
+  const IterativeOptions typed = typed_options(constant_option_table<IterativeOptions>(), values, options);
   Settings s;
   s.literal_update = typed.update == IterativeOptions::Update::kLiteral;
   s.stream = typed.window == IterativeOptions::Window::kStream;
@@ -260,7 +267,7 @@ std::string IterativeSolver::streaming_refusal(const OptionValues& values) const
   // window=stream fits iteration k on the k-th window of the recording, cycling over it (its answer depends on
   // which samples came when, and re-reads them), space=samples corrects every sample each iteration: neither
   // is a function of the moments. The default (window=all, space=moments) iterates on the moments only.
-  const IterativeOptions typed = IterativeOptions::table().read(values);
+  const IterativeOptions typed = constant_option_table<IterativeOptions>().read(values);
   if (typed.window == IterativeOptions::Window::kStream) {
     return "iterative with window=stream fits each iteration on a window of samples, not on moments: track runs it "
            "on the stream's own windows (IterativeWindowStream), not on moments updated per sample";

@@ -8,7 +8,7 @@ namespace {
 template <int Dim>
 SolverSummary<Dim> fit_merayo(const Moments<Dim>& moments, FitKind kind) {
   const SmallMatrix basis = fit_basis<Dim>(kind);
-  const SmallMatrix scatter = basis.transpose() * quadric_scatter<Dim>(moments) * basis;
+  const SmallMatrix scatter = reduced_scatter(basis, quadric_scatter<Dim>(moments));
   // The first coefficient of every basis is A11: fix it to 1.
   SmallVector beta;
   if (!constrained_minimum(scatter, SmallVector::Unit(basis.cols(), 0), beta)) {
@@ -16,7 +16,7 @@ SolverSummary<Dim> fit_merayo(const Moments<Dim>& moments, FitKind kind) {
         SolverStatus::kNumericalFailure,
         "the least-squares problem with A11 = 1 is singular: the data do not determine the quadric");
   }
-  return summary_from_quadric<Dim>(basis * beta, moments);
+  return summary_from_quadric<Dim>(in_basis(basis, beta), moments);
 }
 
 }  // namespace

@@ -5,6 +5,7 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
+#include <algorithm>
 #include <cmath>
 
 #include "magbench/solvers/algebraic.hpp"
@@ -39,6 +40,9 @@ SolverSummary<Dim> fit_twostep(const Moments<Dim>& moments, const TwoStepOptions
   Vector<Dim> b = summary.calibration.offset;
   summary.status = SolverStatus::kNoConvergence;
   summary.iterations = 0;
+  // The history's one allocation, for the iterations of a typical fit (more grow it).
+  constexpr int kReservedRecords = 32;
+  summary.history.reserve(static_cast<std::size_t>(std::clamp(max_iterations, 0, kReservedRecords)));
 
   for (int k = 0; k < max_iterations; ++k) {
     // x = W (y - b) = (scale W) u + W (centre - b), u the normalised samples.
@@ -110,11 +114,13 @@ OptionTable<TwoStepOptions> TwoStepOptions::table() {
 }
 
 SolverSummary<3> TwoStepSolver::solve_spatial(const SolverInput<3>& input) const {
-  return fit_twostep<3>(input.moments, typed_options<TwoStepOptions>(input.values, input.options));
+  return fit_twostep<3>(input.moments,
+                        typed_options(constant_option_table<TwoStepOptions>(), input.values, input.options));
 }
 
 SolverSummary<2> TwoStepSolver::solve_planar(const SolverInput<2>& input) const {
-  return fit_twostep<2>(input.moments, typed_options<TwoStepOptions>(input.values, input.options));
+  return fit_twostep<2>(input.moments,
+                        typed_options(constant_option_table<TwoStepOptions>(), input.values, input.options));
 }
 
 }  // namespace magbench
