@@ -62,6 +62,14 @@ target_compile_definitions(magbench_tests PRIVATE
 add_dependencies(magbench_tests magbench_cli)
 gtest_discover_tests(magbench_tests DISCOVERY_TIMEOUT 60 NO_PRETTY_VALUES)
 
+# The allocations of a solve, counted by a replaced global operator new: an executable of its own, since the
+# replacement is global (test_solve_allocations.cpp).
+add_executable(magbench_allocation_tests test_solve_allocations.cpp)
+target_link_libraries(magbench_allocation_tests PRIVATE magbench GTest::gtest GTest::gtest_main)
+target_include_directories(magbench_allocation_tests PRIVATE "${PROJECT_SOURCE_DIR}")
+target_compile_options(magbench_allocation_tests PRIVATE ${MAGBENCH_WARNINGS})
+gtest_discover_tests(magbench_allocation_tests DISCOVERY_TIMEOUT 60 NO_PRETTY_VALUES)
+
 # The tests below run scripts and other builds around the library and the CLI: the installed package built
 # against by other projects, and the sweep recipes. The release build runs them; under a sanitizer they would
 # rebuild the same consumers with the sanitizers' flags and time the same scripts again, for nothing the
