@@ -34,7 +34,7 @@ AdjustedScatter adjusted_scatter(const Moments<Dim>& m, const SmallMatrix& basis
 // iteration converges in a few solves. The factorisation's inertia (Sylvester's law: as many negative
 // pivots as negative eigenvalues) confirms that the eigenvalue found is the smallest; otherwise, and without
 // convergence, SelfAdjointEigenSolver decides. The same eigenpair to rounding.
-double smallest_eigenpair(const SmallMatrix& a, SmallVector& u, SmallVector& top, double& largest) {
+double smallest_eigenpair(const SmallMatrix& a, SmallVector& u, SmallVector& top, double& largest, bool decompose) {
   const Eigen::Index n = a.rows();
   const auto decomposed = [&] {
     const Eigen::SelfAdjointEigenSolver<SmallMatrix> eig(a);
@@ -42,19 +42,26 @@ double smallest_eigenpair(const SmallMatrix& a, SmallVector& u, SmallVector& top
     largest = eig.eigenvalues().maxCoeff();
     return eig.eigenvalues()(0);
   };
+  if (decompose) return decomposed();
   const Eigen::LDLT<SmallMatrix> ldlt(a);
   if (ldlt.info() != Eigen::Success) return decomposed();
   const Eigen::Index negative = (ldlt.vectorD().array() < 0.0).count();
   if (negative > 1) return decomposed();
   if (u.size() != n) u = SmallVector::Constant(n, 1.0 / std::sqrt(static_cast<double>(n)));
+  // Each solve shrinks u's error by the ratio rho of the smallest eigenvalue to the next, so the error left
+  // is the last change times rho / (1 - rho): converged when the change is below 1e-14 and at most half the
+  // one before (rho <= 1/2, measured); a slow iteration (close eigenvalues) goes to the decomposition.
   bool converged = false;
+  double last_change = 0.0;
   for (int step = 0; step < 60 && !converged; ++step) {
     SmallVector x = ldlt.solve(u);
     const double norm = x.norm();
     if (!(norm > 0.0) || !std::isfinite(norm)) return decomposed();
     x /= norm;
     if (x.dot(u) < 0.0) x = -x;
-    converged = (x - u).norm() <= 1e-14;
+    const double change = (x - u).norm();
+    converged = change == 0.0 || (step > 0 && change <= 1e-14 && change <= 0.5 * last_change);
+    last_change = change;
     u = x;
   }
   if (!converged) return decomposed();
@@ -80,13 +87,16 @@ double smallest_eigenpair(const SmallMatrix& a, SmallVector& u, SmallVector& top
 // The smallest s >= 0 at which lambda_min(Psi(s)) = 0, by Newton steps (the derivative of the smallest
 // eigenvalue is v^T Psi'(s) v) kept inside a bisection bracket. Returns a negative value on failure;
 // v is the null vector of Psi at the returned s (the estimate itself).
-double estimate_variance(const AdjustedScatter& psi, int& evaluations, SmallVector& v) {
+// decompose: every evaluation by the full eigendecomposition, for precision=float, whose rounded moments put
+// the root at float's rounding noise, where the path of Newton's steps (and the count of evaluations) follows
+// the last bits of each eigenvalue: that path is kept as it was.
+double estimate_variance(const AdjustedScatter& psi, int& evaluations, SmallVector& v, bool decompose) {
   double largest = 0.0;
   SmallVector top;
   const auto smallest = [&](double s, SmallVector& u) {
     ++evaluations;
     double largest_here = 0.0;
-    const double lambda = smallest_eigenpair(psi.at(s), u, top, largest_here);
+    const double lambda = smallest_eigenpair(psi.at(s), u, top, largest_here, decompose);
     largest = std::max(largest, largest_here);
     return lambda;
   };
@@ -113,14 +123,14 @@ double estimate_variance(const AdjustedScatter& psi, int& evaluations, SmallVect
 }
 
 template <int Dim>
-SolverSummary<Dim> fit_als(const Moments<Dim>& moments, const AlsOptions& options, FitKind kind) {
+SolverSummary<Dim> fit_als(const Moments<Dim>& moments, const AlsOptions& options, FitKind kind, bool decompose) {
   const SmallMatrix basis = fit_basis<Dim>(kind);
   const AdjustedScatter psi = adjusted_scatter<Dim>(moments, basis);
   double variance = 0.0;
   int evaluations = 0;
   SmallVector beta;
   if (!options.sigma) {
-    variance = estimate_variance(psi, evaluations, beta);
+    variance = estimate_variance(psi, evaluations, beta, decompose);
     if (variance < 0.0) {
       return SolverSummary<Dim>::Failure(
           SolverStatus::kNumericalFailure,
@@ -147,12 +157,12 @@ OptionTable<AlsOptions> AlsOptions::table() {
 
 SolverSummary<3> AlsSolver::solve_spatial(const SolverInput<3>& input) const {
   return fit_als<3>(input.moments, typed_options(constant_option_table<AlsOptions>(), input.values, input.options),
-                    input.kind);
+                    input.kind, input.values.text("precision") == "float");
 }
 
 SolverSummary<2> AlsSolver::solve_planar(const SolverInput<2>& input) const {
   return fit_als<2>(input.moments, typed_options(constant_option_table<AlsOptions>(), input.values, input.options),
-                    input.kind);
+                    input.kind, input.values.text("precision") == "float");
 }
 
 }  // namespace magbench
