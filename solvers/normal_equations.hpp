@@ -50,7 +50,7 @@ class NormalEquationsCost final : public ceres::CostFunction {
   }
   void set_loss(std::unique_ptr<ceres::LossFunction> loss) {
     loss_ = std::move(loss);
-    cached_ = false;
+    cached_.valid = previous_.valid = false;
   }
 
   // Every sample's residual (no loss), e.g. for a robust scale. Returns false where one is undefined.
@@ -71,20 +71,26 @@ class NormalEquationsCost final : public ceres::CostFunction {
     // Ceres asks for the cost of a trial point, then (once accepted) for its Jacobian, and ceres::Covariance
     // again at the final point: each pass over the samples computes everything, and the last point's normal
     // equations are kept, so that each point costs one pass. (Single-threaded use only, as in the solvers.)
-    const ParameterVector<Dim> theta = Eigen::Map<const ParameterVector<Dim>>(parameters[0]);
-    if (!cached_ || theta != cached_theta_) {
-      cached_ = false;
-      if (!accumulate(parameters[0])) return false;
-      cached_theta_ = theta;
-      cached_ = true;
-    }
+    if (!evaluate_cached(parameters[0])) return false;
     Eigen::Map<Eigen::Matrix<double, P + 1, 1>> out(residuals);
-    out = cached_residuals_;
+    out = cached_.residuals;
     if (jacobians != nullptr && jacobians[0] != nullptr) {
-      Eigen::Map<Eigen::Matrix<double, P + 1, P, Eigen::RowMajor>>(jacobians[0], P + 1, P) = cached_jacobian_;
+      Eigen::Map<Eigen::Matrix<double, P + 1, P, Eigen::RowMajor>>(jacobians[0], P + 1, P) = cached_.jacobian;
     }
     return true;
   }
+
+  // The Jacobian of the P + 1 residuals at theta, J^T J the Gauss-Newton matrix of the N residuals (A.39):
+  // what ceres::Covariance would evaluate at the solution, read from the cache of the last two points (the
+  // solution is the last accepted point, and Ceres may have tried one more since). False where undefined.
+  bool jacobian_at(const double* theta, Eigen::Matrix<double, P + 1, P>& jacobian) const {
+    if (!evaluate_cached(theta)) return false;
+    jacobian = cached_.jacobian;
+    return true;
+  }
+
+  // Passes over the samples so far (one per distinct point evaluated).
+  int passes() const { return passes_; }
 
  private:
   // One pass: H, g and c over the samples, then the P + 1 residuals and their Jacobian.
@@ -118,12 +124,13 @@ class NormalEquationsCost final : public ceres::CostFunction {
     chain.template topLeftCorner<kShapeParameters<Dim>, kShapeParameters<Dim>>() = prepared.block.jacobian;
     hessian = (chain.transpose() * hessian * chain).eval();
     gradient_sum = (chain.transpose() * gradient_sum).eval();
-    cached_residuals_.setZero();
-    cached_jacobian_.setZero();
+    Point& out = cached_;
+    out.residuals.setZero();
+    out.jacobian.setZero();
     const Eigen::LLT<Eigen::Matrix<double, P, P>> llt(hessian);
     if (llt.info() == Eigen::Success) {
-      cached_jacobian_.template topRows<P>() = llt.matrixU();
-      cached_residuals_.template head<P>() = llt.matrixL().solve(gradient_sum);
+      out.jacobian.template topRows<P>() = llt.matrixU();
+      out.residuals.template head<P>() = llt.matrixL().solve(gradient_sum);
     } else {
       // Semi-definite H (data that do not fix every parameter): the same identities with H = V D V^T.
       const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, P, P>> eig(hessian);
@@ -131,11 +138,25 @@ class NormalEquationsCost final : public ceres::CostFunction {
       const Gradient projected = eig.eigenvectors().transpose() * gradient_sum;
       for (int k = 0; k < P; ++k) {
         const bool kept = d(k) > 1e-14 * d.maxCoeff();
-        cached_jacobian_.row(k) = std::sqrt(kept ? d(k) : 0.0) * eig.eigenvectors().col(k).transpose();
-        cached_residuals_(k) = kept ? projected(k) / std::sqrt(d(k)) : 0.0;
+        out.jacobian.row(k) = std::sqrt(kept ? d(k) : 0.0) * eig.eigenvectors().col(k).transpose();
+        out.residuals(k) = kept ? projected(k) / std::sqrt(d(k)) : 0.0;
       }
     }
-    cached_residuals_(P) = std::sqrt(std::max(sum_sq - cached_residuals_.template head<P>().squaredNorm(), 0.0));
+    out.residuals(P) = std::sqrt(std::max(sum_sq - out.residuals.template head<P>().squaredNorm(), 0.0));
+    return true;
+  }
+
+  // Makes cached_ the point theta: the last or the one before (swapped back), or one new pass.
+  bool evaluate_cached(const double* theta_pointer) const {
+    const ParameterVector<Dim> theta = Eigen::Map<const ParameterVector<Dim>>(theta_pointer);
+    if (cached_.valid && theta == cached_.theta) return true;
+    std::swap(cached_, previous_);
+    if (cached_.valid && theta == cached_.theta) return true;
+    cached_.valid = false;
+    ++passes_;
+    if (!accumulate(theta_pointer)) return false;
+    cached_.theta = theta;
+    cached_.valid = true;
     return true;
   }
 
@@ -152,10 +173,15 @@ class NormalEquationsCost final : public ceres::CostFunction {
   Vector<Dim> shift_;
   double inv_scale_;
   std::unique_ptr<ceres::LossFunction> loss_;
-  mutable bool cached_ = false;
-  mutable ParameterVector<Dim> cached_theta_;
-  mutable Eigen::Matrix<double, P + 1, 1> cached_residuals_;
-  mutable Eigen::Matrix<double, P + 1, P> cached_jacobian_;
+  // An evaluated point: theta, the P + 1 residuals and their Jacobian.
+  struct Point {
+    bool valid = false;
+    ParameterVector<Dim> theta;
+    Eigen::Matrix<double, P + 1, 1> residuals;
+    Eigen::Matrix<double, P + 1, P> jacobian;
+  };
+  mutable Point cached_, previous_;
+  mutable int passes_ = 0;
 };
 
 // The whole refinement of a per-sample model (with a member `kappa`, set here): the start,
@@ -182,7 +208,15 @@ SolverSummary<Dim> refine_samples(const SolverInput<Dim>& input, const Solver* s
   ceres::Problem problem(problem_options);
   problem.AddResidualBlock(&cost, nullptr, theta.data());
   run.problem = &problem;
-  return run_ceres<Dim>(run, input, frame);
+  run.jacobian = [&cost](const double* at, Eigen::MatrixXd& jacobian) {
+    Eigen::Matrix<double, kInstrumentParameters<Dim> + 1, kInstrumentParameters<Dim>> j;
+    if (!cost.jacobian_at(at, j)) return false;
+    jacobian = j;
+    return true;
+  };
+  SolverSummary<Dim> summary = run_ceres<Dim>(run, input, frame);
+  summary.diagnostics.emplace_back("sample_passes", cost.passes());
+  return summary;
 }
 
 }  // namespace magbench

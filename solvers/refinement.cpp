@@ -3,12 +3,14 @@
 #include <ceres/ceres.h>
 #include <fmt/format.h>
 
+#include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
 #include "magbench/models/error_model.hpp"
 #include "magbench/models/statistics.hpp"
+#include "magbench/solvers/buffer.hpp"
 
 namespace magbench {
 
@@ -105,7 +107,15 @@ SolverSummary<Dim> initial_calibration(const SolverInput<Dim>& input, const Solv
     options.canonical_form.reset();  // the start as its solver computed it: no decomposition in between
     const std::vector<FitKind> kinds = solver.fit_kinds();
     if (std::find(kinds.begin(), kinds.end(), input.kind) == kinds.end()) options.fit_kind.reset();
-    start = solver.solve(input.samples, options);
+    // A start that is a function of the moments alone (als, ellipsoid, ...) is solved from the moments the input
+    // check has already summed: bit for bit its batch answer on these samples (Solver::solve_moments), without
+    // a second pass. Float moments (precision=float) are not the start's own double ones: it reads the samples.
+    const OptionValues start_values = OptionValues::parse(solver.accepted_option_specs(), {}, solver.name());
+    const bool double_moments =
+        embedded_settings(input.values, input.options.method_options).precision == Precision::kDouble;
+    start = double_moments && solver.streaming_refusal(start_values).empty()
+                ? solver.solve_moments(input.moments, input.samples.cols(), options)
+                : solver.solve(input.samples, options);
     if (!start.converged()) {
       start.status = SolverStatus::kNumericalFailure;
       start.message = fmt::format("the start from '{}' failed ({}); choose another with --opt init=...", solver.name(),
@@ -140,20 +150,61 @@ std::unique_ptr<ceres::LossFunction> make_loss(const OptionValues& values, const
 
 namespace {
 
+// ceres::Covariance's DENSE_SVD with automatic truncation (null_space_rank = -1), done here on a Jacobian the
+// solver already holds: J (over the free parameters) = U diag(sigma) V^T, covariance V diag(1 / sigma^2) V^T
+// over the singular values with sigma / sigma_max >= sqrt(1e-14) (Ceres' default
+// min_reciprocal_condition_number), zero elsewhere; fixed parameters (a diagonal fit's angles) get zero.
+template <int P>
+bool covariance_from_jacobian(const Eigen::MatrixXd& jacobian, const std::vector<int>& free_parameters,
+                              Eigen::Matrix<double, P, P, Eigen::RowMajor>& covariance) {
+  Eigen::MatrixXd tangent(jacobian.rows(), static_cast<Eigen::Index>(free_parameters.size()));
+  for (std::size_t k = 0; k < free_parameters.size(); ++k)
+    tangent.col(static_cast<Eigen::Index>(k)) = jacobian.col(free_parameters[k]);
+  if (!tangent.allFinite()) return false;
+  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(tangent, Eigen::ComputeThinV);
+  const Eigen::VectorXd& sigma = svd.singularValues();
+  Eigen::VectorXd inverse_squared = Eigen::VectorXd::Zero(sigma.size());
+  const double min_ratio = std::sqrt(1e-14);
+  for (Eigen::Index i = 0; i < sigma.size() && sigma(i) / sigma(0) >= min_ratio; ++i)
+    inverse_squared(i) = 1.0 / (sigma(i) * sigma(i));
+  const Eigen::MatrixXd c = svd.matrixV() * inverse_squared.asDiagonal() * svd.matrixV().transpose();
+  covariance.setZero();
+  for (std::size_t a = 0; a < free_parameters.size(); ++a) {
+    for (std::size_t b = 0; b < free_parameters.size(); ++b)
+      covariance(free_parameters[a], free_parameters[b]) =
+          c(static_cast<Eigen::Index>(a), static_cast<Eigen::Index>(b));
+  }
+  return covariance.allFinite();
+}
+
 template <int Dim>
-ParameterUncertainty<Dim> uncertainty_of(ceres::Problem& problem, double* theta, double residual_variance,
-                                         const RefinementFrame<Dim>& frame, bool sparse, std::string& problem_text) {
+ParameterUncertainty<Dim> uncertainty_of(const CeresRun& run, FitKind kind, double residual_variance,
+                                         const RefinementFrame<Dim>& frame, std::string& problem_text) {
   constexpr int P = kInstrumentParameters<Dim>;
-  ceres::Covariance::Options options;
-  options.algorithm_type = sparse ? ceres::SPARSE_QR : ceres::DENSE_SVD;
-  options.null_space_rank = sparse ? 0 : -1;  // dense: drop directions the data do not determine, do not fail
-  options.num_threads = 1;
-  ceres::Covariance covariance(options);
-  const std::vector<std::pair<const double*, const double*>> blocks = {{theta, theta}};
   Eigen::Matrix<double, P, P, Eigen::RowMajor> c;
   ParameterUncertainty<Dim> u;
-  if (!covariance.Compute(blocks, &problem) || !covariance.GetCovarianceBlock(theta, theta, c.data()) ||
-      !c.allFinite()) {
+  bool defined = false;
+  if (run.jacobian) {
+    // The same numbers as ceres::Covariance below, from the Jacobian of the final point the cost already holds:
+    // no further pass over the samples, and none of Ceres' evaluation set-up.
+    std::vector<int> free_parameters;
+    for (int k = 0; k < P; ++k) {
+      const bool angle = k >= Dim && k < kShapeParameters<Dim>;
+      if (!(angle && kind == FitKind::kDiagonal)) free_parameters.push_back(k);
+    }
+    Eigen::MatrixXd jacobian;
+    defined = run.jacobian(run.theta, jacobian) && covariance_from_jacobian<P>(jacobian, free_parameters, c);
+  } else {
+    ceres::Covariance::Options options;
+    options.algorithm_type = run.schur ? ceres::SPARSE_QR : ceres::DENSE_SVD;
+    options.null_space_rank = run.schur ? 0 : -1;  // dense: drop directions the data do not determine, do not fail
+    options.num_threads = 1;
+    ceres::Covariance covariance(options);
+    const std::vector<std::pair<const double*, const double*>> blocks = {{run.theta, run.theta}};
+    defined = covariance.Compute(blocks, run.problem) &&
+              covariance.GetCovarianceBlock(run.theta, run.theta, c.data()) && c.allFinite();
+  }
+  if (!defined) {
     problem_text = "the covariance is not defined: the data do not determine every parameter";
     return u;
   }
@@ -265,7 +316,7 @@ SolverSummary<Dim> run_ceres(CeresRun& run, const SolverInput<Dim>& input, const
   if (typed.uncertainty && run.residual_dof > 0) {
     const double variance = 2.0 * ceres_summary.final_cost / run.residual_dof;
     std::string why;
-    const ParameterUncertainty<Dim> u = uncertainty_of<Dim>(*run.problem, run.theta, variance, frame, run.schur, why);
+    const ParameterUncertainty<Dim> u = uncertainty_of<Dim>(run, input.kind, variance, frame, why);
     if (why.empty()) {
       summary.uncertainty = u;
     } else {

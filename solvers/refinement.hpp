@@ -152,13 +152,16 @@ struct CeresRun {
   std::string loss_name;
   double loss_scale = 0.0;
   std::unique_ptr<ceres::Manifold> theta_manifold;  // set by run_ceres for a diagonal fit
+  // When set: the Jacobian (rows x P) at theta of residuals equivalent to the problem's (the same J^T J), which
+  // the uncertainty then inverts directly instead of asking ceres::Covariance to evaluate the problem again.
+  std::function<bool(const double* theta, Eigen::MatrixXd& jacobian)> jacobian;
 };
 // The run's description for theta: its residual degrees of freedom (N minus the free parameters), start and loss.
 template <int Dim>
 CeresRun describe_run(const SolverInput<Dim>& input, double* theta);
 // Runs Ceres, fixing the angles for a diagonal fit, and turns its result into the summary: status,
-// calibration in raw units, the refinement report and, when asked, the uncertainty from ceres::Covariance
-// scaled by the residual variance.
+// calibration in raw units, the refinement report and, when asked, the uncertainty: the pseudo-inverse of
+// J^T J (run.jacobian, or ceres::Covariance) scaled by the residual variance.
 template <int Dim>
 SolverSummary<Dim> run_ceres(CeresRun& run, const SolverInput<Dim>& input, const RefinementFrame<Dim>& frame);
 
