@@ -50,7 +50,7 @@ class NormalEquationsCost final : public ceres::CostFunction {
   }
   void set_loss(std::unique_ptr<ceres::LossFunction> loss) {
     loss_ = std::move(loss);
-    cached_.valid = previous_.valid = false;
+    cached_.valid = previous_.valid = accepted_.valid = false;
   }
 
   // Every sample's residual (no loss), e.g. for a robust scale. Returns false where one is undefined.
@@ -76,14 +76,19 @@ class NormalEquationsCost final : public ceres::CostFunction {
     out = cached_.residuals;
     if (jacobians != nullptr && jacobians[0] != nullptr) {
       Eigen::Map<Eigen::Matrix<double, P + 1, P, Eigen::RowMajor>>(jacobians[0], P + 1, P) = cached_.jacobian;
+      accepted_ = cached_;  // Ceres asks for the Jacobian at accepted points: the solution is the last of them
     }
     return true;
   }
 
   // The Jacobian of the P + 1 residuals at theta, J^T J the Gauss-Newton matrix of the N residuals (A.39):
-  // what ceres::Covariance would evaluate at the solution, read from the cache of the last two points (the
-  // solution is the last accepted point, and Ceres may have tried one more since). False where undefined.
+  // what ceres::Covariance would evaluate at the solution, read from the last accepted point's (the solution),
+  // else from the last two points evaluated, else one more pass. False where undefined.
   bool jacobian_at(const double* theta, Eigen::Matrix<double, P + 1, P>& jacobian) const {
+    if (accepted_.valid && Eigen::Map<const ParameterVector<Dim>>(theta) == accepted_.theta) {
+      jacobian = accepted_.jacobian;
+      return true;
+    }
     if (!evaluate_cached(theta)) return false;
     jacobian = cached_.jacobian;
     return true;
@@ -180,7 +185,7 @@ class NormalEquationsCost final : public ceres::CostFunction {
     Eigen::Matrix<double, P + 1, 1> residuals;
     Eigen::Matrix<double, P + 1, P> jacobian;
   };
-  mutable Point cached_, previous_;
+  mutable Point cached_, previous_, accepted_;
   mutable int passes_ = 0;
 };
 

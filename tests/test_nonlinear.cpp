@@ -62,6 +62,28 @@ TEST(Nonlinear, ItsAnswerIsTheMinimumOfTheDocumentedCost) {
   }
 }
 
+// Each point Ceres evaluates is one pass over the samples (cost, gradient and Gauss-Newton matrix at once), and
+// the uncertainty is read off the final point's Jacobian, kept by the cost: it adds no pass
+// (algorithms.md#ceres; ceres::Covariance evaluated the problem once more).
+TEST(Nonlinear, TheUncertaintyCostsNoPassOverTheSamples) {
+  const Recording rec = record(noisy_doc({{"samples", 600}}, 0.5, 4));
+  for (const char* method : {"ceres", "ml"}) {
+    std::map<std::string, double> passes;
+    for (const char* uncertainty : {"on", "off"}) {
+      const SolverSummary<3> s = find_solver(method).solve(
+          rec.raw, with_field(kField, FitKind::kFull, {fmt::format("uncertainty={}", uncertainty)}));
+      ASSERT_TRUE(s.converged()) << s.BriefReport();
+      ASSERT_EQ(s.uncertainty.has_value(), uncertainty == std::string("on")) << method;
+      for (const auto& [key, value] : s.diagnostics) {
+        if (key == "sample_passes") passes[uncertainty] = value;
+      }
+    }
+    ASSERT_EQ(passes.size(), 2u) << method;
+    EXPECT_GE(passes["off"], 2.0) << method;  // the start, and the candidate that shows convergence
+    EXPECT_EQ(passes["on"], passes["off"]) << method;
+  }
+}
+
 // Unweighted, the magnitude residual has no minimum on a cap: the ellipsoid flattens and the residuals go to
 // zero. That must come out as a failure, never as a calibration.
 TEST(Nonlinear, UnweightedOnACapReportsNoConvergence) {
