@@ -167,7 +167,8 @@ void validate_baseline(const JsonDocument& doc, bool complete) {
   if (!b["small_time_ratios"].is_object()) {
     refuse(doc, "/small_time_ratios", "expected an object of N: {solver: time ratio} (`magbench check --update`)");
   }
-  for (const auto& [samples, ratios] : b["small_time_ratios"].items()) {
+  for (const auto& [key, ratios] : b["small_time_ratios"].items()) {
+    const std::string samples = key;  // a structured binding cannot be captured before C++20's clang 16
     const std::string at = "/small_time_ratios/" + samples;
     if (std::none_of(std::begin(kSmallTimeSamples), std::end(kSmallTimeSamples),
                      [&](int n) { return std::to_string(n) == samples; })) {
