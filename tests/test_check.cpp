@@ -1,6 +1,9 @@
 // The regression gate (compare/check.cpp): a fresh baseline passes, a figure made worse or a solver made
 // slower fails naming what moved, and the committed baseline holds.
 #include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include <algorithm>
 #include <gtest/gtest.h>
 
 #include "magbench/compare/check.hpp"
@@ -62,9 +65,11 @@ TEST(Check, PassesOnItsOwnBaselineAndNamesWhatGotWorse) {
   json slower_small = baseline;
   slower_small["small_time_ratios"]["100"]["als"] = 0.1 * slower_small["small_time_ratios"]["100"]["als"].get<double>();
   const CheckReport small = check_baseline(slower_small, "baseline.json", dir.path().string(), true);
-  ASSERT_FALSE(small.slowdowns.empty());
-  EXPECT_NE(small.slowdowns[0].find("als: "), std::string::npos) << small.slowdowns[0];
-  EXPECT_NE(small.slowdowns[0].find("at N = 100,"), std::string::npos) << small.slowdowns[0];
+  // Other ratios of these few repetitions may move too (noise): the doctored one must be among the slowdowns.
+  const bool named = std::any_of(small.slowdowns.begin(), small.slowdowns.end(), [](const std::string& line) {
+    return line.rfind("als: ", 0) == 0 && line.find("at N = 100,") != std::string::npos;
+  });
+  EXPECT_TRUE(named) << fmt::format("{}", fmt::join(small.slowdowns, "\n"));
 }
 
 // The committed baseline's figures hold for this build (its time ratios are checked by .ci/run on the

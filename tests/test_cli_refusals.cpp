@@ -64,7 +64,9 @@ TEST(CliExitCodes, AFailedRegressionGateIs3) {
   const std::string baseline = shell_quoted(dir / "baseline.json");
   ASSERT_EQ(run_magbench(dir, "check --update " + baseline).exit_code, 0);
   json doctored = json::parse(read_text(dir / "baseline.json"));
-  doctored["time_ratios"] = json::object();  // times at N = 100 are noise: the figures alone decide
+  // Times of one repetition are noise: the figures alone decide.
+  doctored["time_ratios"] = json::object();
+  doctored.erase("small_time_ratios");
   write_text(dir / "baseline.json", doctored.dump(2));
   ASSERT_EQ(run_magbench(dir, "check " + baseline).exit_code, 0);
   doctored["figures"][0]["offset_rms"] = doctored["figures"][0]["offset_rms"].get<double>() * 1.5;
