@@ -214,6 +214,13 @@ const Solver::Declarations& Solver::DeclarationCache::get(const Solver& solver) 
   return declarations_;
 }
 
+const OptionValues& Solver::option_values(const SolverOptions& options, OptionValues& parsed) const {
+  // Without --opt every key is at its default: the values read once (Declarations), nothing parsed.
+  if (options.method_options.empty()) return declarations_.get(*this).defaults;
+  parsed = OptionValues::parse(accepted_option_specs(), options.method_options, name());
+  return parsed;
+}
+
 std::vector<OptionSpec> Solver::accepted_option_specs() const {
   std::vector<OptionSpec> specs = option_specs();
   for (OptionSpec& spec : embedded_option_specs()) specs.push_back(std::move(spec));
@@ -332,18 +339,14 @@ SolverSummary<Dim> Solver::run_in_own_units(const Samples<Dim>& samples, const S
         *options.field_norm, kSmallestField, kLargestField);
     return finish(summary);
   }
-  // Without --opt every key is at its default: the values read once (Declarations), nothing parsed.
   OptionValues parsed;
-  const OptionValues* values = &declared.defaults;
+  const OptionValues* values = nullptr;
   EmbeddedSettings embedded;
   // The embedded constraints (solvers/buffer.hpp): the buffer's samples, rounded to float for precision=float.
   Samples<Dim> constrained;
   const Samples<Dim>* fitted = &samples;
   try {
-    if (!options.method_options.empty()) {
-      parsed = OptionValues::parse(accepted_option_specs(), options.method_options, name());
-      values = &parsed;
-    }
+    values = &option_values(options, parsed);
     embedded = embedded_settings(*values, options.method_options);
     if (embedded.buffer_samples > 0) {
       const char* units = working_units();
@@ -455,12 +458,9 @@ SolverSummary<Dim> Solver::run_on_moments(const Moments<Dim>& moments, long long
     return s;
   };
   OptionValues parsed;
-  const OptionValues* values = &declared.defaults;  // without --opt: nothing parsed (as run_in_own_units)
+  const OptionValues* values = nullptr;
   try {
-    if (!options.method_options.empty()) {
-      parsed = OptionValues::parse(accepted_option_specs(), options.method_options, name());
-      values = &parsed;
-    }
+    values = &option_values(options, parsed);
     const EmbeddedSettings embedded = embedded_settings(*values, options.method_options);
     if (embedded.buffer_samples > 0 || embedded.precision != Precision::kDouble) {
       throw InputError(

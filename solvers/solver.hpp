@@ -312,6 +312,9 @@ class Solver {
     mutable Declarations declarations_;
   };
   DeclarationCache declarations_;
+  // The checked values of options.method_options: the defaults read once when there are none (nothing parsed),
+  // else `parsed`, parsed against accepted_option_specs(). Throws InputError as OptionValues::parse does.
+  const OptionValues& option_values(const SolverOptions& options, OptionValues& parsed) const;
 
   template <int Dim>
   SolverSummary<Dim> run(const Samples<Dim>& samples, const SolverOptions& options) const;
