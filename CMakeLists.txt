@@ -8,6 +8,7 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(MAGBENCH_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(MAGBENCH_BUILD_BENCH "Build the Google Benchmark program" ON)
+option(MAGBENCH_UNITY_TESTS "Compile the test suite in unity batches of eight files (tests/CMakeLists.txt)" ON)
 option(MAGBENCH_FUZZ "Build the libFuzzer targets of every parser (clang; tests/fuzz)" OFF)
 
 # Every dependency is a Debian 12 package; nothing is downloaded.

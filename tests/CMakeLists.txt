@@ -56,6 +56,12 @@ add_executable(magbench_tests
   test_wmm.cpp
 )
 target_link_libraries(magbench_tests PRIVATE magbench GTest::gtest GTest::gtest_main)
+# The suite's files compiled eight to a unit: each unit parses GoogleTest, Eigen, nlohmann-json and the library's
+# headers once, not eight times (about a fifth of the CPU time of one file each; CI builds the suite twice).
+# -DMAGBENCH_UNITY_TESTS=OFF compiles every file alone, as it must also compile (each includes what it uses).
+if(MAGBENCH_UNITY_TESTS)
+  set_target_properties(magbench_tests PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 8)
+endif()
 target_include_directories(magbench_tests PRIVATE "${PROJECT_SOURCE_DIR}")  # tests/*.hpp, cli/*.hpp
 target_compile_options(magbench_tests PRIVATE ${MAGBENCH_WARNINGS})
 target_compile_definitions(magbench_tests PRIVATE

@@ -11,12 +11,12 @@
 namespace magbench {
 namespace {
 
-Scenario scenario(const nlohmann::json& document) { return scenario_from_json(document, "test"); }
+Scenario scenario_of(const nlohmann::json& document) { return scenario_from_json(document, "test"); }
 
 TEST(Simulator, NoiseStandardDeviationMatches) {
   const int n = 20000;
   const double sigma = 0.2;
-  const Scenario s = scenario({{"noise", {{"sigma", sigma}}}, {"sampling", {{"samples", n}}}});
+  const Scenario s = scenario_of({{"noise", {{"sigma", sigma}}}, {"sampling", {{"samples", n}}}});
   const Recording rec = simulate(s);
   const Samples<3> noise = rec.raw - rec.truth.noise_free_readings(rec.body_field);
   for (int j = 0; j < 3; ++j) {
@@ -27,7 +27,7 @@ TEST(Simulator, NoiseStandardDeviationMatches) {
 
 TEST(Simulator, UniformPatternCoversTheSphereEvenly) {
   const int n = 30000;
-  const Recording rec = simulate(scenario({{"sampling", {{"samples", n}}}}));
+  const Recording rec = simulate(scenario_of({{"sampling", {{"samples", n}}}}));
   const Samples<3> u = rec.body_field.colwise().normalized();
   // Mean of a uniform unit vector: 0, each coordinate variance 1/3; second moments 1/3 with sd ~ sqrt(4/45/n).
   for (int j = 0; j < 3; ++j) EXPECT_NEAR(u.row(j).mean(), 0.0, 5.0 / std::sqrt(3.0 * n));
@@ -43,7 +43,7 @@ TEST(Simulator, CapStaysInsideItsHalfAngle) {
   const int n = 20000;
   const double half = 45.0;
   const Vector3 axis = Vector3(1.0, 1.0, 0.0).normalized();
-  const Recording rec = simulate(scenario(
+  const Recording rec = simulate(scenario_of(
       {{"sampling", {{"pattern", "cap"}, {"samples", n}, {"cap_half_angle_deg", half}, {"cap_axis", {1, 1, 0}}}}}));
   const Samples<3> directions = rec.body_field.colwise().normalized();
   const Eigen::RowVectorXd cosine = axis.transpose() * directions;
@@ -56,7 +56,7 @@ TEST(Simulator, CapStaysInsideItsHalfAngle) {
 }
 
 TEST(Simulator, PlanarRotationKeepsTheVerticalAndObeysTheTwoDimensionalModel) {
-  const Scenario s = scenario(
+  const Scenario s = scenario_of(
       {{"sensor",
         {{"scale_factors", {1.1, 0.9, 1.05}}, {"nonorthogonality_deg", {1, 2, -1.5}}, {"hard_iron", {5, -3, 8}}}},
        {"sampling", {{"pattern", "planar"}, {"samples", 2000}}}});
@@ -73,7 +73,7 @@ TEST(Simulator, PlanarRotationKeepsTheVerticalAndObeysTheTwoDimensionalModel) {
 
 TEST(Simulator, TiltWobbleStaysWithinItsBound) {
   const double wobble = 10.0;
-  const Scenario s = scenario({{"sampling", {{"pattern", "planar"}, {"samples", 5000}, {"tilt_wobble_deg", wobble}}}});
+  const Scenario s = scenario_of({{"sampling", {{"pattern", "planar"}, {"samples", 5000}, {"tilt_wobble_deg", wobble}}}});
   const Recording rec = simulate(s);
   // The angle between the body vertical field component and the world's, at most the combined tilt.
   const double b = s.field_norm();
@@ -89,7 +89,7 @@ TEST(Simulator, TiltWobbleStaysWithinItsBound) {
 
 TEST(Simulator, TumbleIsSmoothAndEventuallyCoversTheSphere) {
   const double rate_hz = 50.0, rate_dps = 120.0;
-  const Scenario s = scenario(
+  const Scenario s = scenario_of(
       {{"sampling",
         {{"pattern", "tumble"}, {"samples", 20000}, {"sample_rate_hz", rate_hz}, {"angular_rate_dps", rate_dps}}}});
   const Recording rec = simulate(s);
@@ -109,9 +109,9 @@ TEST(Simulator, TumbleIsSmoothAndEventuallyCoversTheSphere) {
 
 TEST(Simulator, DisturbanceFallsOffAsADipole) {
   const auto truth_at = [](double distance_cm) {
-    return scenario({{"disturbance", {{"object", "A"}, {"distance_cm", distance_cm}}}}).effective_sensor();
+    return scenario_of({{"disturbance", {{"object", "A"}, {"distance_cm", distance_cm}}}}).effective_sensor();
   };
-  const Scenario a = scenario({{"disturbance", {{"object", "A"}}}});
+  const Scenario a = scenario_of({{"disturbance", {{"object", "A"}}}});
   const double r = a.disturbance.radius_cm;
   const SensorErrorModel near = truth_at(0.0), mid = truth_at(r), far = truth_at(3.0 * r);
   // (r / (r + d))^3: 1 at contact, 1/8 at d = r, 1/64 at d = 3r.
@@ -122,12 +122,12 @@ TEST(Simulator, DisturbanceFallsOffAsADipole) {
   // The induced dipole stretches along the object's direction and squeezes across it.
   EXPECT_GT(near.soft_iron(2, 2), 0.0);
   EXPECT_LT(near.soft_iron(0, 0), 0.0);
-  EXPECT_EQ(scenario(nlohmann::json::object()).effective_sensor().hard_iron, Vector3::Zero());
+  EXPECT_EQ(scenario_of(nlohmann::json::object()).effective_sensor().hard_iron, Vector3::Zero());
 }
 
 TEST(Simulator, QuantisationSaturationAndOutliers) {
   const double step = 0.25;
-  const Scenario s = scenario(
+  const Scenario s = scenario_of(
       {{"noise", {{"sigma", 0.1}, {"quantisation_step", step}, {"saturation", 40.0}, {"outlier_fraction", 0.05}}},
        {"sampling", {{"samples", 2000}}}});
   const Recording rec = simulate(s);
@@ -148,12 +148,12 @@ TEST(Simulator, QuantisationSaturationAndOutliers) {
 TEST(Simulator, SameSeedSameBytesOtherSeedOtherBytes) {
   const nlohmann::json doc = {{"noise", {{"sigma", 0.05}, {"outlier_fraction", 0.1}}},
                               {"sampling", {{"pattern", "tumble"}, {"samples", 500}}}};
-  const std::string first = format_csv({"x", "y", "z"}, simulate(scenario(doc)).raw);
-  const std::string second = format_csv({"x", "y", "z"}, simulate(scenario(doc)).raw);
+  const std::string first = format_csv({"x", "y", "z"}, simulate(scenario_of(doc)).raw);
+  const std::string second = format_csv({"x", "y", "z"}, simulate(scenario_of(doc)).raw);
   EXPECT_EQ(first, second);
   nlohmann::json other = doc;
   other["seed"] = 2;
-  EXPECT_NE(first, format_csv({"x", "y", "z"}, simulate(scenario(other)).raw));
+  EXPECT_NE(first, format_csv({"x", "y", "z"}, simulate(scenario_of(other)).raw));
 }
 
 }  // namespace

@@ -20,7 +20,7 @@ using testing::run_magbench;
 using testing::ScratchDir;
 using testing::shell_quoted;
 
-constexpr double kField = 50.0;  // uT, the tumble scenario's
+constexpr double kTumbleField = 50.0;  // uT, the tumble scenario's
 
 // The drift experiment's recording (bench/experiments/drift.json: the tumble scenario, 50 Hz) at 8000
 // samples, with the offset drifting by `ramp` (uT) over the recording along x. Its truth at sample i is
@@ -45,7 +45,7 @@ struct Tracked {
 };
 Tracked track(const Samples<3>& raw, const std::string& method, double half_life, bool ramp_filter, int every = 100) {
   SolverOptions options;
-  options.field_norm = kField;
+  options.field_norm = kTumbleField;
   StreamingCalibrator<3> calibrator(find_solver(method), options, half_life);
   OffsetRampFilter<3> filter(half_life);
   Tracked out;
@@ -63,11 +63,11 @@ Tracked track(const Samples<3>& raw, const std::string& method, double half_life
 
 SolverOptions with_field() {
   SolverOptions options;
-  options.field_norm = kField;
+  options.field_norm = kTumbleField;
   return options;
 }
 
-double offset_error_share(const Vector3& estimate, const Vector3& truth) { return (estimate - truth).norm() / kField; }
+double offset_error_share(const Vector3& estimate, const Vector3& truth) { return (estimate - truth).norm() / kTumbleField; }
 
 template <int Dim>
 void expect_same_calibration(const Calibration<Dim>& a, const Calibration<Dim>& b, const std::string& what) {
@@ -157,7 +157,7 @@ TEST(TrackStreaming, RenormalisingKeepsTheMomentsOfAFarDriftedStream) {
 }
 
 TEST(TrackStreaming, ARampOfFortyPercentIsFollowedWithinTheIssuesTarget) {
-  const double ramp = 0.4 * kField;
+  const double ramp = 0.4 * kTumbleField;
   const Recording rec = tumble(8000, ramp);
   const Vector3 truth_end = truth_offset_at(rec, ramp, rec.raw.cols() - 1);
   const Tracked forgetting = track(rec.raw, "als", 250.0, false);
@@ -175,7 +175,7 @@ TEST(TrackStreaming, ARampOfFortyPercentIsFollowedWithinTheIssuesTarget) {
 
 TEST(TrackStreaming, AStepOfThirtyPercentIsForgottenByTheEnd) {
   Recording rec = tumble(8000, 0.0);
-  const Vector3 step = 0.3 * kField * Vector3(1.0, 1.0, 0.0).normalized();
+  const Vector3 step = 0.3 * kTumbleField * Vector3(1.0, 1.0, 0.0).normalized();
   for (Eigen::Index i = rec.raw.cols() / 2; i < rec.raw.cols(); ++i) rec.raw.col(i) += step;
   const Vector3 truth_end = rec.truth.offset + step;
   const Tracked forgetting = track(rec.raw, "als", 250.0, false);
@@ -227,15 +227,15 @@ void expect_windows_are_the_batch(const Samples<Dim>& raw, int q, std::optional<
 
 TEST(TrackWindows, TheRowAfterMWindowsIsTheBatchWindowStreamWithMIterations) {
   const Recording rec = tumble(3000, 0.0);
-  expect_windows_are_the_batch<3>(rec.raw, 20, kField);
+  expect_windows_are_the_batch<3>(rec.raw, 20, kTumbleField);
   expect_windows_are_the_batch<3>(rec.raw, 50, std::nullopt);
-  expect_windows_are_the_batch<2>(Samples<2>(rec.raw.topRows<2>()), 20, kField);
+  expect_windows_are_the_batch<2>(Samples<2>(rec.raw.topRows<2>()), 20, kTumbleField);
 }
 
 TEST(TrackWindows, ALargeWindowFollowsTheIssuesRampWithinItsTarget) {
   // Each iteration refits on the newest q samples only: the offset of a ramp is followed by construction,
   // when a window covers enough of the sphere (docs/online.md section 5; q = 20 does not, on a tumble).
-  const double ramp = 0.4 * kField;
+  const double ramp = 0.4 * kTumbleField;
   const Recording rec = tumble(8000, ramp);
   for (const int q : {20, 400}) {
     SolverOptions options = with_field();
