@@ -10,7 +10,10 @@
 #include "magbench/solvers/moment_pass.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <cstring>
+#include <functional>
+#include <memory>
 #include <system_error>
 #include <thread>
 #include <utility>
@@ -164,6 +167,55 @@ __attribute__((target("avx512f"))) void chunk_sums_avx512(const double* p, Eigen
 }
 #endif
 
+// One chunk's sums, in a cache line of its own (or more), so that two threads never write the same line.
+struct alignas(64) ChunkSlot {
+  double sums[kMonomialSums];
+};
+
+// A threaded pass, shared (std::shared_ptr) by the calling thread and its helpers. A helper enters it only while
+// it is open, and the caller closes it when every chunk has been taken and waits for the helpers inside: a helper
+// that the scheduler starts only after that (on a loaded machine, milliseconds later) finds it closed and leaves
+// without touching the caller's samples or slots, so the caller need not wait for it to start (a join would).
+class SharedPass {
+ public:
+  std::function<void(Eigen::Index)> run_chunk;  // valid while the pass is open or a helper is inside
+  Eigen::Index chunks = 0;
+
+  // The chunks one at a time, until none is left.
+  void take_chunks() {
+    // Relaxed: the counter only hands out indices; the helpers' count below orders the slots' writes.
+    for (Eigen::Index chunk = next_chunk_.fetch_add(1, std::memory_order_relaxed); chunk < chunks;
+         chunk = next_chunk_.fetch_add(1, std::memory_order_relaxed)) {
+      run_chunk(chunk);
+    }
+  }
+
+  // A helper thread's work: enter if still open, take chunks, leave.
+  void help() {
+    int state = state_.load();
+    do {
+      if (state & kClosed) return;
+    } while (!state_.compare_exchange_weak(state, state + 1));
+    take_chunks();
+    state_.fetch_sub(1);  // after the slots' writes (sequentially consistent): the caller sees them
+    state_.notify_all();
+  }
+
+  // The caller, once it found no chunk left: no helper enters from now on; returns when those inside have left.
+  void close() {
+    int state = state_.fetch_or(kClosed) | kClosed;
+    while (state != kClosed) {
+      state_.wait(state);
+      state = state_.load();
+    }
+  }
+
+ private:
+  static constexpr int kClosed = 1 << 30;
+  std::atomic<Eigen::Index> next_chunk_{0};
+  std::atomic<int> state_{0};  // the helpers inside, plus kClosed once closed
+};
+
 ChunkFunction chunk_function(MomentPassIsa isa) {
 #if MAGBENCH_X86_VARIANTS
   if (isa == MomentPassIsa::kAvx512) return chunk_sums_avx512;
@@ -235,27 +287,31 @@ std::array<double, kMonomialSums> sum_monomials(const Samples<3>& samples, const
     }
     return total;
   }
-  // Each worker a contiguous run of chunks into its slots; the caller's thread takes the first run.
-  std::vector<std::array<double, kMonomialSums>> chunk_sums_in_order(static_cast<std::size_t>(chunks));
-  const auto run_chunks = [&](Eigen::Index first, Eigen::Index last) {
-    for (Eigen::Index chunk = first; chunk < last; ++chunk) {
-      sums_of_chunk(chunk, chunk_sums_in_order[static_cast<std::size_t>(chunk)].data());
-    }
-  };
-  const auto first_chunk = [&](Eigen::Index worker) { return chunks * worker / workers; };
-  std::vector<std::thread> pool;
-  pool.reserve(static_cast<std::size_t>(workers - 1));
+  // The threads take the chunks one at a time from a shared counter, each chunk's sums into its own slot, and the
+  // slots are added in chunk order at the end: which thread summed a chunk changes no bit. Handed out one at a
+  // time rather than as one fixed run per thread, the chunks balance themselves on a shared machine: a thread
+  // that starts late (a std::thread takes 30-40 us to start on the 2-core machine of the benchmarks, two chunks'
+  // worth) or loses its core to another process leaves its chunks to the others instead of making them wait.
+  std::vector<ChunkSlot> slots(static_cast<std::size_t>(chunks));
+  const auto job = std::make_shared<SharedPass>();
+  job->run_chunk = [&](Eigen::Index chunk) { sums_of_chunk(chunk, slots[static_cast<std::size_t>(chunk)].sums); };
+  job->chunks = chunks;
+  std::vector<std::thread> helpers;
+  helpers.reserve(static_cast<std::size_t>(workers - 1));
   for (Eigen::Index worker = 1; worker < workers; ++worker) {
     try {
-      pool.emplace_back(run_chunks, first_chunk(worker), first_chunk(worker + 1));
+      helpers.emplace_back([job] { job->help(); });
     } catch (const std::system_error&) {
-      run_chunks(first_chunk(worker), first_chunk(worker + 1));  // no thread to be had: the same work here
+      break;  // no thread to be had: the threads started so far (and this one) take every chunk
     }
   }
-  run_chunks(0, first_chunk(1));
-  for (std::thread& thread : pool) thread.join();
-  for (const auto& sums : chunk_sums_in_order) {
-    for (std::size_t k = 0; k < sums.size(); ++k) total[k] += sums[k];
+  job->take_chunks();
+  job->close();
+  // A helper still inside the pass has finished its chunk (close waited for it); one that has not started yet
+  // will find the pass closed and touch nothing of this call's, so none is waited for.
+  for (std::thread& helper : helpers) helper.detach();
+  for (const ChunkSlot& slot : slots) {
+    for (int k = 0; k < kMonomialSums; ++k) total[static_cast<std::size_t>(k)] += slot.sums[k];
   }
   return total;
 }

@@ -38,8 +38,8 @@ MomentPassIsa moment_pass_dispatched_isa();
 // sums[k] = sum over the samples of monomial k of u, in the order of quadric.cpp's kernel: x, y, z, xx, xy, xz,
 // yy, yz, zz, then degree 3 (xx x, xx y, xx z, xy y, xy z, xz z, yy y, yy z, yz z, zz z), then degree 4 (xx xx,
 // xx xy, xx xz, xx yy, xx yz, xx zz, xy yy, xy yz, xy zz, xz zz, yy yy, yy yz, yy zz, yz zz, zz zz).
-// `threads` (>= 1; more than the chunks are not used) threads each take a contiguous run of chunks; the caller's
-// thread is one of them.
+// `threads` (>= 1; more than the chunks are not used) threads take the chunks one at a time, whichever is free
+// first; the caller's thread is one of them. No helper thread touches the samples after the call returns.
 std::array<double, kMonomialSums> sum_monomials(const Samples<3>& samples, const Vector3& centre, double inverse_scale,
                                                 int threads);
 // The same with a given variant (tests: every variant gives the same bits). The variant must be supported.
