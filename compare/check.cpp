@@ -4,6 +4,7 @@
 #include <fmt/ranges.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cstdint>
 #include <limits>
 #include <set>
@@ -13,6 +14,7 @@
 #include <functional>
 #include <set>
 #include <stdexcept>
+#include <thread>
 
 #include "magbench/compare/experiment.hpp"
 #include "magbench/io/json_io.hpp"
@@ -29,6 +31,11 @@ using nlohmann::json;
 // Results are deterministic, so the tolerance only absorbs rounding differences between compilers.
 constexpr double kDefaultRelativeTolerance = 1e-6;
 constexpr double kDefaultSlowdown = 1.5;
+// The thread speed-up is gated where the benchmarks measure it (calibrate/<solver>/1000000/threads:2).
+constexpr int kDefaultThreadSamples = 1000000;
+constexpr int kGateThreads = 2;
+// Two chunks of the moment pass (solvers/moment_pass.hpp), the fewest that two threads can share.
+constexpr int kSmallestThreadSamples = 10000;
 
 struct Settings {
   std::string experiment_path;
@@ -37,6 +44,7 @@ struct Settings {
   int time_repetitions = 7;
   double tolerance = kDefaultRelativeTolerance;
   double max_slowdown = kDefaultSlowdown;
+  int thread_samples = kDefaultThreadSamples;
 };
 
 Settings settings_of(const json& baseline, const std::string& source) {
@@ -51,12 +59,13 @@ Settings settings_of(const json& baseline, const std::string& source) {
   s.time_repetitions = baseline.value("time_repetitions", s.time_repetitions);
   s.tolerance = baseline.value("tolerance", s.tolerance);
   s.max_slowdown = baseline.value("max_slowdown", s.max_slowdown);
+  s.thread_samples = baseline.value("thread_samples", s.thread_samples);
   if (s.trials < 1 || s.time_samples < 100 || s.time_repetitions < 1 || !(s.tolerance >= 0.0) ||
-      !(s.max_slowdown > 1.0)) {
+      !(s.max_slowdown > 1.0) || s.thread_samples < kSmallestThreadSamples) {
     throw InputError(
-        fmt::format("{}: trials >= 1, time_samples >= 100, time_repetitions >= 1, tolerance >= 0 and "
-                    "max_slowdown > 1 are required",
-                    source));
+        fmt::format("{}: trials >= 1, time_samples >= 100, time_repetitions >= 1, tolerance >= 0, "
+                    "max_slowdown > 1 and thread_samples >= {} are required",
+                    source, kSmallestThreadSamples));
   }
   return s;
 }
@@ -113,14 +122,41 @@ void gate_time_ratios(const json& then, const json& now, int samples, double max
   }
 }
 
+// Each solver of the baseline's `then` ({solver: speed-up of kGateThreads threads over one}) against `now`: a
+// solver no longer timed with threads, or one whose speed-up fell below the baseline's over max_slowdown (the
+// threaded solve grew by more than max_slowdown relative to the one-thread solve), is a slowdown.
+void gate_thread_speedups(const json& then, const json& now, int samples, double max_slowdown, CheckReport& report) {
+  for (const auto& [solver, value] : then.items()) {
+    if (!now.contains(solver)) {
+      report.slowdowns.push_back(
+          fmt::format("{}: in the baseline's thread_speedups but no longer a registered single-pass solver", solver));
+      continue;
+    }
+    const double then_speedup = value.get<double>(), now_speedup = now[solver].get<double>();
+    if (now_speedup < then_speedup / max_slowdown) {
+      report.slowdowns.push_back(
+          fmt::format("{}: {:.3g}x faster on {} threads than on one at N = {}, baseline {:.3g}x (limit {:.3g}x)",
+                      solver, now_speedup, kGateThreads, samples, then_speedup, then_speedup / max_slowdown));
+    }
+  }
+}
+
 // The sizes below time_samples at which the fixed cost of a solve (its small algebra, checks and allocations)
 // dominates: gated apart, because at N = 10^4 the pass over the data hides it.
 constexpr int kSmallTimeSamples[] = {100, 1000};
 
-json measure_timings(const Settings& s) {
+// The cores the thread gate sees; below kGateThreads it does not measure (two threads on one core only share it).
+int machine_cores() { return static_cast<int>(std::thread::hardware_concurrency()); }
+
+// with_threads: the thread speed-ups too (check measures them only when the baseline gates them).
+json measure_timings(const Settings& s, bool with_threads) {
   json timings = {{"time_ratios", measure_time_ratios(s.time_samples, s.time_repetitions)}};
   for (const int samples : kSmallTimeSamples) {
     timings["small_time_ratios"][std::to_string(samples)] = measure_time_ratios(samples, s.time_repetitions);
+  }
+  timings["cores"] = machine_cores();
+  if (with_threads && machine_cores() >= kGateThreads) {
+    timings["thread_speedups"] = measure_thread_speedups(s.thread_samples, kGateThreads, s.time_repetitions);
   }
   return timings;
 }
@@ -130,9 +166,9 @@ json measure_timings(const Settings& s) {
 void validate_baseline(const JsonDocument& doc, bool complete) {
   const json& b = doc.value;
   if (!b.is_object()) refuse(doc, "", "expected a baseline object (README: regression gate)");
-  static const std::set<std::string> known = {"experiment",   "trials",       "tolerance",
-                                              "max_slowdown", "time_samples", "time_repetitions",
-                                              "figures",      "time_ratios",  "small_time_ratios"};
+  static const std::set<std::string> known = {"experiment",        "trials",           "tolerance",      "max_slowdown",
+                                              "time_samples",      "time_repetitions", "figures",        "time_ratios",
+                                              "small_time_ratios", "thread_samples",   "thread_speedups"};
   for (const auto& [key, value] : b.items()) {
     if (!known.count(key)) refuse(doc, "/" + key, fmt::format("unknown key; the keys are {}", fmt::join(known, ", ")));
   }
@@ -141,8 +177,18 @@ void validate_baseline(const JsonDocument& doc, bool complete) {
   require_whole(doc, "trials", 1, std::numeric_limits<int>::max());
   require_whole(doc, "time_samples", 100, 100000000);
   require_whole(doc, "time_repetitions", 1, 100000);
+  require_whole(doc, "thread_samples", kSmallestThreadSamples, 100000000);
   if (b.contains("tolerance")) require_number(doc, "/tolerance", b["tolerance"], 0.0, false);
   if (b.contains("max_slowdown")) require_number(doc, "/max_slowdown", b["max_slowdown"], 1.0, true);
+  if (b.contains("thread_speedups")) {
+    if (!b["thread_speedups"].is_object()) {
+      refuse(doc, "/thread_speedups",
+             fmt::format("expected an object of solver: speed-up on {} threads (`magbench check --update`)",
+                         kGateThreads));
+    }
+    for (const auto& [solver, value] : b["thread_speedups"].items())
+      require_number(doc, "/thread_speedups/" + solver, value, 0.0, true);
+  }
   if (!complete && !b.contains("figures") && !b.contains("time_ratios")) return;
   if (!b.contains("figures") || !b["figures"].is_array())
     refuse(doc, "/figures", "expected an array of rows (write it with `magbench check --update`)");
@@ -218,6 +264,36 @@ json measure_time_ratios(int samples, int repetitions) {
   return ratios;
 }
 
+json measure_thread_speedups(int samples, int threads, int repetitions) {
+  const Samples<3> y = timing_samples(samples);
+  SolverOptions one, many;
+  many.threads = threads;
+  std::vector<const Solver*> solvers;
+  for (const auto& solver : registered_solvers()) {
+    // The benchmarks' calibrate/<solver>/1000000/threads:2: the solvers whose time is the pass that threads share.
+    if (solver->supports_spatial() && solver->reads_samples_once() && solver->working_units() == nullptr)
+      solvers.push_back(solver.get());
+  }
+  // Wall time (threads are what is measured; the calling thread's CPU time would not see the other's work),
+  // the fastest of the repetitions: another process taking a core only adds time, so the fastest is the run
+  // least disturbed, on a shared machine as on a quiet one. The two cases alternate so that drifts hit both.
+  const auto wall_seconds = [&](const Solver& solver, const SolverOptions& options) {
+    const auto start = std::chrono::steady_clock::now();
+    if (!solver.solve(y, options).converged()) throw std::logic_error(solver.name() + " failed on timing_samples");
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  };
+  std::vector<double> fastest_one(solvers.size(), std::numeric_limits<double>::infinity()), fastest_many = fastest_one;
+  for (int r = 0; r < repetitions; ++r) {
+    for (std::size_t s = 0; s < solvers.size(); ++s) {
+      fastest_one[s] = std::min(fastest_one[s], wall_seconds(*solvers[s], one));
+      fastest_many[s] = std::min(fastest_many[s], wall_seconds(*solvers[s], many));
+    }
+  }
+  json speedups = json::object();
+  for (std::size_t s = 0; s < solvers.size(); ++s) speedups[solvers[s]->name()] = fastest_one[s] / fastest_many[s];
+  return speedups;
+}
+
 CheckReport compare_with_baseline(const json& baseline, const std::string& source, const json& now,
                                   const json* timings) {
   const Settings s = settings_of(baseline, source);
@@ -277,6 +353,18 @@ CheckReport compare_with_baseline(const json& baseline, const std::string& sourc
           fmt::format("{} time ratios at N = {} within {:g}x of the baseline", then.size(), samples, s.max_slowdown));
     }
   }
+  if (baseline.contains("thread_speedups")) {
+    if (timings->contains("thread_speedups")) {
+      gate_thread_speedups(baseline["thread_speedups"], (*timings)["thread_speedups"], s.thread_samples, s.max_slowdown,
+                           report);
+      report.notes.push_back(
+          fmt::format("{} thread speed-ups ({} threads over one, N = {}) within {:g}x of the baseline",
+                      baseline["thread_speedups"].size(), kGateThreads, s.thread_samples, s.max_slowdown));
+    } else {
+      report.notes.push_back(fmt::format("thread speed-ups not gated: this machine has {} core(s), the gate needs {}",
+                                         timings->value("cores", 0), kGateThreads));
+    }
+  }
   return report;
 }
 
@@ -288,17 +376,23 @@ CheckReport check_baseline(const json& baseline, const std::string& source, cons
         fmt::format("{}: no \"figures\" or \"time_ratios\": write it with `magbench check --update`", source));
   }
   const json now = figures_now(s, base_dir);
-  const json timings = check_times ? measure_timings(s) : json();
+  const json timings = check_times ? measure_timings(s, baseline.contains("thread_speedups")) : json();
   return compare_with_baseline(baseline, source, now, check_times ? &timings : nullptr);
 }
 
 json make_baseline(const json& previous, const std::string& source, const std::string& base_dir) {
   const Settings s = settings_of(previous, source);
-  json out = {{"experiment", s.experiment_path}, {"trials", s.trials},
-              {"tolerance", s.tolerance},        {"max_slowdown", s.max_slowdown},
-              {"time_samples", s.time_samples},  {"time_repetitions", s.time_repetitions}};
+  json out = {{"experiment", s.experiment_path},   {"trials", s.trials},
+              {"tolerance", s.tolerance},          {"max_slowdown", s.max_slowdown},
+              {"time_samples", s.time_samples},    {"time_repetitions", s.time_repetitions},
+              {"thread_samples", s.thread_samples}};
   out["figures"] = figures_now(s, base_dir);
-  out.update(measure_timings(s));
+  json timings = measure_timings(s, true);
+  // On a machine with too few cores there is nothing to measure: the previous speed-ups are kept, not dropped.
+  if (!timings.contains("thread_speedups") && previous.contains("thread_speedups"))
+    timings["thread_speedups"] = previous["thread_speedups"];
+  timings.erase("cores");
+  out.update(timings);
   return out;
 }
 

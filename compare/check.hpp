@@ -1,6 +1,7 @@
-// The regression gate: a baseline (results/baseline.json) records the figures of a small, fixed experiment
-// and each solver's time over the reference moment kernel; check reruns both and lists every figure that
-// moved beyond the tolerance and every time ratio that grew by more than the allowed factor.
+// The regression gate: a baseline (results/baseline.json) records the figures of a small, fixed experiment,
+// each solver's time over the reference moment kernel and each single-pass solver's speed-up on two threads;
+// check reruns them and lists every figure that moved beyond the tolerance, every time ratio that grew by more
+// than the allowed factor and every speed-up that fell by more than it.
 #pragma once
 
 #include <nlohmann/json.hpp>
@@ -32,6 +33,11 @@ Samples<3> timing_samples(int count);
 // timing_samples(samples), the cases interleaved and repeated so that a loaded machine slows both alike.
 nlohmann::json measure_time_ratios(int samples, int repetitions);
 
+// Each single-pass solver's (the benchmarks' calibrate/<solver>/1000000/threads:2) wall time on one thread over its
+// wall time on `threads` threads (SolverOptions::threads), on timing_samples(samples): the fastest of
+// `repetitions` interleaved runs of each, since another process taking a core only ever adds time.
+nlohmann::json measure_thread_speedups(int samples, int threads, int repetitions);
+
 // Compares a rerun with the baseline document; `base_dir` resolves its experiment's path. Time ratios are
 // only meaningful for the build the baseline was made with (Release), hence `check_times`.
 CheckReport check_baseline(const nlohmann::json& baseline, const std::string& source, const std::string& base_dir,
@@ -39,13 +45,15 @@ CheckReport check_baseline(const nlohmann::json& baseline, const std::string& so
 
 // The reading half of check_baseline, without a rerun: the baseline's settings, its figures against `now`
 // (the "rows" of a comparison) and, when `timings` is given ({"time_ratios": {solver: passes},
-// "small_time_ratios": {"100": {...}, "1000": {...}}}, as measured), its time ratios against those. Throws
-// InputError for a document that is not a baseline.
+// "small_time_ratios": {"100": {...}, "1000": {...}}, "cores": C, "thread_speedups": {solver: speed-up}}, as
+// measured; without "thread_speedups", a machine of C < 2 cores, the baseline's speed-ups are not gated and a
+// note says so), its time ratios against those. Throws InputError for a document that is not a baseline.
 CheckReport compare_with_baseline(const nlohmann::json& baseline, const std::string& source, const nlohmann::json& now,
                                   const nlohmann::json* timings);
 
 // A new baseline from the current code: the experiment's figures and the time ratios (at time_samples, and at
-// N = 100 and 1000 as small_time_ratios).
+// N = 100 and 1000 as small_time_ratios), and the thread speed-ups at thread_samples (on a machine of fewer than
+// 2 cores, those of `previous`, if any).
 nlohmann::json make_baseline(const nlohmann::json& previous, const std::string& source, const std::string& base_dir);
 
 }  // namespace magbench

@@ -348,7 +348,7 @@ TEST(CliOutputs, CheckUpdateThatCannotReportKeepsTheBaseline) {
   ScratchDir dir;
   write_text(dir / "tiny.json", kTinyExperiment);
   const std::string baseline =
-      R"({"experiment": "tiny.json", "trials": 1, "time_samples": 100, "time_repetitions": 1})";
+      R"({"experiment": "tiny.json", "trials": 1, "time_samples": 100, "time_repetitions": 1, "thread_samples": 10000})";
   write_text(dir / "baseline.json", baseline);
   const RunResult r = run_in(dir, "", "check --update baseline.json", MAGBENCH_EXE, "/dev/full");
   EXPECT_EQ(r.exit_code, 2) << r.err;

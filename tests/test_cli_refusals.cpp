@@ -60,13 +60,15 @@ TEST(CliExitCodes, AFailedRegressionGateIs3) {
   ScratchDir dir;
   small_experiment(dir, "experiment.json");
   write_text(dir / "baseline.json",
-             R"({"experiment": "experiment.json", "trials": 1, "time_samples": 100, "time_repetitions": 1})");
+             R"({"experiment": "experiment.json", "trials": 1, "time_samples": 100, "time_repetitions": 1,
+                 "thread_samples": 10000})");
   const std::string baseline = shell_quoted(dir / "baseline.json");
   ASSERT_EQ(run_magbench(dir, "check --update " + baseline).exit_code, 0);
   json doctored = json::parse(read_text(dir / "baseline.json"));
   // Times of one repetition are noise: the figures alone decide.
   doctored["time_ratios"] = json::object();
   doctored.erase("small_time_ratios");
+  doctored.erase("thread_speedups");
   write_text(dir / "baseline.json", doctored.dump(2));
   ASSERT_EQ(run_magbench(dir, "check " + baseline).exit_code, 0);
   doctored["figures"][0]["offset_rms"] = doctored["figures"][0]["offset_rms"].get<double>() * 1.5;

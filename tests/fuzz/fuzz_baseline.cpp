@@ -1,6 +1,6 @@
 // libFuzzer target of `magbench check BASELINE`'s reading of the baseline: its settings, figures and time
-// ratios compared with a fixed rerun (two rows of results/baseline.json's form and two time ratios), so
-// that no experiment runs.
+// ratios compared with a fixed rerun (two rows of results/baseline.json's form, two time ratios and a thread
+// speed-up), so that no experiment runs.
 #include <cstddef>
 #include <cstdint>
 
@@ -29,7 +29,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   const std::string text(magbench::fuzz::text_of(data, size));
   static const nlohmann::json timings = {
       {"time_ratios", {{"sphere", 1.5}, {"ml", 40.0}}},
-      {"small_time_ratios", {{"100", {{"sphere", 5.0}}}, {"1000", {{"sphere", 1.4}}}}}};
+      {"small_time_ratios", {{"100", {{"sphere", 5.0}}}, {"1000", {{"sphere", 1.4}}}}},
+      {"cores", 2},
+      {"thread_speedups", {{"sphere", 1.8}}}};
   magbench::fuzz::accept_or_refuse([&] {
     // As `check` reads it: the document's types first (with their places), then the comparison.
     const magbench::JsonDocument document = magbench::parse_json_document(text, "fuzz.json");
