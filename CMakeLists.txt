@@ -66,6 +66,7 @@ add_library(magbench
   solvers/twostep.cpp
   solvers/refinement.cpp
   solvers/nonlinear.cpp
+  solvers/normal_sums.cpp
   solvers/ml.cpp
   solvers/robust.cpp
   solvers/ardupilot.cpp
@@ -99,6 +100,10 @@ set_source_files_properties(solvers/px4.cpp PROPERTIES COMPILE_OPTIONS -ffp-cont
 # The moment pass gives the same bits on every instruction set it dispatches to: no variant may fuse a
 # multiply into an add (solvers/moment_pass.cpp).
 set_source_files_properties(solvers/moment_pass.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
+# The same for the normal equations' lane sums (solvers/normal_sums.cpp): the same bits on every instruction set.
+set_source_files_properties(solvers/normal_sums.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
+# ceres' per-sample arithmetic: its lane-wise square roots become vector instructions (solvers/nonlinear.cpp).
+set_source_files_properties(solvers/nonlinear.cpp PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-ffp-contract=off")
 # Every header is included as "magbench/<folder>/<file>.hpp", in the tree as after `cmake --install`, so that
 # no generic name (models/types.hpp) reaches a user's include path: in the build tree include/magbench/<folder>
 # is a link to the source folder.

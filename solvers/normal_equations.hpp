@@ -17,6 +17,7 @@
 #include <memory>
 #include <vector>
 
+#include "magbench/solvers/normal_sums.hpp"
 #include "magbench/solvers/refinement.hpp"
 
 namespace magbench {
@@ -24,6 +25,7 @@ namespace magbench {
 // Samples are handed to a model kNormalBatch at a time, one column each, in normalised coordinates, so that
 // its arithmetic can run across samples (structure of arrays) and H is updated by a matrix product.
 inline constexpr int kNormalBatch = 64;
+static_assert(kNormalBatch == kNormalSumsBatch, "normal_sums.hpp sums batches of this size");
 // Row-major: a row (one coordinate across the batch) is contiguous, and row operations vectorise.
 template <int Dim>
 using SampleBatch = Eigen::Matrix<double, Dim, kNormalBatch, Eigen::RowMajor>;
@@ -71,6 +73,18 @@ class NormalEquationsCost final : public ceres::CostFunction {
     // Ceres asks for the cost of a trial point, then (once accepted) for its Jacobian, and ceres::Covariance
     // again at the final point: each pass over the samples computes everything, and the last point's normal
     // equations are kept, so that each point costs one pass. (Single-threaded use only, as in the solvers.)
+    const bool jacobian_asked = jacobians != nullptr && jacobians[0] != nullptr;
+    if (!jacobian_asked && final_candidate(parameters[0])) {
+      // A trial point Ceres stops at whatever its cost (below): the cost alone, P + 1 residuals of the same
+      // sum of squares, from a pass without gradients. Not cached: a Jacobian asked there costs a full pass.
+      double sum_sq = 0.0;
+      ++passes_;
+      if (!sum_of_squares(parameters[0], sum_sq)) return false;
+      Eigen::Map<Eigen::Matrix<double, P + 1, 1>> out(residuals);
+      out.setZero();
+      out(P) = std::sqrt(sum_sq);
+      return true;
+    }
     if (!evaluate_cached(parameters[0])) return false;
     Eigen::Map<Eigen::Matrix<double, P + 1, 1>> out(residuals);
     out = cached_.residuals;
@@ -97,6 +111,12 @@ class NormalEquationsCost final : public ceres::CostFunction {
   // Passes over the samples so far (one per distinct point evaluated).
   int passes() const { return passes_; }
 
+  // Ceres' parameter test (RefinementOptions::parameter_tolerance): it stops, whatever the trial point's cost,
+  // when the step from the current point x (the last one whose Jacobian it asked for) is at most
+  // tol (|x| + tol). A trial point that close is the run's last evaluation: its cost alone is computed
+  // (one cheaper pass, no gradients). 0 (the default): every pass computes everything.
+  void set_parameter_tolerance(double tolerance) { parameter_tolerance_ = tolerance; }
+
  private:
   // One pass: H, g and c over the samples, then the P + 1 residuals and their Jacobian.
   bool accumulate(const double* theta) const {
@@ -104,9 +124,7 @@ class NormalEquationsCost final : public ceres::CostFunction {
     SampleBatch<Dim> batch;
     ResidualBatch r;
     GradientBatch<Dim> gradients;
-    Eigen::Matrix<double, P, P> hessian = Eigen::Matrix<double, P, P>::Zero();
-    Gradient gradient_sum = Gradient::Zero();
-    double sum_sq = 0.0;
+    NormalSums<P> sums;
     for (Eigen::Index first = 0; first < samples_.cols(); first += kNormalBatch) {
       const int count = fill(batch, first);
       if (!model_.residuals(prepared, batch, r, &gradients)) return false;
@@ -119,11 +137,19 @@ class NormalEquationsCost final : public ceres::CostFunction {
           r(i) = robust;
         }
       }
-      sum_sq += r.head(count).matrix().squaredNorm();
-      hessian.template selfadjointView<Eigen::Lower>().rankUpdate(gradients.leftCols(count));
-      gradient_sum.noalias() += gradients.leftCols(count) * r.head(count).matrix().transpose();
+      // The padding's columns out, then H, g and q summed lane by lane (normal_sums.hpp: vector code, the
+      // same bits on every instruction set; Eigen's general rank update of a P x 64 block cost as much as the
+      // residuals themselves).
+      for (int i = count; i < kNormalBatch; ++i) {
+        r(i) = 0.0;
+        gradients.col(i).setZero();
+      }
+      sums.add(gradients.data(), r.data());
     }
-    hessian = hessian.template selfadjointView<Eigen::Lower>();
+    Eigen::Matrix<double, P, P> hessian;
+    Gradient gradient_sum;
+    double sum_sq = 0.0;
+    sums.finish(hessian, gradient_sum, sum_sq);
     if (!std::isfinite(sum_sq) || !hessian.allFinite()) return false;
     Eigen::Matrix<double, P, P> chain = Eigen::Matrix<double, P, P>::Identity();
     chain.template topLeftCorner<kShapeParameters<Dim>, kShapeParameters<Dim>>() = prepared.block.jacobian;
@@ -149,6 +175,41 @@ class NormalEquationsCost final : public ceres::CostFunction {
     }
     out.residuals(P) = std::sqrt(std::max(sum_sq - out.residuals.template head<P>().squaredNorm(), 0.0));
     return true;
+  }
+
+  // Whether Ceres stops after evaluating the trial point theta (its step test, above), with a margin of 1e-9
+  // of the bound for the round-off of the two norms, so that a point at the bound is evaluated in full.
+  bool final_candidate(const double* theta_pointer) const {
+    if (!(parameter_tolerance_ > 0.0) || !accepted_.valid) return false;
+    const ParameterVector<Dim> theta = Eigen::Map<const ParameterVector<Dim>>(theta_pointer);
+    if ((cached_.valid && theta == cached_.theta) || (previous_.valid && theta == previous_.theta)) return false;
+    const double bound = parameter_tolerance_ * (accepted_.theta.norm() + parameter_tolerance_);
+    return (theta - accepted_.theta).norm() <= (1.0 - 1e-9) * bound;
+  }
+
+  // The sum of the squared residuals (after the loss, as accumulate sums them) at theta, in one pass.
+  bool sum_of_squares(const double* theta, double& sum_sq) const {
+    const auto prepared = model_.prepare(theta);
+    SampleBatch<Dim> batch;
+    ResidualBatch r;
+    NormalSums<0> sums;  // q alone, summed as accumulate sums it
+    for (Eigen::Index first = 0; first < samples_.cols(); first += kNormalBatch) {
+      const int count = fill(batch, first);
+      if (!model_.residuals(prepared, batch, r, nullptr)) return false;
+      if (loss_) {
+        for (int i = 0; i < count; ++i) {
+          double rho[3];
+          loss_->Evaluate(r(i) * r(i), rho);
+          r(i) = std::sqrt(rho[0]);
+        }
+      }
+      for (int i = count; i < kNormalBatch; ++i) r(i) = 0.0;
+      sums.add(nullptr, r.data());
+    }
+    Eigen::Matrix<double, 0, 0> none;
+    Eigen::Matrix<double, 0, 1> no_gradient;
+    sums.finish(none, no_gradient, sum_sq);
+    return std::isfinite(sum_sq);
   }
 
   // Makes cached_ the point theta: the last or the one before (swapped back), or one new pass.
@@ -187,6 +248,7 @@ class NormalEquationsCost final : public ceres::CostFunction {
   };
   mutable Point cached_, previous_, accepted_;
   mutable int passes_ = 0;
+  double parameter_tolerance_ = 0.0;
 };
 
 // The whole refinement of a per-sample model (with a member `kappa`, set here): the start,
@@ -199,6 +261,7 @@ SolverSummary<Dim> refine_samples(const SolverInput<Dim>& input, const Solver* s
   ParameterVector<Dim> theta = initial_parameters<Dim>(start.calibration, input.kind);
   model.kappa = start_gain<Dim>(start.calibration);
   NormalEquationsCost<Dim, Model> cost(model, input.samples, frame);
+  cost.set_parameter_tolerance(refinement_options(input.values, input.options).parameter_tolerance);
   std::vector<double> residuals;  // the start's, for a robust loss's automatic scale only
   if (input.values.text("loss") != "none" && !cost.sample_residuals(theta.data(), residuals)) {
     start.status = SolverStatus::kNumericalFailure;

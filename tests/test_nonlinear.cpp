@@ -6,7 +6,9 @@
 #include <cmath>
 #include <iostream>
 #include <map>
+#include <random>
 
+#include "magbench/solvers/normal_sums.hpp"
 #include "magbench/solvers/refinement.hpp"
 #include "magbench/solvers/registry.hpp"
 #include "tests/solver_support.hpp"
@@ -60,6 +62,40 @@ TEST(Nonlinear, ItsAnswerIsTheMinimumOfTheDocumentedCost) {
       }
     }
   }
+}
+
+// The normal equations' lane sums (solvers/normal_sums.hpp) are H = sum j j^T, g = sum j r and q = sum r^2 over
+// every sample of every batch, whatever lane a sample falls in: against the per-sample sums written out here,
+// on random rows over three batches (the last one partly zero padding, as the cost pads it).
+TEST(Nonlinear, TheNormalSumsAreThePerSampleSums) {
+  constexpr int P = 9, B = kNormalSumsBatch;
+  std::mt19937_64 random(17);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  NormalSums<P> sums;
+  Eigen::Matrix<double, P, P> expected_h = Eigen::Matrix<double, P, P>::Zero();
+  Eigen::Matrix<double, P, 1> expected_g = Eigen::Matrix<double, P, 1>::Zero();
+  double expected_q = 0.0;
+  for (int batch = 0; batch < 3; ++batch) {
+    const int count = batch < 2 ? B : 23;
+    double gradients[P * B] = {}, residuals[B] = {};
+    for (int i = 0; i < count; ++i) {
+      Eigen::Matrix<double, P, 1> j;
+      for (int a = 0; a < P; ++a) gradients[a * B + i] = j(a) = normal(random);
+      residuals[i] = normal(random);
+      expected_h += j * j.transpose();
+      expected_g += j * residuals[i];
+      expected_q += residuals[i] * residuals[i];
+    }
+    sums.add(gradients, residuals);
+  }
+  Eigen::Matrix<double, P, P> h;
+  Eigen::Matrix<double, P, 1> g;
+  double q = 0.0;
+  sums.finish(h, g, q);
+  EXPECT_LT((h - expected_h).norm(), 1e-13 * expected_h.norm());
+  EXPECT_LT((g - expected_g).norm(), 1e-13 * expected_g.norm());
+  EXPECT_NEAR(q, expected_q, 1e-13 * expected_q);
+  EXPECT_EQ(h, h.transpose());
 }
 
 // Each point Ceres evaluates is one pass over the samples (cost, gradient and Gauss-Newton matrix at once), and
