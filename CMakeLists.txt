@@ -66,6 +66,7 @@ add_library(magbench
   solvers/twostep.cpp
   solvers/refinement.cpp
   solvers/nonlinear.cpp
+  solvers/closest_point.cpp
   solvers/ml.cpp
   solvers/robust.cpp
   solvers/ardupilot.cpp
@@ -99,6 +100,9 @@ set_source_files_properties(solvers/px4.cpp PROPERTIES COMPILE_OPTIONS -ffp-cont
 # The moment pass gives the same bits on every instruction set it dispatches to: no variant may fuse a
 # multiply into an add (solvers/moment_pass.cpp).
 set_source_files_properties(solvers/moment_pass.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
+# The closest-point batch is vectorised across its samples: sqrt without errno (its arguments are sums of
+# squares), and no fused multiply-add, so that every build gives the same bits (solvers/closest_point.cpp).
+set_source_files_properties(solvers/closest_point.cpp PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-ffp-contract=off")
 # Every header is included as "magbench/<folder>/<file>.hpp", in the tree as after `cmake --install`, so that
 # no generic name (models/types.hpp) reaches a user's include path: in the build tree include/magbench/<folder>
 # is a link to the source folder.

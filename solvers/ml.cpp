@@ -8,6 +8,7 @@
 #include <deque>
 #include <type_traits>
 
+#include "magbench/solvers/closest_point.hpp"
 #include "magbench/solvers/normal_equations.hpp"
 #include "magbench/solvers/registry.hpp"  // the typed struct's default choices for init: the registry's solvers
 
@@ -71,11 +72,14 @@ class OrthogonalDistance final : public ceres::SizedCostFunction<Dim, kInstrumen
 // ellipsoid o + A S^{Dim-1}, A = C (the field is 1 in the frame). With A = U diag(sigma) V^T and
 // d' = U^T (y - o), that point is A u, u' = V^T u, u'_k = sigma_k d'_k / (sigma_k^2 - mu), where
 // mu < sigma_min^2 solves
-//   f(mu) = sum_k (sigma_k d'_k / (sigma_k^2 - mu))^2 - 1 = 0,
-// f convex and increasing there, so Newton's method from the bracket's upper end closes in from above.
+//   f(mu) = sum_k (sigma_k d'_k / (sigma_k^2 - mu))^2 - 1 = 0                                   (A.41)
+// (solvers/closest_point.hpp: 64 samples side by side, Newton from mu = 0, where f(0) = |W'(y' - o')|^2 - 1
+// is small for a sample near the ellipsoid; the bracketed one-sample Newton as the fallback).
 // The residual is the signed distance r = n^T e (e = y - o - A u, n the outward normal); by the envelope
 // theorem its gradient is n^T de/dtheta at fixed u, and n^T is exactly the projection that eliminates
 // the direction's tangent update from the Gauss-Newton system (the Schur complement of its 2 x 2 block).
+static_assert(kClosestPointBatch == kNormalBatch);
+
 template <int Dim>
 struct DistanceModel {
   static constexpr int P = kInstrumentParameters<Dim>;
@@ -99,62 +103,40 @@ struct DistanceModel {
   }
 
   bool residuals(const Prepared& p, const SampleBatch<Dim>& y, ResidualBatch& r, GradientBatch<Dim>* gradients) const {
-    for (int i = 0; i < kNormalBatch; ++i) {
-      Gradient gradient;
-      if (!residual(p, y.col(i), r(i), gradients != nullptr ? &gradient : nullptr)) return false;
-      if (gradients != nullptr) gradients->col(i) = gradient;
+    using Row = Eigen::Array<double, 1, kNormalBatch>;
+    using RowMap = Eigen::Map<Row, Eigen::Aligned64>;
+    ClosestPointBatch<Dim> batch;
+    // d = U^T (y - o), row by row across the samples.
+    Row centred[Dim];
+    for (int j = 0; j < Dim; ++j) centred[j] = y.row(j).array() - p.offset(j);
+    for (int k = 0; k < Dim; ++k) {
+      RowMap d(batch.d[k]);
+      d = p.u(0, k) * centred[0];
+      for (int j = 1; j < Dim; ++j) d += p.u(j, k) * centred[j];
     }
-    return true;
-  }
-
-  bool residual(const Prepared& p, const Vector<Dim>& y, double& r, Gradient* gradient) const {
-    const Vector<Dim> d = p.u.transpose() * (y - p.offset);
-    const Vector<Dim> s2 = p.sigma.cwiseAbs2();
-    const Vector<Dim> sd = p.sigma.cwiseProduct(d).cwiseAbs();
-    // Bracket: every term <= 1 at the root gives mu <= s2_k - sd_k; some term >= 1/Dim gives the lower end.
-    double mu = (s2 - sd).minCoeff();
-    const double lower = (s2 - std::sqrt(double(Dim)) * sd).minCoeff();
-    Vector<Dim> m;  // d'_k / (sigma_k^2 - mu): the unnormalised normal in U's frame
-    bool degenerate = false;
-    for (int iteration = 0; iteration < 100; ++iteration) {
-      double f = -1.0, slope = 0.0;
-      for (int k = 0; k < Dim; ++k) {
-        const double gap = s2(k) - mu;
-        if (sd(k) == 0.0) continue;
-        const double term = sd(k) / gap;
-        f += term * term;
-        slope += 2.0 * term * term / gap;
+    RowMap(batch.mu).setZero();  // f(0) = |W'(y' - o')|^2 - 1: small for a sample near the ellipsoid
+    if (!closest_points<Dim>(p.sigma, batch)) return false;
+    r = kappa * RowMap(batch.distance);
+    if (gradients == nullptr) return true;
+    // n = U m / |m| and u = V diag(1 / sigma) (d - e), then (A.42) row by row.
+    Row length = RowMap(batch.normal[0]).square();
+    for (int k = 1; k < Dim; ++k) length += RowMap(batch.normal[k]).square();
+    const Row scale = -kappa / length.sqrt();  // -kappa / |m|
+    Row normal[Dim], direction[Dim], w[Dim];
+    for (int k = 0; k < Dim; ++k) w[k] = (RowMap(batch.d[k]) - RowMap(batch.offset[k])) / p.sigma(k);
+    for (int a = 0; a < Dim; ++a) {
+      normal[a] = p.u(a, 0) * RowMap(batch.normal[0]);
+      direction[a] = p.v(a, 0) * w[0];
+      for (int k = 1; k < Dim; ++k) {
+        normal[a] += p.u(a, k) * RowMap(batch.normal[k]);
+        direction[a] += p.v(a, k) * w[k];
       }
-      if (f < 0.0 && iteration == 0) {
-        degenerate = true;  // inside, on the shortest axis' plane: the closest point is off that plane
-        break;
-      }
-      const double step = f / slope;
-      mu = std::max(mu - step, lower);
-      if (!(std::abs(step) > 1e-15 * std::max(std::abs(mu), s2(Dim - 1)))) break;
+      normal[a] *= scale;  // -kappa n
     }
-    Vector<Dim> e;  // y - o - A u in U's frame
-    if (!degenerate) {
-      m = d.cwiseQuotient(s2 - Vector<Dim>::Constant(mu));
-      e = -mu * m;
-      r = -mu * m.norm();
-    } else {
-      Vector<Dim> up = p.sigma.cwiseProduct(d).cwiseQuotient(s2 - Vector<Dim>::Constant(s2(Dim - 1)));
-      up(Dim - 1) = std::sqrt(std::max(0.0, 1.0 - up.template head<Dim - 1>().squaredNorm()));
-      e = d - p.sigma.cwiseProduct(up);
-      m = -e;
-      r = -e.norm();
-    }
-    const double length = m.norm();
-    if (!(length > 0.0) || !std::isfinite(r)) return false;
-    r *= kappa;
-    if (gradient == nullptr) return true;
-    const Vector<Dim> normal = p.u * (m / length);
-    const Vector<Dim> direction = p.v * p.sigma.cwiseInverse().cwiseProduct(d - e);  // u = A^{-1} (y - o - e)
     for (int k = 0; k < kShapeParameters<Dim>; ++k) {
-      (*gradient)(k) = -kappa * normal(upper_row<Dim>(k)) * direction(upper_col<Dim>(k));
+      gradients->row(k).array() = normal[upper_row<Dim>(k)] * direction[upper_col<Dim>(k)];
     }
-    gradient->template tail<Dim>() = -kappa * normal;
+    for (int a = 0; a < Dim; ++a) gradients->row(kShapeParameters<Dim> + a).array() = normal[a];
     return true;
   }
 };

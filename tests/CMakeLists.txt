@@ -14,6 +14,7 @@ add_executable(magbench_tests
   test_cli_outputs.cpp
   test_cli_recommend.cpp
   test_cli_refusals.cpp
+  test_closest_point.cpp
   test_cramer_rao.cpp
   test_csv.cpp
   test_ellipsoid.cpp
