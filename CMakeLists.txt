@@ -68,6 +68,7 @@ add_library(magbench
   solvers/refinement.cpp
   solvers/nonlinear.cpp
   solvers/normal_sums.cpp
+  solvers/closest_point.cpp
   solvers/ml.cpp
   solvers/robust.cpp
   solvers/ardupilot.cpp
@@ -105,6 +106,9 @@ set_source_files_properties(solvers/moment_pass.cpp PROPERTIES COMPILE_OPTIONS -
 set_source_files_properties(solvers/normal_sums.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
 # ceres' per-sample arithmetic: its lane-wise square roots become vector instructions (solvers/nonlinear.cpp).
 set_source_files_properties(solvers/nonlinear.cpp PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-ffp-contract=off")
+# The closest-point batch is vectorised across its samples: sqrt without errno (its arguments are sums of
+# squares), and no fused multiply-add, so that every build gives the same bits (solvers/closest_point.cpp).
+set_source_files_properties(solvers/closest_point.cpp PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-ffp-contract=off")
 # Every header is included as "magbench/<folder>/<file>.hpp", in the tree as after `cmake --install`, so that
 # no generic name (models/types.hpp) reaches a user's include path: in the build tree include/magbench/<folder>
 # is a link to the source folder.
