@@ -141,7 +141,6 @@ SolverSummary<Dim> fit_als(const Moments<Dim>& moments, const AlsOptions& option
     beta = smallest_eigenvector(psi.at(variance));
   }
   SolverSummary<Dim> summary = summary_from_quadric<Dim>(in_basis(basis, beta), moments);
-  summary.diagnostics.reserve(2);  // one allocation for both
   summary.diagnostics.emplace_back("noise_sigma", std::sqrt(variance) * moments.scale);
   if (evaluations > 0) summary.diagnostics.emplace_back("noise_estimate_evaluations", evaluations);
   return summary;

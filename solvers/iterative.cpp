@@ -17,9 +17,6 @@
 namespace magbench {
 namespace {
 
-// Iteration records the summary's history reserves at once: a solve that converges in fewer allocates once.
-constexpr int kReservedRecords = 32;
-
 struct Settings {
   bool literal_update = false;
   bool stream = false;
@@ -161,8 +158,6 @@ class Iteration {
     SolverSummary<Dim> summary;
     Matrix<Dim> c = Matrix<Dim>::Identity();  // step 1: C_0 = I, b_0 = 0, as the paper does
     Vector<Dim> b = Vector<Dim>::Zero();
-    // The history's one allocation, for the iterations of a typical fit (more grow it).
-    summary.history.reserve(static_cast<std::size_t>(std::min(settings_.max_iterations, kReservedRecords)));
     for (int k = 0; k < settings_.max_iterations; ++k) {
       const Step s = step(c, b, k, summary);
       if (s == Step::kFailed) return summary;

@@ -3,9 +3,16 @@
 // the registry (registry.hpp).
 #pragma once
 
+#include <algorithm>
+#include <cstddef>
+#include <initializer_list>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
+#include <string_view>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
 #include "magbench/models/calibration.hpp"
@@ -116,11 +123,135 @@ const char* status_name(SolverStatus status);
 // "symmetric" or "upper" (models/calibration.hpp), as calibrate's --canonical and its "canonical" key name them.
 const char* canonical_form_name(CanonicalForm form);
 
+// A sequence whose first Capacity elements live inside the object, so that filling it allocates nothing
+// (issue 17: no heap allocation on a solve's path after the input check); an element beyond Capacity moves
+// all of them to the heap, where they stay until clear(). Copies and moves touch the elements held, not
+// the whole capacity. For the summary's history and diagnostics: element types that are cheap to copy and
+// need no destructor.
+template <class T, std::size_t Capacity>
+class InlineVector {
+  static_assert(std::is_trivially_destructible_v<T> && std::is_nothrow_copy_constructible_v<T>);
+
+ public:
+  using value_type = T;
+  using size_type = std::size_t;
+  using iterator = T*;
+  using const_iterator = const T*;
+  static constexpr std::size_t kInlineCapacity = Capacity;
+
+  InlineVector() noexcept {}
+  InlineVector(std::initializer_list<T> items) {
+    for (const T& item : items) push_back(item);
+  }
+  InlineVector(const InlineVector& other) : size_(other.size_), heap_(other.heap_) {
+    if (heap_.empty()) std::uninitialized_copy_n(other.items_, size_, items_);
+  }
+  InlineVector(InlineVector&& other) noexcept : size_(other.size_), heap_(std::move(other.heap_)) {
+    if (heap_.empty()) std::uninitialized_copy_n(other.items_, size_, items_);
+    other.clear();
+  }
+  InlineVector& operator=(const InlineVector& other) {
+    if (this != &other) {
+      heap_ = other.heap_;
+      size_ = other.size_;
+      if (heap_.empty()) std::uninitialized_copy_n(other.items_, size_, items_);
+    }
+    return *this;
+  }
+  InlineVector& operator=(InlineVector&& other) noexcept {
+    if (this != &other) {
+      heap_ = std::move(other.heap_);
+      size_ = other.size_;
+      if (heap_.empty()) std::uninitialized_copy_n(other.items_, size_, items_);
+      other.clear();
+    }
+    return *this;
+  }
+  ~InlineVector() = default;
+
+  std::size_t size() const { return size_; }
+  bool empty() const { return size_ == 0; }
+  // Capacity while the elements are inside, the heap's once they moved there.
+  std::size_t capacity() const { return heap_.empty() ? Capacity : heap_.capacity(); }
+  // Whether the elements have moved to the heap (more than Capacity were added).
+  bool on_heap() const { return !heap_.empty(); }
+
+  T* data() { return heap_.empty() ? items_ : heap_.data(); }
+  const T* data() const { return heap_.empty() ? items_ : heap_.data(); }
+  T* begin() { return data(); }
+  T* end() { return data() + size_; }
+  const T* begin() const { return data(); }
+  const T* end() const { return data() + size_; }
+  T& operator[](std::size_t i) { return data()[i]; }
+  const T& operator[](std::size_t i) const { return data()[i]; }
+  T& front() { return data()[0]; }
+  const T& front() const { return data()[0]; }
+  T& back() { return data()[size_ - 1]; }
+  const T& back() const { return data()[size_ - 1]; }
+
+  // Room for `count` elements: nothing to do up to Capacity; beyond it the move to the heap happens now.
+  void reserve(std::size_t count) {
+    if (count <= Capacity && heap_.empty()) return;
+    spill(count);
+  }
+  void push_back(const T& item) { emplace_back(item); }
+  template <class... Args>
+  T& emplace_back(Args&&... args) {
+    if (heap_.empty() && size_ < Capacity) {
+      T* item = std::construct_at(items_ + size_, std::forward<Args>(args)...);
+      ++size_;
+      return *item;
+    }
+    if (heap_.empty()) spill(2 * Capacity);
+    T& item = heap_.emplace_back(std::forward<Args>(args)...);
+    ++size_;
+    return item;
+  }
+  void clear() noexcept {
+    heap_.clear();
+    heap_.shrink_to_fit();
+    size_ = 0;
+  }
+
+  friend bool operator==(const InlineVector& a, const InlineVector& b) {
+    return std::equal(a.begin(), a.end(), b.begin(), b.end());
+  }
+
+ private:
+  // The elements held inside moved into a heap block of room for `count` (at least one more than now).
+  void spill(std::size_t count) {
+    if (!heap_.empty()) {
+      heap_.reserve(count);
+      return;
+    }
+    std::vector<T> moved;
+    moved.reserve(std::max(count, size_ + 1));
+    moved.assign(items_, items_ + size_);
+    heap_ = std::move(moved);
+  }
+
+  std::size_t size_ = 0;
+  // Not initialised: only the first size_ are constructed (when heap_ is empty).
+  union {
+    T items_[Capacity];
+  };
+  std::vector<T> heap_;  // every element, once more than Capacity were added; empty before
+};
+
 // One step of an iterative solver, for convergence plots.
 struct IterationRecord {
   double increment_norm = 0.0;    // |C_inc - I|_F, or the parameter step of a Gauss-Newton solver
   double offset_increment = 0.0;  // |offset increment| over the field
 };
+
+// The records SolverSummary::history holds without allocating: one per iteration up to the default cap.
+inline constexpr std::size_t kHistoryInlineRecords = kDefaultMaxIterations;
+
+// A solver-specific figure of a summary: its name (a string literal, see SolverSummary::diagnostics) and value.
+using Diagnostic = std::pair<std::string_view, double>;
+// The diagnostics a summary holds without allocating (the most any solver reports is 10: robust's five
+// with its refinement's three, sample_passes and buffer_samples_fitted).
+inline constexpr std::size_t kDiagnosticsInline = 12;
 
 // What a nonlinear refinement on Ceres reports besides the calibration.
 struct RefinementReport {
@@ -165,11 +296,15 @@ struct SolverSummary {
   int samples = 0;
   int iterations = 0;
   double wall_time_s = 0.0;
-  std::vector<IterationRecord> history;                     // iterative solvers: one record per iteration
-  std::vector<std::pair<std::string, double>> diagnostics;  // solver-specific figures (e.g. an estimated noise)
-  std::optional<RefinementReport> refinement;               // solvers on Ceres
-  std::optional<ParameterUncertainty<Dim>> uncertainty;     // solvers on Ceres, unless turned off
-  std::optional<FirmwareReport> firmware;                   // firmware emulations: what the firmware stores
+  // Iterative solvers: one record per iteration. Held inside the summary up to the default iteration cap
+  // (kDefaultMaxIterations), so that a solve with the default cap allocates nothing for it.
+  InlineVector<IterationRecord, kHistoryInlineRecords> history;
+  // Solver-specific figures (e.g. an estimated noise), by name. The names are string literals (static
+  // storage: a diagnostic's name is part of the output's contract, never built at run time).
+  InlineVector<Diagnostic, kDiagnosticsInline> diagnostics;
+  std::optional<RefinementReport> refinement;            // solvers on Ceres
+  std::optional<ParameterUncertainty<Dim>> uncertainty;  // solvers on Ceres, unless turned off
+  std::optional<FirmwareReport> firmware;                // firmware emulations: what the firmware stores
   // The form W is in (SolverOptions::canonical_form), or std::nullopt: as the solver computed it, asked for
   // or because a failed fit's last iterate has no positive-definite W^T W.
   std::optional<CanonicalForm> canonical_form;

@@ -40,9 +40,6 @@ SolverSummary<Dim> fit_twostep(const Moments<Dim>& moments, const TwoStepOptions
   Vector<Dim> b = summary.calibration.offset;
   summary.status = SolverStatus::kNoConvergence;
   summary.iterations = 0;
-  // The history's one allocation, for the iterations of a typical fit (more grow it).
-  constexpr int kReservedRecords = 32;
-  summary.history.reserve(static_cast<std::size_t>(std::clamp(max_iterations, 0, kReservedRecords)));
 
   for (int k = 0; k < max_iterations; ++k) {
     // x = W (y - b) = (scale W) u + W (centre - b), u the normalised samples.

@@ -1,11 +1,10 @@
 // No heap allocation on the solve path of the single-pass solvers (issue 17, target 3): this executable
 // replaces the global operator new and delete with ones that count, on the test's thread, what a solve with
-// default options allocates and frees, and asserts that nothing is freed before the solve returns (no
-// temporary storage) and that every block allocated is one the returned summary owns: none for sphere,
-// merayo and ellipsoid; the history's one block for iterative and twostep; for als the diagnostics' block
-// and the text of its key noise_estimate_evaluations (longer than a std::string holds in place). It has its
-// own executable because the replacement is global. Under AddressSanitizer, which replaces operator new
-// itself, the counting is compiled out and the tests skip.
+// default options allocates and frees, and asserts that a default solve (and a solve on checked moments)
+// allocates nothing at all: the summary keeps its history and diagnostics inside itself (InlineVector,
+// solvers/solver.hpp), and no solver takes temporary storage from the heap. It has its own executable
+// because the replacement is global. Under AddressSanitizer, which replaces operator new itself, the
+// counting is compiled out and the tests skip.
 #include <gtest/gtest.h>
 
 #include <cstdlib>
@@ -89,23 +88,6 @@ Count counted(Run&& run) {
   return {allocations, deallocations};
 }
 
-bool on_heap(const std::string& text) { return text.capacity() > std::string().capacity(); }
-
-// The heap blocks a summary of these solvers owns: its history's and diagnostics' storage, and the texts
-// too long to be held in place.
-long owned_blocks(const SolverSummary<3>& summary) {
-  long blocks = (summary.history.capacity() > 0 ? 1 : 0) + (summary.diagnostics.capacity() > 0 ? 1 : 0);
-  for (const auto& [key, value] : summary.diagnostics) blocks += on_heap(key) ? 1 : 0;
-  return blocks + (on_heap(summary.message) ? 1 : 0);
-}
-
-// What each single-pass solver's summary holds on the heap after a default solve (the file's comment).
-long expected_blocks(const std::string& solver) {
-  if (solver == "als") return 2;
-  if (solver == "iterative" || solver == "twostep") return 1;
-  return 0;
-}
-
 const char* const kSinglePass[] = {"sphere", "merayo", "ellipsoid", "als", "iterative", "twostep"};
 
 class SolveAllocations : public ::testing::TestWithParam<int> {
@@ -117,7 +99,7 @@ class SolveAllocations : public ::testing::TestWithParam<int> {
   }
 };
 
-TEST_P(SolveAllocations, DefaultSolveAllocatesOnlyTheSummarysOwnStorage) {
+TEST_P(SolveAllocations, DefaultSolveAllocatesNothing) {
   const Samples<3> samples = timing_samples(GetParam());
   const SolverOptions options;
   for (const char* name : kSinglePass) {
@@ -127,13 +109,14 @@ TEST_P(SolveAllocations, DefaultSolveAllocatesOnlyTheSummarysOwnStorage) {
     SolverSummary<3> summary;
     const Count count = counted([&] { summary = solver.solve(samples, options); });
     ASSERT_TRUE(summary.converged()) << summary.message;
+    EXPECT_EQ(count.allocations, 0) << "a solve allocated";
     EXPECT_EQ(count.deallocations, 0) << "a solve freed temporary storage";
-    EXPECT_EQ(count.allocations, owned_blocks(summary)) << "a solve allocated what its summary does not hold";
-    EXPECT_EQ(owned_blocks(summary), expected_blocks(name));
+    EXPECT_FALSE(summary.history.on_heap());
+    EXPECT_FALSE(summary.diagnostics.on_heap());
   }
 }
 
-TEST_P(SolveAllocations, SolveOnCheckedMomentsAllocatesOnlyTheSummarysOwnStorage) {
+TEST_P(SolveAllocations, SolveOnCheckedMomentsAllocatesNothing) {
   const Samples<3> samples = timing_samples(GetParam());
   Moments<3> moments;
   ASSERT_TRUE(normalised_moments<3>(samples, moments));
@@ -147,9 +130,10 @@ TEST_P(SolveAllocations, SolveOnCheckedMomentsAllocatesOnlyTheSummarysOwnStorage
     SolverSummary<3> summary;
     const Count count = counted([&] { summary = solver.solve_moments(moments, samples.cols(), options); });
     ASSERT_TRUE(summary.converged()) << summary.message;
+    EXPECT_EQ(count.allocations, 0) << "a solve allocated";
     EXPECT_EQ(count.deallocations, 0) << "a solve freed temporary storage";
-    EXPECT_EQ(count.allocations, owned_blocks(summary)) << "a solve allocated what its summary does not hold";
-    EXPECT_EQ(owned_blocks(summary), expected_blocks(name));
+    EXPECT_FALSE(summary.history.on_heap());
+    EXPECT_FALSE(summary.diagnostics.on_heap());
   }
 }
 
@@ -164,6 +148,30 @@ TEST_P(SolveAllocations, TheCountSeesAParsedOption) {
   const Count count = counted([&] { summary = solver.solve(samples, options); });
   EXPECT_GT(count.allocations, 0);
   EXPECT_GT(count.deallocations, 0);
+}
+
+// The summary's inline storage itself: nothing allocated up to its capacity, one block when an element
+// goes beyond it (the count sees it), the elements kept in order across the move and across copies.
+TEST(InlineStorage, AllocatesOnlyBeyondItsCapacity) {
+#if defined(MAGBENCH_UNDER_ASAN)
+  GTEST_SKIP() << "AddressSanitizer replaces operator new itself: the counting replacement is compiled out";
+#endif
+  InlineVector<IterationRecord, 4> records;
+  const Count within = counted([&] {
+    for (int k = 0; k < 4; ++k) records.push_back({static_cast<double>(k), 0.0});
+  });
+  EXPECT_EQ(within.allocations, 0);
+  EXPECT_FALSE(records.on_heap());
+  const Count beyond = counted([&] { records.push_back({4.0, 0.0}); });
+  EXPECT_EQ(beyond.allocations, 1);
+  EXPECT_EQ(beyond.deallocations, 0);
+  ASSERT_TRUE(records.on_heap());
+  ASSERT_EQ(records.size(), 5u);
+  const InlineVector<IterationRecord, 4> copy = records;
+  for (int k = 0; k < 5; ++k) {
+    EXPECT_EQ(records[static_cast<std::size_t>(k)].increment_norm, k);
+    EXPECT_EQ(copy[static_cast<std::size_t>(k)].increment_norm, k);
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(Samples, SolveAllocations, ::testing::Values(100, 1000));
