@@ -16,20 +16,23 @@ SmallMatrix fit_basis(FitKind kind);
 
 // basis^T S basis, the scatter of a fit kind's coefficients, and basis beta, their quadric: without the
 // products (100 multiplications per entry's row and column) for the full fit, whose basis is the identity and
-// leaves the numbers as they are.
+// leaves the numbers as they are. A basis of fit_basis (or a corner of one, as iterative's) is square only
+// for the full fit, where it is the identity: a square basis is taken for the identity without comparing
+// its 100 entries.
 template <class Scatter>
 SmallMatrix reduced_scatter(const SmallMatrix& basis, const Scatter& s) {
-  if (basis.isIdentity(0.0)) return s;
+  if (basis.rows() == basis.cols()) return s;
   return basis.transpose() * s * basis;
 }
 template <class Coefficients>
 SmallVector in_basis(const SmallMatrix& basis, const Coefficients& beta) {
-  if (basis.isIdentity(0.0)) return beta;
+  if (basis.rows() == basis.cols()) return beta;
   return basis * beta;
 }
 
 // argmin beta^T S beta subject to c^T beta = 1, through the null space of c^T (S may be singular, as on
-// noise-free data). Returns false when the reduced problem is not positive definite.
+// noise-free data), spanned by a Householder reflection of c. Returns false when c is zero or the reduced
+// problem is not positive definite.
 bool constrained_minimum(const SmallMatrix& s, const SmallVector& c, SmallVector& beta);
 
 // Unit eigenvector of the smallest eigenvalue of a symmetric S.

@@ -199,7 +199,10 @@ class Iteration {
     const Matrix<Dim> a = lu.solve(Matrix<Dim>::Identity() * (moments_.scale / field_));
     const Vector<Dim> t = lu.solve(Vector<Dim>(moments_.centre - b)) / field_;
     const QuadricMatrix<Dim> map = affine_quadric_map<Dim>(a, t);
-    const QuadricMatrix<Dim> sx = map * scatter_ * map.transpose();
+    // Coefficient by coefficient (lazyProduct): Eigen's general product packs and blocks these fixed 10 x 10
+    // (3-D) matrices as for large ones, which at this size costs more than the arithmetic.
+    const QuadricMatrix<Dim> mapped = map.lazyProduct(scatter_);
+    const QuadricMatrix<Dim> sx = mapped.lazyProduct(map.transpose());
     constexpr int m = kQuadricSize<Dim> - 1;
     Eigen::Matrix<double, m, 1> doubling = Eigen::Matrix<double, m, 1>::Ones();
     doubling.template tail<Dim>().setConstant(2.0);
@@ -207,7 +210,8 @@ class Iteration {
         join_quadric<Dim>(Matrix<Dim>::Identity(), Vector<Dim>::Zero(), -1.0);  // |x|^2 - 1
     const Eigen::Matrix<double, m, m> design_scatter =
         doubling.asDiagonal() * sx.template topLeftCorner<m, m>() * doubling.asDiagonal();
-    const Eigen::Matrix<double, m, 1> design_target = doubling.asDiagonal() * (sx.template topRows<m>() * target);
+    const Eigen::Matrix<double, m, 1> design_target =
+        doubling.asDiagonal() * sx.template topRows<m>().lazyProduct(target);
     const SmallMatrix ata = reduced_scatter(basis_, design_scatter);
     const SmallVector ate = in_basis(basis_.transpose(), design_target);
     const Eigen::LDLT<SmallMatrix> ldlt(ata);

@@ -237,29 +237,36 @@ Moments<Dim> recentred_by_axis(const Moments<Dim>& m, const Vector<Dim>& centre,
       for (int i = 0; i <= a; ++i) axis_map[j][a][i] = binomial[a][i] * alpha_powers[i] * beta_powers[a - i];
     }
   }
-  constexpr int c_max = Dim == 3 ? 4 : 0;
-  const auto at = [](int a, int b, int c) { return static_cast<std::size_t>(25 * a + 5 * b + c); };
-  std::array<double, 125> in = m.sums, out{};
-  // axis: 0 maps the exponent a, 1 b, 2 c; the others are kept.
-  const auto map_axis = [&](int axis) {
-    out.fill(0.0);
+  // Ping-pong between two arrays, each pass writing every sum of degree <= 4 (the others stay zero); the
+  // axis a compile-time constant, so that the index arithmetic folds.
+  std::array<double, 125> first = m.sums, second{};
+  const auto map_axis = [&]<int axis>(const std::array<double, 125>& in, std::array<double, 125>& out) {
+    constexpr int c_max = Dim == 3 ? 4 : 0;
     for (int a = 0; a <= 4; ++a) {
       for (int b = 0; a + b <= 4; ++b) {
         for (int c = 0; a + b + c <= 4 && c <= c_max; ++c) {
           const int e = axis == 0 ? a : axis == 1 ? b : c;
+          // The stride of the mapped exponent in `sums` and the index of its zeroth power.
+          constexpr int stride = axis == 0 ? 25 : axis == 1 ? 5 : 1;
+          const int base = 25 * a + 5 * b + c - stride * e;
           double total = 0.0;
-          for (int i = 0; i <= e; ++i) {
-            total += axis_map[axis][e][i] * in[axis == 0 ? at(i, b, c) : axis == 1 ? at(a, i, c) : at(a, b, i)];
-          }
-          out[at(a, b, c)] = total;
+          for (int i = 0; i <= e; ++i) total += axis_map[axis][e][i] * in[static_cast<std::size_t>(base + stride * i)];
+          out[static_cast<std::size_t>(25 * a + 5 * b + c)] = total;
         }
       }
     }
-    in = out;
   };
-  for (int axis = Dim - 1; axis >= 0; --axis) map_axis(axis);
   Moments<Dim> result;
-  result.sums = out;
+  if constexpr (Dim == 3) {
+    map_axis.template operator()<2>(first, second);
+    map_axis.template operator()<1>(second, first);
+    map_axis.template operator()<0>(first, second);
+    result.sums = second;
+  } else {
+    map_axis.template operator()<1>(first, second);
+    map_axis.template operator()<0>(second, first);
+    result.sums = first;
+  }
   result.centre = centre;
   result.scale = scale;
   result.count = m.count;
@@ -354,14 +361,27 @@ QuadricMatrix<Dim> quadric_scatter(const Moments<Dim>& m, double noise_variance)
     }
     return total;
   };
+  // Each adjusted moment once (35 in 3-D), though the 55 entries of S read several twice or more.
+  std::array<double, 125> adjusted{};
+  const std::array<double, 125>* sums = &m.sums;
+  if (noise_variance != 0.0) {
+    constexpr int c_max = Dim == 3 ? 4 : 0;
+    for (int a = 0; a <= 4; ++a) {
+      for (int b = 0; a + b <= 4; ++b) {
+        for (int c = 0; a + b + c <= 4 && c <= c_max; ++c) {
+          adjusted[static_cast<std::size_t>(25 * a + 5 * b + c)] = moment(a, b, c);
+        }
+      }
+    }
+    sums = &adjusted;
+  }
   QuadricMatrix<Dim> s;
   for (int i = 0; i < kQuadricSize<Dim>; ++i) {
     for (int k = i; k < kQuadricSize<Dim>; ++k) {
       const auto& u = terms[i];
       const auto& v = terms[k];
-      s(i, k) = s(k, i) =
-          u.coefficient * v.coefficient *
-          moment(u.exponent[0] + v.exponent[0], u.exponent[1] + v.exponent[1], u.exponent[2] + v.exponent[2]);
+      const int a = u.exponent[0] + v.exponent[0], b = u.exponent[1] + v.exponent[1], c = u.exponent[2] + v.exponent[2];
+      s(i, k) = s(k, i) = u.coefficient * v.coefficient * (*sums)[static_cast<std::size_t>(25 * a + 5 * b + c)];
     }
   }
   return s;

@@ -44,7 +44,6 @@ SolverSummary<Dim> fit_twostep(const Moments<Dim>& moments, const TwoStepOptions
   for (int k = 0; k < max_iterations; ++k) {
     // x = W (y - b) = (scale W) u + W (centre - b), u the normalised samples.
     const QuadricMatrix<Dim> map = affine_quadric_map<Dim>(moments.scale * w, w * (moments.centre - b));
-    const QuadricMatrix<Dim> sx = map * scatter * map.transpose();
     const Eigen::PartialPivLU<Matrix<Dim>> lu(w);
     const Matrix<Dim> g = lu.solve(Matrix<Dim>::Identity());  // d = G x
     // Residual and Jacobian rows as phi(x) coefficients: rho = |x|^2 - r^2 - sigma^2 tr(W^T W).
@@ -62,8 +61,15 @@ SolverSummary<Dim> fit_twostep(const Moments<Dim>& moments, const TwoStepOptions
       }
     }
     for (int m = 0; m < Dim; ++m) jac.row(row++).template segment<Dim>(n - 1 - Dim) = -2.0 * w.col(m).transpose();
-    const Eigen::Matrix<double, params, params> jtj = jac * sx * jac.transpose();
-    const Eigen::Matrix<double, params, 1> jtr = jac * (sx * rho);
+    // The scatter of the corrected samples is T S T^T (T = map), so J^T J = (J T) S (J T)^T and
+    // J^T r = (J T) S (T^T rho): products of 9 x 10 matrices (3-D) instead of forming T S T^T. Coefficient
+    // by coefficient (lazyProduct): Eigen's general product packs and blocks them as for large matrices,
+    // which at this size costs more than the arithmetic.
+    const Eigen::Matrix<double, params, n> jac_map = jac.lazyProduct(map);
+    const Eigen::Matrix<double, params, n> jac_map_s = jac_map.lazyProduct(scatter);
+    const Eigen::Matrix<double, params, params> jtj = jac_map_s.lazyProduct(jac_map.transpose());
+    const Eigen::Matrix<double, params, 1> jtr =
+        jac_map_s.lazyProduct(QuadricVector<Dim>(map.transpose().lazyProduct(rho)));
     const Eigen::LDLT<Eigen::Matrix<double, params, params>> ldlt(jtj);
     if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) {
       summary.status = SolverStatus::kNumericalFailure;
@@ -81,7 +87,7 @@ SolverSummary<Dim> fit_twostep(const Moments<Dim>& moments, const TwoStepOptions
     }
     b += step.template tail<Dim>();
     // Size of the step in residual units: sqrt(step^T J^T J step / N) against r^2.
-    const double change = std::sqrt(std::max(0.0, step.dot(jtj * step)) / moments.count) / (field * field);
+    const double change = std::sqrt(std::max(0.0, step.dot(jtj.lazyProduct(step))) / moments.count) / (field * field);
     summary.history.push_back({change, step.template tail<Dim>().norm() / field});
     summary.iterations = k + 1;
     if (!w.allFinite() || !b.allFinite()) break;
