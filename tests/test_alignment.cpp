@@ -19,7 +19,6 @@ namespace {
 
 using namespace magbench::testing;
 
-
 // The target scenario: a 3000-sample tumble, magnetometer noise 0.1 % of the field, accelerometer
 // noise 0.02 m/s^2, a misalignment of 5-20 degrees.
 Scenario target_scenario(std::uint64_t seed, const Vector3& misalignment_deg) {

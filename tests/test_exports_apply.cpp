@@ -20,19 +20,13 @@ namespace {
 using nlohmann::json;
 using testing::expect_refused;
 using testing::kScenarios;
+using testing::number_after;
 using testing::read_text;
 using testing::run_magbench;
 using testing::RunResult;
 using testing::ScratchDir;
 using testing::shell_quoted;
 using testing::write_text;
-
-// The number after `key` in an export's text (the shortest round-trip form, so std::stod gives it exactly).
-double value_after(const std::string& text, const std::string& key) {
-  const std::size_t at = text.find(key);
-  EXPECT_NE(at, std::string::npos) << key << "\n" << text;
-  return at == std::string::npos ? 0.0 : std::stod(text.substr(at + key.size()));
-}
 
 // A simulated recording in microtesla (hard_iron_only.json records "units": "uT") and its calibration JSON.
 struct Recorded {
@@ -58,24 +52,24 @@ TEST(CliFirmwareUnits, CalibrateRecordsTheUnitsAndExportsConvertThemToTheFirmwar
   ASSERT_EQ(ardupilot.exit_code, 0) << ardupilot.err;
   const char* axes = "XYZ";
   for (int i = 0; i < 3; ++i) {
-    EXPECT_EQ(value_after(ardupilot.out, fmt::format("COMPASS_OFS_{},", axes[i])), -offset[i].get<double>() * 10.0);
-    EXPECT_EQ(value_after(ardupilot.out, fmt::format("COMPASS_DIA_{},", axes[i])),
+    EXPECT_EQ(number_after(ardupilot.out, fmt::format("COMPASS_OFS_{},", axes[i])), -offset[i].get<double>() * 10.0);
+    EXPECT_EQ(number_after(ardupilot.out, fmt::format("COMPASS_DIA_{},", axes[i])),
               rec.calibration["matrix"][i][i].get<double>());
   }
-  EXPECT_EQ(value_after(ardupilot.out, "; field "), field * 10.0);
+  EXPECT_EQ(number_after(ardupilot.out, "; field "), field * 10.0);
   EXPECT_NE(ardupilot.out.find("milligauss"), std::string::npos) << ardupilot.out;
   EXPECT_NE(ardupilot.out.find("COMPASS_ORIENT"), std::string::npos) << ardupilot.out;  // the frame
   // PX4: gauss, 1 uT = 0.01 G, subtracted.
   const RunResult px4 = rec.run("calibrate --method ellipsoid --field 50 --units uT --emit px4 " + rec.raw);
   ASSERT_EQ(px4.exit_code, 0) << px4.err;
   for (int i = 0; i < 3; ++i) {
-    EXPECT_EQ(value_after(px4.out, fmt::format("CAL_MAG0_{}OFF ", axes[i])), offset[i].get<double>() / 100.0);
+    EXPECT_EQ(number_after(px4.out, fmt::format("CAL_MAG0_{}OFF ", axes[i])), offset[i].get<double>() / 100.0);
   }
   EXPECT_NE(px4.out.find("sensor frame, applied before the board-orientation rotation"), std::string::npos) << px4.out;
   // MotionCal: microtesla; from milligauss data it divides by 10.
   const RunResult motioncal = rec.run("calibrate --method ellipsoid --field 50 --units uT --emit motioncal " + rec.raw);
   ASSERT_EQ(motioncal.exit_code, 0) << motioncal.err;
-  EXPECT_EQ(value_after(motioncal.out, "Magnetic Offset\n"), offset[0].get<double>());
+  EXPECT_EQ(number_after(motioncal.out, "Magnetic Offset\n"), offset[0].get<double>());
   EXPECT_NE(motioncal.out.find("microtesla"), std::string::npos);
   // The formats in the data's units say which.
   for (const char* format : {"c", "matlab", "magneto"}) {

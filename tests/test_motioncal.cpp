@@ -50,7 +50,7 @@ SolverSummary<3> solve_motioncal(const Samples<3>& samples, std::optional<FitKin
   return find_solver("motioncal").solve(samples, options);
 }
 
-std::string word(const SolverSummary<3>& summary, const std::string& key) {
+std::string firmware_word(const SolverSummary<3>& summary, const std::string& key) {
   for (const auto& [k, v] : summary.firmware->words) {
     if (k == key) return v;
   }
@@ -171,14 +171,15 @@ TEST(MotionCalChoice, SolverByCountAtEveryTwentiethReading) {
   // Runs happen at readings 20, 40, ...: 159 readings last ran at 140 (7-element), 160 at 160.
   const SolverSummary<3> at159 = solve_motioncal(sphere_stream(159));
   ASSERT_TRUE(at159.converged()) << at159.message;
-  EXPECT_EQ(word(at159, "solver"), "7-element");
-  EXPECT_EQ(word(at159, "choice"), "automatic");
-  EXPECT_NE(word(at159, "fallback").find("fewer than the 150"), std::string::npos) << word(at159, "fallback");
+  EXPECT_EQ(firmware_word(at159, "solver"), "7-element");
+  EXPECT_EQ(firmware_word(at159, "choice"), "automatic");
+  EXPECT_NE(firmware_word(at159, "fallback").find("fewer than the 150"), std::string::npos)
+      << firmware_word(at159, "fallback");
   EXPECT_EQ(value(at159, "samples_fitted"), 140);
   const SolverSummary<3> at160 = solve_motioncal(sphere_stream(160));
-  EXPECT_EQ(word(at160, "solver"), "10-element");
-  EXPECT_EQ(word(at160, "fallback"), "none");
-  EXPECT_EQ(word(solve_motioncal(sphere_stream(59)), "solver"), "4-element");
+  EXPECT_EQ(firmware_word(at160, "solver"), "10-element");
+  EXPECT_EQ(firmware_word(at160, "fallback"), "none");
+  EXPECT_EQ(firmware_word(solve_motioncal(sphere_stream(59)), "solver"), "4-element");
 
   const SolverSummary<3> at39 = solve_motioncal(sphere_stream(39));
   EXPECT_EQ(at39.status, SolverStatus::kNumericalFailure);
@@ -189,11 +190,11 @@ TEST(MotionCalChoice, FitForcesOneSolver) {
   const Samples<3> samples = sphere_stream(1000);
   const SolverSummary<3> eye = solve_motioncal(samples, FitKind::kOffsetOnly);
   ASSERT_TRUE(eye.converged()) << eye.message;
-  EXPECT_EQ(word(eye, "solver"), "4-element");
-  EXPECT_EQ(word(eye, "choice"), "forced by --fit eye");
+  EXPECT_EQ(firmware_word(eye, "solver"), "4-element");
+  EXPECT_EQ(firmware_word(eye, "choice"), "forced by --fit eye");
   EXPECT_TRUE(eye.firmware->values[1].second.isIdentity());  // invW
   const SolverSummary<3> diag = solve_motioncal(samples, FitKind::kDiagonal);
-  EXPECT_EQ(word(diag, "solver"), "7-element");
+  EXPECT_EQ(firmware_word(diag, "solver"), "7-element");
   const Matrix3 diag_w = diag.firmware->values[1].second;
   EXPECT_TRUE(diag_w.isDiagonal());
   EXPECT_FALSE(diag_w.isIdentity(1e-3));
@@ -235,7 +236,7 @@ TEST(MotionCalFit, ASimulatedSphereGivesTheTruth) {
                                                     "test"));
   const SolverSummary<3> summary = solve_motioncal(rec.raw);
   ASSERT_TRUE(summary.converged()) << summary.message;
-  EXPECT_EQ(word(summary, "solver"), "10-element");
+  EXPECT_EQ(firmware_word(summary, "solver"), "10-element");
   EXPECT_LT((summary.calibration.offset - rec.truth.offset).norm(), 0.02);  // uT: a fifth of a count
   const Matrix3 metric = summary.calibration.compensation_matrix.transpose() * summary.calibration.compensation_matrix;
   const Matrix3 truth_w = rec.truth.distortion_matrix.inverse();

@@ -12,6 +12,7 @@
 #include "magbench/alignment/estimator.hpp"
 #include "magbench/firmware/orientation.hpp"
 #include "magbench/io/csv.hpp"
+#include "orientation_support.hpp"
 #include "test_support.hpp"
 
 namespace magbench {
@@ -20,24 +21,10 @@ namespace {
 using namespace magbench::testing;
 using nlohmann::json;
 
-const StandardRotation& entry(Firmware firmware, int number) {
-  for (const StandardRotation& r : standard_rotations(firmware)) {
-    if (r.number == number) return r;
-  }
-  throw std::logic_error("no such entry");
-}
-
-// The number after `label` (a line's parameter value).
-double value_after(const std::string& text, const std::string& label) {
-  const std::size_t at = text.find(label);
-  if (at == std::string::npos) throw std::logic_error("no " + label + " in\n" + text);
-  return std::stod(text.substr(at + label.size()));
-}
-
 Vector3 vector_after(const std::string& text, const std::string& prefix, const std::string& x, const std::string& y,
                      const std::string& z, const std::string& suffix) {
-  return Vector3(value_after(text, prefix + x + suffix), value_after(text, prefix + y + suffix),
-                 value_after(text, prefix + z + suffix));
+  return Vector3(number_after(text, prefix + x + suffix), number_after(text, prefix + y + suffix),
+                 number_after(text, prefix + z + suffix));
 }
 
 Matrix3 symmetric(const Vector3& diagonal, const Vector3& off) {  // [d0 o0 o1; o0 d1 o2; o1 o2 d2]
@@ -57,11 +44,11 @@ Matrix3 matrix_of(const json& rows) {
 // COMPASS_ORIENT, or for 101 the custom one, from_euler(CUST_ROT1_ROLL, _PITCH, _YAW) = Rz Ry Rx), then
 // correct_field: mag += COMPASS_OFS; mag = [DIA/ODI] * mag. Milligauss in, milligauss out (1 uT = 10 mG).
 Vector3 ardupilot_body_ut(const std::string& text, const Vector3& raw_ut) {
-  const int orient = static_cast<int>(value_after(text, "\nCOMPASS_ORIENT,"));
-  const Matrix3 p = orient == 101 ? rotation_from_euler_deg(value_after(text, "\nCUST_ROT1_ROLL,"),
-                                                            value_after(text, "\nCUST_ROT1_PITCH,"),
-                                                            value_after(text, "\nCUST_ROT1_YAW,"))
-                                  : rotation_matrix(entry(Firmware::kArduPilot, orient));
+  const int orient = static_cast<int>(number_after(text, "\nCOMPASS_ORIENT,"));
+  const Matrix3 p = orient == 101 ? rotation_from_euler_deg(number_after(text, "\nCUST_ROT1_ROLL,"),
+                                                            number_after(text, "\nCUST_ROT1_PITCH,"),
+                                                            number_after(text, "\nCUST_ROT1_YAW,"))
+                                  : rotation_matrix(rotation_entry(Firmware::kArduPilot, orient));
   const Vector3 ofs = vector_after(text, "\nCOMPASS_OFS_", "X", "Y", "Z", ",");
   const Matrix3 m = symmetric(vector_after(text, "\nCOMPASS_DIA_", "X", "Y", "Z", ","),
                               vector_after(text, "\nCOMPASS_ODI_", "X", "Y", "Z", ","));
@@ -71,16 +58,12 @@ Vector3 ardupilot_body_ut(const std::string& text, const Vector3& raw_ut) {
 // PX4, as calibration::Magnetometer::Correct does it (Magnetometer.hpp @033e9ce): rotation * (scale * (data -
 // offset)), the rotation get_rot_matrix(CAL_MAG0_ROT). Gauss in, gauss out (1 uT = 0.01 G).
 Vector3 px4_body_ut(const std::string& text, const Vector3& raw_ut) {
-  const Matrix3 p =
-      rotation_matrix(entry(Firmware::kPx4, static_cast<int>(value_after(text, "\nparam set CAL_MAG0_ROT "))));
+  const Matrix3 p = rotation_matrix(
+      rotation_entry(Firmware::kPx4, static_cast<int>(number_after(text, "\nparam set CAL_MAG0_ROT "))));
   const Vector3 off = vector_after(text, "\nparam set CAL_MAG0_", "X", "Y", "Z", "OFF ");
   const Matrix3 s = symmetric(vector_after(text, "\nparam set CAL_MAG0_", "X", "Y", "Z", "SCALE "),
                               vector_after(text, "\nparam set CAL_MAG0_", "X", "Y", "Z", "ODIAG "));
   return 100.0 * (p * (s * (raw_ut / 100.0 - off)));
-}
-
-double angle_between_deg(const Vector3& a, const Vector3& b) {
-  return rad_to_deg(std::atan2(a.cross(b).norm(), a.dot(b)));
 }
 
 class MountEmit : public ::testing::Test {
@@ -146,7 +129,7 @@ class MountEmit : public ::testing::Test {
 TEST_F(MountEmit, AStandardRotationPlusTwoDegreesIsNamedAndTheFirmwareOutputIsOffByTheStatedResidualOnly) {
   // ROTATION_ROLL_90_YAW_45 (17 in both firmwares) and 2 degrees about a skew axis.
   const Matrix3 extra = Eigen::AngleAxisd(deg_to_rad(2.0), Vector3(0.3, -0.5, 0.8).normalized()).toRotationMatrix();
-  simulate(extra * rotation_matrix(entry(Firmware::kArduPilot, 17)));
+  simulate(extra * rotation_matrix(rotation_entry(Firmware::kArduPilot, 17)));
   aligned_reference();
   for (const char* firmware : {"ardupilot", "px4"}) {
     const json& m = doc["mount_orientation"][firmware];
@@ -163,12 +146,13 @@ TEST_F(MountEmit, AStandardRotationPlusTwoDegreesIsNamedAndTheFirmwareOutputIsOf
     EXPECT_EQ(run.err.find("warning"), std::string::npos) << run.err;
     const std::string& text = run.out;
     const bool ardupilot = std::string(format) == "ardupilot";
-    EXPECT_EQ(value_after(text, ardupilot ? "\nCOMPASS_ORIENT," : "\nparam set CAL_MAG0_ROT "), 17.0) << text;
+    EXPECT_EQ(number_after(text, ardupilot ? "\nCOMPASS_ORIENT," : "\nparam set CAL_MAG0_ROT "), 17.0) << text;
     EXPECT_NE(text.find("Frame: "), std::string::npos) << text;
     EXPECT_NE(text.find("Residual not represented: "), std::string::npos) << text;
     const double residual = doc["mount_orientation"][format]["residual_deg"].get<double>();
     const Matrix3 e =
-        sensor_to_body * rotation_matrix(entry(ardupilot ? Firmware::kArduPilot : Firmware::kPx4, 17)).transpose();
+        sensor_to_body *
+        rotation_matrix(rotation_entry(ardupilot ? Firmware::kArduPilot : Firmware::kPx4, 17)).transpose();
     double largest = 0.0;
     for (Eigen::Index k = 0; k < raw.cols(); ++k) {
       const Vector3 got = ardupilot ? ardupilot_body_ut(text, raw.col(k)) : px4_body_ut(text, raw.col(k));
@@ -214,11 +198,11 @@ TEST_F(MountEmit, AMinus30DegreeMountWarnsIsWrittenAsArduPilotsCustomRotationAnd
   const RunResult ardupilot = calibrate("-q --emit ardupilot");
   ASSERT_EQ(ardupilot.exit_code, 0) << ardupilot.err;
   const std::string& text = ardupilot.out;
-  EXPECT_EQ(value_after(text, "\nCOMPASS_ORIENT,"), 101.0) << text;
-  EXPECT_EQ(value_after(text, "\nCUST_ROT_ENABLE,"), 1.0) << text;
+  EXPECT_EQ(number_after(text, "\nCOMPASS_ORIENT,"), 101.0) << text;
+  EXPECT_EQ(number_after(text, "\nCUST_ROT_ENABLE,"), 1.0) << text;
   EXPECT_NE(text.find("Residual not represented: none"), std::string::npos) << text;
   EXPECT_NE(text.find("COMPASS_ORIENT 7 = ROTATION_YAW_315"), std::string::npos) << text;
-  EXPECT_NEAR(value_after(text, "\nCUST_ROT1_YAW,"), -30.0, 0.1) << text;
+  EXPECT_NEAR(number_after(text, "\nCUST_ROT1_YAW,"), -30.0, 0.1) << text;
   for (Eigen::Index k = 0; k < raw.cols(); ++k) {
     const Vector3 want = body.col(k);
     EXPECT_LT((ardupilot_body_ut(text, raw.col(k)) - want).norm(), 1e-9 * want.norm()) << k;

@@ -12,9 +12,13 @@
 
 #include "magbench/firmware/exports.hpp"
 #include "magbench/firmware/orientation.hpp"
+#include "orientation_support.hpp"
+#include "test_support.hpp"
 
 namespace magbench {
 namespace {
+
+using namespace magbench::testing;
 
 // A matrix from the images of the sensor axes in the body frame: column j is P e_j.
 Matrix3 from_columns(const Vector3& x_image, const Vector3& y_image, const Vector3& z_image) {
@@ -23,19 +27,8 @@ Matrix3 from_columns(const Vector3& x_image, const Vector3& y_image, const Vecto
   return m;
 }
 
-const StandardRotation& entry(Firmware firmware, int number) {
-  for (const StandardRotation& r : standard_rotations(firmware)) {
-    if (r.number == number) return r;
-  }
-  throw std::logic_error("no such entry");
-}
-
 Matrix3 axis_angle(const Vector3& axis, double degrees) {
   return Eigen::AngleAxisd(deg_to_rad(degrees), axis.normalized()).toRotationMatrix();
-}
-
-double angle_between_deg(const Vector3& a, const Vector3& b) {
-  return rad_to_deg(std::atan2(a.cross(b).norm(), a.dot(b)));
 }
 
 TEST(OrientationTables, EnumerationsAreTheFirmwaresWithoutCustomOrMax) {
@@ -53,8 +46,8 @@ TEST(OrientationTables, EnumerationsAreTheFirmwaresWithoutCustomOrMax) {
       EXPECT_NEAR(p.determinant(), 1.0, 1e-15) << (*table)[i].name;
     }
   }
-  EXPECT_STREQ(entry(Firmware::kArduPilot, 38).name, "ROTATION_ROLL_90_PITCH_68_YAW_293");
-  EXPECT_STREQ(entry(Firmware::kPx4, 44).name, "ROTATION_PITCH_9_YAW_180");
+  EXPECT_STREQ(rotation_entry(Firmware::kArduPilot, 38).name, "ROTATION_ROLL_90_PITCH_68_YAW_293");
+  EXPECT_STREQ(rotation_entry(Firmware::kPx4, 44).name, "ROTATION_PITCH_9_YAW_180");
 }
 
 // The matrices written out from each firmware's own code (vector3.cpp Vector3<T>::rotate, rotation.cpp rotate_3f,
@@ -62,35 +55,36 @@ TEST(OrientationTables, EnumerationsAreTheFirmwaresWithoutCustomOrMax) {
 TEST(OrientationTables, NamedEntriesMatchTheFirmwaresOwnMatrices) {
   const Vector3 ex = Vector3::UnitX(), ey = Vector3::UnitY(), ez = Vector3::UnitZ();
   // ArduPilot YAW_90: "tmp = x; x = -y; y = tmp": the sensor's x axis points along the body's y (to the right).
-  EXPECT_EQ(rotation_matrix(entry(Firmware::kArduPilot, 2)), from_columns(ey, -ex, ez));
+  EXPECT_EQ(rotation_matrix(rotation_entry(Firmware::kArduPilot, 2)), from_columns(ey, -ex, ez));
   // ArduPilot PITCH_270: "tmp = z; z = x; x = -tmp": (x, y, z) -> (-z, y, x).
-  EXPECT_EQ(rotation_matrix(entry(Firmware::kArduPilot, 25)), from_columns(ez, ey, -ex));
+  EXPECT_EQ(rotation_matrix(rotation_entry(Firmware::kArduPilot, 25)), from_columns(ez, ey, -ex));
   // ArduPilot ROLL_90_PITCH_90: roll 90 (x, -z, y), then pitch 90 (z', y', -x'): (x, y, z) -> (y, -z, -x).
-  EXPECT_EQ(rotation_matrix(entry(Firmware::kArduPilot, 28)), from_columns(-ez, ex, -ey));
+  EXPECT_EQ(rotation_matrix(rotation_entry(Firmware::kArduPilot, 28)), from_columns(-ez, ex, -ey));
   // ArduPilot ROLL_180_YAW_90: "tmp = x; x = y; y = tmp; z = -z".
-  EXPECT_EQ(rotation_matrix(entry(Firmware::kArduPilot, 10)), from_columns(ey, ex, -ez));
+  EXPECT_EQ(rotation_matrix(rotation_entry(Firmware::kArduPilot, 10)), from_columns(ey, ex, -ez));
   // ArduPilot PITCH_7: x = cos x + sin z, z = -sin x + cos z with vector3.cpp's constants.
   const double s7 = 0.1218693434051474899781908334262, c7 = 0.99254615164132198312785249072476;
   Matrix3 pitch7;
   pitch7 << c7, 0, s7, 0, 1, 0, -s7, 0, c7;
-  EXPECT_LT((rotation_matrix(entry(Firmware::kArduPilot, 41)) - pitch7).norm(), 1e-15);
+  EXPECT_LT((rotation_matrix(rotation_entry(Firmware::kArduPilot, 41)) - pitch7).norm(), 1e-15);
   // ArduPilot 38, written out in vector3.cpp (6 digits): roll 90, pitch 68.8, yaw 293.3.
   Matrix3 ap38;
   ap38 << 0.143039, 0.368776, -0.918446, -0.332133, -0.856289, -0.395546, -0.932324, 0.361625, 0.0;
-  EXPECT_LT((rotation_matrix(entry(Firmware::kArduPilot, 38)) - ap38).cwiseAbs().maxCoeff(), 1e-6);
+  EXPECT_LT((rotation_matrix(rotation_entry(Firmware::kArduPilot, 38)) - ap38).cwiseAbs().maxCoeff(), 1e-6);
   // ArduPilot ROLL_45: quaternion (cos 22.5, sin 22.5, 0, 0), +45 degrees about x.
   const double h = std::sqrt(0.5);
-  EXPECT_LT(
-      (rotation_matrix(entry(Firmware::kArduPilot, 42)) - from_columns(ex, Vector3(0, h, h), Vector3(0, -h, h))).norm(),
-      1e-16);
+  EXPECT_LT((rotation_matrix(rotation_entry(Firmware::kArduPilot, 42)) -
+             from_columns(ex, Vector3(0, h, h), Vector3(0, -h, h)))
+                .norm(),
+            1e-16);
   // PX4 ROLL_270_YAW_180 (41): rotate_3f "x = -x; tmp = y; y = -z; z = -tmp": (x, y, z) -> (-x, -z, -y).
-  EXPECT_EQ(rotation_matrix(entry(Firmware::kPx4, 41)), from_columns(-ex, -ez, -ey));
+  EXPECT_EQ(rotation_matrix(rotation_entry(Firmware::kPx4, 41)), from_columns(-ex, -ez, -ey));
   // PX4 ROLL_90_YAW_90 (18): rotate_3f @495b129 "tmp = x; x = z; z = y; y = tmp": (x, y, z) -> (z, x, y).
-  EXPECT_EQ(rotation_matrix(entry(Firmware::kPx4, 18)), from_columns(ey, ez, ex));
+  EXPECT_EQ(rotation_matrix(rotation_entry(Firmware::kPx4, 18)), from_columns(ey, ez, ex));
   // PX4 PITCH_9_YAW_180 (44), rotate_3f's constants.
   Matrix3 px44;
   px44 << -0.987688, 0, -0.156434, 0, -1, 0, -0.156434, 0, 0.987688;
-  EXPECT_LT((rotation_matrix(entry(Firmware::kPx4, 44)) - px44).cwiseAbs().maxCoeff(), 1e-6);
+  EXPECT_LT((rotation_matrix(rotation_entry(Firmware::kPx4, 44)) - px44).cwiseAbs().maxCoeff(), 1e-6);
 }
 
 TEST(OrientationNearest, EveryStandardRotationIsItsOwnNearestWithZeroResidual) {
@@ -122,7 +116,7 @@ TEST(OrientationNearest, TwoDegreesOffAStandardRotationIsFoundWithTwoDegreesResi
   for (const Firmware firmware : {Firmware::kArduPilot, Firmware::kPx4}) {
     for (const int number : {0, 3, 19, 28, 38, 40}) {
       const Vector3 axis(normal(rng), normal(rng), normal(rng));
-      const Matrix3 p = rotation_matrix(entry(firmware, number));
+      const Matrix3 p = rotation_matrix(rotation_entry(firmware, number));
       for (const Matrix3& r : {Matrix3(axis_angle(axis, 2.0) * p), Matrix3(p * axis_angle(axis, -2.0))}) {
         const MountOrientation found = nearest_standard_rotation(r, firmware);
         EXPECT_EQ(found.number, number);
@@ -151,11 +145,12 @@ TEST(OrientationNearest, AMinus30DegreeYawMountIsNoStandardRotationAndWarns) {
 
 // The enumerations agree up to 40 and differ after it (ArduPilot rotations.h @08b63b0, PX4 rotation.h @019b565).
 TEST(OrientationNearest, ArduPilotAndPx4NumbersDifferWhereTheirEnumerationsDo) {
-  EXPECT_STREQ(entry(Firmware::kArduPilot, 41).name, "ROTATION_PITCH_7");
-  EXPECT_STREQ(entry(Firmware::kPx4, 41).name, "ROTATION_ROLL_270_YAW_180");
+  EXPECT_STREQ(rotation_entry(Firmware::kArduPilot, 41).name, "ROTATION_PITCH_7");
+  EXPECT_STREQ(rotation_entry(Firmware::kPx4, 41).name, "ROTATION_ROLL_270_YAW_180");
   for (int n = 0; n <= 37; ++n) {  // same names and angles
-    EXPECT_STREQ(entry(Firmware::kArduPilot, n).name, entry(Firmware::kPx4, n).name);
-    EXPECT_EQ(rotation_matrix(entry(Firmware::kArduPilot, n)), rotation_matrix(entry(Firmware::kPx4, n)));
+    EXPECT_STREQ(rotation_entry(Firmware::kArduPilot, n).name, rotation_entry(Firmware::kPx4, n).name);
+    EXPECT_EQ(rotation_matrix(rotation_entry(Firmware::kArduPilot, n)),
+              rotation_matrix(rotation_entry(Firmware::kPx4, n)));
   }
   // A board pitched 7 degrees: ArduPilot has it (41), PX4 does not (nearest: none, 7 degrees off).
   const nlohmann::json pitch7 = mount_orientation_json(rotation_from_euler_deg(0, 7, 0));
@@ -171,8 +166,8 @@ TEST(OrientationNearest, ArduPilotAndPx4NumbersDifferWhereTheirEnumerationsDo) {
   EXPECT_NEAR(px44["ardupilot"]["residual_deg"].get<double>(), 9.0, 1e-9);
   // Entry 38 has the same name and number in both, but PX4 builds it from whole degrees (68, 293) and ArduPilot
   // from 68.8, 293.3: the same number is a different mount, most of a degree apart.
-  const double apart = rotation_angle_deg(rotation_matrix(entry(Firmware::kArduPilot, 38)) *
-                                          rotation_matrix(entry(Firmware::kPx4, 38)).transpose());
+  const double apart = rotation_angle_deg(rotation_matrix(rotation_entry(Firmware::kArduPilot, 38)) *
+                                          rotation_matrix(rotation_entry(Firmware::kPx4, 38)).transpose());
   EXPECT_GT(apart, 0.5);
   EXPECT_LT(apart, 1.5);
 }
@@ -235,16 +230,9 @@ std::vector<Vector3> raw_samples() {
 }
 
 // The number after `label` (a parameter's value), read from the text itself, not by import_calibration (which
-// folds the orientation into the body-frame calibration it returns: checked against this below).
-double value_after(const std::string& text, const std::string& label) {
-  const std::size_t at = text.find(label);
-  EXPECT_NE(at, std::string::npos) << label;
-  return std::stod(text.substr(at + label.size()));
-}
-
 Matrix3 symmetric_from(const std::string& text, const std::string& d, const std::string& o, const std::string& sep) {
   auto v = [&](const std::string& prefix, const char* axis, const std::string& suffix) {
-    return value_after(text, prefix + axis + suffix);
+    return number_after(text, prefix + axis + suffix);
   };
   Matrix3 m;
   if (sep == ",") {  // ArduPilot: COMPASS_DIA_X, ...
@@ -261,15 +249,16 @@ Matrix3 symmetric_from(const std::string& text, const std::string& d, const std:
 Vector3 firmware_body(const std::string& text, ExportFormat format, const Vector3& raw_ut) {
   Vector3 out;
   if (format == ExportFormat::kArduPilot) {
-    const Matrix3 p = rotation_matrix(entry(Firmware::kArduPilot, int_after(text, "\nCOMPASS_ORIENT,")));
-    const Vector3 ofs(value_after(text, "\nCOMPASS_OFS_X,"), value_after(text, "\nCOMPASS_OFS_Y,"),
-                      value_after(text, "\nCOMPASS_OFS_Z,"));
+    const Matrix3 p = rotation_matrix(rotation_entry(Firmware::kArduPilot, int_after(text, "\nCOMPASS_ORIENT,")));
+    const Vector3 ofs(number_after(text, "\nCOMPASS_OFS_X,"), number_after(text, "\nCOMPASS_OFS_Y,"),
+                      number_after(text, "\nCOMPASS_OFS_Z,"));
     const Matrix3 m = symmetric_from(text, "\nCOMPASS_DIA_", "\nCOMPASS_ODI_", ",");
     out = m * (p * (10.0 * raw_ut) + ofs) / 10.0;
   } else {
-    const Matrix3 p = rotation_matrix(entry(Firmware::kPx4, int_after(text, "\nparam set CAL_MAG0_ROT ")));
-    const Vector3 off(value_after(text, "\nparam set CAL_MAG0_XOFF "), value_after(text, "\nparam set CAL_MAG0_YOFF "),
-                      value_after(text, "\nparam set CAL_MAG0_ZOFF "));
+    const Matrix3 p = rotation_matrix(rotation_entry(Firmware::kPx4, int_after(text, "\nparam set CAL_MAG0_ROT ")));
+    const Vector3 off(number_after(text, "\nparam set CAL_MAG0_XOFF "),
+                      number_after(text, "\nparam set CAL_MAG0_YOFF "),
+                      number_after(text, "\nparam set CAL_MAG0_ZOFF "));
     const Matrix3 sm = symmetric_from(text, "\nparam set CAL_MAG0_", "\nparam set CAL_MAG0_", " ");
     out = p * sm * (raw_ut / 100.0 - off) * 100.0;
   }
@@ -284,7 +273,7 @@ TEST(OrientationExport, AStandardMountReproducesTheAlignedBodyFrameOutput) {
   for (const ExportFormat format : {ExportFormat::kArduPilot, ExportFormat::kPx4}) {
     const Firmware firmware = format == ExportFormat::kArduPilot ? Firmware::kArduPilot : Firmware::kPx4;
     for (const int number : {0, 6, 19, 33, 40}) {
-      const Aligned a = aligned(rotation_matrix(entry(firmware, number)));
+      const Aligned a = aligned(rotation_matrix(rotation_entry(firmware, number)));
       const std::string text = export_calibration(a.cal, format, "test", "uT", 1.0, ExportAlignment{a.r});
       EXPECT_EQ(int_after(text, format == ExportFormat::kArduPilot ? "\nCOMPASS_ORIENT," : "\nparam set CAL_MAG0_ROT "),
                 number);
@@ -302,7 +291,7 @@ TEST(OrientationExport, AResidualIsStatedAndIsExactlyTheDirectionErrorLeft) {
   for (const ExportFormat format : {ExportFormat::kArduPilot, ExportFormat::kPx4}) {
     const Firmware firmware = format == ExportFormat::kArduPilot ? Firmware::kArduPilot : Firmware::kPx4;
     const Matrix3 e = axis_angle(axis, 2.0);
-    const Aligned a = aligned(e * rotation_matrix(entry(firmware, 17)));
+    const Aligned a = aligned(e * rotation_matrix(rotation_entry(firmware, 17)));
     const std::string text = export_calibration(a.cal, format, "test", "uT", 1.0, ExportAlignment{a.r});
     EXPECT_EQ(int_after(text, format == ExportFormat::kArduPilot ? "\nCOMPASS_ORIENT," : "\nparam set CAL_MAG0_ROT "),
               17);
@@ -345,10 +334,10 @@ TEST(OrientationExport, RefusesAMountNoStandardRotationDescribesForPx4AndOtherFo
   for (const Vector3& raw : raw_samples()) {  // exact: rotate by from_euler(CUST_ROT1_*), then the symmetric matrix
     const Vector3 want = a.body(raw);
     const Matrix3 p =
-        rotation_from_euler_deg(value_after(custom, "\nCUST_ROT1_ROLL,"), value_after(custom, "\nCUST_ROT1_PITCH,"),
-                                value_after(custom, "\nCUST_ROT1_YAW,"));
-    const Vector3 ofs(value_after(custom, "\nCOMPASS_OFS_X,"), value_after(custom, "\nCOMPASS_OFS_Y,"),
-                      value_after(custom, "\nCOMPASS_OFS_Z,"));
+        rotation_from_euler_deg(number_after(custom, "\nCUST_ROT1_ROLL,"), number_after(custom, "\nCUST_ROT1_PITCH,"),
+                                number_after(custom, "\nCUST_ROT1_YAW,"));
+    const Vector3 ofs(number_after(custom, "\nCOMPASS_OFS_X,"), number_after(custom, "\nCOMPASS_OFS_Y,"),
+                      number_after(custom, "\nCOMPASS_OFS_Z,"));
     const Matrix3 m = symmetric_from(custom, "\nCOMPASS_DIA_", "\nCOMPASS_ODI_", ",");
     EXPECT_LT((m * (p * (10.0 * raw) + ofs) / 10.0 - want).norm(), 1e-9 * want.norm());
     // and read back, the body-frame calibration itself

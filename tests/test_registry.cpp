@@ -124,7 +124,7 @@ TEST(Registry, FullSolversRecoverAHardIronTenTimesTheFieldInRawCounts) {
   EXPECT_GE(checked, 7);  // ellipsoid, merayo, als, iterative, twostep, ceres, ml
 }
 
-Matrix3 random_rotation(Random& rng) {
+Matrix3 random_large_rotation(Random& rng) {
   return Eigen::AngleAxisd(rng.uniform(0.3, kPi), rng.unit_vector()).toRotationMatrix();
 }
 
@@ -150,7 +150,7 @@ TEST(Registry, RotationInvarianceHoldsWhereClaimed) {
         ASSERT_TRUE(s.converged()) << solver->name();
         double worst = 0.0;
         for (int trial = 0; trial < 3; ++trial) {
-          const Matrix3 r = random_rotation(rng);
+          const Matrix3 r = random_large_rotation(rng);
           const SolverSummary<3> t = solver->solve(Samples<3>(r * rec.raw), options);
           ASSERT_TRUE(t.converged());
           worst = std::max({worst, (t.calibration.offset - r * s.calibration.offset).norm() / 50.0,

@@ -73,7 +73,8 @@ TEST(Simulator, PlanarRotationKeepsTheVerticalAndObeysTheTwoDimensionalModel) {
 
 TEST(Simulator, TiltWobbleStaysWithinItsBound) {
   const double wobble = 10.0;
-  const Scenario s = scenario_of({{"sampling", {{"pattern", "planar"}, {"samples", 5000}, {"tilt_wobble_deg", wobble}}}});
+  const Scenario s =
+      scenario_of({{"sampling", {{"pattern", "planar"}, {"samples", 5000}, {"tilt_wobble_deg", wobble}}}});
   const Recording rec = simulate(s);
   // The angle between the body vertical field component and the world's, at most the combined tilt.
   const double b = s.field_norm();

@@ -105,7 +105,7 @@ TEST(SolverInputChecks, UnsupportedFitKindAndBadFieldAreRefused) {
   EXPECT_TRUE(contains(s.message, "reference field must be a positive number"));
 }
 
-const Recording& noisy_recording() {
+const Recording& noisy_uniform_recording() {
   static const Recording rec = [] {
     json doc = scenario_doc(FitKind::kFull, kField, {{"pattern", "uniform"}, {"samples", 600}});
     doc["noise"] = {{"sigma", 0.05}};
@@ -128,7 +128,7 @@ bool is_upper_triangular(const Matrix3& w) {
 // Every solver, whatever form it computes W in, returns the requested one: by default the symmetric one, as
 // `calibrate` writes it, bit for bit to_canonical of W as solved (so the CLI's bytes did not move).
 TEST(SolverCanonicalForm, EverySolverReturnsTheRequestedForm) {
-  const Recording& rec = noisy_recording();
+  const Recording& rec = noisy_uniform_recording();
   for (const char* name : {"sphere", "merayo", "ellipsoid", "als", "iterative", "twostep", "ceres", "ml"}) {
     SCOPED_TRACE(name);
     const Solver& solver = find_solver(name);
@@ -165,7 +165,7 @@ TEST(SolverCanonicalForm, EverySolverReturnsTheRequestedForm) {
 
 // solve_moments applies the form too: the streaming answer is the batch answer, form included.
 TEST(SolverCanonicalForm, SolveMomentsReturnsTheRequestedForm) {
-  const Recording& rec = noisy_recording();
+  const Recording& rec = noisy_uniform_recording();
   const Solver& solver = find_solver("als");
   const SolverOptions options = in_form(CanonicalForm::kUpperTriangular);
   Moments<3> moments;
@@ -202,7 +202,8 @@ TEST(SolverCanonicalForm, RefusedInputHasNoForm) {
 // FullReport holds everything the summary does: each item's value is in it, at the precision of the JSON
 // output for the calibration.
 TEST(SolverFullReport, HoldsTheCalibrationRefinementAndUncertainty) {
-  const SolverSummary<3> s = find_solver("ceres").solve(noisy_recording().raw, in_form(CanonicalForm::kSymmetric));
+  const SolverSummary<3> s =
+      find_solver("ceres").solve(noisy_uniform_recording().raw, in_form(CanonicalForm::kSymmetric));
   ASSERT_TRUE(s.converged()) << s.message;
   ASSERT_TRUE(s.refinement && s.uncertainty);
   const std::string report = s.FullReport();
@@ -220,7 +221,7 @@ TEST(SolverFullReport, HoldsTheCalibrationRefinementAndUncertainty) {
 }
 
 TEST(SolverFullReport, HoldsTheHistoryAndDiagnostics) {
-  const Recording& rec = noisy_recording();
+  const Recording& rec = noisy_uniform_recording();
   const SolverSummary<3> iterative = find_solver("iterative").solve(rec.raw, in_form(CanonicalForm::kSymmetric));
   ASSERT_TRUE(iterative.converged()) << iterative.message;
   ASSERT_FALSE(iterative.history.empty());
@@ -244,7 +245,7 @@ TEST(SolverFullReport, HoldsTheFirmwareValuesAndAFailuresMessage) {
   SolverOptions options = in_form(CanonicalForm::kSymmetric);
   options.fit_kind.reset();
   options.data_units = "uT";
-  const SolverSummary<3> s = find_solver("ardupilot").solve(noisy_recording().raw, options);
+  const SolverSummary<3> s = find_solver("ardupilot").solve(noisy_uniform_recording().raw, options);
   ASSERT_TRUE(s.firmware.has_value()) << s.message;
   const std::string report = s.FullReport();
   EXPECT_NE(report.find(s.firmware->firmware), std::string::npos) << report;

@@ -10,6 +10,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -32,6 +33,13 @@ inline std::string read_text(const std::filesystem::path& path) {
 
 inline void write_text(const std::filesystem::path& path, const std::string& text) {
   std::ofstream(path, std::ios::binary) << text;
+}
+
+// The number written after `label` in `text` (a report line's value); a missing label fails the test, naming it.
+inline double number_after(const std::string& text, const std::string& label) {
+  const std::size_t at = text.find(label);
+  if (at == std::string::npos) throw std::logic_error("no \"" + label + "\" in\n" + text);
+  return std::stod(text.substr(at + label.size()));
 }
 
 // The names in a folder, sorted.

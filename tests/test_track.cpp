@@ -25,7 +25,7 @@ constexpr double kTumbleField = 50.0;  // uT, the tumble scenario's
 // The drift experiment's recording (bench/experiments/drift.json: the tumble scenario, 50 Hz) at 8000
 // samples, with the offset drifting by `ramp` (uT) over the recording along x. Its truth at sample i is
 // hard iron + (i / (n - 1) - 1/2) ramp (simulate/simulator.cpp).
-Recording tumble(int samples, double ramp) {
+Recording drifting_tumble(int samples, double ramp) {
   std::ifstream in(testing::kScenarios + "tumble.json");
   nlohmann::json doc = nlohmann::json::parse(in);
   doc["sampling"]["samples"] = samples;
@@ -67,7 +67,9 @@ SolverOptions with_field() {
   return options;
 }
 
-double offset_error_share(const Vector3& estimate, const Vector3& truth) { return (estimate - truth).norm() / kTumbleField; }
+double offset_error_share(const Vector3& estimate, const Vector3& truth) {
+  return (estimate - truth).norm() / kTumbleField;
+}
 
 template <int Dim>
 void expect_same_calibration(const Calibration<Dim>& a, const Calibration<Dim>& b, const std::string& what) {
@@ -78,7 +80,7 @@ void expect_same_calibration(const Calibration<Dim>& a, const Calibration<Dim>& 
 }
 
 TEST(TrackStreaming, WithoutForgettingEverySolverThatStreamsGivesTheBatchAnswer) {
-  const Recording rec = tumble(2000, 0.0);
+  const Recording rec = drifting_tumble(2000, 0.0);
   const Samples<2> planar = rec.raw.topRows<2>();  // an ellipse's worth of 2-D data for the planar versions
   for (const std::string method : {"als", "ellipsoid", "merayo", "iterative"}) {
     for (const std::string fit : {"full", "eye"}) {
@@ -142,7 +144,7 @@ TEST(TrackStreaming, ForgettingWeighsASampleHalfAfterTheHalfLife) {
 TEST(TrackStreaming, RenormalisingKeepsTheMomentsOfAFarDriftedStream) {
   // Past the renormalisation (weight 1e64: about 213 half-lives) the sums are rebased on the weighted mean;
   // the stream's calibration must be the one of its recent samples, at any age of the stream.
-  const Recording rec = tumble(3000, 0.0);
+  const Recording rec = drifting_tumble(3000, 0.0);
   constexpr double h = 200.0;
   SolverOptions options = with_field();
   StreamingCalibrator<3> calibrator(find_solver("ellipsoid"), options, h);
@@ -158,7 +160,7 @@ TEST(TrackStreaming, RenormalisingKeepsTheMomentsOfAFarDriftedStream) {
 
 TEST(TrackStreaming, ARampOfFortyPercentIsFollowedWithinTheIssuesTarget) {
   const double ramp = 0.4 * kTumbleField;
-  const Recording rec = tumble(8000, ramp);
+  const Recording rec = drifting_tumble(8000, ramp);
   const Vector3 truth_end = truth_offset_at(rec, ramp, rec.raw.cols() - 1);
   const Tracked forgetting = track(rec.raw, "als", 250.0, false);
   const Tracked filtered = track(rec.raw, "als", 250.0, true);
@@ -174,7 +176,7 @@ TEST(TrackStreaming, ARampOfFortyPercentIsFollowedWithinTheIssuesTarget) {
 }
 
 TEST(TrackStreaming, AStepOfThirtyPercentIsForgottenByTheEnd) {
-  Recording rec = tumble(8000, 0.0);
+  Recording rec = drifting_tumble(8000, 0.0);
   const Vector3 step = 0.3 * kTumbleField * Vector3(1.0, 1.0, 0.0).normalized();
   for (Eigen::Index i = rec.raw.cols() / 2; i < rec.raw.cols(); ++i) rec.raw.col(i) += step;
   const Vector3 truth_end = rec.truth.offset + step;
@@ -188,7 +190,7 @@ TEST(TrackStreaming, AStepOfThirtyPercentIsForgottenByTheEnd) {
 }
 
 TEST(TrackStreaming, WithoutDriftTheDefaultIsTheBatchError) {
-  const Recording rec = tumble(8000, 0.0);
+  const Recording rec = drifting_tumble(8000, 0.0);
   const Tracked tracked = track(rec.raw, "als", 0.0, false);
   const SolverSummary<3> batch = find_solver("als").solve(rec.raw, with_field());
   const double e_track = offset_error_share(tracked.calibration.offset, rec.truth.offset);
@@ -226,7 +228,7 @@ void expect_windows_are_the_batch(const Samples<Dim>& raw, int q, std::optional<
 }
 
 TEST(TrackWindows, TheRowAfterMWindowsIsTheBatchWindowStreamWithMIterations) {
-  const Recording rec = tumble(3000, 0.0);
+  const Recording rec = drifting_tumble(3000, 0.0);
   expect_windows_are_the_batch<3>(rec.raw, 20, kTumbleField);
   expect_windows_are_the_batch<3>(rec.raw, 50, std::nullopt);
   expect_windows_are_the_batch<2>(Samples<2>(rec.raw.topRows<2>()), 20, kTumbleField);
@@ -236,7 +238,7 @@ TEST(TrackWindows, ALargeWindowFollowsTheIssuesRampWithinItsTarget) {
   // Each iteration refits on the newest q samples only: the offset of a ramp is followed by construction,
   // when a window covers enough of the sphere (docs/online.md section 5; q = 20 does not, on a tumble).
   const double ramp = 0.4 * kTumbleField;
-  const Recording rec = tumble(8000, ramp);
+  const Recording rec = drifting_tumble(8000, ramp);
   for (const int q : {20, 400}) {
     SolverOptions options = with_field();
     options.method_options = {"window=stream", fmt::format("window_size={}", q)};
@@ -281,7 +283,7 @@ std::vector<std::vector<std::string>> csv_rows(const std::string& text) {
 class TrackCli : public ::testing::Test {
  protected:
   void SetUp() override {
-    const Recording rec = tumble(1050, 0.0);
+    const Recording rec = drifting_tumble(1050, 0.0);
     std::string text = "x,y,z\n";
     for (Eigen::Index i = 0; i < rec.raw.cols(); ++i) {
       text += fmt::format("{:.17g},{:.17g},{:.17g}\n", rec.raw(0, i), rec.raw(1, i), rec.raw(2, i));

@@ -82,7 +82,7 @@ TEST(TwoStep, ReportsNoConvergenceAtTheIterationCap) {
 
 // The cost the header documents, written out here (not from the solver): sum_i rho_i^2 with
 // rho = |W (y - b)|^2 - F^2 - sigma^2 tr(W^T W), W symmetric (the field F only scales it by F^4).
-double documented_cost(const Matrix3& w, const Vector3& b, const Samples<3>& y, double sigma) {
+double twostep_documented_cost(const Matrix3& w, const Vector3& b, const Samples<3>& y, double sigma) {
   const double mu = sigma * sigma * w.squaredNorm();
   double sum = 0.0;
   for (Eigen::Index i = 0; i < y.cols(); ++i) {
@@ -114,7 +114,7 @@ TEST(TwoStep, ItsAnswerIsTheMinimumOfTheDocumentedCost) {
         } else {
           b(p - 6) += t;
         }
-        return documented_cost(w, b, rec.raw, given);
+        return twostep_documented_cost(w, b, rec.raw, given);
       };
       const double minus = cost_at(-h), centre = cost_at(0.0), plus = cost_at(h);
       const double vertex = 0.5 * h * (minus - plus) / (plus - 2.0 * centre + minus);
