@@ -9,6 +9,7 @@
 #define MAGBENCH_NONLINEAR_X86 0
 #endif
 
+#include "magbench/solvers/moment_pass.hpp"  // moment_pass_isa_supported: the one CPU query
 #include "magbench/solvers/normal_equations.hpp"
 #include "magbench/solvers/registry.hpp"  // the typed struct's default choices for init: the registry's solvers
 
@@ -169,8 +170,7 @@ using MagnitudeFunction = bool (*)(const MagnitudeConstants<Dim>&, const double*
 template <int Dim>
 MagnitudeFunction<Dim> dispatched_magnitude() {
 #if MAGBENCH_NONLINEAR_X86
-  __builtin_cpu_init();
-  if (__builtin_cpu_supports("avx2")) return magnitude_avx2<Dim>;
+  if (moment_pass_isa_supported(MomentPassIsa::kAvx2)) return magnitude_avx2<Dim>;
 #endif
   return magnitude_portable<Dim>;
 }

@@ -4,6 +4,8 @@
 
 #include <cstring>
 
+#include "magbench/solvers/moment_pass.hpp"  // moment_pass_isa_supported: the one CPU query
+
 #if (defined(__x86_64__) || defined(__i386__)) && (defined(__GNUC__) || defined(__clang__))
 #define MAGBENCH_NORMAL_SUMS_X86 1
 #else
@@ -63,8 +65,7 @@ using AddFunction = void (*)(double (*)[kNormalSumsLanes], const double*, const 
 template <int P>
 AddFunction<P> dispatched() {
 #if MAGBENCH_NORMAL_SUMS_X86
-  __builtin_cpu_init();
-  if (__builtin_cpu_supports("avx2")) return add_avx2<P>;
+  if (moment_pass_isa_supported(MomentPassIsa::kAvx2)) return add_avx2<P>;
 #endif
   return add_portable<P>;
 }
