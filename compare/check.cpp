@@ -163,6 +163,13 @@ json measure_timings(const Settings& s, bool with_threads) {
 
 }  // namespace
 
+// `node` at `at`: an object of solver: a number > 0 (a time ratio or a speed-up), else refused with `expected`.
+void require_solver_numbers(const JsonDocument& doc, const std::string& at, const json& node,
+                            const std::string& expected) {
+  if (!node.is_object()) refuse(doc, at, expected);
+  for (const auto& [solver, value] : node.items()) require_number(doc, at + "/" + solver, value, 0.0, true);
+}
+
 void validate_baseline(const JsonDocument& doc, bool complete) {
   const json& b = doc.value;
   if (!b.is_object()) refuse(doc, "", "expected a baseline object (README: regression gate)");
@@ -181,13 +188,9 @@ void validate_baseline(const JsonDocument& doc, bool complete) {
   if (b.contains("tolerance")) require_number(doc, "/tolerance", b["tolerance"], 0.0, false);
   if (b.contains("max_slowdown")) require_number(doc, "/max_slowdown", b["max_slowdown"], 1.0, true);
   if (b.contains("thread_speedups")) {
-    if (!b["thread_speedups"].is_object()) {
-      refuse(doc, "/thread_speedups",
-             fmt::format("expected an object of solver: speed-up on {} threads (`magbench check --update`)",
-                         kGateThreads));
-    }
-    for (const auto& [solver, value] : b["thread_speedups"].items())
-      require_number(doc, "/thread_speedups/" + solver, value, 0.0, true);
+    require_solver_numbers(
+        doc, "/thread_speedups", b["thread_speedups"],
+        fmt::format("expected an object of solver: speed-up on {} threads (`magbench check --update`)", kGateThreads));
   }
   if (!complete && !b.contains("figures") && !b.contains("time_ratios")) return;
   if (!b.contains("figures") || !b["figures"].is_array())
@@ -204,11 +207,8 @@ void validate_baseline(const JsonDocument& doc, bool complete) {
         refuse(doc, at + "/" + key, fmt::format("expected a number, found {}", value.dump()));
     }
   }
-  if (!b.contains("time_ratios") || !b["time_ratios"].is_object()) {
-    refuse(doc, "/time_ratios", "expected an object of solver: time ratio (write it with `magbench check --update`)");
-  }
-  for (const auto& [solver, value] : b["time_ratios"].items())
-    require_number(doc, "/time_ratios/" + solver, value, 0.0, true);
+  require_solver_numbers(doc, "/time_ratios", b.contains("time_ratios") ? b["time_ratios"] : json(),
+                         "expected an object of solver: time ratio (write it with `magbench check --update`)");
   if (!b.contains("small_time_ratios")) return;
   if (!b["small_time_ratios"].is_object()) {
     refuse(doc, "/small_time_ratios", "expected an object of N: {solver: time ratio} (`magbench check --update`)");
@@ -220,8 +220,7 @@ void validate_baseline(const JsonDocument& doc, bool complete) {
                      [&](int n) { return std::to_string(n) == samples; })) {
       refuse(doc, at, fmt::format("expected one of the sizes {}", fmt::join(kSmallTimeSamples, ", ")));
     }
-    if (!ratios.is_object()) refuse(doc, at, "expected an object of solver: time ratio");
-    for (const auto& [solver, value] : ratios.items()) require_number(doc, at + "/" + solver, value, 0.0, true);
+    require_solver_numbers(doc, at, ratios, "expected an object of solver: time ratio");
   }
 }
 
